@@ -1,0 +1,57 @@
+"""tiresoil_jax: aircraft tires on unprepared soil, vectorised in JAX.
+
+Model A (Bekker sinkage + dynamic soil pressure on a flattening tire) is
+available as pure, jit/vmap-able, differentiable functions of parameter
+pytrees; ``tire_equilibrium`` is the batched public entry point.
+
+float64 is enabled on import (set ``TIRESOIL_JAX_ENABLE_X64=0`` before importing
+to keep JAX's float32 default; see the README for what float32 costs).
+"""
+
+import os as _os
+
+import jax as _jax
+
+if _os.environ.get("TIRESOIL_JAX_ENABLE_X64", "1") != "0":
+    _jax.config.update("jax_enable_x64", True)
+
+from ._bekker import (  # noqa: E402
+    SoilForces,
+    arc_from_flat,
+    bekker_integral,
+    critical_speed_kt,
+    dynamic_forces,
+    flat_depth_in,
+    soil_forces,
+    static_forces,
+)
+from ._equilibrium import TireEquilibrium, tire_equilibrium  # noqa: E402
+from ._params import BekkerSoil, Tire  # noqa: E402
+from ._presets import BEKKER_SOIL_DESCRIPTIONS, BEKKER_SOILS, bekker_soil  # noqa: E402
+from ._pytree import replace  # noqa: E402
+from ._status import Status, status_message  # noqa: E402
+from ._units import dynamic_pressure_psi  # noqa: E402
+from ._version import __version__  # noqa: E402
+
+__all__ = [
+    "BEKKER_SOILS",
+    "BEKKER_SOIL_DESCRIPTIONS",
+    "BekkerSoil",
+    "SoilForces",
+    "Status",
+    "Tire",
+    "TireEquilibrium",
+    "__version__",
+    "arc_from_flat",
+    "bekker_integral",
+    "bekker_soil",
+    "critical_speed_kt",
+    "dynamic_forces",
+    "dynamic_pressure_psi",
+    "flat_depth_in",
+    "replace",
+    "soil_forces",
+    "static_forces",
+    "status_message",
+    "tire_equilibrium",
+]

@@ -1,0 +1,228 @@
+"""One-tire equilibrium of Model A: the state whose soil reaction carries the load."""
+
+from __future__ import annotations
+
+import functools
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+
+from ._bekker import _critical_q_scalar, _soil_forces_scalar, arc_from_flat, cos_difference
+from ._params import BekkerSoil, Tire
+from ._roots import monotone_root
+from ._status import Status, status_message
+from ._units import FT_S_PER_KNOT, dynamic_pressure_psi
+from ._validate import NON_NEGATIVE, POSITIVE, Range, check_eager, is_concrete, valid_mask
+
+
+class TireEquilibrium(NamedTuple):
+    """Equilibrium of one tire (every leaf has the broadcast shape of the inputs).
+
+    Outputs of cases whose ``status`` is not ``Status.OK`` are NaN (flags False).
+    """
+
+    drag_lb: jax.Array  #: F_x, soil retarding force [lb]
+    vertical_lb: jax.Array  #: F_z, soil vertical reaction [lb] (= the load)
+    sinkage_in: jax.Array  #: depth of the deepest contact point (rut depth) [in]
+    deflection_in: jax.Array  #: tire deflection r (1 - cos theta) [in]
+    theta_rad: jax.Array  #: half-angle of the flat [rad]
+    dtheta_rad: jax.Array  #: angle of the front arc in contact [rad]
+    dtheta2_rad: jax.Array  #: capped zone next to the flat [rad]
+    dtheta1_rad: jax.Array  #: capped zone at the soil surface [rad]
+    flat_depth_in: jax.Array  #: Z0 = (P/k)^(1/n) [in]
+    critical_speed_kt: jax.Array  #: V_cr of the equilibrium state [kt] (inf if not flattened)
+    capacity_lb: jax.Array  #: most load the tire carries on this soil at this speed [lb]
+    above_critical: jax.Array  #: the whole front arc is at the pressure cap (bool)
+    flattened: jax.Array  #: theta > 0 (bool)
+    status: jax.Array  #: ``Status`` code (int32)
+
+    def status_message(self):
+        """Text of each case's status code."""
+        return status_message(self.status)
+
+
+# Allowed ranges, shared by the eager errors and the in-jit status codes.
+_RULES = {
+    "tire.radius_in": POSITIVE,
+    "tire.width_in": POSITIVE,
+    "tire.inflation_psi": POSITIVE,
+    "tire.carcass_psi": NON_NEGATIVE,
+    "tire.max_deflection_in": POSITIVE,
+    "soil.k_c": NON_NEGATIVE,
+    "soil.k_phi": NON_NEGATIVE,
+    "soil.n": Range(0.0, 2.0),
+    "soil.density_slug_ft3": POSITIVE,
+    "load_lb": NON_NEGATIVE,
+    "speed_kt": NON_NEGATIVE,
+}
+_FIELDS = tuple(_RULES)
+# A valid case substituted for invalid ones so that no NaN enters the solver.
+_SAFE = (28.0, 20.0, 60.0, 6.0, 18.0, 0.0, 33.0, 1.0, 3.0, 1.0e4, 0.0)
+
+
+def _path_state(s, s_flat, z0_over_r):
+    """(theta, dtheta) along the monotone path: dtheta = s until flattening, then theta = s - s_flat."""
+    flattened = s > s_flat
+    theta = jnp.where(flattened, s - s_flat, 0.0)
+    theta_safe = jnp.where(flattened, theta, 0.0)
+    dtheta = jnp.where(flattened, arc_from_flat(theta_safe, jnp.minimum(z0_over_r, 1.0)), s)
+    return theta, dtheta
+
+
+def _equilibrium_scalar(r, b, p_i, p_c, dmax, k_c, k_phi, n, rho, load, speed):
+    inputs = (r, b, p_i, p_c, dmax, k_c, k_phi, n, rho, load, speed)
+    ok = valid_mask(zip(inputs, (_RULES[f] for f in _FIELDS)))
+    k_raw = k_phi + k_c / b
+    ok = ok & (k_raw > 0)
+    r, b, p_i, p_c, dmax, k_c, k_phi, n, rho, load, speed = (
+        jnp.where(ok, x, safe) for x, safe in zip(inputs, _SAFE)
+    )
+
+    P = p_i + p_c
+    k = k_phi + k_c / b
+    q = dynamic_pressure_psi(rho, speed)
+    z0 = jnp.exp(jnp.log(P / k) / n)
+    z0_over_r = z0 / r
+    flattens = z0_over_r < 1.0
+    half_pi = 0.5 * jnp.pi
+    z0r_safe = jnp.where(flattens, z0_over_r, 0.5)
+    s_flat = jnp.where(flattens, 2.0 * jnp.arcsin(jnp.sqrt(0.5 * z0r_safe)), half_pi)
+    # Flattening stops at the deflection limit, or when the soil reaches axle height (a = pi/2).
+    theta_bottom = 2.0 * jnp.arcsin(jnp.sqrt(0.5 * jnp.minimum(dmax / r, 1.0)))
+    theta_axle = jnp.arccos(jnp.minimum(z0r_safe, 1.0))
+    s_max = s_flat + jnp.where(flattens, jnp.minimum(theta_bottom, theta_axle), 0.0)
+
+    def forces(s):
+        theta, dtheta = _path_state(s, s_flat, z0_over_r)
+        return _soil_forces_scalar(r, b, P, k, n, q, theta, dtheta)
+
+    def residual(s):
+        return forces(s).vertical_lb - load
+
+    f_flat = forces(s_flat).vertical_lb
+    capacity = forces(s_max).vertical_lb
+    fits = load <= capacity
+    in_flat = load > f_flat
+    lo = jnp.where(in_flat, s_flat, 0.0)
+    hi = jnp.where(in_flat, s_max, s_flat)
+    # Initial guess: F_z ~ s^(2n+1) before flattening; after it the flat adds 2 P r b sin(theta).
+    frac = jnp.clip(load / jnp.maximum(f_flat, 1e-300), 0.0, 1.0)
+    s0_open = s_flat * frac ** (1.0 / (2.0 * n + 1.0))
+    sin0 = jnp.clip((load - f_flat) / (2.0 * P * r * b), 0.0, 1.0)
+    s0_flat = s_flat + jnp.arcsin(sin0)
+    s0 = jnp.clip(jnp.where(in_flat, s0_flat, s0_open), lo, hi)
+    scale = P * r * b
+    eps = jnp.finfo(s0.dtype).eps
+    s = monotone_root(residual, lo, hi, s0, xtol=4 * eps * jnp.maximum(s_max, 1.0), ftol=16 * eps * scale)
+
+    out = forces(s)
+    theta, dtheta = _path_state(s, s_flat, z0_over_r)
+    converged = jnp.abs(out.vertical_lb - load) <= jnp.sqrt(eps) * 1e-2 * scale
+    status = jnp.where(
+        ~ok,
+        Status.INVALID_INPUT,
+        jnp.where(~fits, Status.OVERLOAD, jnp.where(converged, Status.OK, Status.NOT_CONVERGED)),
+    ).astype(jnp.int32)
+    good = status == Status.OK
+    q_cr = _critical_q_scalar(P, k, n, r, theta, dtheta)
+    v_cr = jnp.sqrt(288.0 * q_cr / rho) / FT_S_PER_KNOT
+
+    def mask(x):
+        return jnp.where(good, x, jnp.nan)
+
+    return TireEquilibrium(
+        drag_lb=mask(out.drag_lb),
+        vertical_lb=mask(out.vertical_lb),
+        sinkage_in=mask(r * cos_difference(theta, theta + dtheta)),
+        deflection_in=mask(r * (1.0 - jnp.cos(theta))),
+        theta_rad=mask(theta),
+        dtheta_rad=mask(dtheta),
+        dtheta2_rad=mask(out.dtheta2_rad),
+        dtheta1_rad=mask(out.dtheta1_rad),
+        flat_depth_in=jnp.where(ok, z0, jnp.nan),
+        critical_speed_kt=mask(v_cr),
+        capacity_lb=jnp.where(ok, capacity, jnp.nan),
+        above_critical=good & out.above_critical,
+        flattened=good & (theta > 0),
+        status=status,
+    )
+
+
+@jax.jit
+def _equilibrium_batched(leaves):
+    shape = jnp.broadcast_shapes(*(x.shape for x in leaves))
+    flat = [jnp.broadcast_to(x, shape).reshape(-1) for x in leaves]
+    out = jax.vmap(_equilibrium_scalar)(*flat)
+    return jax.tree_util.tree_map(lambda x: x.reshape(shape), out)
+
+
+def _leaves(tire: Tire, soil: BekkerSoil, load_lb, speed_kt):
+    values = (
+        tire.radius_in,
+        tire.width_in,
+        tire.inflation_psi,
+        tire.carcass_psi,
+        tire.max_deflection_in,
+        soil.k_c,
+        soil.k_phi,
+        soil.n,
+        soil.density_slug_ft3,
+        load_lb,
+        speed_kt,
+    )
+    return tuple(jnp.asarray(v, dtype=float) for v in values)
+
+
+def tire_equilibrium(
+    tire: Tire, soil: BekkerSoil, load_lb, speed_kt, *, on_error: str = "raise"
+) -> TireEquilibrium:
+    """Equilibrium of a tire rolling on Bekker soil under a vertical load (Model A).
+
+    Finds the flat half-angle theta (or, before the tire flattens, the contact
+    arc dtheta) at which the capped soil reaction F_z equals ``load_lb``, and
+    returns the soil drag F_x, sinkage and the regime.
+
+    Args:
+        tire: ``Tire``; its fields may be arrays.
+        soil: ``BekkerSoil``; its fields may be arrays.
+        load_lb: vertical load on the tire [lb], >= 0.
+        speed_kt: ground speed [kt], >= 0.
+        on_error: ``"raise"`` (default) raises ``ValueError`` for invalid input or
+            an overload when called eagerly; ``"status"`` returns status codes
+            (under jit/vmap/grad only status codes are possible).
+
+    All inputs broadcast against each other; every output leaf has the broadcast
+    shape. Compiled once per shape. Differentiable in every continuous input
+    (implicit-function-theorem gradients through the root-finds).
+    """
+    if on_error not in ("raise", "status"):
+        raise ValueError(f"on_error = {on_error!r}; allowed: 'raise', 'status'")
+    leaves = _leaves(tire, soil, load_lb, speed_kt)
+    eager = on_error == "raise" and is_concrete(leaves)
+    if eager:
+        for name, value in zip(_FIELDS, leaves):
+            check_eager(name, value, _RULES[name])
+        try:
+            shape = jnp.broadcast_shapes(*(x.shape for x in leaves))
+        except ValueError as err:
+            shapes = ", ".join(f"{f}: {x.shape}" for f, x in zip(_FIELDS, leaves))
+            raise ValueError(f"inputs do not broadcast together ({shapes})") from err
+        k = leaves[6] + leaves[5] / leaves[1]
+        check_eager("soil.k_phi + soil.k_c / tire.width_in", k, POSITIVE)
+    result = _equilibrium_batched(leaves)
+    if eager:
+        overload = jnp.broadcast_to(result.status == Status.OVERLOAD, shape)
+        if bool(jnp.any(overload)):
+            idx = tuple(int(i) for i in jnp.unravel_index(jnp.argmax(overload), shape)) if shape else ()
+            load = jnp.broadcast_to(leaves[9], shape)[idx]
+            cap = result.capacity_lb[idx]
+            where = f" at index {idx}" if shape else ""
+            raise ValueError(
+                f"load_lb = {float(load)!r}{where} exceeds the tire's capacity of {float(cap):.6g} lb "
+                "on this soil at this speed (it bottoms at max_deflection_in or sinks to the axle); "
+                "pass on_error='status' to get Status.OVERLOAD instead"
+            )
+        if bool(jnp.any(result.status == Status.NOT_CONVERGED)):
+            raise RuntimeError("tire_equilibrium: root-find did not converge for some cases; please report")
+    return result

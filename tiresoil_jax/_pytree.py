@@ -1,0 +1,54 @@
+"""Frozen parameter pytrees.
+
+Every parameter set of the toolkit (tire, soil, ...) is a frozen dataclass whose
+fields are all array leaves. Batched parameters are the same classes holding
+arrays with leading axes. Unflattening bypasses ``__init__`` so that JAX can
+rebuild the objects with tracers or sentinel leaves.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import TypeVar
+
+import jax
+
+T = TypeVar("T")
+
+
+def params_pytree(cls: type[T]) -> type[T]:
+    """Make ``cls`` a frozen dataclass and register it as a JAX pytree node.
+
+    All dataclass fields become pytree leaves (children), in field order.
+    """
+    cls = dataclasses.dataclass(frozen=True, repr=True, eq=False)(cls)
+    names = tuple(f.name for f in dataclasses.fields(cls))
+
+    def flatten(obj):
+        return tuple(getattr(obj, name) for name in names), None
+
+    def flatten_with_keys(obj):
+        return (
+            tuple((jax.tree_util.GetAttrKey(name), getattr(obj, name)) for name in names),
+            None,
+        )
+
+    def unflatten(_aux, children):
+        obj = object.__new__(cls)
+        for name, value in zip(names, children):
+            object.__setattr__(obj, name, value)
+        return obj
+
+    jax.tree_util.register_pytree_with_keys(cls, flatten_with_keys, unflatten, flatten)
+    cls._field_names = names  # type: ignore[attr-defined]
+    return cls
+
+
+def replace(obj: T, **changes) -> T:
+    """A copy of the parameter pytree ``obj`` with some fields replaced."""
+    names = obj._field_names  # type: ignore[attr-defined]
+    unknown = set(changes) - set(names)
+    if unknown:
+        raise TypeError(f"{type(obj).__name__} has no field(s) {sorted(unknown)}; fields are {list(names)}")
+    leaves = [changes.get(name, getattr(obj, name)) for name in names]
+    return jax.tree_util.tree_unflatten(jax.tree_util.tree_structure(obj), leaves)

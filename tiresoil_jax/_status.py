@@ -1,0 +1,36 @@
+"""Per-case status codes returned inside jit/vmap instead of exceptions."""
+
+from __future__ import annotations
+
+import enum
+
+import numpy as np
+
+
+class Status(enum.IntEnum):
+    """Outcome of one case. Outputs of a case whose status is not OK are NaN."""
+
+    OK = 0
+    #: an input is NaN/inf or outside its allowed range (see the eager error for which)
+    INVALID_INPUT = 1
+    #: the load exceeds what the tire can carry before it bottoms (max deflection)
+    #: or before the soil reaches the axle
+    OVERLOAD = 2
+    #: the root-find did not reach its tolerance (a bug or an extreme case: report it)
+    NOT_CONVERGED = 3
+
+
+_MESSAGES = {
+    Status.OK: "ok",
+    Status.INVALID_INPUT: "invalid input (NaN, inf or out of range)",
+    Status.OVERLOAD: "load exceeds the tire's capacity before its deflection limit",
+    Status.NOT_CONVERGED: "root-find did not converge",
+}
+
+
+def status_message(code) -> str | np.ndarray:
+    """Human-readable text of a status code (or an array of them)."""
+    codes = np.asarray(code)
+    if codes.ndim == 0:
+        return _MESSAGES[Status(int(codes))]
+    return np.vectorize(lambda c: _MESSAGES[Status(int(c))], otypes=[object])(codes)

@@ -1,0 +1,68 @@
+"""Input validation: eager errors at the boundary, validity masks inside jit.
+
+One table of rules serves both: ``check_eager`` raises a ``ValueError`` naming
+the field, the offending value (and its index in a batch) and the allowed range;
+``valid_mask`` gives the per-case boolean used to set status codes under jit.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+
+@dataclasses.dataclass(frozen=True)
+class Range:
+    """An interval of allowed values; bounds are inclusive unless marked open."""
+
+    lower: float = -math.inf
+    upper: float = math.inf
+    lower_open: bool = False
+    upper_open: bool = False
+
+    def ok(self, x, xp=np):
+        lo = (x > self.lower) if self.lower_open else (x >= self.lower)
+        hi = (x < self.upper) if self.upper_open else (x <= self.upper)
+        return xp.isfinite(x) & lo & hi
+
+    def __str__(self):
+        left = "(" if self.lower_open else "["
+        right = ")" if self.upper_open else "]"
+        return f"{left}{self.lower:g}, {self.upper:g}{right} (finite)"
+
+
+POSITIVE = Range(0.0, lower_open=True)
+NON_NEGATIVE = Range(0.0)
+
+
+def is_concrete(*trees) -> bool:
+    """True when no leaf is a JAX tracer (we are called eagerly, not under jit/vmap/grad)."""
+    return not any(isinstance(leaf, jax.core.Tracer) for leaf in jax.tree_util.tree_leaves(trees))
+
+
+def check_eager(name: str, value, allowed: Range) -> None:
+    """Raise ValueError if any element of ``value`` is outside ``allowed``."""
+    arr = np.asarray(value, dtype=float)
+    bad = ~allowed.ok(arr)
+    if not bad.any():
+        return
+    if arr.ndim == 0:
+        where = ""
+        shown = arr.item()
+    else:
+        idx = tuple(int(i) for i in np.unravel_index(int(np.argmax(bad)), arr.shape))
+        where = f" at index {idx} (of {int(bad.sum())} bad values in shape {arr.shape})"
+        shown = arr[idx]
+    raise ValueError(f"{name} = {shown!r}{where} is outside the allowed range {allowed}")
+
+
+def valid_mask(pairs) -> jax.Array:
+    """Elementwise AND of ``allowed.ok(value)`` over (value, allowed) pairs (jit-safe)."""
+    mask = True
+    for value, allowed in pairs:
+        mask = mask & allowed.ok(value, xp=jnp)
+    return mask
