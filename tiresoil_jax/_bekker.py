@@ -50,6 +50,17 @@ def cos_difference(t, a):
     return 2.0 * jnp.sin(0.5 * (a + t)) * jnp.sin(0.5 * (a - t))
 
 
+def sin_difference(u, v):
+    """sin v - sin u without cancellation."""
+    return 2.0 * jnp.cos(0.5 * (u + v)) * jnp.sin(0.5 * (v - u))
+
+
+def sin_cubed_integral(u, v):
+    """int_u^v sin^3 t dt = (cos u - cos v) [sin^2 u + sin^2 v + 1 - cos u cos v] / 3, cancellation-free."""
+    one_minus_cc = jnp.sin(0.5 * (v - u)) ** 2 + jnp.sin(0.5 * (u + v)) ** 2
+    return cos_difference(u, v) * (jnp.sin(u) ** 2 + jnp.sin(v) ** 2 + one_minus_cc) / 3.0
+
+
 def flat_depth_in(tire, soil):
     """Z0 = (P / k)^(1/n): the depth at which static soil pressure reaches P [in].
 
@@ -120,7 +131,8 @@ def dynamic_forces(tire, soil, speed_kt, theta, dtheta):
     r, b = tire.radius_in, tire.width_in
     q = dynamic_pressure_psi(soil.density_slug_ft3, speed_kt)
     a = theta + dtheta
-    fx = q * r * b * ((jnp.cos(a) ** 3 - jnp.cos(theta) ** 3) / 3.0 + cos_difference(theta, a))
+    # Eq. 12 {[cos^3 a - cos^3 theta]/3 - cos a + cos theta} is int_theta^a sin^3 t dt.
+    fx = q * r * b * sin_cubed_integral(theta, a)
     fz = q * r * b * (jnp.sin(a) ** 3 - jnp.sin(theta) ** 3) / 3.0
     return fx, fz
 
@@ -209,17 +221,16 @@ def _soil_forces_scalar(r, b, P, k, n, q, theta, dtheta):
     j_lower = _arc_integral(lower, a, n)
     j_upper = jnp.concatenate([j_lower[1:], jnp.zeros((1,), dtype)])
 
-    def cube_cos(t):
-        return jnp.cos(t) ** 3 / 3.0 - jnp.cos(t)
-
+    d_cos = cos_difference(lower, upper)  # cos u - cos v
+    d_sin = sin_difference(lower, upper)  # sin v - sin u
     open_x = b * k * (_safe_pow(z_lower, n + 1.0) - _safe_pow(z_upper, n + 1.0)) / (n + 1.0) + q * r * b * (
-        cube_cos(upper) - cube_cos(lower)
+        sin_cubed_integral(lower, upper)
     )
-    open_z = k * _safe_pow(r, n + 1.0) * b * (j_lower - j_upper) + q * r * b * (
-        jnp.sin(upper) ** 3 - jnp.sin(lower) ** 3
+    open_z = k * _safe_pow(r, n + 1.0) * b * (j_lower - j_upper) + q * r * b * d_sin * (
+        jnp.sin(upper) ** 2 + jnp.sin(upper) * jnp.sin(lower) + jnp.sin(lower) ** 2
     ) / 3.0
-    cap_x = P * r * b * cos_difference(lower, upper)
-    cap_z = P * r * b * (jnp.sin(upper) - jnp.sin(lower))
+    cap_x = P * r * b * d_cos
+    cap_z = P * r * b * d_sin
 
     fx = jnp.sum(jnp.where(seg_capped, cap_x, open_x))
     fz = 2.0 * P * r * b * jnp.sin(theta) + jnp.sum(jnp.where(seg_capped, cap_z, open_z))

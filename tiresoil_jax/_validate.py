@@ -30,8 +30,8 @@ class Range:
         return xp.isfinite(x) & lo & hi
 
     def __str__(self):
-        left = "(" if self.lower_open else "["
-        right = ")" if self.upper_open else "]"
+        left = "(" if self.lower_open or math.isinf(self.lower) else "["
+        right = ")" if self.upper_open or math.isinf(self.upper) else "]"
         return f"{left}{self.lower:g}, {self.upper:g}{right} (finite)"
 
 

@@ -1,0 +1,1 @@
+"""Benchmarks of tiresoil_jax against plain NumPy/SciPy implementations."""

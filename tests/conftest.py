@@ -1,0 +1,20 @@
+import numpy as np
+import pytest
+
+import tiresoil_jax as ts
+
+
+@pytest.fixture
+def c130_main_tire():
+    """56x20.00-20 main tire of the C-130 class at the paper's 60 psi, p_c = 6 psi."""
+    return ts.Tire(radius_in=28.0, width_in=20.0, inflation_psi=60.0, carcass_psi=6.0)
+
+
+@pytest.fixture
+def sand():
+    return ts.bekker_soil("paper_sand")
+
+
+@pytest.fixture
+def rng():
+    return np.random.default_rng(20261213)
