@@ -56,7 +56,7 @@ def check_eager(name: str, value, allowed: Range) -> None:
     else:
         idx = tuple(int(i) for i in np.unravel_index(int(np.argmax(bad)), arr.shape))
         where = f" at index {idx} (of {int(bad.sum())} bad values in shape {arr.shape})"
-        shown = arr[idx]
+        shown = arr[idx].item()
     raise ValueError(f"{name} = {shown!r}{where} is outside the allowed range {allowed}")
 
 
