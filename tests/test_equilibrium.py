@@ -164,7 +164,7 @@ def test_eager_errors_name_field_value_and_range(c130_main_tire, sand):
         ts.tire_equilibrium(c130_main_tire, ts.replace(sand, density_slug_ft3=0.0), 1e4, 0.0)
     with pytest.raises(ValueError, match=r"load_lb = nan at index \(2,\)"):
         ts.tire_equilibrium(c130_main_tire, sand, jnp.array([1.0, 2.0, jnp.nan]), 0.0)
-    with pytest.raises(ValueError, match=r"load_lb = 1e\+06 exceeds the tire's capacity"):
+    with pytest.raises(ValueError, match=r"load_lb = 1000000.0 exceeds the tire's capacity"):
         ts.tire_equilibrium(c130_main_tire, sand, 1e6, 0.0)
     with pytest.raises(ValueError, match="do not broadcast"):
         ts.tire_equilibrium(c130_main_tire, sand, jnp.ones(3) * 1e4, jnp.ones(4))
