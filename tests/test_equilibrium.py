@@ -126,8 +126,9 @@ def _check_gradients(x):
         xp[j] += h
         xm[j] -= h
         fd = (np.asarray(outputs(jnp.asarray(xp))) - np.asarray(outputs(jnp.asarray(xm)))) / (2 * h)
-        # Exact zeros (e.g. d sinkage / d speed once flattened) may show as FD noise.
-        floor = 1e-9 * np.abs(base) / max(abs(x[j]), 1e-2)
+        # Round-off of a central difference is ~eps |f| / h = 2e-10 |f| / |x|; exact zeros
+        # (d sinkage / d speed once flattened) and tiny slopes show as that noise.
+        floor = 1e-8 * np.abs(base) / max(abs(x[j]), 1e-2)
         err = np.abs(jac[:, j] - fd)
         assert np.all(err <= 1e-5 * np.abs(fd) + floor), (name, jac[:, j], fd)
 

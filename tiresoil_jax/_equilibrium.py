@@ -61,12 +61,21 @@ _FIELDS = tuple(_RULES)
 _SAFE = (28.0, 20.0, 60.0, 6.0, 18.0, 0.0, 33.0, 1.0, 3.0, 1.0e4, 0.0)
 
 
-def _path_state(s, s_flat, z0_over_r):
-    """(theta, dtheta) along the monotone path: dtheta = s until flattening, then theta = s - s_flat."""
-    flattened = s > s_flat
-    theta = jnp.where(flattened, s - s_flat, 0.0)
-    theta_safe = jnp.where(flattened, theta, 0.0)
-    dtheta = jnp.where(flattened, arc_from_flat(theta_safe, jnp.minimum(z0_over_r, 1.0)), s)
+def _path_state(w, s_flat, z0_over_r, n):
+    """(theta, dtheta) along the monotone load path, parametrised by w.
+
+    0 <= w <= 1: not flattened, dtheta = s_flat w^(1/(2n+1)) (the static F_z grows
+    like dtheta^(2n+1), so F_z is nearly linear in w); w > 1: flattened with
+    sin(theta) = w - 1 (the flat adds 2 P r b sin(theta)). Near-linear F_z(w)
+    lets Newton converge in a few steps for every case, which matters under vmap
+    where the slowest case sets the iteration count.
+    """
+    flattened = w > 1.0
+    w_open = jnp.clip(w, jnp.finfo(jnp.result_type(w)).tiny, 1.0)
+    dtheta_open = s_flat * jnp.exp(jnp.log(w_open) / (2.0 * n + 1.0))
+    theta = jnp.where(flattened, jnp.arcsin(jnp.clip(w - 1.0, 0.0, 1.0)), 0.0)
+    dtheta_flat = arc_from_flat(theta, jnp.minimum(z0_over_r, 1.0))
+    dtheta = jnp.where(flattened, dtheta_flat, jnp.where(w > 0, dtheta_open, 0.0))
     return theta, dtheta
 
 
@@ -91,33 +100,32 @@ def _equilibrium_scalar(r, b, p_i, p_c, dmax, k_c, k_phi, n, rho, load, speed):
     # Flattening stops at the deflection limit, or when the soil reaches axle height (a = pi/2).
     theta_bottom = 2.0 * jnp.arcsin(jnp.sqrt(0.5 * jnp.minimum(dmax / r, 1.0)))
     theta_axle = jnp.arccos(jnp.minimum(z0r_safe, 1.0))
-    s_max = s_flat + jnp.where(flattens, jnp.minimum(theta_bottom, theta_axle), 0.0)
+    w_max = 1.0 + jnp.where(flattens, jnp.sin(jnp.minimum(theta_bottom, theta_axle)), 0.0)
 
-    def forces(s):
-        theta, dtheta = _path_state(s, s_flat, z0_over_r)
+    def forces(w):
+        theta, dtheta = _path_state(w, s_flat, z0_over_r, n)
         return _soil_forces_scalar(r, b, P, k, n, q, theta, dtheta)
 
-    def residual(s):
-        return forces(s).vertical_lb - load
+    def residual(w):
+        return forces(w).vertical_lb - load
 
-    f_flat = forces(s_flat).vertical_lb
-    capacity = forces(s_max).vertical_lb
+    one = jnp.ones_like(w_max)
+    f_flat = forces(one).vertical_lb
+    capacity = forces(w_max).vertical_lb
     fits = load <= capacity
     in_flat = load > f_flat
-    lo = jnp.where(in_flat, s_flat, 0.0)
-    hi = jnp.where(in_flat, s_max, s_flat)
-    # Initial guess: F_z ~ s^(2n+1) before flattening; after it the flat adds 2 P r b sin(theta).
-    frac = jnp.clip(load / jnp.maximum(f_flat, 1e-300), 0.0, 1.0)
-    s0_open = s_flat * frac ** (1.0 / (2.0 * n + 1.0))
-    sin0 = jnp.clip((load - f_flat) / (2.0 * P * r * b), 0.0, 1.0)
-    s0_flat = s_flat + jnp.arcsin(sin0)
-    s0 = jnp.clip(jnp.where(in_flat, s0_flat, s0_open), lo, hi)
+    lo = jnp.where(in_flat, one, 0.0)
+    hi = jnp.where(in_flat, w_max, one)
+    # Linear interpolation in the (nearly linear) path variable as the first guess.
+    w0_open = load / jnp.maximum(f_flat, 1e-300)
+    w0_flat = 1.0 + (load - f_flat) / jnp.maximum(capacity - f_flat, 1e-300) * (w_max - 1.0)
+    w0 = jnp.clip(jnp.where(in_flat, w0_flat, w0_open), lo, hi)
     scale = P * r * b
-    eps = jnp.finfo(s0.dtype).eps
-    s = monotone_root(residual, lo, hi, s0, xtol=4 * eps * jnp.maximum(s_max, 1.0), ftol=16 * eps * scale)
+    eps = jnp.finfo(w0.dtype).eps
+    w = monotone_root(residual, lo, hi, w0, xtol=4 * eps, ftol=16 * eps * scale)
 
-    out = forces(s)
-    theta, dtheta = _path_state(s, s_flat, z0_over_r)
+    out = forces(w)
+    theta, dtheta = _path_state(w, s_flat, z0_over_r, n)
     converged = jnp.abs(out.vertical_lb - load) <= jnp.sqrt(eps) * 1e-2 * scale
     status = jnp.where(
         ~ok,

@@ -1,0 +1,151 @@
+"""The ``tiresoil`` command line (I/O lives here, never in the jitted physics)."""
+
+from __future__ import annotations
+
+import argparse
+import pathlib
+import sys
+
+import jax.numpy as jnp
+import numpy as np
+
+from . import __version__
+from ._equilibrium import tire_equilibrium
+from ._frames import equilibrium_frame
+from ._params import Tire
+from ._presets import BEKKER_SOIL_DESCRIPTIONS, BEKKER_SOILS, bekker_soil
+
+# The C-130-class main tire, 56x20.00-20 (spec 04-reference-data.md), at the paper's pressures.
+_MAIN_TIRE = dict(radius_in=28.0, width_in=20.0, inflation_psi=60.0, carcass_psi=6.0)
+# ~135,000 lb gross with about 90 % on the four main tires.
+_MAIN_LOAD_LB = 30000.0
+
+
+def _add_case_options(p: argparse.ArgumentParser) -> None:
+    g = p.add_argument_group("tire (default: C-130-class 56x20.00-20 main tire at the paper's pressures)")
+    g.add_argument("--radius-in", type=float, default=_MAIN_TIRE["radius_in"], help="tire radius r [in] (%(default)s)")
+    g.add_argument("--width-in", type=float, default=_MAIN_TIRE["width_in"], help="footprint width b [in] (%(default)s)")
+    g.add_argument("--inflation-psi", type=float, default=_MAIN_TIRE["inflation_psi"], help="inflation p_i [psi] (%(default)s)")
+    g.add_argument("--carcass-psi", type=float, default=_MAIN_TIRE["carcass_psi"], help="carcass pressure p_c [psi] (%(default)s)")
+    g.add_argument("--max-deflection-in", type=float, default=None, help="bottoming deflection [in] (default 0.9 x width)")
+    s = p.add_argument_group("soil")
+    s.add_argument("--soil", default="paper_sand", choices=sorted(BEKKER_SOILS), help="named Bekker soil (%(default)s)")
+    s.add_argument("--load-lb", type=float, default=_MAIN_LOAD_LB, help="vertical load per tire [lb] (%(default)s)")
+
+
+def _tire(args) -> Tire:
+    return Tire(args.radius_in, args.width_in, args.inflation_psi, args.carcass_psi, args.max_deflection_in)
+
+
+def _cmd_demo(args) -> int:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    out = pathlib.Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    tire, soil = _tire(args), bekker_soil(args.soil)
+    speeds = jnp.linspace(0.0, args.max_speed_kt, args.points)
+    result = tire_equilibrium(tire, soil, args.load_lb, speeds)
+    frame = equilibrium_frame(
+        result,
+        soil=args.soil,
+        radius_in=args.radius_in,
+        width_in=args.width_in,
+        inflation_psi=args.inflation_psi,
+        carcass_psi=args.carcass_psi,
+        load_lb=args.load_lb,
+        speed_kt=np.asarray(speeds),
+    )
+    csv = out / "model_a_drag_vs_speed.csv"
+    frame.to_csv(csv, index=False)
+    cols = ["speed_kt", "drag_lb", "sinkage_in", "deflection_in", "theta_rad", "dtheta_rad", "flattened", "above_critical"]
+    step = max(1, len(frame) // 16)
+    print(f"Model A: {args.load_lb:g} lb on a {args.radius_in:g} x {args.width_in:g} in tire at "
+          f"{args.inflation_psi:g} + {args.carcass_psi:g} psi, soil {args.soil}")
+    print(frame[cols].iloc[::step].to_string(index=False, float_format=lambda x: f"{x:10.4f}"))
+
+    fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(7, 7), sharex=True)
+    ax1.plot(frame.speed_kt, frame.drag_lb, color="C0")
+    ax1.set_ylabel("soil drag F_x [lb]")
+    ax2.plot(frame.speed_kt, frame.sinkage_in, color="C1", label="sinkage (rut depth)")
+    ax2.plot(frame.speed_kt, frame.deflection_in, color="C2", label="tire deflection")
+    ax2.set_ylabel("[in]")
+    ax2.set_xlabel("ground speed [kt]")
+    ax2.legend()
+    crit = frame[frame.above_critical]
+    if len(crit):
+        for ax in (ax1, ax2):
+            ax.axvline(crit.speed_kt.iloc[0], color="grey", ls="--", lw=0.8)
+        ax1.annotate("whole arc at the pressure cap (V >= V_cr)", (crit.speed_kt.iloc[0], crit.drag_lb.iloc[0]),
+                     textcoords="offset points", xytext=(-220, -30), fontsize=8)
+    ax1.set_title(f"Model A, {args.soil}: {args.load_lb:g} lb per tire, p_i = {args.inflation_psi:g} psi")
+    fig.tight_layout()
+    png = out / "model_a_drag_vs_speed.png"
+    fig.savefig(png, dpi=120)
+    plt.close(fig)
+    print(f"\nwrote {csv}\nwrote {png}")
+    return 0
+
+
+def _cmd_soils(args) -> int:
+    print(f"{'name':26s} {'k_c':>10s} {'k_phi':>10s} {'n':>5s} {'rho':>6s}  description")
+    print(f"{'':26s} {'lb/in^n+1':>10s} {'lb/in^n+2':>10s} {'':>5s} {'sl/ft3':>6s}")
+    for name, s in BEKKER_SOILS.items():
+        print(f"{name:26s} {s.k_c:10.4g} {s.k_phi:10.4g} {s.n:5.2f} {s.density_slug_ft3:6.2f}  "
+              f"{BEKKER_SOIL_DESCRIPTIONS[name]}")
+    return 0
+
+
+def _cmd_equilibrium(args) -> int:
+    result = tire_equilibrium(_tire(args), bekker_soil(args.soil), args.load_lb, args.speed_kt)
+    for name, value in result._asdict().items():
+        print(f"{name:20s} {np.asarray(value)}")
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="tiresoil",
+        description="Aircraft tires on unprepared soil: sinkage, soil drag and (soon) ground rolls. "
+        "Units are the field's own: lb, in, psi, kt.",
+        epilog="Start with 'tiresoil demo'; every subcommand has its own --help.",
+    )
+    parser.add_argument("--version", action="version", version=f"tiresoil_jax {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+
+    demo = sub.add_parser("demo", help="Model A drag and sinkage vs speed (table, CSV and PNG)",
+                          description="Drag and sinkage vs ground speed for one tire on a Bekker soil "
+                          "(default: the C-130-class main tire on the paper's sand).")
+    _add_case_options(demo)
+    demo.add_argument("--max-speed-kt", type=float, default=150.0, help="top speed of the sweep [kt] (%(default)s)")
+    demo.add_argument("--points", type=int, default=76, help="number of speeds (%(default)s)")
+    demo.add_argument("--out", default="out", help="output folder (%(default)s)")
+    demo.set_defaults(func=_cmd_demo)
+
+    eq = sub.add_parser("equilibrium", help="one tire equilibrium, all outputs printed")
+    _add_case_options(eq)
+    eq.add_argument("--speed-kt", type=float, default=0.0, help="ground speed [kt] (%(default)s)")
+    eq.set_defaults(func=_cmd_equilibrium)
+
+    soils = sub.add_parser("soils", help="list the named Bekker soils")
+    soils.set_defaults(func=_cmd_soils)
+    return parser
+
+
+def main(argv=None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if not getattr(args, "command", None):
+        parser.print_help()
+        return 0
+    try:
+        return args.func(args)
+    except ValueError as err:
+        print(f"tiresoil {args.command}: error: {err}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())
