@@ -33,8 +33,8 @@ _NODE_WEIGHT = 0.5 * _GL_W * _GRADE * _W01 ** (_GRADE - 1)
 
 # Cells of the grid that locates where p(t) crosses P.
 _CAP_CELLS = 16
-_ROOT_STEPS = 8
-_EXTREMUM_STEPS = 4
+_ROOT_STEPS = 5
+_EXTREMUM_STEPS = 3
 
 
 def _safe_pow(x, e):
@@ -205,7 +205,11 @@ def _soil_forces_scalar(r, b, P, k, n, q, theta, dtheta):
     hi2 = jnp.where(hidden, grid[j_hi], grid[i_last + 1])
     lo = jnp.stack([lo1, lo2])
     hi = jnp.stack([hi1, hi2])
-    roots = jax.vmap(lambda l, h: bracketed_newton(f_and_df, l, h, _ROOT_STEPS))(lo, hi)
+    # Start Newton from the secant point of the bracket (error O(h^2) already).
+    f_lo, f_hi = f(lo), f(hi)
+    denom = jnp.where(f_hi != f_lo, f_hi - f_lo, 1.0)
+    x0 = jnp.clip(lo - f_lo * (hi - lo) / denom, jnp.minimum(lo, hi), jnp.maximum(lo, hi))
+    roots = jax.vmap(lambda l, h, x: bracketed_newton(f_and_df, l, h, _ROOT_STEPS, x0=x))(lo, hi, x0)
     has_roots = any_change | hidden
     c1 = jnp.where(has_roots, sg(roots[0]), a)
     c2 = jnp.where(has_roots, sg(roots[1]), a)
