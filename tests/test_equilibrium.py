@@ -90,8 +90,10 @@ def test_batched_equals_scalar_and_broadcasts(rng):
     batched = solve(jnp.asarray(cases))
     for i, c in enumerate(cases):
         single = solve(jnp.asarray(c))
+        # Equal to round-off: XLA's vectorised transcendentals may differ from the
+        # scalar ones in the last bit.
         for a, b in zip(single, batched):
-            np.testing.assert_array_equal(np.asarray(a), np.asarray(b)[i])
+            np.testing.assert_allclose(np.asarray(a), np.asarray(b)[i], rtol=1e-12, atol=1e-12)
     # Arrays of tires x loads x speeds broadcast to the product shape.
     tire = ts.Tire(jnp.array([20.0, 28.0])[:, None, None], 20.0, 60.0, 6.0)
     out = ts.tire_equilibrium(tire, ts.bekker_soil("paper_sand"), jnp.array([1e4, 2e4, 3e4])[:, None], jnp.arange(4.0) * 30)

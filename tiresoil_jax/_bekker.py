@@ -180,7 +180,12 @@ def _soil_forces_scalar(r, b, P, k, n, q, theta, dtheta):
     # Where does the capped set {f > 0} start and stop? Sample f on a grid, then
     # refine each sign change. The breakpoints need no gradient: min(p, P) is
     # continuous there, so d(force)/d(breakpoint) = 0 (Leibniz rule).
-    grid = sg(theta) + sg(dtheta) * jnp.linspace(0.0, 1.0, _CAP_CELLS + 1, dtype=dtype)
+    t0, step = sg(theta), sg(dtheta) / _CAP_CELLS
+
+    def node(i):  # grid node i by arithmetic: a batched gather would cost more than f itself
+        return t0 + step * i.astype(dtype)
+
+    grid = t0 + step * jnp.arange(_CAP_CELLS + 1, dtype=dtype)
     g = f(grid)
     capped = g > 0
     start_capped, end_capped = capped[0], capped[-1]
@@ -195,14 +200,14 @@ def _soil_forces_scalar(r, b, P, k, n, q, theta, dtheta):
     j_lo = jnp.clip(j - 1, 0, _CAP_CELLS)
     j_hi = jnp.clip(j + 1, 0, _CAP_CELLS)
     interior = (j > 0) & (j < _CAP_CELLS)
-    t_ext = bracketed_newton(df_and_ddf, grid[j_lo], grid[j_hi], _EXTREMUM_STEPS)
-    t_ext = jnp.where(interior, t_ext, grid[j])
+    t_ext = bracketed_newton(df_and_ddf, node(j_lo), node(j_hi), _EXTREMUM_STEPS)
+    t_ext = jnp.where(interior, t_ext, node(j))
     hidden = (~any_change) & interior & ((f(t_ext) > 0) != start_capped)
 
-    lo1 = jnp.where(hidden, grid[j_lo], grid[i_first])
-    hi1 = jnp.where(hidden, t_ext, grid[i_first + 1])
-    lo2 = jnp.where(hidden, t_ext, grid[i_last])
-    hi2 = jnp.where(hidden, grid[j_hi], grid[i_last + 1])
+    lo1 = jnp.where(hidden, node(j_lo), node(i_first))
+    hi1 = jnp.where(hidden, t_ext, node(i_first + 1))
+    lo2 = jnp.where(hidden, t_ext, node(i_last))
+    hi2 = jnp.where(hidden, node(j_hi), node(i_last + 1))
     lo = jnp.stack([lo1, lo2])
     hi = jnp.stack([hi1, hi2])
     # Start Newton from the secant point of the bracket (error O(h^2) already).
@@ -281,13 +286,18 @@ def _critical_q_scalar(P, k, n, r, theta, dtheta):
         s = jnp.sin(t)
         return (P - k * _safe_pow(z, n)) / (s * s)
 
-    frac = jnp.linspace(0.0, 1.0, 2 * _CAP_CELLS + 1)[1:]
-    grid = sg(theta) + sg(dtheta) * frac
+    cells = 2 * _CAP_CELLS
+    t0, step = sg(theta), sg(dtheta) / cells
+    grid = t0 + step * jnp.arange(1, cells + 1, dtype=t0.dtype)
     args = tuple(sg(x) for x in (a, k, n, P, r))
     values = h(grid, *args)
-    j = jnp.argmax(values)
-    lo = jnp.where(j > 0, grid[jnp.maximum(j - 1, 0)], grid[0])
-    hi = grid[jnp.minimum(j + 1, grid.shape[0] - 1)]
+    j = jnp.argmax(values) + 1  # node index (node 0 = theta is left out: sin(theta) may be 0)
+
+    def node(i):  # arithmetic, not a batched gather
+        return t0 + step * i.astype(t0.dtype)
+
+    lo = node(jnp.maximum(j - 1, 1))
+    hi = node(jnp.minimum(j + 1, cells))
 
     def dh(t):
         return jax.jvp(lambda x: h(x, *args), (t,), (jnp.ones_like(t),))[1]
@@ -295,9 +305,9 @@ def _critical_q_scalar(P, k, n, r, theta, dtheta):
     def dh_ddh(t):
         return jax.jvp(dh, (t,), (jnp.ones_like(t),))
 
-    interior = (j > 0) & (j < grid.shape[0] - 1)
-    t_star = jnp.where(interior, bracketed_newton(dh_ddh, lo, hi, _EXTREMUM_STEPS), grid[j])
-    t_star = sg(jnp.where(jnp.isfinite(t_star), t_star, grid[j]))
+    interior = (j > 1) & (j < cells)
+    t_star = jnp.where(interior, bracketed_newton(dh_ddh, lo, hi, _EXTREMUM_STEPS), node(j))
+    t_star = sg(jnp.where(jnp.isfinite(t_star), t_star, node(j)))
     q_cr = h(t_star, a, k, n, P, r)
     return jnp.where(theta > 0, q_cr, jnp.inf)
 

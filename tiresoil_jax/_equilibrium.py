@@ -58,24 +58,24 @@ _RULES = {
 }
 _FIELDS = tuple(_RULES)
 # A valid case substituted for invalid ones so that no NaN enters the solver.
+_MAX_NEWTON_STEPS = 30
 _SAFE = (28.0, 20.0, 60.0, 6.0, 18.0, 0.0, 33.0, 1.0, 3.0, 1.0e4, 0.0)
 
 
-def _path_state(w, s_flat, z0_over_r, n):
-    """(theta, dtheta) along the monotone load path, parametrised by w.
+def _path_state(x, s_flat, z0_over_r):
+    """(theta, dtheta) along the monotone load path, parametrised by x.
 
-    0 <= w <= 1: not flattened, dtheta = s_flat w^(1/(2n+1)) (the static F_z grows
-    like dtheta^(2n+1), so F_z is nearly linear in w); w > 1: flattened with
-    sin(theta) = w - 1 (the flat adds 2 P r b sin(theta)). Near-linear F_z(w)
-    lets Newton converge in a few steps for every case, which matters under vmap
-    where the slowest case sets the iteration count.
+    x <= 0: not flattened, dtheta = s_flat e^x; x > 0: flattened, sin(theta) = x.
+    The solve uses log F_z as its residual: before flattening F_z is close to a
+    sum of powers of dtheta (static ~ dtheta^(2n+1), dynamic ~ dtheta^3), i.e.
+    nearly linear in log-log, and after it F_z ~ F_flat + 2 P r b sin(theta), so
+    Newton converges in a few steps for every case. That matters under vmap,
+    where the slowest case sets the iteration count of the whole batch.
     """
-    flattened = w > 1.0
-    w_open = jnp.clip(w, jnp.finfo(jnp.result_type(w)).tiny, 1.0)
-    dtheta_open = s_flat * jnp.exp(jnp.log(w_open) / (2.0 * n + 1.0))
-    theta = jnp.where(flattened, jnp.arcsin(jnp.clip(w - 1.0, 0.0, 1.0)), 0.0)
+    flattened = x > 0.0
+    theta = jnp.where(flattened, jnp.arcsin(jnp.clip(x, 0.0, 1.0)), 0.0)
     dtheta_flat = arc_from_flat(theta, jnp.minimum(z0_over_r, 1.0))
-    dtheta = jnp.where(flattened, dtheta_flat, jnp.where(w > 0, dtheta_open, 0.0))
+    dtheta = jnp.where(flattened, dtheta_flat, s_flat * jnp.exp(jnp.minimum(x, 0.0)))
     return theta, dtheta
 
 
@@ -100,32 +100,47 @@ def _equilibrium_scalar(r, b, p_i, p_c, dmax, k_c, k_phi, n, rho, load, speed):
     # Flattening stops at the deflection limit, or when the soil reaches axle height (a = pi/2).
     theta_bottom = 2.0 * jnp.arcsin(jnp.sqrt(0.5 * jnp.minimum(dmax / r, 1.0)))
     theta_axle = jnp.arccos(jnp.minimum(z0r_safe, 1.0))
-    w_max = 1.0 + jnp.where(flattens, jnp.sin(jnp.minimum(theta_bottom, theta_axle)), 0.0)
+    x_max = jnp.where(flattens, jnp.sin(jnp.minimum(theta_bottom, theta_axle)), 0.0)
+    # Zero load is the untouched state; solve with a tiny positive load instead (log residual).
+    scale = P * r * b
+    eps = jnp.finfo(scale.dtype).eps
+    zero_load = load <= 0
+    load_pos = jnp.where(zero_load, eps * scale, load)
 
-    def forces(w):
-        theta, dtheta = _path_state(w, s_flat, z0_over_r, n)
+    def forces(x):
+        theta, dtheta = _path_state(x, s_flat, z0_over_r)
         return _soil_forces_scalar(r, b, P, k, n, q, theta, dtheta)
 
-    def residual(w):
-        return forces(w).vertical_lb - load
+    def residual(x):
+        return jnp.log(forces(x).vertical_lb) - jnp.log(load_pos)
 
-    one = jnp.ones_like(w_max)
-    f_flat = forces(one).vertical_lb
-    capacity = forces(w_max).vertical_lb
+    zero = jnp.zeros_like(x_max)
+    f_flat = forces(zero).vertical_lb
+    capacity = forces(x_max).vertical_lb
     fits = load <= capacity
-    in_flat = load > f_flat
-    lo = jnp.where(in_flat, one, 0.0)
-    hi = jnp.where(in_flat, w_max, one)
-    # Linear interpolation in the (nearly linear) path variable as the first guess.
-    w0_open = load / jnp.maximum(f_flat, 1e-300)
-    w0_flat = 1.0 + (load - f_flat) / jnp.maximum(capacity - f_flat, 1e-300) * (w_max - 1.0)
-    w0 = jnp.clip(jnp.where(in_flat, w0_flat, w0_open), lo, hi)
-    scale = P * r * b
-    eps = jnp.finfo(w0.dtype).eps
-    w = monotone_root(residual, lo, hi, w0, xtol=4 * eps, ftol=16 * eps * scale)
+    in_flat = load_pos > f_flat
+    log_ratio = jnp.log(load_pos / f_flat)
+    # F_z(s_flat e^x) <= F_flat e^x (F_z is convex in dtheta from 0), so x = log(L/F_flat) - 1 brackets.
+    lo = jnp.where(in_flat, zero, jnp.maximum(log_ratio - 1.0, -700.0))
+    hi = jnp.where(in_flat, x_max, zero)
+    x0_flat = (load_pos - f_flat) / jnp.maximum(capacity - f_flat, 1e-300) * x_max
+    x0 = jnp.clip(jnp.where(in_flat, x0_flat, log_ratio / (2.0 * n + 1.0)), lo, hi)
+    # Tolerances at the round-off floor of log F_z (a stricter one would only spin
+    # the batched loop to max_steps on the cases that cannot reach it).
+    x = monotone_root(
+        residual, lo, hi, x0, xtol=64 * eps * (1.0 + jnp.abs(x0)), ftol=1024 * eps, max_steps=_MAX_NEWTON_STEPS
+    )
 
-    out = forces(w)
-    theta, dtheta = _path_state(w, s_flat, z0_over_r, n)
+    out = forces(x)
+    theta, dtheta = _path_state(x, s_flat, z0_over_r)
+    theta = jnp.where(zero_load, 0.0, theta)
+    dtheta = jnp.where(zero_load, 0.0, dtheta)
+    out = out._replace(
+        drag_lb=jnp.where(zero_load, 0.0, out.drag_lb),
+        vertical_lb=jnp.where(zero_load, 0.0, out.vertical_lb),
+        dtheta1_rad=jnp.where(zero_load, 0.0, out.dtheta1_rad),
+        dtheta2_rad=jnp.where(zero_load, 0.0, out.dtheta2_rad),
+    )
     converged = jnp.abs(out.vertical_lb - load) <= jnp.sqrt(eps) * 1e-2 * scale
     status = jnp.where(
         ~ok,
