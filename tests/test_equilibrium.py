@@ -46,6 +46,11 @@ def test_worked_values_on_paper_sand(c130_main_tire, sand):
     np.testing.assert_allclose(fast.drag_lb, 2640.0, rtol=1e-12)
     assert bool(jnp.all(static.flattened)) and bool(jnp.all(fast.above_critical))
     assert not bool(jnp.any(static.above_critical))
+    # No load: untouched tire, zero force, and a finite gradient.
+    zero = ts.tire_equilibrium(c130_main_tire, sand, 0.0, 50.0)
+    assert int(zero.status) == 0 and float(zero.drag_lb) == 0.0 and float(zero.sinkage_in) == 0.0
+    g = jax.grad(lambda L: ts.tire_equilibrium(c130_main_tire, sand, L, 50.0).drag_lb)(0.0)
+    assert np.isfinite(g)
 
 
 def test_agrees_with_independent_scipy_implementation(rng):

@@ -45,6 +45,14 @@ def _safe_pow(x, e):
     return jnp.where(positive, jnp.exp(e * jnp.log(x_safe)), at_zero)
 
 
+def _tire_soil_scalars(tire, soil):
+    """(r, b, P = p_i + p_c, k = k_phi + k_c / b, n) of a tire on a soil."""
+    r, b = tire.radius_in, tire.width_in
+    P = tire.inflation_psi + tire.carcass_psi
+    k = soil.k_phi + soil.k_c / b
+    return r, b, P, k, soil.n
+
+
 def cos_difference(t, a):
     """cos t - cos a without cancellation: 2 sin((a+t)/2) sin((a-t)/2)."""
     return 2.0 * jnp.sin(0.5 * (a + t)) * jnp.sin(0.5 * (a - t))
@@ -67,9 +75,8 @@ def flat_depth_in(tire, soil):
     This is the rut depth of a flattened tire. For n = 0 it is +inf when k < P
     (the soil never pushes back hard enough to flatten the tire) and 0 when k > P.
     """
-    P = tire.inflation_psi + tire.carcass_psi
-    k = soil.k_phi + soil.k_c / tire.width_in
-    return jnp.exp(jnp.log(P / k) / soil.n)
+    _, _, P, k, n = _tire_soil_scalars(tire, soil)
+    return jnp.exp(jnp.log(P / k) / n)
 
 
 def arc_from_flat(theta, z0_over_r):
@@ -111,10 +118,7 @@ def static_forces(tire, soil, theta, dtheta):
     F_sx = b k Z(theta)^(n+1) / (n+1) (= b k Z0^(n+1)/(n+1) once flattened),
     F_sz = 2 P r b sin(theta) + k r^(n+1) b I(theta, dtheta; n).
     """
-    r, b = tire.radius_in, tire.width_in
-    P = tire.inflation_psi + tire.carcass_psi
-    k = soil.k_phi + soil.k_c / b
-    n = soil.n
+    r, b, P, k, n = _tire_soil_scalars(tire, soil)
     a = theta + dtheta
     z_max = r * cos_difference(theta, a)
     fx = b * k * _safe_pow(z_max, n + 1.0) / (n + 1.0)
@@ -249,13 +253,6 @@ def _soil_forces_scalar(r, b, P, k, n, q, theta, dtheta):
     dtheta1 = jnp.where(end_capped & ~above, a - c2, 0.0)
     mid = two_roots & ~start_capped
     return SoilForces(fx, fz, dtheta2, dtheta1, above, mid)
-
-
-def _tire_soil_scalars(tire, soil):
-    r, b = tire.radius_in, tire.width_in
-    P = tire.inflation_psi + tire.carcass_psi
-    k = soil.k_phi + soil.k_c / b
-    return r, b, P, k, soil.n
 
 
 def soil_forces(tire, soil, speed_kt, theta, dtheta) -> SoilForces:
