@@ -25,7 +25,10 @@ from ._bekker import (  # noqa: E402
     soil_forces,
     static_forces,
 )
+from ._aircraft import Aircraft, bundled_aircraft_names, load_aircraft  # noqa: E402
+from ._atmosphere import Atmosphere, isa  # noqa: E402
 from ._equilibrium import TireEquilibrium, tire_equilibrium  # noqa: E402
+from ._groundroll import GearState, GroundRoll, gear_equilibrium, landing_ground_roll, takeoff_ground_roll, thrust_lbf  # noqa: E402
 from ._params import BekkerSoil, Tire  # noqa: E402
 from ._presets import BEKKER_SOIL_DESCRIPTIONS, BEKKER_SOILS, bekker_soil  # noqa: E402
 from ._pytree import replace  # noqa: E402
@@ -34,6 +37,17 @@ from ._units import dynamic_pressure_psi  # noqa: E402
 from ._version import __version__  # noqa: E402
 
 __all__ = [
+    "Aircraft",
+    "Atmosphere",
+    "GearState",
+    "GroundRoll",
+    "bundled_aircraft_names",
+    "gear_equilibrium",
+    "isa",
+    "landing_ground_roll",
+    "load_aircraft",
+    "takeoff_ground_roll",
+    "thrust_lbf",
     "BEKKER_SOILS",
     "BEKKER_SOIL_DESCRIPTIONS",
     "BekkerSoil",
