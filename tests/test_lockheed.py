@@ -1,0 +1,37 @@
+"""The paper's tables: the bundled conditions and the no-soil calibration machinery."""
+
+import numpy as np
+import pytest
+
+import tiresoil_jax as ts
+from tiresoil_jax import _lockheed as L
+
+
+def test_tables_load_and_conditions_sit_in_the_papers_ranges():
+    t = L.load_tables()
+    assert t.names == ("Light", "Low", "Medium", "Heavy")
+    assert 102e3 <= t.takeoff_weight_lb.min() and t.takeoff_weight_lb.max() <= 135e3
+    assert 71 <= t.takeoff_speed_kt_eas.min() and t.takeoff_speed_kt_eas.max() <= 102
+    assert 99e3 <= t.landing_weight_lb.min() and t.landing_weight_lb.max() <= 136e3
+    assert 96 <= t.landing_speed_kt_eas.min() and t.landing_speed_kt_eas.max() <= 108
+    np.testing.assert_array_equal(t.paper_no_soil_ft[("takeoff", 0.0)], [435, 690, 1070, 1550])
+    # Equivalent airspeed -> ground speed at 4000 ft: V / sqrt(0.8881).
+    assert float(L.ground_speed_kt(100.0, 4000.0)) == pytest.approx(100.0 / np.sqrt(0.88809), rel=1e-4)
+
+
+@pytest.mark.parametrize("operation", ["takeoff", "landing"])
+def test_calibration_recovers_known_parameters(operation):
+    # Synthetic "paper" distances from known values; fit from a perturbed start.
+    tables = L.load_tables()
+    truth = ts.load_aircraft("c130e_reference")
+    names = L.CALIBRATED[operation]
+    synthetic = np.asarray(L.ground_rolls(truth, tables, operation).distance_ft)
+    paper = dict(tables.paper_no_soil_ft)
+    for i, h in enumerate(tables.altitudes_ft):
+        paper[(operation, h)] = synthetic[i]
+    tables = L.Tables(**{**tables.__dict__, "paper_no_soil_ft": paper})
+    start = ts.replace(truth, **{n: 1.2 * float(getattr(truth, n)) for n in names})
+    _, fitted, residuals = L.calibrate(start, tables, operation)
+    assert np.abs(residuals).max() < 1e-7
+    for n in names:
+        assert fitted[n] == pytest.approx(float(getattr(truth, n)), rel=1e-4), n
