@@ -1,6 +1,5 @@
 """One-tire equilibrium: reference agreement, monotonicity, batching, gradients, bad input."""
 
-import math
 
 import jax
 import jax.numpy as jnp

@@ -1,6 +1,5 @@
 """Ground equilibrium and ground rolls: closed forms, moment balance, soil effects, gradients."""
 
-import math
 
 import jax
 import jax.numpy as jnp

@@ -15,7 +15,9 @@ import jax as _jax
 if _os.environ.get("TIRESOIL_JAX_ENABLE_X64", "1") != "0":
     _jax.config.update("jax_enable_x64", True)
 
-from ._bekker import (  # noqa: E402
+from ._aircraft import Aircraft, bundled_aircraft_names, load_aircraft
+from ._atmosphere import Atmosphere, isa
+from ._bekker import (
     SoilForces,
     arc_from_flat,
     bekker_integral,
@@ -25,32 +27,30 @@ from ._bekker import (  # noqa: E402
     soil_forces,
     static_forces,
 )
-from ._aircraft import Aircraft, bundled_aircraft_names, load_aircraft  # noqa: E402
-from ._atmosphere import Atmosphere, isa  # noqa: E402
-from ._equilibrium import TireEquilibrium, tire_equilibrium  # noqa: E402
-from ._groundroll import GearState, GroundRoll, gear_equilibrium, landing_ground_roll, takeoff_ground_roll, thrust_lbf  # noqa: E402
-from ._params import BekkerSoil, Tire  # noqa: E402
-from ._presets import BEKKER_SOIL_DESCRIPTIONS, BEKKER_SOILS, bekker_soil  # noqa: E402
-from ._pytree import replace  # noqa: E402
-from ._status import Status, status_message  # noqa: E402
-from ._units import dynamic_pressure_psi  # noqa: E402
-from ._version import __version__  # noqa: E402
+from ._equilibrium import TireEquilibrium, tire_equilibrium
+from ._groundroll import (
+    GearState,
+    GroundRoll,
+    gear_equilibrium,
+    landing_ground_roll,
+    takeoff_ground_roll,
+    thrust_lbf,
+)
+from ._params import BekkerSoil, Tire
+from ._presets import BEKKER_SOIL_DESCRIPTIONS, BEKKER_SOILS, bekker_soil
+from ._pytree import replace
+from ._status import Status, status_message
+from ._units import dynamic_pressure_psi
+from ._version import __version__
 
 __all__ = [
-    "Aircraft",
-    "Atmosphere",
-    "GearState",
-    "GroundRoll",
-    "bundled_aircraft_names",
-    "gear_equilibrium",
-    "isa",
-    "landing_ground_roll",
-    "load_aircraft",
-    "takeoff_ground_roll",
-    "thrust_lbf",
     "BEKKER_SOILS",
     "BEKKER_SOIL_DESCRIPTIONS",
+    "Aircraft",
+    "Atmosphere",
     "BekkerSoil",
+    "GearState",
+    "GroundRoll",
     "SoilForces",
     "Status",
     "Tire",
@@ -59,13 +59,20 @@ __all__ = [
     "arc_from_flat",
     "bekker_integral",
     "bekker_soil",
+    "bundled_aircraft_names",
     "critical_speed_kt",
     "dynamic_forces",
     "dynamic_pressure_psi",
     "flat_depth_in",
+    "gear_equilibrium",
+    "isa",
+    "landing_ground_roll",
+    "load_aircraft",
     "replace",
     "soil_forces",
     "static_forces",
     "status_message",
+    "takeoff_ground_roll",
+    "thrust_lbf",
     "tire_equilibrium",
 ]

@@ -23,7 +23,7 @@ from ._params import BekkerSoil
 from ._roots import monotone_root
 from ._status import Status
 from ._units import FT_S_PER_KNOT
-from ._validate import NON_NEGATIVE, POSITIVE, Range, check_eager, is_concrete, valid_mask
+from ._validate import POSITIVE, Range, check_eager, is_concrete, valid_mask
 
 G_FT_S2 = 32.174049  # standard gravity [ft/s^2]
 
@@ -258,8 +258,8 @@ def _landing_scalar(ac, soil, weight, altitude, v_td, inflation, slope, all_main
         dv, ds = jnp.where(last, 0.0, dv), jnp.where(last, 0.0, ds)
         return (v0, s0, kv, ks, dv, ds, sink, drag, status), None
 
-    reps = lambda x: jnp.repeat(x, 4)  # noqa: E731
-    tiles = lambda x: jnp.tile(x, 2 * n)  # noqa: E731
+    reps = lambda x: jnp.repeat(x, 4)
+    tiles = lambda x: jnp.tile(x, 2 * n)
     inputs = (reps(h), reps(brakes), reps(reverse), tiles(stage_c), tiles(stage_w), tiles(jnp.arange(4) == 3))
     zero = jnp.zeros_like(v_td)
     init = (v_td, zero, zero, zero, zero, zero, zero, zero, jnp.zeros((), jnp.int32))
@@ -340,7 +340,7 @@ def _ground_roll(landing, aircraft, soil, gross_weight_lb, altitude_ft, speed_kt
         raise TypeError(f"aircraft must be an Aircraft (see load_aircraft), got {type(aircraft).__name__}")
     if soil is not None and not isinstance(soil, BekkerSoil):
         raise TypeError(f"soil must be a BekkerSoil or None (hard runway), got {type(soil).__name__}")
-    as_array = lambda x: jnp.asarray(x, dtype=float)  # noqa: E731
+    as_array = lambda x: jnp.asarray(x, dtype=float)
     ac_leaves = tuple(as_array(x) for x in jax.tree_util.tree_leaves(aircraft))
     soil_leaves = () if soil is None else tuple(as_array(x) for x in jax.tree_util.tree_leaves(soil))
     inputs = tuple(as_array(x) for x in (gross_weight_lb, altitude_ft, speed_kt, inflation_psi, slope))

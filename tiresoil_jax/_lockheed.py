@@ -16,7 +16,6 @@ import numpy as np
 from ._aircraft import Aircraft, _data_dir, load_aircraft
 from ._atmosphere import isa
 from ._groundroll import landing_ground_roll, takeoff_ground_roll
-from ._presets import bekker_soil
 from ._pytree import replace
 
 #: Parameters the no-soil calibration fits, per operation (the rest are public or assumed).
