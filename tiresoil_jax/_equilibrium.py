@@ -127,7 +127,8 @@ def _equilibrium_scalar(r, b, p_i, p_c, dmax, k_c, k_phi, n, rho, load, speed):
     # Tolerances at the round-off floor of log F_z (a stricter one would only spin
     # the batched loop to max_steps on the cases that cannot reach it).
     x = monotone_root(
-        residual, lo, hi, x0, xtol=64 * eps * (1.0 + jnp.abs(x0)), ftol=1024 * eps, max_steps=_MAX_NEWTON_STEPS
+        residual, lo, hi, x0, xtol=64 * eps * (1.0 + jnp.abs(x0)), ftol=1024 * eps, max_steps=_MAX_NEWTON_STEPS,
+        sign_lo=-1.0,  # F_z(lo) <= load by construction of the bracket
     )
 
     out = forces(x)

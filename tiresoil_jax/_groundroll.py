@@ -127,7 +127,7 @@ def gear_equilibrium(
         eps = jnp.finfo(x0.dtype).eps
         solved = monotone_root(
             moment_residual, lo, hi, x0, xtol=64 * eps * jnp.maximum(on_wheels, 1.0), ftol=1024 * eps * scale,
-            max_steps=30,
+            max_steps=30, sign_lo=jnp.sign(r_lo),
         )
         wanted = jnp.where(r_lo >= 0, 0.0, jnp.where(r_hi <= 0, on_wheels, solved))
     nose_load = jnp.clip(wanted, 0.0, on_wheels)

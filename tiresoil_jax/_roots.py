@@ -50,14 +50,17 @@ def bracketed_newton(f_and_df: Callable, lo, hi, num_steps: int, x0=None):
     return x
 
 
-def monotone_root(residual: Callable, lo, hi, x0, *, xtol, ftol, max_steps: int = 60):
+def monotone_root(residual: Callable, lo, hi, x0, *, xtol, ftol, max_steps: int = 60, sign_lo=None):
     """Differentiable root of a monotone scalar ``residual(x)`` bracketed by [lo, hi].
 
     ``residual`` may close over traced parameters; gradients of the root with
     respect to them come from the implicit function theorem,
     dx/dp = -(dr/dp) / (dr/dx). Iteration stops when |residual| <= ftol, the
-    Newton step is below xtol, or after max_steps. Returns the root x; the caller
-    checks residual(x) to report non-convergence.
+    Newton step is below xtol, when |residual| < sqrt(ftol) stops halving (the
+    round-off floor: quadratic convergence would have gone far below), or after
+    max_steps. ``sign_lo``, the sign of residual(lo), saves an evaluation when the
+    caller knows it. Returns the root x; the caller checks residual(x) to report
+    non-convergence.
     """
 
     def f_and_df(x):
@@ -65,22 +68,23 @@ def monotone_root(residual: Callable, lo, hi, x0, *, xtol, ftol, max_steps: int 
 
     def solve(res, x_init):
         del res
-        sign_lo = jnp.sign(residual(lo))
+        s_lo = jnp.sign(residual(lo)) if sign_lo is None else jnp.asarray(sign_lo, x_init.dtype)
 
         def cond(state):
-            (_, _, _, _), step, fx, i = state
-            return (i < max_steps) & (jnp.abs(fx) > ftol) & (step > xtol)
+            _, step, fx, fx_prev, i = state
+            stalled = (jnp.abs(fx) <= jnp.sqrt(ftol)) & (jnp.abs(fx) > 0.5 * jnp.abs(fx_prev))
+            return (i < max_steps) & (jnp.abs(fx) > ftol) & (step > xtol) & ~stalled
 
         def body(state):
-            carry, _, _, i = state
+            carry, _, fx_prev, _, i = state
             # fx is the residual at the point the step started from, so the loop
             # stops one (cheap, improving) Newton step after |fx| <= ftol.
             carry, step, fx = _newton_step(f_and_df, carry)
-            return carry, step, fx, i + 1
+            return carry, step, fx, fx_prev, i + 1
 
         big = jnp.asarray(jnp.inf, x_init.dtype)
-        init = ((x_init, lo, hi, sign_lo), big, big, 0)
-        (x, *_), _, _, _ = jax.lax.while_loop(cond, body, init)
+        init = ((x_init, lo, hi, s_lo), big, big, big, 0)
+        (x, *_), *_ = jax.lax.while_loop(cond, body, init)
         return x
 
     def tangent_solve(g, y):
