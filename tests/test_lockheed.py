@@ -35,3 +35,26 @@ def test_calibration_recovers_known_parameters(operation):
     assert np.abs(residuals).max() < 1e-7
     for n in names:
         assert fitted[n] == pytest.approx(float(getattr(truth, n)), rel=1e-4), n
+
+
+def test_reproduce_lockheed_tables_writes_32_cases(tmp_path, capsys):
+    from tiresoil_jax._cli import main
+
+    out = tmp_path / "tables.csv"
+    assert main(["reproduce", "lockheed-tables", "--out", str(out)]) == 0
+    import pandas as pd
+
+    frame = pd.read_csv(out)
+    assert list(frame.columns) == L.TABLE_COLUMNS and len(frame) == 32
+    assert set(frame.table) == {"takeoff", "landing"} and set(frame.altitude_ft) == {0.0, 4000.0}
+    no_soil = frame[~frame.with_soil]
+    # The paper's value sits beside every no-soil case, and only there (with-soil values are held back).
+    assert no_soil.paper_ground_roll_ft.notna().all() and frame[frame.with_soil].paper_ground_roll_ft.isna().all()
+    assert sorted(no_soil[(no_soil.table == "takeoff") & (no_soil.altitude_ft == 0)].paper_ground_roll_ft) == [
+        435, 690, 1070, 1550]
+    assert (frame.ground_roll_ft > 0).all() and np.isfinite(frame.ground_roll_ft).all()
+    take = frame[frame.table == "takeoff"].pivot_table(index=["altitude_ft", "weight_condition"],
+                                                       columns="with_soil", values="ground_roll_ft")
+    assert (take[True] > take[False]).all()  # soil lengthens every takeoff
+    assert (tmp_path / "tables.png").stat().st_size > 10_000
+    assert "paper_no_soil_ft" in capsys.readouterr().out

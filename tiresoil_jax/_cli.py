@@ -105,6 +105,30 @@ def _cmd_equilibrium(args) -> int:
     return 0
 
 
+def _cmd_reproduce(args) -> int:
+    from . import _lockheed
+
+    out = pathlib.Path(args.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    frame = _lockheed.reproduce_tables()
+    frame.to_csv(out, index=False)
+    png = out.with_suffix(".png")
+    _lockheed.plot_tables(frame, png)
+    calibrated = (_lockheed._data_dir() / _lockheed.CALIBRATION_FILE).is_file()
+    if not calibrated:
+        print("NOTE: no stored no-soil calibration yet; the aircraft uses the [estimate] values of "
+              "data/c130e_reference.toml, so the no-soil column is not expected to match the paper.\n")
+    wide = frame.pivot_table(index=["table", "altitude_ft", "weight_condition"], columns="with_soil",
+                             values="ground_roll_ft", sort=False)
+    wide.columns = ["no_soil_ft", "with_soil_ft"]
+    paper = frame[~frame.with_soil].set_index(["table", "altitude_ft", "weight_condition"]).paper_ground_roll_ft
+    wide["paper_no_soil_ft"] = paper
+    wide["no_soil_vs_paper_%"] = 100 * (wide.no_soil_ft / wide.paper_no_soil_ft - 1)
+    print(wide.to_string(float_format=lambda x: f"{x:9.1f}"))
+    print(f"\nwrote {out}\nwrote {png}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="tiresoil",
@@ -128,6 +152,11 @@ def build_parser() -> argparse.ArgumentParser:
     _add_case_options(eq)
     eq.add_argument("--speed-kt", type=float, default=0.0, help="ground speed [kt] (%(default)s)")
     eq.set_defaults(func=_cmd_equilibrium)
+
+    rep = sub.add_parser("reproduce", help="recompute the paper's tables (CSV, printed table, PNG)")
+    rep.add_argument("what", choices=["lockheed-tables"], help="which published result")
+    rep.add_argument("--out", default="out/lockheed_tables.csv", help="CSV path; the PNG goes beside it")
+    rep.set_defaults(func=_cmd_reproduce)
 
     soils = sub.add_parser("soils", help="list the named Bekker soils")
     soils.set_defaults(func=_cmd_soils)

@@ -16,6 +16,7 @@ import numpy as np
 from ._aircraft import Aircraft, _data_dir, load_aircraft
 from ._atmosphere import isa
 from ._groundroll import landing_ground_roll, takeoff_ground_roll
+from ._presets import bekker_soil
 from ._pytree import replace
 
 #: Parameters the no-soil calibration fits, per operation (the rest are public or assumed).
@@ -148,3 +149,61 @@ def calibrated_aircraft() -> Aircraft:
         values = {k: float(v) for table in doc.values() for k, v in table.items()}
         ac = replace(ac, **values)
     return ac
+
+
+TABLE_COLUMNS = ["table", "weight_condition", "altitude_ft", "with_soil", "gross_weight_lb", "speed_kt",
+                 "inflation_psi", "ground_roll_ft", "paper_ground_roll_ft"]
+
+
+def reproduce_tables(ac: Aircraft | None = None, tables: Tables | None = None):
+    """The 32 cases of the paper's Tables 1 and 2 as a pandas DataFrame (columns ``TABLE_COLUMNS``).
+
+    Takeoff and landing; the four weight conditions; each altitude; with and
+    without Model A soil forces on the paper's sand. ``speed_kt`` is the ground
+    speed used (the conditions' equivalent airspeed / sqrt(sigma)).
+    """
+    import pandas as pd
+
+    ac = calibrated_aircraft() if ac is None else ac
+    tables = load_tables() if tables is None else tables
+    soil = bekker_soil(tables.soil)
+    rows = []
+    for operation in ("takeoff", "landing"):
+        w, h, v = _case_grid(tables, operation)
+        for with_soil in (False, True):
+            out = ground_rolls(ac, tables, operation, soil=soil if with_soil else None, on_error="status")
+            for i, alt in enumerate(tables.altitudes_ft):
+                for j, name in enumerate(tables.names):
+                    paper = tables.paper_no_soil_ft[(operation, alt)][j] if not with_soil else np.nan
+                    rows.append([operation, name, alt, with_soil, float(w[i, j]), float(v[i, j]),
+                                 tables.inflation_psi, float(out.distance_ft[i, j]), paper])
+    return pd.DataFrame(rows, columns=TABLE_COLUMNS)
+
+
+def plot_tables(frame, path) -> None:
+    """Bar chart of the 32 ground rolls with the paper's no-soil values marked."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 2, figsize=(12, 4.5))
+    for ax, operation in zip(axes, ("takeoff", "landing")):
+        sub = frame[frame.table == operation]
+        labels, x = [], 0
+        for (alt, name), grp in sub.groupby(["altitude_ft", "weight_condition"], sort=False):
+            hard = grp[~grp.with_soil].iloc[0]
+            soft = grp[grp.with_soil].iloc[0]
+            ax.bar(x - 0.2, hard.ground_roll_ft, 0.4, color="C0", label="no soil" if x == 0 else None)
+            ax.bar(x + 0.2, soft.ground_roll_ft, 0.4, color="C1", label="with soil (prediction)" if x == 0 else None)
+            ax.plot([x - 0.4, x], [hard.paper_ground_roll_ft] * 2, color="k", lw=2,
+                    label="paper, no soil" if x == 0 else None)
+            labels.append(f"{name}\n{alt:g} ft")
+            x += 1
+        ax.set_xticks(range(len(labels)), labels, fontsize=7)
+        ax.set_ylabel("ground roll [ft]")
+        ax.set_title(f"{operation}, paper's sand")
+        ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
