@@ -44,6 +44,7 @@ _SCHEMA = {
     ("friction", "brake_delay_s"): ("brake_delay_s", 0.0, False),
     ("friction", "reverse_delay_s"): ("reverse_delay_s", 0.0, False),
 }
+_SECTIONS = {section for section, _ in _SCHEMA}
 
 
 @params_pytree
@@ -131,10 +132,9 @@ def load_aircraft(name_or_path: str | pathlib.Path) -> Aircraft:
             bound = f"> {lower:g}" if strict else f">= {lower:g}"
             raise ValueError(f"{where} = {value!r} is outside the allowed range ({bound})")
         values[field] = float(value)
-    known = {s: set(k for (sec, k) in _SCHEMA if sec == s) for s, _ in _SCHEMA}
     for section, table in doc.items():
         if isinstance(table, dict):
             for key in table:
-                if section in known and key not in known[section]:
+                if section in _SECTIONS and (section, key) not in _SCHEMA:
                     raise ValueError(f"{path.name}: [{section}] {key} is not a known field")
     return Aircraft(**values)

@@ -56,8 +56,8 @@ _RULES = {
     "speed_kt": NON_NEGATIVE,
 }
 _FIELDS = tuple(_RULES)
-# A valid case substituted for invalid ones so that no NaN enters the solver.
 _MAX_NEWTON_STEPS = 30
+# A valid case substituted for invalid ones so that no NaN enters the solver.
 _SAFE = (28.0, 20.0, 60.0, 6.0, 18.0, 0.0, 33.0, 1.0, 3.0, 1.0e4, 0.0)
 
 

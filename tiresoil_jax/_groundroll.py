@@ -17,7 +17,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ._aircraft import Aircraft
-from ._atmosphere import isa
+from ._atmosphere import SEA_LEVEL_DENSITY_SLUG_FT3, isa
 from ._equilibrium import _equilibrium_scalar
 from ._params import BekkerSoil
 from ._roots import monotone_root
@@ -88,7 +88,7 @@ def gear_equilibrium(
     ``all_main_tires_drag``: the paper's rule (every main tire makes soil drag)
     or only the rut-following count of the data file.
     """
-    rho_air = 0.0023769 * density_ratio
+    rho_air = SEA_LEVEL_DENSITY_SLUG_FT3 * density_ratio
     v_fts = speed_kt * FT_S_PER_KNOT
     q_air = 0.5 * rho_air * v_fts**2
     lift = q_air * ac.wing_area_ft2 * ac.cl_ground
@@ -115,10 +115,8 @@ def gear_equilibrium(
         )
 
     if soil is None:
-        # Linear in the nose load: solve directly.
-        d_plus_ma = thrust - friction - weight_lb * slope
-        wanted = (ac.cg_ahead_of_main_ft * on_wheels + ac.thrust_line_height_ft * thrust
-                  - ac.cg_height_ft * d_plus_ma - m0) / ac.wheelbase_ft
+        # No soil drag: the residual is wheelbase x nose_load + R(0), so solve it directly.
+        wanted = -moment_residual(jnp.zeros_like(on_wheels)) / ac.wheelbase_ft
     else:
         lo, hi = jnp.zeros_like(on_wheels), on_wheels
         r_lo, r_hi = jax.vmap(moment_residual)(jnp.stack([lo, hi]))

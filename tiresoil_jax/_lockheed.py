@@ -124,9 +124,9 @@ def calibrate(ac: Aircraft, tables: Tables, operation: str, *, iterations=30):
 def write_calibration(fitted: dict, residuals: dict, path=None) -> pathlib.Path:
     path = pathlib.Path(path) if path else _data_dir() / CALIBRATION_FILE
     lines = [
-        "# Fitted by `tiresoil calibrate-aircraft` to the paper's no-soil ground rolls",
+        "# Fitted by tiresoil_jax._lockheed.calibrate to the paper's no-soil ground rolls",
         "# (data/lockheed_tables.toml) on a hard runway; re-run it to reproduce.",
-        "# load_aircraft('c130e_reference') applies these values over the [estimate]s.",
+        "# calibrated_aircraft() applies these values over the [estimate]s of c130e_reference.toml.",
         "",
     ]
     for operation, values in fitted.items():
