@@ -9,6 +9,7 @@ the benchmarks. Units as in the spec: in, lb, psi, kt, slug/ft^3.
 
 from __future__ import annotations
 
+import itertools
 import math
 
 import numpy as np
@@ -65,7 +66,7 @@ def forces(r, b, p_i, p_c, k_c, k_phi, n, rho, v_kt, theta, dtheta):
     fx = 0.0
     fz = 2 * P * r * b * math.sin(theta)
     all_capped = True
-    for lo, hi in zip(cuts[:-1], cuts[1:]):
+    for lo, hi in itertools.pairwise(cuts):
         if hi <= lo:
             continue
         if excess(0.5 * (lo + hi)) > 0:
@@ -73,7 +74,7 @@ def forces(r, b, p_i, p_c, k_c, k_phi, n, rho, v_kt, theta, dtheta):
             fz += P * r * b * (math.sin(hi) - math.sin(lo))
         else:
             all_capped = False
-            opts = dict(epsabs=1e-16 * P * r * b, epsrel=1e-13, limit=200)
+            opts = {"epsabs": 1e-16 * P * r * b, "epsrel": 1e-13, "limit": 200}
             fx += r * b * quad(lambda t: p(t) * math.sin(t), lo, hi, **opts)[0]
             fz += r * b * quad(lambda t: p(t) * math.cos(t), lo, hi, **opts)[0]
     return fx, fz, all_capped
@@ -110,11 +111,11 @@ def equilibrium(r, b, p_i, p_c, k_c, k_phi, n, rho, load, v_kt, max_deflection=N
         s = brentq(fz_minus_load, 0.0, s_max, xtol=1e-15, rtol=1e-15, maxiter=200)
     th, dth = state(s)
     fx, fz, capped = forces(r, b, p_i, p_c, k_c, k_phi, n, rho, v_kt, th, dth)
-    return dict(
-        drag_lb=fx,
-        vertical_lb=fz,
-        sinkage_in=r * (math.cos(th) - math.cos(th + dth)),
-        theta_rad=th,
-        dtheta_rad=dth,
-        above_critical=capped and th > 0,
-    )
+    return {
+        "drag_lb": fx,
+        "vertical_lb": fz,
+        "sinkage_in": r * (math.cos(th) - math.cos(th + dth)),
+        "theta_rad": th,
+        "dtheta_rad": dth,
+        "above_critical": capped and th > 0,
+    }

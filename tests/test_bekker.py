@@ -132,7 +132,7 @@ def test_general_forces_against_direct_quadrature(rng):
             theta = rng.uniform(0.01, 0.8)
             dtheta = float(ts.arc_from_flat(theta, z0 / r))
         got = ts.soil_forces(tire, soil, v, theta, dtheta)
-        fx, fz, capped = ref.forces(r, b, p_i, p_c, k_c, k_phi, n, rho, v, theta, dtheta)
+        fx, fz, _capped = ref.forces(r, b, p_i, p_c, k_c, k_phi, n, rho, v, theta, dtheta)
         np.testing.assert_allclose([got.drag_lb, got.vertical_lb], [fx, fz], rtol=1e-10)
         regimes.add((theta > 0, bool(got.above_critical), float(got.dtheta1_rad) > 0, float(got.dtheta2_rad) > 0))
     assert len(regimes) >= 4, regimes  # the sample really covers several regimes

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 import tiresoil_jax as ts
-from tiresoil_jax._groundroll import G_FT_S2
+from tiresoil_jax._gear import G_FT_S2
 from tiresoil_jax._units import FT_S_PER_KNOT
 
 WEIGHTS = jnp.array([105e3, 120e3, 135e3])
@@ -96,10 +96,36 @@ def test_soil_lengthens_takeoff_and_soft_soil_stops_it(ac, sand):
 
 
 def test_quadrature_converges(ac, sand):
-    coarse = ts.takeoff_ground_roll(ac, sand, WEIGHTS, 0.0, 90.0, 60.0)
-    fine = ts.takeoff_ground_roll(ac, sand, WEIGHTS, 0.0, 90.0, 60.0, panels=16, order=8)
-    err = np.abs(np.asarray(coarse.distance_ft / fine.distance_ft) - 1)
-    assert err.max() < 1e-4  # the issue asks for < 0.1 %
+    # Refining the speed nodes (gear solves) and the landing's lag steps changes
+    # the distance by far less than the 0.1 % the issue asks for.
+    w = jnp.array([105e3, 135e3, 155e3])
+    kw = {"on_error": "status"}
+    coarse = ts.takeoff_ground_roll(ac, sand, w, 0.0, 90.0, 60.0, **kw)
+    fine = ts.takeoff_ground_roll(ac, sand, w, 0.0, 90.0, 60.0, speed_nodes=65, **kw)
+    assert np.abs(np.asarray(coarse.distance_ft / fine.distance_ft) - 1).max() < 1e-4
+    coarse = ts.landing_ground_roll(ac, sand, w, 4000.0, 105.0, 60.0, **kw)
+    fine = ts.landing_ground_roll(ac, sand, w, 4000.0, 105.0, 60.0, speed_nodes=65, lag_steps=32, **kw)
+    assert np.abs(np.asarray(coarse.distance_ft / fine.distance_ft) - 1).max() < 1e-4
+    # A coarse rule is visibly worse: the test can fail.
+    rough = ts.takeoff_ground_roll(ac, ts.replace(sand, k_phi=20.0), w, 0.0, 90.0, 60.0, speed_nodes=4, **kw)
+    finer = ts.takeoff_ground_roll(ac, ts.replace(sand, k_phi=20.0), w, 0.0, 90.0, 60.0, speed_nodes=65, **kw)
+    assert np.abs(np.asarray(rough.distance_ft / finer.distance_ft) - 1).max() > 1e-4
+
+
+def test_gear_split_matches_single_tire_equilibria(ac, sand):
+    # The joint gear solve must put each tire exactly where the one-tire solver puts it.
+    speeds = jnp.array([0.0, 40.0, 80.0, 100.0])
+    st = jax.jit(jax.vmap(lambda v: ts.gear_equilibrium(
+        ac, sand, 140e3, v, 0.9, 75.0, ground_friction=ac.mu_rolling, thrust=ts.thrust_lbf(ac, v, 0.9))))(speeds)
+    assert bool(jnp.all(st.status == 0))
+    p_c = ac.carcass_fraction_of_rated * ac.main_rated_psi
+    main = ts.Tire(ac.main_radius_in, ac.main_width_in, 75.0, p_c, 0.9 * ac.main_width_in)
+    nose = ts.Tire(ac.nose_radius_in, ac.nose_width_in, 75.0, p_c, 0.9 * ac.nose_width_in)
+    eq_m = ts.tire_equilibrium(main, sand, st.main_load_lb / ac.main_tires, speeds)
+    eq_n = ts.tire_equilibrium(nose, sand, st.nose_load_lb / ac.nose_tires, speeds)
+    np.testing.assert_allclose(st.main_soil_drag_lb, ac.main_tires * eq_m.drag_lb, rtol=1e-9)
+    np.testing.assert_allclose(st.nose_soil_drag_lb, ac.nose_tires * eq_n.drag_lb, rtol=1e-9)
+    np.testing.assert_allclose(st.main_sinkage_in, eq_m.sinkage_in, rtol=1e-9)
 
 
 def test_batched_equals_scalar_and_gradients(ac, sand):

@@ -30,7 +30,7 @@ def test_calibration_recovers_known_parameters(operation):
     for i, h in enumerate(tables.altitudes_ft):
         paper[(operation, h)] = synthetic[i]
     tables = L.Tables(**{**tables.__dict__, "paper_no_soil_ft": paper})
-    start = ts.replace(truth, **{n: 1.2 * float(getattr(truth, n)) for n in names})
+    start = ts.replace(truth, **{n: 0.9 * float(getattr(truth, n)) for n in names})  # inside the bounds
     _, fitted, residuals = L.calibrate(start, tables, operation)
     assert np.abs(residuals).max() < 1e-7
     for n in names:
@@ -58,3 +58,19 @@ def test_reproduce_lockheed_tables_writes_32_cases(tmp_path, capsys):
     assert (take[True] > take[False]).all()  # soil lengthens every takeoff
     assert (tmp_path / "tables.png").stat().st_size > 10_000
     assert "paper_no_soil_ft" in capsys.readouterr().out
+
+
+def test_stored_calibration_is_what_the_calibration_computes(tmp_path):
+    # The bundled numbers come from the documented re-runnable fit, not from a hand edit.
+    import tomllib
+
+    _path, fitted, _residuals = L.run_calibration(tmp_path / "cal.toml")
+    stored = tomllib.loads((L._data_dir() / L.CALIBRATION_FILE).read_text())
+    for operation, values in fitted.items():
+        assert set(values) == set(stored[operation])
+        for name, value in values.items():
+            lo, hi = L.CALIBRATED[operation][name]
+            assert lo <= value <= hi
+            assert value == pytest.approx(stored[operation][name], rel=1e-6, abs=1e-9), name
+    ac = L.calibrated_aircraft()
+    assert float(ac.thrust_density_exponent) == pytest.approx(fitted["takeoff"]["thrust_density_exponent"])

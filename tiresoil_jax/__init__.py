@@ -28,14 +28,8 @@ from ._bekker import (
     static_forces,
 )
 from ._equilibrium import TireEquilibrium, tire_equilibrium
-from ._groundroll import (
-    GearState,
-    GroundRoll,
-    gear_equilibrium,
-    landing_ground_roll,
-    takeoff_ground_roll,
-    thrust_lbf,
-)
+from ._gear import GearState, gear_equilibrium, thrust_lbf
+from ._groundroll import GroundRoll, landing_ground_roll, takeoff_ground_roll
 from ._params import BekkerSoil, Tire
 from ._presets import BEKKER_SOIL_DESCRIPTIONS, BEKKER_SOILS, bekker_soil
 from ._pytree import replace

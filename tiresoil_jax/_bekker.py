@@ -33,7 +33,7 @@ _NODE_WEIGHT = 0.5 * _GL_W * _GRADE * _W01 ** (_GRADE - 1)
 
 # Cells of the grid that locates where p(t) crosses P.
 _CAP_CELLS = 16
-_ROOT_STEPS = 5
+_ROOT_STEPS = 4
 _EXTREMUM_STEPS = 3
 
 
@@ -316,7 +316,7 @@ def critical_speed_kt(tire, soil, theta, dtheta):
     flattened (theta = 0) has V_cr = inf: near the bottom point the dynamic
     pressure q sin^2 t vanishes while the static pressure stays below P.
     """
-    r, b, P, k, n = _tire_soil_scalars(tire, soil)
+    r, _b, P, k, n = _tire_soil_scalars(tire, soil)
     args = jnp.broadcast_arrays(*(jnp.asarray(x, dtype=float) for x in (P, k, n, r, theta, dtheta)))
     shape = args[0].shape
     q_cr = jax.vmap(_critical_q_scalar)(*(x.reshape(-1) for x in args)).reshape(shape)

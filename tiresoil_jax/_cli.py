@@ -16,7 +16,7 @@ from ._params import Tire
 from ._presets import BEKKER_SOIL_DESCRIPTIONS, BEKKER_SOILS, bekker_soil
 
 # The C-130-class main tire, 56x20.00-20 (spec 04-reference-data.md), at the paper's pressures.
-_MAIN_TIRE = dict(radius_in=28.0, width_in=20.0, inflation_psi=60.0, carcass_psi=6.0)
+_MAIN_TIRE = {"radius_in": 28.0, "width_in": 20.0, "inflation_psi": 60.0, "carcass_psi": 6.0}
 # ~135,000 lb gross with about 90 % on the four main tires.
 _MAIN_LOAD_LB = 30000.0
 
@@ -108,7 +108,14 @@ def _cmd_equilibrium(args) -> int:
 def _cmd_reproduce(args) -> int:
     from . import _lockheed
 
-    out = pathlib.Path(args.out)
+    if args.what == "lockheed-calibration":
+        out = pathlib.Path(args.out or "out/c130e_reference_calibration.toml")
+        out.parent.mkdir(parents=True, exist_ok=True)
+        path, _fitted, _residuals = _lockheed.run_calibration(out)
+        print(path.read_text())
+        print(f"wrote {path} (copy it to data/{_lockheed.CALIBRATION_FILE} to make it the bundled calibration)")
+        return 0
+    out = pathlib.Path(args.out or "out/lockheed_tables.csv")
     out.parent.mkdir(parents=True, exist_ok=True)
     frame = _lockheed.reproduce_tables()
     frame.to_csv(out, index=False)
@@ -154,8 +161,11 @@ def build_parser() -> argparse.ArgumentParser:
     eq.set_defaults(func=_cmd_equilibrium)
 
     rep = sub.add_parser("reproduce", help="recompute the paper's tables (CSV, printed table, PNG)")
-    rep.add_argument("what", choices=["lockheed-tables"], help="which published result")
-    rep.add_argument("--out", default="out/lockheed_tables.csv", help="CSV path; the PNG goes beside it")
+    rep.add_argument("what", choices=["lockheed-tables", "lockheed-calibration"],
+                     help="lockheed-tables: the 32 cases of Tables 1 and 2; lockheed-calibration: re-fit the "
+                     "reference aircraft's unknowns to the paper's no-soil column")
+    rep.add_argument("--out", default=None, help="output path (out/lockheed_tables.csv with a PNG beside it, "
+                     "or out/c130e_reference_calibration.toml)")
     rep.set_defaults(func=_cmd_reproduce)
 
     soils = sub.add_parser("soils", help="list the named Bekker soils")

@@ -78,37 +78,69 @@ def _path_state(x, s_flat, z0_over_r):
     return theta, dtheta
 
 
-def _equilibrium_scalar(r, b, p_i, p_c, dmax, k_c, k_phi, n, rho, load, speed):
-    inputs = (r, b, p_i, p_c, dmax, k_c, k_phi, n, rho, load, speed)
-    ok = valid_mask(zip(inputs, (_RULES[f] for f in _FIELDS)))
-    k_raw = k_phi + k_c / b
-    ok = ok & (k_raw > 0)
-    r, b, p_i, p_c, dmax, k_c, k_phi, n, rho, load, speed = (
-        jnp.where(ok, x, safe) for x, safe in zip(inputs, _SAFE)
-    )
+class _TirePath(NamedTuple):
+    """Load-independent data of one tire on one soil: the path x -> (theta, dtheta)."""
 
+    r: jax.Array
+    b: jax.Array
+    P: jax.Array  #: p_i + p_c [psi]
+    k: jax.Array  #: k_phi + k_c / b
+    n: jax.Array
+    rho: jax.Array
+    z0: jax.Array  #: Z0 = (P/k)^(1/n) [in]
+    s_flat: jax.Array  #: dtheta at the flattening point (x = 0)
+    x_max: jax.Array  #: end of the path (deflection limit or soil at axle height)
+    scale: jax.Array  #: P r b [lb], the force scale
+    ok: jax.Array  #: the inputs are valid (invalid ones were replaced by a safe case)
+
+
+def _tire_path(r, b, p_i, p_c, dmax, k_c, k_phi, n, rho):
+    """Validate one tire + soil (scalars) and precompute its load path."""
+    inputs = (r, b, p_i, p_c, dmax, k_c, k_phi, n, rho)
+    ok = valid_mask(zip(inputs, (_RULES[f] for f in _FIELDS)))
+    ok = ok & (k_phi + k_c / b > 0)
+    r, b, p_i, p_c, dmax, k_c, k_phi, n, rho = (jnp.where(ok, x, safe) for x, safe in zip(inputs, _SAFE))
     P = p_i + p_c
     k = k_phi + k_c / b
-    q = dynamic_pressure_psi(rho, speed)
     z0 = jnp.exp(jnp.log(P / k) / n)
     z0_over_r = z0 / r
     flattens = z0_over_r < 1.0
-    half_pi = 0.5 * jnp.pi
     z0r_safe = jnp.where(flattens, z0_over_r, 0.5)
-    s_flat = jnp.where(flattens, 2.0 * jnp.arcsin(jnp.sqrt(0.5 * z0r_safe)), half_pi)
+    s_flat = jnp.where(flattens, 2.0 * jnp.arcsin(jnp.sqrt(0.5 * z0r_safe)), 0.5 * jnp.pi)
     # Flattening stops at the deflection limit, or when the soil reaches axle height (a = pi/2).
     theta_bottom = 2.0 * jnp.arcsin(jnp.sqrt(0.5 * jnp.minimum(dmax / r, 1.0)))
     theta_axle = jnp.arccos(jnp.minimum(z0r_safe, 1.0))
     x_max = jnp.where(flattens, jnp.sin(jnp.minimum(theta_bottom, theta_axle)), 0.0)
+    return _TirePath(r, b, P, k, n, rho, z0, s_flat, x_max, P * r * b, ok)
+
+
+def _path_forces(path: _TirePath, q, x):
+    """Capped soil forces of the path state x at dynamic pressure q [psi]."""
+    theta, dtheta = _path_state(x, path.s_flat, path.z0 / path.r)
+    return _soil_forces_scalar(path.r, path.b, path.P, path.k, path.n, q, theta, dtheta)
+
+
+def _path_lower_bound(path: _TirePath, f_flat, load):
+    """An x with F_z(x) <= load on the unflattened branch (F_z(s_flat e^x) <= F_flat e^x: convexity)."""
+    return jnp.maximum(jnp.log(load / f_flat) - 1.0, -700.0)
+
+
+def _equilibrium_scalar(r, b, p_i, p_c, dmax, k_c, k_phi, n, rho, load, speed):
+    path = _tire_path(r, b, p_i, p_c, dmax, k_c, k_phi, n, rho)
+    ok = path.ok & valid_mask([(load, _RULES["load_lb"]), (speed, _RULES["speed_kt"])])
+    load = jnp.where(ok, load, _SAFE[9])
+    speed = jnp.where(ok, speed, _SAFE[10])
+    r, b, P, k, n, rho, z0 = path.r, path.b, path.P, path.k, path.n, path.rho, path.z0
+    x_max = path.x_max
+    q = dynamic_pressure_psi(rho, speed)
     # Zero load is the untouched state; solve with a tiny positive load instead (log residual).
-    scale = P * r * b
+    scale = path.scale
     eps = jnp.finfo(scale.dtype).eps
     zero_load = load <= 0
     load_pos = jnp.where(zero_load, eps * scale, load)
 
     def forces(x):
-        theta, dtheta = _path_state(x, s_flat, z0_over_r)
-        return _soil_forces_scalar(r, b, P, k, n, q, theta, dtheta)
+        return _path_forces(path, q, x)
 
     def residual(x):
         return jnp.log(forces(x).vertical_lb) - jnp.log(load_pos)
@@ -120,7 +152,7 @@ def _equilibrium_scalar(r, b, p_i, p_c, dmax, k_c, k_phi, n, rho, load, speed):
     in_flat = load_pos > f_flat
     log_ratio = jnp.log(load_pos / f_flat)
     # F_z(s_flat e^x) <= F_flat e^x (F_z is convex in dtheta from 0), so x = log(L/F_flat) - 1 brackets.
-    lo = jnp.where(in_flat, zero, jnp.maximum(log_ratio - 1.0, -700.0))
+    lo = jnp.where(in_flat, zero, _path_lower_bound(path, f_flat, load_pos))
     hi = jnp.where(in_flat, x_max, zero)
     x0_flat = (load_pos - f_flat) / jnp.maximum(capacity - f_flat, 1e-300) * x_max
     x0 = jnp.clip(jnp.where(in_flat, x0_flat, log_ratio / (2.0 * n + 1.0)), lo, hi)
@@ -132,7 +164,7 @@ def _equilibrium_scalar(r, b, p_i, p_c, dmax, k_c, k_phi, n, rho, load, speed):
     )
 
     out = forces(x)
-    theta, dtheta = _path_state(x, s_flat, z0_over_r)
+    theta, dtheta = _path_state(x, path.s_flat, z0 / r)
     theta = jnp.where(zero_load, 0.0, theta)
     dtheta = jnp.where(zero_load, 0.0, dtheta)
     out = out._replace(

@@ -1,10 +1,13 @@
-"""Aircraft ground equilibrium and takeoff / landing ground rolls on soil (spec 02-ground-roll.md).
+"""Takeoff and landing ground rolls on soil (spec 02-ground-roll.md).
 
-At each ground speed the nose/main split and the acceleration satisfy Eqs. 24-26
-(takeoff) or 27/28 (landing) with Model A forces on every tire, as one
-differentiable scalar root-find in the nose-gear load. The ground roll is then
-s = int V / a(V) dV and t = int 1 / a(V) dV by composite Gauss-Legendre in V
-(the landing's time lags are integrated in time by RK4 first).
+At each ground speed the gear equilibrium (``_gear``) gives the acceleration
+a(V). The ground roll is s = int V / a(V) dV and t = int 1 / a(V) dV. a(V) is
+smooth, 1 / a(V) is not where a gets small, so a(V) is solved at a few
+Chebyshev-Lobatto speeds and interpolated (barycentric formula), and the
+integrals of the interpolant are taken with a 48-point composite Gauss-Legendre
+rule: the expensive gear solves scale with the node count only. The solves run
+in order of speed in a ``lax.scan``, each warm-started from the previous one.
+The landing's time lags are integrated in time first (RK4, same warm starts).
 """
 
 from __future__ import annotations
@@ -17,135 +20,12 @@ import jax.numpy as jnp
 import numpy as np
 
 from ._aircraft import Aircraft
-from ._atmosphere import SEA_LEVEL_DENSITY_SLUG_FT3, isa
-from ._equilibrium import _equilibrium_scalar
+from ._atmosphere import isa
+from ._gear import _cold_start, _gear_step, _gears, thrust_lbf
 from ._params import BekkerSoil
-from ._roots import monotone_root
 from ._status import Status
 from ._units import FT_S_PER_KNOT
 from ._validate import POSITIVE, Range, check_eager, is_concrete, valid_mask
-
-G_FT_S2 = 32.174049  # standard gravity [ft/s^2]
-
-
-class GearState(NamedTuple):
-    """Forces and acceleration of the aircraft at one ground speed (lb, ft/s^2)."""
-
-    accel_ft_s2: jax.Array
-    nose_load_lb: jax.Array
-    main_load_lb: jax.Array
-    nose_soil_drag_lb: jax.Array
-    main_soil_drag_lb: jax.Array
-    main_sinkage_in: jax.Array
-    nose_sinkage_in: jax.Array
-    lift_lb: jax.Array
-    aero_drag_lb: jax.Array
-    thrust_lb: jax.Array
-    nose_unloaded: jax.Array  #: the moment balance wants a negative nose load (bool)
-    status: jax.Array
-
-
-def thrust_lbf(ac: Aircraft, speed_kt, density_ratio, reverse=False):
-    """Total thrust [lbf]: forward sigma^m n (T0 + T1 V + T2 V^2), or reverse -sigma^m n T_rev."""
-    lapse = density_ratio**ac.thrust_density_exponent
-    forward = ac.thrust_static_lbf + ac.thrust_per_kt_lbf * speed_kt + ac.thrust_per_kt2_lbf * speed_kt**2
-    per_engine = jnp.where(reverse, -ac.reverse_thrust_lbf, forward)
-    return ac.n_engines * lapse * per_engine
-
-
-def _gear_tire_forces(ac, soil, nose_load_lb, main_load_lb, speed_kt, inflation_psi):
-    """Model A (drag, sinkage, status) per tire of the nose and main gear, as 2-vectors.
-
-    One vmapped tire solve serves both gears, so the compiled graph holds a single
-    copy of the Model A solver however often the ground roll calls it.
-    """
-    loads = jnp.stack([nose_load_lb / ac.nose_tires, main_load_lb / ac.main_tires])
-    if soil is None:
-        zero = jnp.zeros_like(loads)
-        return zero, zero, jnp.zeros(loads.shape, jnp.int32)
-    r = jnp.stack([ac.nose_radius_in, ac.main_radius_in])
-    b = jnp.stack([ac.nose_width_in, ac.main_width_in])
-    p_c = ac.carcass_fraction_of_rated * jnp.stack([ac.nose_rated_psi, ac.main_rated_psi])
-    per_gear = (r, b, jnp.broadcast_to(inflation_psi, (2,)), p_c, 0.9 * b)
-    shared = (soil.k_c, soil.k_phi, soil.n, soil.density_slug_ft3)
-    eq = jax.vmap(_equilibrium_scalar, in_axes=(0, 0, 0, 0, 0, None, None, None, None, 0, None))(
-        *per_gear, *shared, loads, speed_kt
-    )
-    # An overloaded tire (possible at the far end of the nose-load bracket) adds no drag
-    # to the residual; if the solution itself overloads a tire, its status says so.
-    ok = eq.status == Status.OK
-    return jnp.where(ok, eq.drag_lb, 0.0), jnp.where(ok, eq.sinkage_in, 0.0), eq.status
-
-
-def gear_equilibrium(
-    ac: Aircraft, soil: BekkerSoil | None, weight_lb, speed_kt, density_ratio, inflation_psi,
-    *, ground_friction, thrust, slope=0.0, all_main_tires_drag=True,
-):
-    """Nose/main split and acceleration at one speed (scalars; vmap for batches).
-
-    ``ground_friction`` multiplies (W - L): mu_r for a free roll, K mu_b when
-    braking (Eq. 28). ``thrust`` [lbf] is the total thrust (negative = reverse).
-    ``all_main_tires_drag``: the paper's rule (every main tire makes soil drag)
-    or only the rut-following count of the data file.
-    """
-    rho_air = SEA_LEVEL_DENSITY_SLUG_FT3 * density_ratio
-    v_fts = speed_kt * FT_S_PER_KNOT
-    q_air = 0.5 * rho_air * v_fts**2
-    lift = q_air * ac.wing_area_ft2 * ac.cl_ground
-    drag = q_air * ac.wing_area_ft2 * ac.cd_ground
-    m0 = q_air * ac.wing_area_ft2 * ac.mean_chord_ft * ac.cm_ground
-    on_wheels = jnp.maximum(weight_lb - lift, 0.0)
-    friction = ground_friction * on_wheels
-    n_main_drag = ac.main_tires if all_main_tires_drag else ac.main_rut_following_tires
-
-    def soil_drags(nose_load):
-        drag, sink, status = _gear_tire_forces(ac, soil, nose_load, on_wheels - nose_load, speed_kt, inflation_psi)
-        return ac.nose_tires * drag[0], n_main_drag * drag[1], sink[0], sink[1], jnp.max(status)
-
-    def moment_residual(nose_load):
-        # Eq. 26 about the main-gear contact (nose-up positive), with D + m a from Eq. 24/28.
-        f_nx, f_mx, *_ = soil_drags(nose_load)
-        d_plus_ma = thrust - friction - f_nx - f_mx - weight_lb * slope
-        return (
-            ac.wheelbase_ft * nose_load
-            - ac.cg_ahead_of_main_ft * on_wheels
-            - ac.thrust_line_height_ft * thrust
-            + ac.cg_height_ft * d_plus_ma
-            + m0
-        )
-
-    if soil is None:
-        # No soil drag: the residual is wheelbase x nose_load + R(0), so solve it directly.
-        wanted = -moment_residual(jnp.zeros_like(on_wheels)) / ac.wheelbase_ft
-    else:
-        lo, hi = jnp.zeros_like(on_wheels), on_wheels
-        r_lo, r_hi = jax.vmap(moment_residual)(jnp.stack([lo, hi]))
-        scale = ac.wheelbase_ft * jnp.maximum(on_wheels, 1.0)
-        x0 = jnp.clip(-r_lo / jnp.where(r_hi != r_lo, r_hi - r_lo, 1.0) * on_wheels, lo, hi)
-        eps = jnp.finfo(x0.dtype).eps
-        solved = monotone_root(
-            moment_residual, lo, hi, x0, xtol=64 * eps * jnp.maximum(on_wheels, 1.0), ftol=1024 * eps * scale,
-            max_steps=30, sign_lo=jnp.sign(r_lo),
-        )
-        wanted = jnp.where(r_lo >= 0, 0.0, jnp.where(r_hi <= 0, on_wheels, solved))
-    nose_load = jnp.clip(wanted, 0.0, on_wheels)
-    f_nx, f_mx, nose_z, main_z, tire_status = soil_drags(nose_load)
-    accel = (thrust - drag - friction - f_nx - f_mx - weight_lb * slope) * G_FT_S2 / weight_lb
-    accel = jnp.where(tire_status == Status.OK, accel, jnp.nan)
-    return GearState(
-        accel_ft_s2=accel,
-        nose_load_lb=nose_load,
-        main_load_lb=on_wheels - nose_load,
-        nose_soil_drag_lb=f_nx,
-        main_soil_drag_lb=f_mx,
-        main_sinkage_in=main_z,
-        nose_sinkage_in=nose_z,
-        lift_lb=lift,
-        aero_drag_lb=drag,
-        thrust_lb=thrust,
-        nose_unloaded=wanted < 0,
-        status=tire_status.astype(jnp.int32),
-    )
 
 
 def composite_gauss_legendre(panels: int, order: int):
@@ -156,6 +36,24 @@ def composite_gauss_legendre(panels: int, order: int):
     nodes = (edges[:-1, None] + half[:, None] * (x[None, :] + 1.0)).ravel()
     weights = (half[:, None] * w[None, :]).ravel()
     return nodes, weights
+
+
+@functools.cache
+def speed_rule(speed_nodes: int):
+    """(Chebyshev-Lobatto nodes on [0, 1], interpolation matrix to the rule's points, points, weights).
+
+    ``matrix @ f(nodes)`` is the polynomial interpolant of f at the 48 points of a
+    composite Gauss-Legendre rule (8 panels x 6), whose weights integrate it.
+    """
+    m = speed_nodes - 1
+    j = np.arange(speed_nodes)
+    nodes = 0.5 * (1.0 - np.cos(np.pi * j / m))
+    bary = (-1.0) ** j
+    bary[[0, -1]] *= 0.5
+    points, weights = composite_gauss_legendre(8, 6)
+    c = bary[None, :] / (points[:, None] - nodes[None, :])
+    matrix = c / c.sum(axis=1, keepdims=True)
+    return nodes, matrix, points, weights
 
 
 class GroundRoll(NamedTuple):
@@ -170,35 +68,51 @@ class GroundRoll(NamedTuple):
     status: jax.Array
 
 
-_QUAD_PANELS = 8
-_QUAD_ORDER = 6
+SPEED_NODES = 25
+LAG_STEPS = 4
 
 
-def _takeoff_scalar(ac, soil, weight, altitude, v_lof, inflation, slope, all_main, panels, order):
-    atm = isa(altitude)
-    frac, w = composite_gauss_legendre(panels, order)
-    speeds = v_lof * jnp.asarray(frac)
+def _speed_sweep(ac, gears, weight, sigma, speeds, u0, **kw):
+    """Gear states at ``speeds`` (in the order given), each solve warm-started by
+    linear extrapolation from the two before it. Returns (last u, states)."""
+    def body(carry, v):
+        u1, u0, v1, v0 = carry
+        slope = jnp.where(v1 != v0, (v - v1) / jnp.where(v1 != v0, v1 - v0, 1.0), 0.0)
+        guess = u1 + (u1 - u0) * slope
+        state, u = _gear_step(ac, gears, weight, v, sigma, ground_friction=kw["ground_friction"],
+                              thrust=kw["thrust"](v), slope=kw["slope"], u0=guess)
+        return (u, u1, v, v1), state
 
-    def at(v):
-        return gear_equilibrium(
-            ac, soil, weight, v, atm.density_ratio, inflation, ground_friction=ac.mu_rolling,
-            thrust=thrust_lbf(ac, v, atm.density_ratio), slope=slope, all_main_tires_drag=all_main,
-        )
+    v_start = speeds[0]
+    (u, *_), states = jax.lax.scan(body, (u0, u0, v_start, v_start), speeds)
+    return u, states
 
-    states = jax.vmap(at)(speeds)
-    a = states.accel_ft_s2
-    positive = a > 0
-    can = jnp.all(positive)
+
+def _takeoff_scalar(ac, soil, weight, altitude, v_lof, inflation, slope, all_main, speed_nodes, lag_steps):
+    del lag_steps
+    sigma = isa(altitude).density_ratio
+    gears = None if soil is None else _gears(ac, soil, inflation, all_main)
+    nodes, matrix, points, w = speed_rule(speed_nodes)
+    speeds = v_lof * jnp.asarray(nodes)
+    kw = {"ground_friction": ac.mu_rolling, "thrust": lambda v: thrust_lbf(ac, v, sigma), "slope": slope}
+    u0 = _cold_start(ac, weight, speeds[0], sigma, kw["ground_friction"], kw["thrust"](speeds[0]), slope)
+    _, states = _speed_sweep(ac, gears, weight, sigma, speeds, u0, **kw)
+    a_nodes = states.accel_ft_s2
+    a = jnp.asarray(matrix) @ a_nodes
+    # a(V) on a fine ascending grid from V = 0 (the first Lobatto node) for the stall search.
+    a_grid = jnp.concatenate([a_nodes[:1], a])
+    v_grid = v_lof * jnp.concatenate([jnp.zeros(1), jnp.asarray(points)])
+    positive = a_grid > 0
+    can = jnp.all(positive) & jnp.all(a_nodes > 0)
     v_lof_fts = v_lof * FT_S_PER_KNOT
-    a_safe = jnp.where(positive, a, 1.0)
-    distance = jnp.sum(w * v_lof_fts * (speeds * FT_S_PER_KNOT) / a_safe)
+    a_safe = jnp.where(a > 0, a, 1.0)
+    distance = jnp.sum(w * v_lof_fts * (v_lof_fts * jnp.asarray(points)) / a_safe)
     time = jnp.sum(w * v_lof_fts / a_safe)
-    # First node where a <= 0, refined by linear interpolation with the node before it.
+    # First grid speed where a <= 0, refined by linear interpolation with the one before it.
     first = jnp.argmax(~positive)
     prev = jnp.maximum(first - 1, 0)
-    a0 = jnp.where(first > 0, a[prev], a[0])
-    v0 = jnp.where(first > 0, speeds[prev], 0.0)
-    a1, v1 = a[first], speeds[first]
+    a0, v0 = a_grid[prev], v_grid[prev]
+    a1, v1 = a_grid[first], v_grid[first]
     stall = jnp.where(first > 0, v0 + a0 * (v1 - v0) / jnp.where(a0 != a1, a0 - a1, 1.0), 0.0)
     status = jnp.max(states.status)
     bad = status != Status.OK
@@ -213,28 +127,23 @@ def _takeoff_scalar(ac, soil, weight, altitude, v_lof, inflation, slope, all_mai
     )
 
 
-_LAG_RK4_STEPS = 8
-
-
-def _landing_scalar(ac, soil, weight, altitude, v_td, inflation, slope, all_main, panels, order):
-    atm = isa(altitude)
+def _landing_scalar(ac, soil, weight, altitude, v_td, inflation, slope, all_main, speed_nodes, lag_steps):
+    sigma = isa(altitude).density_ratio
+    gears = None if soil is None else _gears(ac, soil, inflation, all_main)
     braking = ac.brake_effectiveness * ac.mu_braking
     t_b, t_r = ac.brake_delay_s, ac.reverse_delay_s
 
-    def accel(v_kt, brakes, reverse):
-        state = gear_equilibrium(
-            ac, soil, weight, v_kt, atm.density_ratio, inflation,
-            ground_friction=jnp.where(brakes, braking, ac.mu_rolling),
-            thrust=jnp.where(reverse, thrust_lbf(ac, v_kt, atm.density_ratio, reverse=True), 0.0),
-            slope=slope, all_main_tires_drag=all_main,
+    def accel(v_kt, brakes, reverse, u):
+        return _gear_step(
+            ac, gears, weight, v_kt, sigma, ground_friction=jnp.where(brakes, braking, ac.mu_rolling),
+            thrust=jnp.where(reverse, thrust_lbf(ac, v_kt, sigma, reverse=True), 0.0), slope=slope, u0=u,
         )
-        return state
 
     # Lag phases in time: [0, t1) neither, [t1, t2) whichever comes first. RK4 on
     # (V [kt], s [ft]) written as one scan over (phase, step, stage), so that the
     # compiled graph holds one copy of the gear solve.
     t1, t2 = jnp.minimum(t_b, t_r), jnp.maximum(t_b, t_r)
-    n = _LAG_RK4_STEPS
+    n = lag_steps
     h = jnp.concatenate([jnp.full(n, t1 / n), jnp.full(n, (t2 - t1) / n)])
     brakes = jnp.concatenate([jnp.zeros(n, bool), jnp.full(n, t_b <= t_r)])
     reverse = jnp.concatenate([jnp.zeros(n, bool), jnp.full(n, t_r < t_b)])
@@ -242,10 +151,10 @@ def _landing_scalar(ac, soil, weight, altitude, v_td, inflation, slope, all_main
     stage_w = jnp.array([1.0, 2.0, 2.0, 1.0]) / 6.0
 
     def stage(carry, inputs):
-        v0, s0, kv, ks, dv, ds, sink, drag, status = carry
+        v0, s0, kv, ks, dv, ds, sink, drag, status, u = carry
         h_i, brake_i, rev_i, c, wgt, last = inputs
         v_eval = jnp.maximum(v0 + c * h_i * kv, 0.0)
-        st = accel(v_eval, brake_i, rev_i)
+        st, u = accel(v_eval, brake_i, rev_i, u)
         kv, ks = st.accel_ft_s2 / FT_S_PER_KNOT, v_eval * FT_S_PER_KNOT
         dv, ds = dv + wgt * h_i * kv, ds + wgt * h_i * ks
         sink = jnp.maximum(sink, st.main_sinkage_in)
@@ -254,26 +163,29 @@ def _landing_scalar(ac, soil, weight, altitude, v_td, inflation, slope, all_main
         # After the 4th stage of a step, advance the state and reset the increments.
         v0, s0 = jnp.where(last, v0 + dv, v0), jnp.where(last, s0 + ds, s0)
         dv, ds = jnp.where(last, 0.0, dv), jnp.where(last, 0.0, ds)
-        return (v0, s0, kv, ks, dv, ds, sink, drag, status), None
+        return (v0, s0, kv, ks, dv, ds, sink, drag, status, u), None
 
     reps = lambda x: jnp.repeat(x, 4)
     tiles = lambda x: jnp.tile(x, 2 * n)
     inputs = (reps(h), reps(brakes), reps(reverse), tiles(stage_c), tiles(stage_w), tiles(jnp.arange(4) == 3))
     zero = jnp.zeros_like(v_td)
-    init = (v_td, zero, zero, zero, zero, zero, zero, zero, jnp.zeros((), jnp.int32))
-    (v, s, _, _, _, _, sink, soil_drag, status), _ = jax.lax.scan(stage, init, inputs)
+    u0 = _cold_start(ac, weight, v_td, sigma, ac.mu_rolling, zero, slope)
+    init = (v_td, zero, zero, zero, zero, zero, zero, zero, jnp.zeros((), jnp.int32), u0)
+    (v, s, _, _, _, _, sink, soil_drag, status, u), _ = jax.lax.scan(stage, init, inputs)
     stopped_in_lag = v <= 0
     v_end = jnp.maximum(v, 0.0)
 
-    # Final phase (brakes and reverse) from v_end to rest, in speed.
-    frac, w = composite_gauss_legendre(panels, order)
-    speeds = v_end * jnp.asarray(frac)
-    states = jax.vmap(lambda u: accel(u, True, True))(speeds)
-    a = states.accel_ft_s2
-    decelerates = jnp.all(a < 0)
+    # Final phase (brakes and reverse) from v_end down to rest, in speed.
+    nodes, matrix, points, w = speed_rule(speed_nodes)
+    speeds = v_end * jnp.asarray(nodes[::-1])
+    kw = {"ground_friction": braking, "thrust": lambda v: thrust_lbf(ac, v, sigma, reverse=True), "slope": slope}
+    _, states = _speed_sweep(ac, gears, weight, sigma, speeds, u, **kw)
+    a_nodes = states.accel_ft_s2[::-1]
+    a = jnp.asarray(matrix) @ a_nodes
+    decelerates = jnp.all(a < 0) & jnp.all(a_nodes[1:] < 0)
     a_safe = jnp.where(a < 0, -a, 1.0)
     v_end_fts = v_end * FT_S_PER_KNOT
-    s_final = jnp.sum(w * v_end_fts * speeds * FT_S_PER_KNOT / a_safe)
+    s_final = jnp.sum(w * v_end_fts * (v_end_fts * jnp.asarray(points)) / a_safe)
     t_final = jnp.sum(w * v_end_fts / a_safe)
     status = jnp.maximum(status, jnp.max(states.status))
     bad = status != Status.OK
@@ -300,8 +212,8 @@ _OPERATION_RULES = {
 }
 
 
-@functools.partial(jax.jit, static_argnames=("landing", "hard_runway", "all_main", "panels", "order"))
-def _ground_roll_batched(ac_leaves, soil_leaves, inputs, *, landing, hard_runway, all_main, panels, order):
+@functools.partial(jax.jit, static_argnames=("landing", "hard_runway", "all_main", "speed_nodes", "lag_steps"))
+def _ground_roll_batched(ac_leaves, soil_leaves, inputs, *, landing, hard_runway, all_main, speed_nodes, lag_steps):
     leaves = (*ac_leaves, *soil_leaves, *inputs)
     shape = jnp.broadcast_shapes(*(x.shape for x in leaves))
     flat = [jnp.broadcast_to(x, shape).reshape(-1) for x in leaves]
@@ -317,7 +229,7 @@ def _ground_roll_batched(ac_leaves, soil_leaves, inputs, *, landing, hard_runway
         ok = valid_mask(zip((weight, altitude, speed, inflation, slope), _OPERATION_RULES.values()))
         safe = (jnp.where(ok, weight, 1e5), jnp.where(ok, altitude, 0.0), jnp.where(ok, speed, 80.0),
                 jnp.where(ok, inflation, 60.0), jnp.where(ok, slope, 0.0))
-        out = scalar(ac, soil, *safe, all_main, panels, order)
+        out = scalar(ac, soil, *safe, all_main, speed_nodes, lag_steps)
         nan = jnp.asarray(jnp.nan)
         return out._replace(
             distance_ft=jnp.where(ok, out.distance_ft, nan),
@@ -331,7 +243,7 @@ def _ground_roll_batched(ac_leaves, soil_leaves, inputs, *, landing, hard_runway
 
 
 def _ground_roll(landing, aircraft, soil, gross_weight_lb, altitude_ft, speed_kt, inflation_psi, slope,
-                 all_main_tires_drag, panels, order, on_error):
+                 all_main_tires_drag, speed_nodes, lag_steps, on_error):
     if on_error not in ("raise", "status"):
         raise ValueError(f"on_error = {on_error!r}; allowed: 'raise', 'status'")
     if not isinstance(aircraft, Aircraft):
@@ -349,7 +261,7 @@ def _ground_roll(landing, aircraft, soil, gross_weight_lb, altitude_ft, speed_kt
             check_eager(name, value, rule)
     out = _ground_roll_batched(
         ac_leaves, soil_leaves, inputs, landing=landing, hard_runway=soil is None,
-        all_main=bool(all_main_tires_drag), panels=int(panels), order=int(order),
+        all_main=bool(all_main_tires_drag), speed_nodes=int(speed_nodes), lag_steps=int(lag_steps),
     )
     if on_error == "raise" and is_concrete(out.status):
         bad = out.status == Status.OVERLOAD
@@ -364,7 +276,7 @@ def _ground_roll(landing, aircraft, soil, gross_weight_lb, altitude_ft, speed_kt
 
 def takeoff_ground_roll(aircraft: Aircraft, soil: BekkerSoil | None, gross_weight_lb, altitude_ft,
                         liftoff_speed_kt, inflation_psi, *, slope=0.0, all_main_tires_drag=True,
-                        panels=_QUAD_PANELS, order=_QUAD_ORDER, on_error="raise") -> GroundRoll:
+                        speed_nodes=SPEED_NODES, lag_steps=LAG_STEPS, on_error="raise") -> GroundRoll:
     """Takeoff ground roll from rest to lift-off (Eqs. 24-26), on soil or a hard runway.
 
     Args:
@@ -375,19 +287,20 @@ def takeoff_ground_roll(aircraft: Aircraft, soil: BekkerSoil | None, gross_weigh
             of both gears [psi]; slope: runway slope (rise/run, uphill positive).
         all_main_tires_drag: the paper's rule (every main tire makes soil drag); False
             counts only the rut-following tires of the aircraft data.
-        panels, order: the composite Gauss-Legendre rule in speed.
+        speed_nodes: gear solves along the speed axis (Chebyshev-Lobatto nodes of the
+            interpolant of a(V), >= 3); lag_steps: RK4 steps per landing lag phase.
 
     All numeric inputs broadcast (aircraft and soil fields too); every output has the
     broadcast shape. ``can_take_off`` is False (distance inf, ``stall_speed_kt`` set)
     when a(V) <= 0 before lift-off.
     """
     return _ground_roll(False, aircraft, soil, gross_weight_lb, altitude_ft, liftoff_speed_kt, inflation_psi,
-                        slope, all_main_tires_drag, panels, order, on_error)
+                        slope, all_main_tires_drag, speed_nodes, lag_steps, on_error)
 
 
 def landing_ground_roll(aircraft: Aircraft, soil: BekkerSoil | None, gross_weight_lb, altitude_ft,
                         touchdown_speed_kt, inflation_psi, *, slope=0.0, all_main_tires_drag=True,
-                        panels=_QUAD_PANELS, order=_QUAD_ORDER, on_error="raise") -> GroundRoll:
+                        speed_nodes=SPEED_NODES, lag_steps=LAG_STEPS, on_error="raise") -> GroundRoll:
     """Landing ground roll from touchdown to rest (Eqs. 27/28 with K mu_b braking).
 
     Brakes come on after ``aircraft.brake_delay_s`` and reverse thrust after
@@ -396,4 +309,4 @@ def landing_ground_roll(aircraft: Aircraft, soil: BekkerSoil | None, gross_weigh
     ``takeoff_ground_roll``; ``can_take_off`` is always True here.
     """
     return _ground_roll(True, aircraft, soil, gross_weight_lb, altitude_ft, touchdown_speed_kt, inflation_psi,
-                        slope, all_main_tires_drag, panels, order, on_error)
+                        slope, all_main_tires_drag, speed_nodes, lag_steps, on_error)

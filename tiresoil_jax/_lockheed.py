@@ -19,10 +19,18 @@ from ._groundroll import landing_ground_roll, takeoff_ground_roll
 from ._presets import bekker_soil
 from ._pytree import replace
 
-#: Parameters the no-soil calibration fits, per operation (the rest are public or assumed).
+#: Parameters the no-soil calibration fits, per operation, with the bounds that keep
+#: them physical (the rest of the aircraft is public or assumed, see the data file).
 CALIBRATED = {
-    "takeoff": ("thrust_static_lbf", "thrust_per_kt_lbf", "cd_ground"),
-    "landing": ("mu_braking", "reverse_thrust_lbf"),
+    "takeoff": {
+        "thrust_static_lbf": (10000.0, 13000.0),  # [public] T56-A-7 static thrust range, per engine
+        "thrust_per_kt_lbf": (-80.0, 0.0),  # [assumed] propeller thrust falls with speed
+        "thrust_density_exponent": (0.5, 1.2),  # [assumed] turboprop shaft power ~ sigma^(0.5..1.2)
+    },
+    "landing": {
+        "mu_braking": (0.2, 0.8),  # [public] operational 0.4 .. peak 0.8 on a dry hard surface
+        "reverse_thrust_lbf": (0.0, 13000.0),  # [assumed] at most the static forward thrust
+    },
 }
 CALIBRATION_FILE = "c130e_reference_calibration.toml"
 
@@ -84,18 +92,24 @@ def ground_rolls(ac: Aircraft, tables: Tables, operation: str, soil=None, **kw):
     return roll(ac, soil, w, h, v, tables.inflation_psi, **kw)
 
 
-def calibrate(ac: Aircraft, tables: Tables, operation: str, *, iterations=30):
-    """Fit ``CALIBRATED[operation]`` to the paper's no-soil column (hard runway, Gauss-Newton).
+def calibrate(ac: Aircraft, tables: Tables, operation: str, *, names=None, iterations=60):
+    """Fit parameters of ``CALIBRATED[operation]`` to the paper's no-soil column (hard runway).
 
-    Minimises the squared relative errors of the 8 ground rolls; positive
-    parameters are fitted in log space. Returns (aircraft, fitted dict, relative residuals).
+    Levenberg-Marquardt on the squared relative errors of the 8 ground rolls, in
+    the logit of each parameter's position between its bounds (so a fit can
+    never leave them; a parameter that ends at a bound says the data wants more
+    than is physical). ``names`` picks a subset. Returns (aircraft, fitted dict,
+    relative residuals of shape (altitudes, 4)).
     """
-    names = CALIBRATED[operation]
+    bounds = CALIBRATED[operation]
+    names = tuple(bounds) if names is None else tuple(names)
+    lo = jnp.array([bounds[n][0] for n in names])
+    hi = jnp.array([bounds[n][1] for n in names])
     target = np.stack([tables.paper_no_soil_ft[(operation, h)] for h in tables.altitudes_ft])
-    signs = np.array([np.sign(getattr(ac, n)) or 1.0 for n in names])
 
     def build(u):
-        return replace(ac, **{n: s * jnp.exp(x) for n, s, x in zip(names, signs, u)})
+        values = lo + (hi - lo) * jax.nn.sigmoid(u)
+        return replace(ac, **dict(zip(names, values)))
 
     def residual(u):
         d = ground_rolls(build(u), tables, operation, on_error="status").distance_ft
@@ -103,7 +117,9 @@ def calibrate(ac: Aircraft, tables: Tables, operation: str, *, iterations=30):
 
     res_jit = jax.jit(residual)
     jac_jit = jax.jit(jax.jacfwd(residual))
-    u = jnp.log(jnp.abs(jnp.array([float(getattr(ac, n)) for n in names])))
+    start = np.array([float(getattr(ac, n)) for n in names])
+    frac = np.clip((start - np.asarray(lo)) / np.asarray(hi - lo), 1e-3, 1 - 1e-3)
+    u = jnp.asarray(np.log(frac / (1 - frac)))
     damping = 1e-3
     r = res_jit(u)
     for _ in range(iterations):
@@ -117,27 +133,45 @@ def calibrate(ac: Aircraft, tables: Tables, operation: str, *, iterations=30):
                 break
         else:
             damping *= 10.0
-    fitted = {n: float(s * np.exp(x)) for n, s, x in zip(names, signs, np.asarray(u))}
-    return build(u), fitted, np.asarray(r).reshape(target.shape)
+            if damping > 1e12:
+                break
+    fitted_ac = build(u)
+    fitted = {n: float(getattr(fitted_ac, n)) for n in names}
+    return fitted_ac, fitted, np.asarray(r).reshape(target.shape)
 
 
 def write_calibration(fitted: dict, residuals: dict, path=None) -> pathlib.Path:
+    """Store the fitted values (TOML) with their bounds and the residual of every case."""
     path = pathlib.Path(path) if path else _data_dir() / CALIBRATION_FILE
     lines = [
-        "# Fitted by tiresoil_jax._lockheed.calibrate to the paper's no-soil ground rolls",
-        "# (data/lockheed_tables.toml) on a hard runway; re-run it to reproduce.",
-        "# calibrated_aircraft() applies these values over the [estimate]s of c130e_reference.toml.",
+        "# Fitted by `tiresoil reproduce lockheed-calibration` (tiresoil_jax._lockheed.calibrate) to the",
+        "# paper's no-soil ground rolls (data/lockheed_tables.toml) on a hard runway, within physical",
+        "# bounds; re-run it to reproduce. calibrated_aircraft() applies these values over",
+        "# c130e_reference.toml. Residuals are (model / paper - 1) per altitude row, Light..Heavy.",
+        "# A parameter AT ITS BOUND means the paper's column wants a value outside the physical range.",
         "",
     ]
     for operation, values in fitted.items():
         lines.append(f"[{operation}]")
         for k, v in values.items():
-            lines.append(f"{k} = {v!r}")
-        worst = float(np.max(np.abs(residuals[operation])))
-        lines.append(f"# worst relative error of the fit: {worst:.4f}")
+            lo, hi = CALIBRATED[operation][k]
+            at = "  # AT BOUND" if min(abs(v - lo), abs(v - hi)) <= 1e-6 * (hi - lo) else ""
+            lines.append(f"{k} = {v!r}  # bounds [{lo:g}, {hi:g}]{at}")
+        for row in np.atleast_2d(residuals[operation]):
+            lines.append("# residuals: " + ", ".join(f"{100 * x:+.1f} %" for x in row))
         lines.append("")
     path.write_text("\n".join(lines))
     return path
+
+
+def run_calibration(path=None):
+    """Fit both operations from the data file's estimates and write the calibration file."""
+    ac = load_aircraft("c130e_reference")
+    tables = load_tables()
+    fitted, residuals = {}, {}
+    for operation in CALIBRATED:
+        _, fitted[operation], residuals[operation] = calibrate(ac, tables, operation)
+    return write_calibration(fitted, residuals, path), fitted, residuals
 
 
 def calibrated_aircraft() -> Aircraft:
@@ -169,7 +203,7 @@ def reproduce_tables(ac: Aircraft | None = None, tables: Tables | None = None):
     soil = bekker_soil(tables.soil)
     rows = []
     for operation in ("takeoff", "landing"):
-        w, h, v = _case_grid(tables, operation)
+        w, _h, v = _case_grid(tables, operation)
         for with_soil in (False, True):
             out = ground_rolls(ac, tables, operation, soil=soil if with_soil else None, on_error="status")
             for i, alt in enumerate(tables.altitudes_ft):

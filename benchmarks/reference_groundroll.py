@@ -1,0 +1,80 @@
+"""Plain SciPy takeoff ground roll, written independently of the JAX code.
+
+What a user would write with SciPy: the ISA density ratio in closed form, the
+nose/main split at each speed by brentq on the moment balance (Eq. 26), every
+tire by the scalar Model A equilibrium of ``reference.py`` (brentq on QUADPACK
+forces), and s = int V / a(V) dV by adaptive QUADPACK (``scipy.integrate.quad``).
+Scalar Python, one case at a time: the baseline of ``bench_ground_roll``.
+"""
+
+from __future__ import annotations
+
+import math
+
+from scipy.integrate import quad
+from scipy.optimize import brentq
+
+from benchmarks import reference as ref
+
+G = 32.174049  # ft/s^2
+RHO0 = 0.0023769  # slug/ft^3
+
+
+def density_ratio(altitude_ft):
+    theta = 1.0 - 0.0065 * altitude_ft * 0.3048 / 288.15
+    return theta ** (9.80665 / (287.05287 * 0.0065) - 1.0)
+
+
+def acceleration(ac: dict, soil: dict, weight, v_kt, sigma, p_i):
+    """a(V) [ft/s^2] of a takeoff roll (mu_r friction, forward thrust); None if a tire is overloaded."""
+    q = 0.5 * RHO0 * sigma * (v_kt * ref.KT) ** 2
+    s = ac["wing_area_ft2"]
+    lift, drag = q * s * ac["cl_ground"], q * s * ac["cd_ground"]
+    m0 = q * s * ac["mean_chord_ft"] * ac["cm_ground"]
+    thrust = ac["n_engines"] * sigma ** ac["thrust_density_exponent"] * (
+        ac["thrust_static_lbf"] + ac["thrust_per_kt_lbf"] * v_kt + ac["thrust_per_kt2_lbf"] * v_kt**2)
+    w_on = max(weight - lift, 0.0)
+    friction = ac["mu_rolling"] * w_on
+    p_c = ac["carcass_fraction_of_rated"]
+
+    def tire_drag(gear, load):
+        r, b = ac[f"{gear}_radius_in"], ac[f"{gear}_width_in"]
+        eq = ref.equilibrium(r, b, p_i, p_c * ac[f"{gear}_rated_psi"], soil["k_c"], soil["k_phi"], soil["n"],
+                             soil["density_slug_ft3"], load, v_kt)
+        if eq is None:
+            raise OverflowError("tire overloaded")
+        return eq["drag_lb"]
+
+    def soil_drag(nose):
+        return (ac["nose_tires"] * tire_drag("nose", nose / ac["nose_tires"])
+                + ac["main_tires"] * tire_drag("main", (w_on - nose) / ac["main_tires"]))
+
+    def moment(nose):
+        d_plus_ma = thrust - friction - soil_drag(nose)
+        return (ac["wheelbase_ft"] * nose - ac["cg_ahead_of_main_ft"] * w_on - ac["thrust_line_height_ft"] * thrust
+                + ac["cg_height_ft"] * d_plus_ma + m0)
+
+    try:
+        lo, hi = 1e-9 * w_on, w_on * (1 - 1e-9)
+        nose = brentq(moment, lo, hi, xtol=1e-9 * weight, rtol=1e-14) if moment(lo) < 0 < moment(hi) else lo
+        return (thrust - drag - friction - soil_drag(nose)) * G / weight
+    except OverflowError:
+        return None
+
+
+def takeoff_distance_ft(ac: dict, soil: dict, weight, altitude_ft, v_lof_kt, p_i, epsrel=1e-5):
+    """Takeoff ground roll [ft] (inf if a(V) <= 0 on the way, nan if a tire is overloaded)."""
+    sigma = density_ratio(altitude_ft)
+    stuck = []
+
+    def integrand(v):
+        a = acceleration(ac, soil, weight, v, sigma, p_i)
+        if a is None or a <= 0:
+            stuck.append(a)
+            return 0.0
+        return v * ref.KT * ref.KT / a
+
+    value, _ = quad(integrand, 0.0, v_lof_kt, epsrel=epsrel, limit=100)
+    if stuck:
+        return math.nan if None in stuck else math.inf
+    return value
