@@ -3,7 +3,8 @@
 What a user would write with SciPy: the ISA density ratio in closed form, the
 nose/main split at each speed by brentq on the moment balance (Eq. 26), every
 tire by the scalar Model A equilibrium of ``reference.py`` (brentq on QUADPACK
-forces), and s = int V / a(V) dV by adaptive QUADPACK (``scipy.integrate.quad``).
+forces), and s = int V / a(V) dV by a 16-point Gauss-Legendre rule in speed (adaptive QUADPACK
+on the nested solves took over 4 minutes per roll).
 Scalar Python, one case at a time: the baseline of ``bench_ground_roll``.
 """
 
@@ -11,7 +12,7 @@ from __future__ import annotations
 
 import math
 
-from scipy.integrate import quad
+import numpy as np
 from scipy.optimize import brentq
 
 from benchmarks import reference as ref
@@ -55,26 +56,27 @@ def acceleration(ac: dict, soil: dict, weight, v_kt, sigma, p_i):
                 + ac["cg_height_ft"] * d_plus_ma + m0)
 
     try:
-        lo, hi = 1e-9 * w_on, w_on * (1 - 1e-9)
-        nose = brentq(moment, lo, hi, xtol=1e-9 * weight, rtol=1e-14) if moment(lo) < 0 < moment(hi) else lo
+        # Bracket around the hard-runway split (soil drag only shifts it by h_cg x drag / wheelbase).
+        nose_hard = -(moment(0.0) - ac["wheelbase_ft"] * 0.0 + ac["cg_height_ft"] * soil_drag(0.0)) / ac["wheelbase_ft"]
+        lo, hi = 0.5 * nose_hard, min(2.0 * nose_hard, 0.999 * w_on)
+        nose = brentq(moment, lo, hi, xtol=1e-9 * weight, rtol=1e-14)
         return (thrust - drag - friction - soil_drag(nose)) * G / weight
     except OverflowError:
         return None
 
 
-def takeoff_distance_ft(ac: dict, soil: dict, weight, altitude_ft, v_lof_kt, p_i, epsrel=1e-5):
-    """Takeoff ground roll [ft] (inf if a(V) <= 0 on the way, nan if a tire is overloaded)."""
+def takeoff_distance_ft(ac: dict, soil: dict, weight, altitude_ft, v_lof_kt, p_i, nodes=16):
+    """Takeoff ground roll [ft] by an n-point Gauss-Legendre rule in speed (inf if a(V) <= 0 on
+    the way, nan if a tire is overloaded)."""
     sigma = density_ratio(altitude_ft)
-    stuck = []
-
-    def integrand(v):
+    x, w = np.polynomial.legendre.leggauss(nodes)
+    total = 0.0
+    for xi, wi in zip(x, w):
+        v = 0.5 * v_lof_kt * (xi + 1.0)
         a = acceleration(ac, soil, weight, v, sigma, p_i)
-        if a is None or a <= 0:
-            stuck.append(a)
-            return 0.0
-        return v * ref.KT * ref.KT / a
-
-    value, _ = quad(integrand, 0.0, v_lof_kt, epsrel=epsrel, limit=100)
-    if stuck:
-        return math.nan if None in stuck else math.inf
-    return value
+        if a is None:
+            return math.nan
+        if a <= 0:
+            return math.inf
+        total += 0.5 * v_lof_kt * wi * v * ref.KT * ref.KT / a
+    return total

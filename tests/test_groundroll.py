@@ -177,3 +177,19 @@ def test_bad_operation_inputs_name_the_field(ac, sand, tmp_path):
     negative.write_text(text.replace("wing_area_ft2 = 1745.0", "wing_area_ft2 = -3.0"))
     with pytest.raises(ValueError, match=r"\[aero\] wing_area_ft2 = -3\.0 is outside"):
         ts.load_aircraft(negative)
+
+
+def test_takeoff_on_sand_matches_the_independent_scipy_roll(ac, sand):
+    # benchmarks/reference_groundroll.py: brentq on the moment balance, QUADPACK Model A per tire,
+    # Gauss-Legendre in speed; shares no code with the package.
+    import dataclasses
+
+    from benchmarks import reference_groundroll as ref
+
+    ac_dict = {f.name: float(getattr(ac, f.name)) for f in dataclasses.fields(ac)}
+    soil = {f: float(getattr(sand, f)) for f in ("k_c", "k_phi", "n", "density_slug_ft3")}
+    want = ref.takeoff_distance_ft(ac_dict, soil, 120e3, 2000.0, 90.0, 60.0)
+    got = float(ts.takeoff_ground_roll(ac, sand, 120e3, 2000.0, 90.0, 60.0).distance_ft)
+    assert got == pytest.approx(want, rel=1e-3)
+    hard = float(ts.takeoff_ground_roll(ac, None, 120e3, 2000.0, 90.0, 60.0).distance_ft)
+    assert got > 1.05 * hard  # the comparison is about soil, not only the airframe

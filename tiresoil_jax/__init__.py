@@ -27,6 +27,7 @@ from ._bekker import (
     soil_forces,
     static_forces,
 )
+from ._calibrate import CalibrationResult, MeasurementError, calibrate, load_measurements
 from ._equilibrium import TireEquilibrium, tire_equilibrium
 from ._gear import GearState, gear_equilibrium, thrust_lbf
 from ._groundroll import GroundRoll, landing_ground_roll, takeoff_ground_roll
@@ -43,8 +44,10 @@ __all__ = [
     "Aircraft",
     "Atmosphere",
     "BekkerSoil",
+    "CalibrationResult",
     "GearState",
     "GroundRoll",
+    "MeasurementError",
     "SoilForces",
     "Status",
     "Tire",
@@ -54,6 +57,7 @@ __all__ = [
     "bekker_integral",
     "bekker_soil",
     "bundled_aircraft_names",
+    "calibrate",
     "critical_speed_kt",
     "dynamic_forces",
     "dynamic_pressure_psi",
@@ -62,6 +66,7 @@ __all__ = [
     "isa",
     "landing_ground_roll",
     "load_aircraft",
+    "load_measurements",
     "replace",
     "soil_forces",
     "static_forces",

@@ -136,6 +136,32 @@ def _cmd_reproduce(args) -> int:
     return 0
 
 
+def _cmd_calibrate(args) -> int:
+    import warnings
+
+    from ._calibrate import calibrate
+
+    params = tuple(p.strip() for p in args.params.split(",") if p.strip())
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        fit = calibrate(args.measurements, soil_model=args.soil_model, params=params, initial=args.initial_soil,
+                        max_iterations=args.max_iterations)
+    out = pathlib.Path(args.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fit.to_json(out)
+    png = fit.plot(out.with_suffix(".png"))
+    for name, value in fit.params.items():
+        print(f"{name:18s} {value:12.6g} +- {fit.std_errors[name]:.3g}"
+              + ("" if fit.identifiable[name] else "   NOT IDENTIFIABLE"))
+    res = fit.residuals.relative_residual
+    print(f"{len(res)} runs; rms relative residual {float((res**2).mean() ** 0.5):.3%}; "
+          f"{fit.iterations} iterations ({fit.message})")
+    for w in caught:
+        print(f"WARNING: {w.message}", file=sys.stderr)
+    print(f"wrote {out}\nwrote {png}")
+    return 0 if fit.converged else 1
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="tiresoil",
@@ -168,6 +194,19 @@ def build_parser() -> argparse.ArgumentParser:
                      "or out/c130e_reference_calibration.toml)")
     rep.set_defaults(func=_cmd_reproduce)
 
+    cal = sub.add_parser("calibrate", help="fit soil parameters to measured ground rolls (JSON + PNG)",
+                         description="Fit soil parameters to flight-test ground rolls. MEASUREMENTS is a CSV or "
+                         "Parquet file with one row per run: operation, aircraft, gross_weight_lb, altitude_ft, "
+                         "speed_kt, inflation_psi, ground_roll_ft [, weight, soil_model].")
+    cal.add_argument("measurements", help="CSV or Parquet file of runs")
+    cal.add_argument("--soil-model", choices=["bekker", "viscoelastic"], default="bekker")
+    cal.add_argument("--params", default="k_phi", help="comma-separated: k_phi, k_c, n, density_slug_ft3 "
+                     "(%(default)s)")
+    cal.add_argument("--initial-soil", default="paper_sand", help="named soil to start from (%(default)s)")
+    cal.add_argument("--max-iterations", type=int, default=100)
+    cal.add_argument("--out", default="out/fit.json", help="JSON path; the PNG goes beside it (%(default)s)")
+    cal.set_defaults(func=_cmd_calibrate)
+
     soils = sub.add_parser("soils", help="list the named Bekker soils")
     soils.set_defaults(func=_cmd_soils)
     return parser
@@ -181,7 +220,7 @@ def main(argv=None) -> int:
         return 0
     try:
         return args.func(args)
-    except ValueError as err:
+    except (ValueError, NotImplementedError) as err:
         print(f"tiresoil {args.command}: error: {err}", file=sys.stderr)
         return 2
 

@@ -139,11 +139,14 @@ def _landing_scalar(ac, soil, weight, altitude, v_td, inflation, slope, all_main
             thrust=jnp.where(reverse, thrust_lbf(ac, v_kt, sigma, reverse=True), 0.0), slope=slope, u0=u,
         )
 
-    # Lag phases in time: [0, t1) neither, [t1, t2) whichever comes first. RK4 on
-    # (V [kt], s [ft]) written as one scan over (phase, step, stage), so that the
-    # compiled graph holds one copy of the gear solve.
+    # Lag phases in time: [0, t1) neither, [t1, t2) whichever comes first, by RK4
+    # on (V [kt], s [ft]); then the final phase (brakes and reverse) from v_end
+    # down to rest at Chebyshev-Lobatto speeds. All of it is ONE scan over
+    # stages, so that the compiled graph holds one copy of the gear solve.
     t1, t2 = jnp.minimum(t_b, t_r), jnp.maximum(t_b, t_r)
     n = lag_steps
+    m = speed_nodes
+    nodes, matrix, points, w = speed_rule(speed_nodes)
     h = jnp.concatenate([jnp.full(n, t1 / n), jnp.full(n, (t2 - t1) / n)])
     brakes = jnp.concatenate([jnp.zeros(n, bool), jnp.full(n, t_b <= t_r)])
     reverse = jnp.concatenate([jnp.zeros(n, bool), jnp.full(n, t_r < t_b)])
@@ -151,43 +154,44 @@ def _landing_scalar(ac, soil, weight, altitude, v_td, inflation, slope, all_main
     stage_w = jnp.array([1.0, 2.0, 2.0, 1.0]) / 6.0
 
     def stage(carry, inputs):
-        v0, s0, kv, ks, dv, ds, sink, drag, status, u = carry
-        h_i, brake_i, rev_i, c, wgt, last = inputs
-        v_eval = jnp.maximum(v0 + c * h_i * kv, 0.0)
-        st, u = accel(v_eval, brake_i, rev_i, u)
+        v0, s0, kv, ks, dv, ds, u, u_prev, v_prev, v_prev2 = carry
+        h_i, brake_i, rev_i, c, wgt, last, final, t_node = inputs
+        v_end = jnp.maximum(v0, 0.0)
+        v_eval = jnp.where(final, v_end * t_node, jnp.maximum(v0 + c * h_i * kv, 0.0))
+        # Final phase: warm start extrapolated linearly from the two previous speeds.
+        dv_prev = v_prev - v_prev2
+        ratio = jnp.where(final & (dv_prev != 0), (v_eval - v_prev) / jnp.where(dv_prev != 0, dv_prev, 1.0), 0.0)
+        guess = u + (u - u_prev) * jnp.clip(ratio, -2.0, 2.0)
+        st, u_new = accel(v_eval, brake_i | final, rev_i | final, guess)
         kv, ks = st.accel_ft_s2 / FT_S_PER_KNOT, v_eval * FT_S_PER_KNOT
         dv, ds = dv + wgt * h_i * kv, ds + wgt * h_i * ks
-        sink = jnp.maximum(sink, st.main_sinkage_in)
-        drag = jnp.maximum(drag, st.nose_soil_drag_lb + st.main_soil_drag_lb)
-        status = jnp.maximum(status, st.status)
-        # After the 4th stage of a step, advance the state and reset the increments.
+        # After the 4th stage of an RK4 step, advance the state and reset the increments.
         v0, s0 = jnp.where(last, v0 + dv, v0), jnp.where(last, s0 + ds, s0)
         dv, ds = jnp.where(last, 0.0, dv), jnp.where(last, 0.0, ds)
-        return (v0, s0, kv, ks, dv, ds, sink, drag, status, u), None
+        out = (st.accel_ft_s2, st.main_sinkage_in, st.nose_soil_drag_lb + st.main_soil_drag_lb, st.status)
+        return (v0, s0, kv, ks, dv, ds, u_new, u, v_eval, v_prev), out
 
     reps = lambda x: jnp.repeat(x, 4)
     tiles = lambda x: jnp.tile(x, 2 * n)
-    inputs = (reps(h), reps(brakes), reps(reverse), tiles(stage_c), tiles(stage_w), tiles(jnp.arange(4) == 3))
+    lag = (reps(h), reps(brakes), reps(reverse), tiles(stage_c), tiles(stage_w), tiles(jnp.arange(4) == 3),
+           jnp.zeros(8 * n, bool), jnp.zeros(8 * n))
+    final = (jnp.zeros(m), jnp.zeros(m, bool), jnp.zeros(m, bool), jnp.zeros(m), jnp.zeros(m), jnp.zeros(m, bool),
+             jnp.ones(m, bool), jnp.asarray(nodes[::-1]))
+    inputs = tuple(jnp.concatenate([x, y]) for x, y in zip(lag, final))
     zero = jnp.zeros_like(v_td)
     u0 = _cold_start(ac, weight, v_td, sigma, ac.mu_rolling, zero, slope)
-    init = (v_td, zero, zero, zero, zero, zero, zero, zero, jnp.zeros((), jnp.int32), u0)
-    (v, s, _, _, _, _, sink, soil_drag, status, u), _ = jax.lax.scan(stage, init, inputs)
+    init = (v_td, zero, zero, zero, zero, zero, u0, u0, v_td, v_td)
+    (v, s, *_), (accels, sinks, drags, statuses) = jax.lax.scan(stage, init, inputs)
     stopped_in_lag = v <= 0
     v_end = jnp.maximum(v, 0.0)
-
-    # Final phase (brakes and reverse) from v_end down to rest, in speed.
-    nodes, matrix, points, w = speed_rule(speed_nodes)
-    speeds = v_end * jnp.asarray(nodes[::-1])
-    kw = {"ground_friction": braking, "thrust": lambda v: thrust_lbf(ac, v, sigma, reverse=True), "slope": slope}
-    _, states = _speed_sweep(ac, gears, weight, sigma, speeds, u, **kw)
-    a_nodes = states.accel_ft_s2[::-1]
+    a_nodes = accels[8 * n:][::-1]
     a = jnp.asarray(matrix) @ a_nodes
     decelerates = jnp.all(a < 0) & jnp.all(a_nodes[1:] < 0)
     a_safe = jnp.where(a < 0, -a, 1.0)
     v_end_fts = v_end * FT_S_PER_KNOT
     s_final = jnp.sum(w * v_end_fts * (v_end_fts * jnp.asarray(points)) / a_safe)
     t_final = jnp.sum(w * v_end_fts / a_safe)
-    status = jnp.maximum(status, jnp.max(states.status))
+    status = jnp.max(statuses)
     bad = status != Status.OK
     distance = jnp.where(stopped_in_lag, s, s + s_final)
     time = jnp.where(stopped_in_lag, t2, t2 + t_final)
@@ -197,8 +201,8 @@ def _landing_scalar(ac, soil, weight, altitude, v_td, inflation, slope, all_main
         time_s=jnp.where(bad, jnp.nan, jnp.where(finite, time, jnp.inf)),
         can_take_off=jnp.asarray(True),
         stall_speed_kt=jnp.asarray(jnp.nan),
-        max_main_sinkage_in=jnp.maximum(sink, jnp.max(states.main_sinkage_in)),
-        max_soil_drag_lb=jnp.maximum(soil_drag, jnp.max(states.nose_soil_drag_lb + states.main_soil_drag_lb)),
+        max_main_sinkage_in=jnp.max(sinks),
+        max_soil_drag_lb=jnp.max(drags),
         status=status,
     )
 
