@@ -3,7 +3,6 @@
 import time
 
 import numpy as np
-import pandas as pd
 import pytest
 
 import tiresoil_jax as ts
@@ -11,20 +10,7 @@ from tiresoil_jax import _calibrate as C
 
 
 def synthetic_runs(soil, count=20, seed=0, noise=0.0):
-    """Flight tests on ``soil``: takeoffs and landings of the reference aircraft."""
-    rng = np.random.default_rng(seed)
-    ac = ts.load_aircraft("c130e_reference")
-    op = np.where(np.arange(count) % 4 == 3, "landing", "takeoff")
-    w = rng.uniform(105e3, 140e3, count)
-    h = rng.uniform(0.0, 5000.0, count)
-    v = np.where(op == "takeoff", rng.uniform(80.0, 100.0, count), rng.uniform(95.0, 108.0, count))
-    p = rng.uniform(45.0, 90.0, count)
-    take = ts.takeoff_ground_roll(ac, soil, w, h, v, p).distance_ft
-    land = ts.landing_ground_roll(ac, soil, w, h, v, p).distance_ft
-    d = np.where(op == "takeoff", np.asarray(take), np.asarray(land))
-    d = d * (1.0 + noise * rng.standard_normal(count))
-    return pd.DataFrame({"operation": op, "aircraft": "c130e_reference", "gross_weight_lb": w, "altitude_ft": h,
-                         "speed_kt": v, "inflation_psi": p, "ground_roll_ft": d})
+    return C.synthetic_measurements(soil, count, seed=seed, noise=noise)
 
 
 @pytest.fixture(scope="module")

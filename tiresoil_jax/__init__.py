@@ -27,7 +27,13 @@ from ._bekker import (
     soil_forces,
     static_forces,
 )
-from ._calibrate import CalibrationResult, MeasurementError, calibrate, load_measurements
+from ._calibrate import (
+    CalibrationResult,
+    MeasurementError,
+    calibrate,
+    load_measurements,
+    synthetic_measurements,
+)
 from ._equilibrium import TireEquilibrium, tire_equilibrium
 from ._gear import GearState, gear_equilibrium, thrust_lbf
 from ._groundroll import GroundRoll, landing_ground_roll, takeoff_ground_roll
@@ -71,6 +77,7 @@ __all__ = [
     "soil_forces",
     "static_forces",
     "status_message",
+    "synthetic_measurements",
     "takeoff_ground_roll",
     "thrust_lbf",
     "tire_equilibrium",

@@ -111,6 +111,31 @@ def load_measurements(source):
     return frame
 
 
+def synthetic_measurements(soil: BekkerSoil, count: int = 20, *, seed: int = 0, noise: float = 0.0,
+                           aircraft: str = "c130e_reference"):
+    """Synthetic flight tests on ``soil``: a measurements DataFrame computed with the toolkit.
+
+    Every 4th run is a landing (touchdown 95-108 kt), the rest takeoffs
+    (lift-off 80-100 kt); gross weight 105,000-140,000 lb, altitude 0-5000 ft,
+    inflation 45-90 psi, all uniform random from ``seed``. ``noise`` is the
+    relative standard deviation of Gaussian errors added to the ground rolls.
+    """
+    import pandas as pd
+
+    rng = np.random.default_rng(seed)
+    ac = load_aircraft(aircraft)
+    op = np.where(np.arange(count) % 4 == 3, "landing", "takeoff")
+    w = rng.uniform(105e3, 140e3, count)
+    h = rng.uniform(0.0, 5000.0, count)
+    v = np.where(op == "takeoff", rng.uniform(80.0, 100.0, count), rng.uniform(95.0, 108.0, count))
+    p = rng.uniform(45.0, 90.0, count)
+    take = np.asarray(takeoff_ground_roll(ac, soil, w, h, v, p).distance_ft)
+    land = np.asarray(landing_ground_roll(ac, soil, w, h, v, p).distance_ft)
+    d = np.where(op == "takeoff", take, land) * (1.0 + noise * rng.standard_normal(count))
+    return pd.DataFrame({"operation": op, "aircraft": aircraft, "gross_weight_lb": w, "altitude_ft": h,
+                         "speed_kt": v, "inflation_psi": p, "ground_roll_ft": d})
+
+
 def _forward(kind, u):
     if kind == "log":
         return jnp.exp(u)
