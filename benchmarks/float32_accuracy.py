@@ -19,7 +19,7 @@ import numpy as np
 
 _CHILD = """
 import sys, numpy as np, jax
-from benchmarks.bench_tire_equilibrium import random_cases, run_jax
+from benchmarks.cases import random_tire_cases as random_cases, run_jax
 out = run_jax(random_cases(int(sys.argv[1]), seed=7))
 np.savez(sys.argv[2], drag=np.asarray(out.drag_lb, dtype=np.float64),
          sinkage=np.asarray(out.sinkage_in, dtype=np.float64), status=np.asarray(out.status),

@@ -5,7 +5,7 @@ nose/main split at each speed by brentq on the moment balance (Eq. 26), every
 tire by the scalar Model A equilibrium of ``reference.py`` (brentq on QUADPACK
 forces), and s = int V / a(V) dV by a 16-point Gauss-Legendre rule in speed (adaptive QUADPACK
 on the nested solves took over 4 minutes per roll).
-Scalar Python, one case at a time: the baseline of ``bench_ground_roll``.
+Scalar Python, one case at a time: the baseline of the takeoff benchmark in ``suite.py``.
 """
 
 from __future__ import annotations

@@ -46,7 +46,8 @@ def bracketed_newton(f_and_df: Callable, lo, hi, num_steps: int, x0=None):
     def body(_, c):
         return _newton_step(f_and_df, c)[0]
 
-    x, *_ = jax.lax.fori_loop(0, num_steps, body, carry)
+    # Unrolled: a handful of steps; XLA then sees (and its cost analysis counts) every one.
+    x, *_ = jax.lax.fori_loop(0, num_steps, body, carry, unroll=True)
     return x
 
 

@@ -1,0 +1,323 @@
+"""The benchmark suite: throughput, compile time, memory and FLOP/s of each kernel, against a
+plain NumPy/SciPy implementation of the same equations run in the same process.
+
+    python -m benchmarks [--quick] [--only NAME[,NAME]] [--json FILE] [--check REFERENCE.json]
+
+Every benchmark returns one row (a dict). The ratio column is JAX cases/s over
+baseline cases/s on the same cases; ``--check`` compares ratios (not absolute
+times: machines are noisy) with a committed reference and fails when one drops
+by more than 30 %.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+import pathlib
+import platform
+import time
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+import tiresoil_jax as ts
+from benchmarks import reference as ref
+from benchmarks import reference_groundroll as refgr
+
+#: A ratio may fall to this fraction of the reference before --check fails.
+REGRESSION_FLOOR = 0.7
+
+
+def machine() -> dict:
+    """CPU model, cores, clock, a peak double-precision FLOP/s estimate, JAX version and backend."""
+    model, mhz, flags = platform.processor() or platform.machine(), None, ""
+    try:
+        text = pathlib.Path("/proc/cpuinfo").read_text()
+        for line in text.splitlines():
+            key, _, value = line.partition(":")
+            key, value = key.strip(), value.strip()
+            if key == "model name" and model in ("", platform.machine(), platform.processor()):
+                model = value
+            elif key == "cpu MHz" and mhz is None:
+                mhz = float(value)
+            elif key == "flags" and not flags:
+                flags = value
+    except OSError:
+        pass
+    cores = os.cpu_count() or 1
+    # FP64 FLOPs per cycle per core: 2 FMA units x lanes x 2 (AVX-512: 8 lanes, AVX2: 4, else SSE2: 2).
+    lanes = 8 if "avx512f" in flags.split() else 4 if "avx2" in flags.split() else 2
+    peak = cores * (mhz or 0.0) * 1e6 * 2 * lanes * 2 if mhz else None
+    return {
+        "cpu": model, "cores": cores, "cpu_mhz": mhz, "peak_fp64_flops_estimate": peak,
+        "jax": jax.__version__, "backend": jax.default_backend(),
+        "devices": [str(d) for d in jax.devices()],
+        "dtype": "float64" if jax.config.jax_enable_x64 else "float32",
+    }
+
+
+def _costs(compiled) -> dict:
+    ca = compiled.cost_analysis()
+    ca = ca[0] if isinstance(ca, list) else ca
+    mem = compiled.memory_analysis()
+    peak = None
+    if mem is not None:
+        peak = int(mem.argument_size_in_bytes + mem.output_size_in_bytes + mem.temp_size_in_bytes)
+    return {"xla_flops": float(ca.get("flops", 0.0)), "xla_transcendentals": float(ca.get("transcendentals", 0.0)),
+            "peak_memory_bytes": peak}
+
+
+def _timed(jitted, args, repeats, kwargs=None):
+    """(output, compile_s, best run_s, cost dict) of a jitted function on args."""
+    kwargs = kwargs or {}
+    t0 = time.perf_counter()
+    compiled = jitted.lower(*args, **kwargs).compile()
+    compile_s = time.perf_counter() - t0
+    out = jax.block_until_ready(compiled(*args))
+    best = np.inf
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        jax.block_until_ready(compiled(*args))
+        best = min(best, time.perf_counter() - t0)
+    _LAST_JAX[0] = lambda: jax.block_until_ready(compiled(*args))
+    return out, compile_s, best, _costs(compiled)
+
+
+# The last compiled JAX call, re-timed between baseline chunks (see _baseline).
+_LAST_JAX = [None]
+
+
+def _baseline(fn, items, chunks=3):
+    """(outputs, seconds per item of the fastest chunk, best JAX re-run time).
+
+    The baseline runs in ``chunks`` equal chunks, each followed by a re-run of the
+    last timed JAX call: both sides take their best over the same stretch of
+    time, so a slow spell of a shared machine moves both and the ratio holds.
+    """
+    items = list(items)
+    size = max(len(items) // chunks, 1)
+    outs, best, best_jax = [], np.inf, np.inf
+    for start in range(0, size * chunks, size):
+        part = items[start:start + size]
+        if not part:
+            break
+        t0 = time.perf_counter()
+        outs.extend(fn(x) for x in part)
+        best = min(best, (time.perf_counter() - t0) / len(part))
+        t0 = time.perf_counter()
+        _LAST_JAX[0]()
+        best_jax = min(best_jax, time.perf_counter() - t0)
+    return outs, best, best_jax
+
+
+def _row(name, cases, compile_s, run_s, costs, baseline_cases=None, baseline_s=None, agreement=None,
+         loop_free=False, note=""):
+    rate = cases / run_s
+    row = {"name": name, "cases": cases, "compile_s": compile_s, "run_s": run_s, "cases_per_s": rate, **costs}
+    if baseline_s is not None:
+        row["baseline_cases"] = baseline_cases
+        row["baseline_cases_per_s"] = baseline_cases / baseline_s
+        row["ratio_vs_baseline"] = rate / row["baseline_cases_per_s"]
+    row["agreement"] = agreement
+    # XLA counts a while-loop body once: FLOP/s are exact only for loop-free kernels.
+    row["flops_exact"] = loop_free
+    row["achieved_flops_per_s"] = costs["xla_flops"] / run_s if costs.get("xla_flops") else None
+    row["achieved_transcendentals_per_s"] = (costs["xla_transcendentals"] / run_s
+                                             if costs.get("xla_transcendentals") else None)
+    row["note"] = note
+    return row
+
+
+# --- Model A --------------------------------------------------------------------------------
+
+
+def bench_bekker_integral(quick: bool) -> dict:
+    n_cases = 1_000_000
+    rng = np.random.default_rng(0)
+    theta, dtheta, n = rng.uniform(0, 0.6, n_cases), rng.uniform(0.01, 0.8, n_cases), rng.uniform(0.2, 1.9, n_cases)
+    f = jax.jit(ts.bekker_integral)
+    out, c_s, r_s, costs = _timed(f, (jnp.asarray(theta), jnp.asarray(dtheta), jnp.asarray(n)), 5)
+    # Baseline: vectorised NumPy Gauss-Legendre would be this same algorithm; what a user writes
+    # with SciPy is QUADPACK with the algebraic end-point weight, one case at a time.
+    m = 3000
+    want, per, r_again = _baseline(lambda i: ref.bekker_integral(theta[i], dtheta[i], n[i]), range(m), chunks=5)
+    b_s, r_s = per * m, min(r_s, r_again)
+    agree = float(np.max(np.abs(np.asarray(out[:m]) / np.array(want) - 1)))
+    return _row("bekker_integral", n_cases, c_s, r_s, costs, m, b_s, agree, loop_free=True,
+                note="baseline: scipy.integrate.quad (algebraic weight) per case")
+
+
+def _force_cases(count):
+    rng = np.random.default_rng(1)
+    theta = rng.uniform(0.0, 0.5, count)
+    dtheta = rng.uniform(0.05, 0.5, count)
+    speed = rng.uniform(0.0, 150.0, count)
+    return theta, dtheta, speed
+
+
+def bench_soil_forces(quick: bool) -> dict:
+    n_cases = 50_000 if quick else 500_000
+    tire = ts.Tire(28.0, 20.0, 60.0, 6.0)
+    sand = ts.bekker_soil("paper_sand")
+    theta, dtheta, speed = _force_cases(n_cases)
+
+    def forces(v, th, dth):
+        out = ts.soil_forces(tire, sand, v, th, dth)
+        return out.drag_lb, out.vertical_lb
+
+    args = tuple(jnp.asarray(x) for x in (speed, theta, dtheta))
+    out, c_s, r_s, costs = _timed(jax.jit(forces), args, 5)
+    m = 1000
+    rho = float(sand.density_slug_ft3)
+    want, per, r_again = _baseline(lambda i: ref.forces(28.0, 20.0, 60.0, 6.0, 0.0, 33.0, 1.0, rho, speed[i], theta[i],
+                                               dtheta[i]), range(m), chunks=5)
+    b_s, r_s = per * m, min(r_s, r_again)
+    agree = float(np.max(np.abs(np.asarray(out[0][:m]) - np.array([w[0] for w in want]))
+                         / np.maximum(np.abs([w[0] for w in want]), 1.0)))
+    return _row("soil_forces", n_cases, c_s, r_s, costs, m, b_s, agree, loop_free=True,
+                note="capped Model A forces of given states; baseline: QUADPACK on min(p, P) per case")
+
+
+def bench_tire_equilibrium(quick: bool) -> dict:
+    from benchmarks.cases import random_tire_cases
+
+    n_cases = 20_000 if quick else 100_000
+    cases = random_tire_cases(n_cases)
+    x = jnp.asarray(cases)
+    tire = ts.Tire(x[:, 2], x[:, 3], x[:, 4], x[:, 5])
+    soil = ts.BekkerSoil(x[:, 6], x[:, 7], x[:, 8], x[:, 9])
+    from tiresoil_jax._equilibrium import _equilibrium_batched, _leaves
+
+    leaves = _leaves(tire, soil, x[:, 0], x[:, 1])
+    out, c_s, r_s, costs = _timed(_equilibrium_batched, (leaves,), 5)
+    m = 30 if quick else 60
+
+    def scipy_case(c):
+        load, v, r, b, p_i, p_c, k_c, k_phi, n, rho = c
+        return ref.equilibrium(r, b, p_i, p_c, k_c, k_phi, n, rho, load, v)
+
+    base, per, r_again = _baseline(scipy_case, cases[:m], chunks=5)
+    b_s, r_s = per * m, min(r_s, r_again)
+    want = np.array([b_["drag_lb"] if b_ else np.nan for b_ in base])
+    agree = float(np.nanmax(np.abs(np.asarray(out.drag_lb[:m]) - want) / np.maximum(np.abs(want), 1e-300)))
+    return _row("tire_equilibrium", n_cases, c_s, r_s, costs, m, b_s, agree,
+                note="random tires/soils/loads/speeds; baseline: brentq on QUADPACK forces per case")
+
+
+# --- ground rolls ---------------------------------------------------------------------------
+
+
+def _roll_cases(count, seed=0):
+    rng = np.random.default_rng(seed)
+    return (rng.uniform(100e3, 155e3, count), rng.uniform(0.0, 6000.0, count), rng.uniform(80.0, 105.0, count),
+            rng.uniform(40.0, 100.0, count))
+
+
+def _roll(landing: bool, quick: bool) -> dict:
+    from tiresoil_jax._groundroll import LAG_STEPS, SPEED_NODES, _ground_roll_batched
+
+    n_cases = 1024 if quick else 10_000
+    ac = ts.load_aircraft("c130e_reference")
+    sand = ts.bekker_soil("paper_sand")
+    w, h, v, p = _roll_cases(n_cases)
+    if landing:
+        v = v + 5.0
+    as_array = lambda t: tuple(jnp.asarray(x, dtype=float) for x in jax.tree_util.tree_leaves(t))
+    args = (as_array(ac), as_array(sand), tuple(jnp.asarray(x) for x in (w, h, v, p, np.zeros(n_cases))))
+    kw = {"landing": landing, "hard_runway": False, "all_main": True, "speed_nodes": SPEED_NODES,
+          "lag_steps": LAG_STEPS}
+    out, c_s, r_s, costs = _timed(_ground_roll_batched, args, 3, kw)
+    name = "landing_ground_roll" if landing else "takeoff_ground_roll"
+    if landing:
+        return _row(name, n_cases, c_s, r_s, costs,
+                    note="paper's sand, random weight/altitude/speed/inflation; no SciPy landing baseline yet")
+    m = 2 if quick else 3
+    ac_dict = {f.name: float(getattr(ac, f.name)) for f in dataclasses.fields(ac)}
+    soil = {f: float(getattr(sand, f)) for f in ("k_c", "k_phi", "n", "density_slug_ft3")}
+    want, per, r_again = _baseline(lambda i: refgr.takeoff_distance_ft(ac_dict, soil, w[i], h[i], v[i], p[i]),
+                                   range(m), chunks=m)
+    want, b_s, r_s = np.array(want), per * m, min(r_s, r_again)
+    agree = float(np.max(np.abs(np.asarray(out.distance_ft[:m]) / want - 1)))
+    return _row(name, n_cases, c_s, r_s, costs, m, b_s, agree,
+                note="paper's sand; baseline: brentq moment balance + QUADPACK tires + 16-point Gauss in speed")
+
+
+def bench_takeoff(quick: bool) -> dict:
+    return _roll(False, quick)
+
+
+def bench_landing(quick: bool) -> dict:
+    return _roll(True, quick)
+
+
+# --- calibration ----------------------------------------------------------------------------
+
+
+def bench_calibration(quick: bool) -> dict:
+    truth = ts.replace(ts.bekker_soil("paper_sand"), k_phi=26.0, n=1.15)
+    runs = ts.synthetic_measurements(truth, 20)
+    t0 = time.perf_counter()
+    fit = ts.calibrate(runs, params=("k_phi", "n"), initial=ts.replace(truth, k_phi=40.0, n=0.9))
+    first = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    ts.calibrate(runs, params=("k_phi", "n"), initial=ts.replace(truth, k_phi=40.0, n=0.9))
+    again = time.perf_counter() - t0
+    err = max(abs(fit.params["k_phi"] / 26.0 - 1), abs(fit.params["n"] / 1.15 - 1))
+    costs = {"xla_flops": 0.0, "xla_transcendentals": 0.0, "peak_memory_bytes": None}
+    row = _row("calibration_fit", 1, first - again, again, costs, agreement=err,
+               note=f"k_phi, n from 20 runs (15 takeoffs, 5 landings), {fit.iterations} iterations; "
+               f"first fit with compile {first:.1f} s (target < 30 s)")
+    row["first_fit_with_compile_s"] = first
+    return row
+
+
+def bench_not_built(name, issue):
+    return {"name": name, "skipped": f"not built yet ({issue})"}
+
+
+BENCHMARKS = {
+    "bekker_integral": bench_bekker_integral,
+    "soil_forces": bench_soil_forces,
+    "tire_equilibrium": bench_tire_equilibrium,
+    "takeoff_ground_roll": bench_takeoff,
+    "landing_ground_roll": bench_landing,
+    "calibration_fit": bench_calibration,
+    "model_b_contact": lambda quick: bench_not_built("model_b_contact", "Model B issue"),
+    "default_sweep": lambda quick: bench_not_built("default_sweep", "sweep issue"),
+}
+
+
+def table(rows) -> str:
+    head = (f"{'benchmark':22s} {'cases':>8s} {'compile s':>9s} {'run s':>8s} {'cases/s':>10s} "
+            f"{'baseline/s':>10s} {'ratio':>9s} {'GFLOP/s':>8s} {'peak MB':>8s} {'agreement':>9s}")
+    lines = [head, "-" * len(head)]
+    for r in rows:
+        if "skipped" in r:
+            lines.append(f"{r['name']:22s} {r['skipped']}")
+            continue
+        fmt = lambda x, f: (f.format(x) if x is not None else "-")
+        gflops = r["achieved_flops_per_s"] / 1e9 if r.get("achieved_flops_per_s") else None
+        mb = r["peak_memory_bytes"] / 2**20 if r.get("peak_memory_bytes") else None
+        lines.append(
+            f"{r['name']:22s} {r['cases']:8d} {r['compile_s']:9.1f} {r['run_s']:8.3f} {r['cases_per_s']:10.4g} "
+            f"{fmt(r.get('baseline_cases_per_s'), '{:10.4g}'):>10s} {fmt(r.get('ratio_vs_baseline'), '{:9.4g}'):>9s} "
+            f"{fmt(gflops, '{:8.3g}') + ('' if r['flops_exact'] else '*'):>8s} {fmt(mb, '{:8.1f}'):>8s} "
+            f"{fmt(r.get('agreement'), '{:9.1e}'):>9s}")
+    lines.append("* loop kernels: XLA's cost analysis counts each while-loop body once, so their FLOP/s are "
+                 "a lower bound (per iteration); loop-free kernels are exact.")
+    return "\n".join(lines)
+
+
+def check(rows, reference_path) -> list[str]:
+    """Names whose ratio vs baseline fell below REGRESSION_FLOOR x the reference's."""
+    reference = {r["name"]: r for r in json.loads(pathlib.Path(reference_path).read_text())["results"]}
+    failures = []
+    for r in rows:
+        ref_row = reference.get(r["name"], {})
+        if "ratio_vs_baseline" in r and "ratio_vs_baseline" in ref_row:
+            if r["ratio_vs_baseline"] < REGRESSION_FLOOR * ref_row["ratio_vs_baseline"]:
+                failures.append(f"{r['name']}: ratio {r['ratio_vs_baseline']:.4g} < {REGRESSION_FLOOR} x reference "
+                                f"{ref_row['ratio_vs_baseline']:.4g}")
+    return failures
