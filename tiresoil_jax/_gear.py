@@ -115,6 +115,11 @@ def _tire_loads(gears, frame, nose_load):
     return jnp.maximum(loads, floor)
 
 
+def _moment(gears, frame, wheelbase, h_cg, nose_load, drag_per_tire):
+    """Eq. 26 residual [ft lb] at nose load N with the soil drag of each tire (2,)."""
+    return wheelbase * nose_load + frame.moment0 - h_cg * jnp.sum(gears.drag_tires * drag_per_tire)
+
+
 def _forces_and_slopes(gears, q, x):
     """Soil forces of both tires and their derivatives along the path, (2,) each."""
     def forces(x):
@@ -133,12 +138,11 @@ def _residual(gears, frame, q, wheelbase, h_cg, u, unloaded):
     """
     x, nose_load = u[:2], u[2]
     f = jax.vmap(_path_forces, in_axes=(0, None, 0))(gears.path, q, x)
-    loads = _tire_loads(gears, frame, nose_load)
-    r_tires = jnp.log(f.vertical_lb) - jnp.log(loads)
-    scale = wheelbase * jnp.maximum(frame.on_wheels, 1.0)
-    moment = wheelbase * nose_load + frame.moment0 - h_cg * jnp.sum(gears.drag_tires * f.drag_lb)
+    r_tires = jnp.log(f.vertical_lb) - jnp.log(_tire_loads(gears, frame, nose_load))
+    w1 = jnp.maximum(frame.on_wheels, 1.0)
+    moment = _moment(gears, frame, wheelbase, h_cg, nose_load, f.drag_lb)
     r3 = jnp.where(unloaded < 0, nose_load, jnp.where(unloaded > 0, nose_load - frame.on_wheels, moment / wheelbase))
-    return jnp.concatenate([r_tires, (r3 * wheelbase / scale)[None]])
+    return jnp.concatenate([r_tires, (r3 / w1)[None]])
 
 
 def _newton(gears, frame, q, wheelbase, h_cg, u0):
@@ -157,7 +161,7 @@ def _newton(gears, frame, q, wheelbase, h_cg, u0):
         a = jnp.where(jnp.isfinite(a) & (a > 0), a, 1.0)
         # d r / d N: -1/N for the nose tire, +1/(W' - N) for the main tire.
         dr_dn = jnp.stack([-1.0, 1.0]) / (loads * gears.tires)
-        moment = wheelbase * nose_load + frame.moment0 - h_cg * jnp.sum(gears.drag_tires * f.drag_lb)
+        moment = _moment(gears, frame, wheelbase, h_cg, nose_load, f.drag_lb)
         c = h_cg * gears.drag_tires * df.drag_lb  # d(moment)/dx = -c
         # dx = (-r - dr_dn dN) / a, then wheelbase dN + sum(c (r + dr_dn dN) / a) = -moment.
         denom = wheelbase + jnp.sum(c * dr_dn / a)
@@ -169,25 +173,25 @@ def _newton(gears, frame, q, wheelbase, h_cg, u0):
         # The moment balance wants N < 0 (nose lifts) or N > W - L.
         unloaded = jnp.where((nose_load <= 0) & (moment > 0), -1,
                              jnp.where((nose_load >= w_on) & (moment < 0), 1, 0)).astype(jnp.int32)
-        r3 = jnp.where(unloaded != 0, 0.0, moment / jnp.maximum(w_on * wheelbase, wheelbase))
+        r3 = jnp.where(unloaded != 0, 0.0, moment / (wheelbase * jnp.maximum(w_on, 1.0)))
         res = jnp.max(jnp.abs(jnp.concatenate([jnp.where(overloaded, 0.0, r), r3[None]])))
         return jnp.concatenate([x_new, n_new[None]]), res, unloaded, overloaded
 
     def cond(state):
-        _, res, _, _, overloaded, i = state
+        _, res, _, overloaded, i = state
         # res is the residual where the last step started: one Newton step from
         # res <= _STEP_TOL lands at the round-off floor (quadratic convergence).
         return (i < _MAX_STEPS) & (res > _STEP_TOL) & ~jnp.any(overloaded)
 
     def body(state):
-        u, res, _, _, _, i = state
-        u_new, res_new, unloaded, overloaded = step(u)
-        # res_new is the residual at u (where the step started), so keep u's successor.
-        return u_new, res_new, res, unloaded, overloaded, i + 1
+        u, *_, i = state
+        # The residual returned is the one at u, where the step started.
+        u_new, res, unloaded, overloaded = step(u)
+        return u_new, res, unloaded, overloaded, i + 1
 
     big = jnp.asarray(jnp.inf, u0.dtype)
-    init = (u0, big, big, jnp.zeros((), jnp.int32), jnp.zeros(2, bool), jnp.zeros((), jnp.int32))
-    u, _, _, unloaded, overloaded, steps = jax.lax.while_loop(cond, body, init)
+    init = (u0, big, jnp.zeros((), jnp.int32), jnp.zeros(2, bool), jnp.zeros((), jnp.int32))
+    u, _, unloaded, overloaded, steps = jax.lax.while_loop(cond, body, init)
     return u, unloaded, overloaded, steps
 
 
@@ -214,7 +218,7 @@ def _solve(gears, frame, q, wheelbase, h_cg, u0):
     return u, unloaded, overloaded
 
 
-def _state(ac, gears, frame, q, weight_lb, thrust, u, unloaded, overloaded) -> GearState:
+def _state(gears, frame, q, weight_lb, thrust, u, unloaded, overloaded) -> GearState:
     """GearState of a solved (or hard-runway) split."""
     nose_load = jnp.clip(u[2], 0.0, frame.on_wheels)
     if gears is None:
@@ -260,10 +264,10 @@ def _gear_step(ac, gears, weight_lb, speed_kt, density_ratio, *, ground_friction
         nose = -frame.moment0 / ac.wheelbase_ft
         unloaded = jnp.where(nose < 0, -1, jnp.where(nose > frame.on_wheels, 1, 0)).astype(jnp.int32)
         u = jnp.stack([jnp.zeros_like(nose), jnp.zeros_like(nose), nose])
-        return _state(ac, None, frame, None, weight_lb, thrust, u, unloaded, None), u
+        return _state(None, frame, None, weight_lb, thrust, u, unloaded, None), u
     q = dynamic_pressure_psi(gears.path.rho[0], speed_kt)
     u, unloaded, overloaded = _solve(gears, frame, q, ac.wheelbase_ft, ac.cg_height_ft, u0)
-    return _state(ac, gears, frame, q, weight_lb, thrust, u, unloaded, overloaded), u
+    return _state(gears, frame, q, weight_lb, thrust, u, unloaded, overloaded), u
 
 
 def _cold_start(ac, weight_lb, speed_kt, density_ratio, ground_friction, thrust, slope):
