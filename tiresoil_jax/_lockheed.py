@@ -165,12 +165,14 @@ def write_calibration(fitted: dict, residuals: dict, path=None) -> pathlib.Path:
 
 
 def run_calibration(path=None):
-    """Fit both operations from the data file's estimates and write the calibration file."""
+    """Fit takeoff, then landing on the result, from the data file's estimates; write the calibration file."""
     ac = load_aircraft("c130e_reference")
     tables = load_tables()
     fitted, residuals = {}, {}
-    for operation in CALIBRATED:
-        _, fitted[operation], residuals[operation] = calibrate(ac, tables, operation)
+    # Takeoff first: the landing's reverse thrust lapses with the thrust density exponent
+    # that the takeoff fit sets, so the landing is fitted on the takeoff-calibrated aircraft.
+    for operation in ("takeoff", "landing"):
+        ac, fitted[operation], residuals[operation] = calibrate(ac, tables, operation)
     return write_calibration(fitted, residuals, path), fitted, residuals
 
 
