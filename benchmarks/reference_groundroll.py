@@ -5,7 +5,8 @@ nose/main split at each speed by brentq on the moment balance (Eq. 26), every
 tire by the scalar Model A equilibrium of ``reference.py`` (brentq on QUADPACK
 forces), and s = int V / a(V) dV by a 16-point Gauss-Legendre rule in speed (adaptive QUADPACK
 on the nested solves took over 4 minutes per roll).
-Scalar Python, one case at a time: the baseline of the takeoff benchmark in ``suite.py``.
+Landing: the lags by ``scipy.integrate.solve_ivp``, then Gauss-Legendre in speed.
+Scalar Python, one case at a time: the baseline of the ground-roll benchmarks in ``suite.py``.
 """
 
 from __future__ import annotations
@@ -13,6 +14,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from scipy.integrate import solve_ivp
 from scipy.optimize import brentq
 
 from benchmarks import reference as ref
@@ -26,16 +28,18 @@ def density_ratio(altitude_ft):
     return theta ** (9.80665 / (287.05287 * 0.0065) - 1.0)
 
 
-def acceleration(ac: dict, soil: dict, weight, v_kt, sigma, p_i):
-    """a(V) [ft/s^2] of a takeoff roll (mu_r friction, forward thrust); None if a tire is overloaded."""
+def acceleration(ac: dict, soil: dict, weight, v_kt, sigma, p_i, mu=None, thrust=None):
+    """a(V) [ft/s^2]: mu_r friction and forward thrust unless ``mu`` / ``thrust`` [lbf] are given;
+    None if a tire is overloaded."""
     q = 0.5 * RHO0 * sigma * (v_kt * ref.KT) ** 2
     s = ac["wing_area_ft2"]
     lift, drag = q * s * ac["cl_ground"], q * s * ac["cd_ground"]
     m0 = q * s * ac["mean_chord_ft"] * ac["cm_ground"]
-    thrust = ac["n_engines"] * sigma ** ac["thrust_density_exponent"] * (
-        ac["thrust_static_lbf"] + ac["thrust_per_kt_lbf"] * v_kt + ac["thrust_per_kt2_lbf"] * v_kt**2)
+    if thrust is None:
+        thrust = ac["n_engines"] * sigma ** ac["thrust_density_exponent"] * (
+            ac["thrust_static_lbf"] + ac["thrust_per_kt_lbf"] * v_kt + ac["thrust_per_kt2_lbf"] * v_kt**2)
     w_on = max(weight - lift, 0.0)
-    friction = ac["mu_rolling"] * w_on
+    friction = (ac["mu_rolling"] if mu is None else mu) * w_on
     p_c = ac["carcass_fraction_of_rated"]
 
     def tire_drag(gear, load):
@@ -80,3 +84,42 @@ def takeoff_distance_ft(ac: dict, soil: dict, weight, altitude_ft, v_lof_kt, p_i
             return math.inf
         total += 0.5 * v_lof_kt * wi * v * ref.KT * ref.KT / a
     return total
+
+
+def landing_distance_ft(ac: dict, soil: dict, weight, altitude_ft, v_td_kt, p_i, nodes=16):
+    """Landing ground roll [ft]: the free-roll and single-aid lags by scipy's solve_ivp in time,
+    then brakes (K mu_b) and reverse thrust down to rest by an n-point Gauss-Legendre rule in speed."""
+    sigma = density_ratio(altitude_ft)
+    t_b, t_r = ac["brake_delay_s"], ac["reverse_delay_s"]
+    braking = ac["brake_effectiveness"] * ac["mu_braking"]
+    reverse = -ac["n_engines"] * sigma ** ac["thrust_density_exponent"] * ac["reverse_thrust_lbf"]
+
+    def config(brakes, rev):
+        return {"mu": braking if brakes else ac["mu_rolling"], "thrust": reverse if rev else 0.0}
+
+    t1, t2 = min(t_b, t_r), max(t_b, t_r)
+    phases = [(0.0, t1, config(False, False)), (t1, t2, config(t_b <= t_r, t_r < t_b))]
+    v, s = v_td_kt * ref.KT, 0.0
+    for start, end, kw in phases:
+        if end <= start:
+            continue
+
+        def rhs(_, y, kw=kw):
+            a = acceleration(ac, soil, weight, max(y[0], 0.0) / ref.KT, sigma, p_i, **kw)
+            return [a, max(y[0], 0.0)]
+
+        sol = solve_ivp(rhs, (start, end), [v, s], rtol=1e-6, atol=1e-6)
+        v, s = sol.y[0, -1], sol.y[1, -1]
+    if v <= 0:
+        return s
+    x, w = np.polynomial.legendre.leggauss(nodes)
+    v_end_kt = v / ref.KT
+    for xi, wi in zip(x, w):
+        u = 0.5 * v_end_kt * (xi + 1.0)
+        a = acceleration(ac, soil, weight, u, sigma, p_i, **config(True, True))
+        if a is None:
+            return math.nan
+        if a >= 0:
+            return math.inf
+        s += 0.5 * v_end_kt * wi * u * ref.KT * ref.KT / -a
+    return s

@@ -230,18 +230,20 @@ def _roll(landing: bool, quick: bool) -> dict:
           "lag_steps": LAG_STEPS}
     out, c_s, r_s, costs = _timed(_ground_roll_batched, args, 3, kw)
     name = "landing_ground_roll" if landing else "takeoff_ground_roll"
-    if landing:
+    if landing and quick:  # one SciPy landing takes 30-40 s: full mode only
         return _row(name, n_cases, c_s, r_s, costs,
-                    note="paper's sand, random weight/altitude/speed/inflation; no SciPy landing baseline yet")
-    m = 2 if quick else 3
+                    note="paper's sand, random weight/altitude/speed/inflation; SciPy baseline in full mode only")
+    m = 1 if landing else 2 if quick else 3
     ac_dict = {f.name: float(getattr(ac, f.name)) for f in dataclasses.fields(ac)}
     soil = {f: float(getattr(sand, f)) for f in ("k_c", "k_phi", "n", "density_slug_ft3")}
-    want, per, r_again = _baseline(lambda i: refgr.takeoff_distance_ft(ac_dict, soil, w[i], h[i], v[i], p[i]),
+    scipy_roll = refgr.landing_distance_ft if landing else refgr.takeoff_distance_ft
+    want, per, r_again = _baseline(lambda i: scipy_roll(ac_dict, soil, w[i], h[i], v[i], p[i]),
                                    range(m), chunks=m)
     want, b_s, r_s = np.array(want), per * m, min(r_s, r_again)
     agree = float(np.max(np.abs(np.asarray(out.distance_ft[:m]) / want - 1)))
     return _row(name, n_cases, c_s, r_s, costs, m, b_s, agree,
-                note="paper's sand; baseline: brentq moment balance + QUADPACK tires + 16-point Gauss in speed")
+                note="paper's sand; baseline: brentq moment balance + QUADPACK tires + 16-point Gauss in speed"
+                + (" (lags by solve_ivp)" if landing else ""))
 
 
 def bench_takeoff(quick: bool) -> dict:
