@@ -23,7 +23,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ._aircraft import Aircraft, bundled_aircraft_names, load_aircraft
-from ._groundroll import landing_ground_roll, takeoff_ground_roll
+from ._groundroll import _OPERATION_RULES, landing_ground_roll, takeoff_ground_roll
 from ._params import BekkerSoil
 from ._presets import bekker_soil
 
@@ -91,10 +91,11 @@ def load_measurements(source):
             row = int(np.flatnonzero(low.to_numpy())[0])
             allowed = "must be >= 0" if column == "weight" else "must be > 0"
             raise bad(row, column, float(frame[column][row]), allowed)
-    altitude = frame["altitude_ft"]
-    if ((altitude < -2000) | (altitude > 36089)).any():
-        row = int(np.flatnonzero(((altitude < -2000) | (altitude > 36089)).to_numpy())[0])
-        raise bad(row, "altitude_ft", float(altitude[row]), "is outside [-2000, 36089] ft (ISA troposphere)")
+    altitude_rule = _OPERATION_RULES["altitude_ft"]  # the ground rolls' own bound (ISA troposphere)
+    outside = ~altitude_rule.ok(frame["altitude_ft"].to_numpy())
+    if outside.any():
+        row = int(np.flatnonzero(outside)[0])
+        raise bad(row, "altitude_ft", float(frame["altitude_ft"][row]), f"is outside {altitude_rule} ft")
     for row, op in enumerate(frame["operation"]):
         if op not in ("takeoff", "landing"):
             raise bad(row, "operation", op, "must be 'takeoff' or 'landing'")
@@ -129,9 +130,11 @@ def synthetic_measurements(soil: BekkerSoil, count: int = 20, *, seed: int = 0, 
     h = rng.uniform(0.0, 5000.0, count)
     v = np.where(op == "takeoff", rng.uniform(80.0, 100.0, count), rng.uniform(95.0, 108.0, count))
     p = rng.uniform(45.0, 90.0, count)
-    take = np.asarray(takeoff_ground_roll(ac, soil, w, h, v, p).distance_ft)
-    land = np.asarray(landing_ground_roll(ac, soil, w, h, v, p).distance_ft)
-    d = np.where(op == "takeoff", take, land) * (1.0 + noise * rng.standard_normal(count))
+    d = np.empty(count)
+    for name, roll in (("takeoff", takeoff_ground_roll), ("landing", landing_ground_roll)):
+        i = op == name
+        d[i] = np.asarray(roll(ac, soil, w[i], h[i], v[i], p[i]).distance_ft)
+    d = d * (1.0 + noise * rng.standard_normal(count))
     return pd.DataFrame({"operation": op, "aircraft": aircraft, "gross_weight_lb": w, "altitude_ft": h,
                          "speed_kt": v, "inflation_psi": p, "ground_roll_ft": d})
 

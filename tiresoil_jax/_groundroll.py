@@ -2,8 +2,9 @@
 
 At each ground speed the gear equilibrium (``_gear``) gives the acceleration
 a(V). The ground roll is s = int V / a(V) dV and t = int 1 / a(V) dV. a(V) is
-smooth, 1 / a(V) is not where a gets small, so a(V) is solved at a few
-Chebyshev-Lobatto speeds and interpolated (barycentric formula), and the
+bounded and smooth between Model A's regime changes (kinks where a tire reaches
+its critical speed or unflattens), 1 / a(V) is not where a gets small, so a(V)
+is solved at Chebyshev-Lobatto speeds and interpolated (barycentric formula), and the
 integrals of the interpolant are taken with a 48-point composite Gauss-Legendre
 rule: the expensive gear solves scale with the node count only. The solves run
 in order of speed in a ``lax.scan``, each warm-started from the previous one.
@@ -68,24 +69,30 @@ class GroundRoll(NamedTuple):
     status: jax.Array
 
 
+def _roll_integrals(accel_magnitude, v_top_kt, points, weights):
+    """(s [ft], t [s]) = (int V / |a| dV, int dV / |a|) over [0, v_top] from |a| at the rule's points."""
+    v_fts = v_top_kt * FT_S_PER_KNOT
+    distance = jnp.sum(weights * v_fts * (v_fts * jnp.asarray(points)) / accel_magnitude)
+    time = jnp.sum(weights * v_fts / accel_magnitude)
+    return distance, time
+
+
 SPEED_NODES = 25
 LAG_STEPS = 4
 
 
-def _speed_sweep(ac, gears, weight, sigma, speeds, u0, **kw):
+def _speed_sweep(ac, gears, weight, sigma, speeds, u0, *, ground_friction, thrust_fn, slope):
     """Gear states at ``speeds`` (in the order given), each solve warm-started by
-    linear extrapolation from the two before it. Returns (last u, states)."""
+    linear extrapolation from the two before it."""
     def body(carry, v):
         u1, u0, v1, v0 = carry
-        slope = jnp.where(v1 != v0, (v - v1) / jnp.where(v1 != v0, v1 - v0, 1.0), 0.0)
-        guess = u1 + (u1 - u0) * slope
-        state, u = _gear_step(ac, gears, weight, v, sigma, ground_friction=kw["ground_friction"],
-                              thrust=kw["thrust"](v), slope=kw["slope"], u0=guess)
+        ratio = jnp.where(v1 != v0, (v - v1) / jnp.where(v1 != v0, v1 - v0, 1.0), 0.0)
+        state, u = _gear_step(ac, gears, weight, v, sigma, ground_friction=ground_friction, thrust=thrust_fn(v),
+                              slope=slope, u0=u1 + (u1 - u0) * ratio)
         return (u, u1, v, v1), state
 
-    v_start = speeds[0]
-    (u, *_), states = jax.lax.scan(body, (u0, u0, v_start, v_start), speeds)
-    return u, states
+    _, states = jax.lax.scan(body, (u0, u0, speeds[0], speeds[0]), speeds)
+    return states
 
 
 def _takeoff_scalar(ac, soil, weight, altitude, v_lof, inflation, slope, all_main, speed_nodes, lag_steps):
@@ -94,9 +101,12 @@ def _takeoff_scalar(ac, soil, weight, altitude, v_lof, inflation, slope, all_mai
     gears = None if soil is None else _gears(ac, soil, inflation, all_main)
     nodes, matrix, points, w = speed_rule(speed_nodes)
     speeds = v_lof * jnp.asarray(nodes)
-    kw = {"ground_friction": ac.mu_rolling, "thrust": lambda v: thrust_lbf(ac, v, sigma), "slope": slope}
-    u0 = _cold_start(ac, weight, speeds[0], sigma, kw["ground_friction"], kw["thrust"](speeds[0]), slope)
-    _, states = _speed_sweep(ac, gears, weight, sigma, speeds, u0, **kw)
+    def thrust_fn(v):
+        return thrust_lbf(ac, v, sigma)
+
+    u0 = _cold_start(ac, weight, speeds[0], sigma, ac.mu_rolling, thrust_fn(speeds[0]), slope)
+    states = _speed_sweep(ac, gears, weight, sigma, speeds, u0, ground_friction=ac.mu_rolling,
+                          thrust_fn=thrust_fn, slope=slope)
     a_nodes = states.accel_ft_s2
     a = jnp.asarray(matrix) @ a_nodes
     # a(V) on a fine ascending grid from V = 0 (the first Lobatto node) for the stall search.
@@ -104,10 +114,7 @@ def _takeoff_scalar(ac, soil, weight, altitude, v_lof, inflation, slope, all_mai
     v_grid = v_lof * jnp.concatenate([jnp.zeros(1), jnp.asarray(points)])
     positive = a_grid > 0
     can = jnp.all(positive) & jnp.all(a_nodes > 0)
-    v_lof_fts = v_lof * FT_S_PER_KNOT
-    a_safe = jnp.where(a > 0, a, 1.0)
-    distance = jnp.sum(w * v_lof_fts * (v_lof_fts * jnp.asarray(points)) / a_safe)
-    time = jnp.sum(w * v_lof_fts / a_safe)
+    distance, time = _roll_integrals(jnp.where(a > 0, a, 1.0), v_lof, points, w)
     # First grid speed where a <= 0, refined by linear interpolation with the one before it.
     first = jnp.argmax(~positive)
     prev = jnp.maximum(first - 1, 0)
@@ -188,9 +195,7 @@ def _landing_scalar(ac, soil, weight, altitude, v_td, inflation, slope, all_main
     a = jnp.asarray(matrix) @ a_nodes
     decelerates = jnp.all(a < 0) & jnp.all(a_nodes[1:] < 0)
     a_safe = jnp.where(a < 0, -a, 1.0)
-    v_end_fts = v_end * FT_S_PER_KNOT
-    s_final = jnp.sum(w * v_end_fts * (v_end_fts * jnp.asarray(points)) / a_safe)
-    t_final = jnp.sum(w * v_end_fts / a_safe)
+    s_final, t_final = _roll_integrals(a_safe, v_end, points, w)
     status = jnp.max(statuses)
     bad = status != Status.OK
     distance = jnp.where(stopped_in_lag, s, s + s_final)
