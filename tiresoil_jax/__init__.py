@@ -10,6 +10,18 @@ to keep JAX's float32 default; see the README for what float32 costs).
 
 import os as _os
 
+# XLA:CPU's concurrency-optimised scheduler intermittently deadlocks its thread
+# pool on the Model B kernel graphs (many independent vmapped branches) on a
+# 2-core machine: 0 of 5 runs finished without this flag, 9 of 9 with it (see
+# benchmarks/README.md). It must be set before the backend starts, so importing
+# tiresoil_jax before running any JAX computation applies it;
+# TIRESOIL_JAX_KEEP_XLA_FLAGS=1 leaves XLA_FLAGS alone.
+_FLAG = "--xla_cpu_enable_concurrency_optimized_scheduler=false"
+if _os.environ.get("TIRESOIL_JAX_KEEP_XLA_FLAGS", "0") != "1" and _FLAG.split("=")[0] not in _os.environ.get(
+    "XLA_FLAGS", ""
+):
+    _os.environ["XLA_FLAGS"] = (_os.environ.get("XLA_FLAGS", "") + " " + _FLAG).strip()
+
 import jax as _jax
 
 if _os.environ.get("TIRESOIL_JAX_ENABLE_X64", "1") != "0":
