@@ -74,8 +74,23 @@ def contact_kernels(tire: SpringTire, soil: ViscoelasticSoil, speed_kt, *, order
     """(G1, G2, S1, S2): element influence (N, N) and slope (N, N) matrices for one speed.
 
     z = (G1 + G2 diag c) p is the soil deflection at the strip centres [in] for
-    strip pressures p [psi]; dz/dx = (S1 + S2 diag c) p.
+    strip pressures p [psi]; dz/dx = (S1 + S2 diag c) p. The strips are evenly
+    spaced, so every matrix is Toeplitz: the kernels are evaluated at the 2N - 1
+    centre offsets and 2N edge offsets only, then gathered.
     """
+    x, dx, _lo, _hi = _strip_geometry(tire)
+    n = x.shape[0]
+    m = jnp.arange(-(n - 1), n, dtype=float)
+    e1, e2 = element_kernels(soil, speed_kt, m * dx, jnp.array([-0.5]) * dx, jnp.array([0.5]) * dx, order=order)
+    half = jnp.concatenate([m - 0.5, jnp.array([n - 0.5])]) * dx  # (2N,) offsets (m -/+ 1/2) dx
+    k1, k2 = point_kernels(soil, speed_kt, half, order=order)
+    idx = jnp.arange(n)[:, None] - jnp.arange(n)[None, :] + (n - 1)  # k - j shifted to >= 0
+    # x_k - lo_j = (k - j + 1/2) dx -> half[idx + 1]; x_k - hi_j = (k - j - 1/2) dx -> half[idx]
+    return e1[idx, 0], e2[idx, 0], k1[idx + 1] - k1[idx], k2[idx + 1] - k2[idx]
+
+
+def _contact_kernels_dense(tire: SpringTire, soil: ViscoelasticSoil, speed_kt, *, order: int = 12):
+    """Reference for ``contact_kernels`` without the Toeplitz shortcut (tests)."""
     x, _dx, lo, hi = _strip_geometry(tire)
     g1, g2 = element_kernels(soil, speed_kt, x, lo, hi, order=order)
     offsets = jnp.concatenate([x[:, None] - lo[None, :], x[:, None] - hi[None, :]], axis=1)

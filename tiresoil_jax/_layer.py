@@ -286,8 +286,12 @@ def beta_rule(order: int = 12):
     (beta ~ n/V) scales, the 0.02/in part the layer's guided-wave ripple above
     the shear wave speed (period pi / (h Im lambda), about 0.024/in at h = 200 in),
     the 0.25/in part the oscillation e^{i beta d} for offsets |d| up to about 40 in.
-    Returns (nodes, weights, transfer_mask): the mask marks the nodes small enough
-    to need the transfer-matrix branch for some soil (beta < 0.2/in).
+    Returns (nodes, weights, transfer_mask): the mask marks the nodes where the
+    transfer-matrix branch may be needed (beta < 1e-5/in). Above, the modal
+    branch is used even where beta h |lambda| < 1: measured against the transfer
+    matrix it loses at most 1e-12 relative at beta = 1e-5 (1e-9 at 1e-9) on the
+    four soils and an elastic 10-in layer, and those nodes carry weights below
+    1e-5 of the integral; the expm costs as much as ten modal solves.
     """
     edges = [0.0, _BETA_FLOOR]
     while edges[-1] * (_GEOMETRIC_RATIO - 1.0) < _FINE_WIDTH:
@@ -300,7 +304,7 @@ def beta_rule(order: int = 12):
     lo, hi = edges[:-1, None], edges[1:, None]
     nodes = (0.5 * (hi - lo) * x + 0.5 * (hi + lo)).reshape(-1)
     weights = (0.5 * (hi - lo) * w).reshape(-1)
-    return nodes, weights, nodes < 0.2
+    return nodes, weights, nodes < 1e-5
 
 
 def _compliance_on_rule(soil, speed_in_s, nodes, mask):

@@ -1,0 +1,165 @@
+"""Model B: the multi-spring tire and the rolling contact solve (spec 03)."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from tiresoil_jax import Status, replace
+from tiresoil_jax._contact import _contact_kernels_dense, contact_kernels, rolling_contact, rut_depth_in
+from tiresoil_jax._layer import VISCOELASTIC_SOILS
+from tiresoil_jax._springtire import PI_TIRE_Q, PI_TIRE_TABLE, fit_spring_constants, pi_tire, rigid_load_lb
+
+LOAD = 9300.0
+
+
+@pytest.fixture(scope="module")
+def sweep():
+    """The paper's case on the four soils, 0.02 <= V/V_s <= 1.6, one batch."""
+    soils = jax.tree_util.tree_map(lambda *x: jnp.array(x)[:, None], *VISCOELASTIC_SOILS.values())
+    ratios = jnp.linspace(0.02, 1.6, 80)
+    result = rolling_contact(pi_tire(21), soils, LOAD, ratios[None, :] * soils.shear_wave_speed_kt)
+    return np.asarray(ratios), result
+
+
+def test_spring_fit_reproduces_the_papers_constants_and_column():
+    tire = pi_tire(15)
+    q1, q2 = fit_spring_constants(23.0, tire.spring_x_in, PI_TIRE_TABLE[:, 0], PI_TIRE_TABLE[:, 1])
+    assert abs(q1 / PI_TIRE_Q[0] - 1) < 0.01 and abs(q2 / PI_TIRE_Q[1] - 1) < 0.01
+    loads = np.asarray(rigid_load_lb(tire, PI_TIRE_TABLE[1:, 0]))
+    np.testing.assert_allclose(loads, PI_TIRE_TABLE[1:, 2], rtol=0.02)
+    # extra springs at the same spacing do not touch a rigid surface below 3 in: same fit
+    assert abs(pi_tire(21).q1_lb_in - q1) < 1e-9 and abs(pi_tire(21).q2_lb_in2 - q2) < 1e-9
+
+
+def test_inflation_scaling_is_smiley_horne():
+    tire = pi_tire()
+    softer = tire.at_inflation(50.0)
+    ratio = (50.0 + 8.0) / (100.0 + 8.0)
+    np.testing.assert_allclose(float(rigid_load_lb(softer, 2.0)), ratio * float(rigid_load_lb(tire, 2.0)), rtol=1e-12)
+
+
+def test_toeplitz_kernels_equal_dense_kernels():
+    tire, soil = pi_tire(15), VISCOELASTIC_SOILS["ci120"]
+    for fast, dense in zip(contact_kernels(tire, soil, 55.0), _contact_kernels_dense(tire, soil, 55.0)):
+        np.testing.assert_allclose(np.asarray(fast), np.asarray(dense), rtol=1e-10, atol=1e-12 * float(jnp.max(jnp.abs(dense))))
+
+
+def test_equilibrium_carries_the_load_and_satisfies_compatibility(sweep):
+    _ratios, r = sweep
+    assert np.all(np.asarray(r.status) == Status.OK)
+    np.testing.assert_allclose(np.asarray(r.vertical_lb), LOAD, rtol=1e-9)
+    # compatibility on the strips in contact: eps_v + z = R sin(theta) - h_axle
+    x = np.asarray(r.strip_x_in)
+    delta = np.sqrt(23.0**2 - x**2)[None, None, :] - np.asarray(r.axle_height_in)[..., None]
+    gap = np.asarray(r.tire_deflection_in) + np.asarray(r.soil_deflection_in) - delta
+    assert np.max(np.abs(gap)) < 1e-9
+    # no tension: pressure >= 0, zero where the tire does not touch
+    p = np.asarray(r.pressure_psi)
+    assert np.all(p >= 0) and np.all(p[np.asarray(r.tire_deflection_in) <= 0] == 0)
+    assert not np.any(np.asarray(r.footprint_truncated))
+
+
+def test_drag_and_sinkage_trends_of_the_paper(sweep):
+    ratios, r = sweep
+    drag = np.asarray(r.drag_lb) / LOAD
+    sink = np.asarray(r.sinkage_in) / 46.0
+    low = (ratios >= 0.1) & (ratios <= 0.7)
+    for i, name in enumerate(VISCOELASTIC_SOILS):
+        # high near zero speed, then a low level slightly above mu0 = 0.03
+        assert drag[i, 0] > 1.3 * drag[i, low].min(), name
+        assert 0.03 < drag[i, low].min() < 0.045, name
+        # then a rise to a peak above the shear wave speed, then a fall
+        peak = ratios[np.argmax(drag[i])]
+        assert 1.0 <= peak <= 1.35, (name, peak)
+        assert np.argmax(drag[i]) < len(ratios) - 5, name
+        if name != "ci240":  # on the stiffest soil the peak is broad: 0.052 at 1.32 V_s, 0.050 at 1.6 V_s
+            assert drag[i, -1] < 0.8 * drag[i].max(), name
+        # sinkage peaks near the shear wave speed and then falls fast
+        speak = ratios[np.argmax(sink[i])]
+        assert 0.9 <= speak <= 1.35, (name, speak)
+        assert np.argmax(sink[i]) < len(ratios) - 5, name
+        if name != "ci240":
+            assert sink[i, -1] < 0.75 * sink[i].max(), name
+    # the softest soils: both peaks inside the paper's ranges
+    for i in (0, 1):
+        assert 1.0 <= ratios[np.argmax(drag[i])] <= 1.2
+        assert 0.9 <= ratios[np.argmax(sink[i])] <= 1.02
+        assert sink[i, -1] < 0.6 * sink[i].max()
+    # softer soil, more drag and sinkage at every speed
+    assert np.all(np.diff(drag[:, low], axis=0) < 0) and np.all(np.diff(sink, axis=0) < 0)
+
+
+def test_symmetric_at_rest_without_friction():
+    tire = replace(pi_tire(21), friction=0.0)
+    soil = replace(VISCOELASTIC_SOILS["ci240"], E_over_eta2_per_s=0.0)  # elastic: a well-posed static case
+    r = rolling_contact(tire, soil, LOAD, 0.0)
+    p, z = np.asarray(r.pressure_psi), np.asarray(r.soil_deflection_in)
+    np.testing.assert_allclose(p, p[::-1], atol=1e-9 * p.max())
+    np.testing.assert_allclose(z, z[::-1], atol=1e-9 * z.max())
+    assert abs(float(r.drag_lb)) < 1e-8 * LOAD
+    # and asymmetric at speed: the soil ahead is less deformed
+    moving = rolling_contact(tire, VISCOELASTIC_SOILS["ci240"], LOAD, 40.0)
+    zm = np.asarray(moving.soil_deflection_in)
+    assert zm[2] > zm[-3]
+
+
+def test_batched_equals_scalar():
+    tire, soil = pi_tire(21), VISCOELASTIC_SOILS["ci120"]
+    speeds = jnp.array([5.0, 60.0, 80.0])
+    loads = jnp.array([6000.0, 9300.0, 11000.0])
+    batch = rolling_contact(tire, soil, loads, speeds)
+    for i in range(3):
+        one = rolling_contact(tire, soil, loads[i], speeds[i])
+        for field in ("drag_lb", "sinkage_in", "moment_in_lb", "footprint_length_in"):
+            np.testing.assert_allclose(float(getattr(batch, field)[i]), float(getattr(one, field)), rtol=1e-10)
+
+
+def test_gradients_match_finite_differences():
+    tire, soil = pi_tire(21), VISCOELASTIC_SOILS["ci120"]
+
+    def outputs(log_e, log_g, log_m, load, speed):
+        s = replace(soil, E_psi=jnp.exp(log_e), E2_psi=jnp.exp(log_e), G_psi=jnp.exp(log_g),
+                    E_over_eta2_per_s=jnp.exp(log_m))
+        r = rolling_contact(tire, s, load, speed, on_error="status")
+        return jnp.stack([r.drag_lb, r.axle_height_in, r.moment_in_lb])
+
+    x0 = (jnp.log(2500.0), jnp.log(300.0), jnp.log(0.7), 9300.0, 50.0)
+    jac = jax.jacfwd(outputs, argnums=(0, 1, 2, 3, 4))(*x0)
+    steps = (1e-4, 1e-4, 1e-4, 1.0, 1e-3)
+    for k, h in enumerate(steps):
+        plus = list(x0)
+        minus = list(x0)
+        plus[k] = x0[k] + h
+        minus[k] = x0[k] - h
+        fd = (outputs(*plus) - outputs(*minus)) / (2 * h)
+        np.testing.assert_allclose(np.asarray(jac[k]), np.asarray(fd), rtol=2e-5, atol=1e-7 * float(jnp.max(jnp.abs(fd))))
+    assert all(bool(jnp.all(jnp.isfinite(j))) for j in jac)
+
+
+def test_bad_input_named_eagerly_and_status_under_jit():
+    tire, soil = pi_tire(), VISCOELASTIC_SOILS["ci80"]
+    with pytest.raises(ValueError, match=r"soil\.nu = 0\.6"):
+        rolling_contact(tire, replace(soil, nu=0.6), LOAD, 30.0)
+    with pytest.raises(ValueError, match=r"soil\.thickness_in = -5"):
+        rolling_contact(tire, replace(soil, thickness_in=-5.0), LOAD, 30.0)
+    with pytest.raises(ValueError, match=r"soil\.E_psi"):
+        rolling_contact(tire, replace(soil, E_psi=0.0), LOAD, 30.0)
+    nus = jnp.array([0.1885, 0.7])
+    r = jax.jit(lambda nu: rolling_contact(tire, replace(soil, nu=nu), LOAD, 30.0))(nus)
+    assert list(np.asarray(r.status)) == [Status.OK, Status.INVALID_INPUT]
+    assert np.isfinite(float(r.drag_lb[0])) and np.isnan(float(r.drag_lb[1]))
+    # the invalid case does not change the valid one
+    alone = rolling_contact(tire, soil, LOAD, 30.0)
+    np.testing.assert_allclose(float(r.drag_lb[0]), float(alone.drag_lb), rtol=1e-12)
+    # a load the tire cannot carry: a named error eagerly, a status code otherwise
+    with pytest.raises(RuntimeError, match="load_lb = 1e"):
+        rolling_contact(tire, soil, 1e6, 30.0)
+    bad = rolling_contact(tire, soil, 1e6, 30.0, on_error="status")
+    assert int(bad.status) in (Status.OVERLOAD, Status.NOT_CONVERGED)
+
+
+def test_rut_recovery():
+    z = rut_depth_in(2.0, 0.7, jnp.array([0.0, 1.0, 10.0]))
+    np.testing.assert_allclose(np.asarray(z), 2.0 * np.exp(-0.7 * np.array([0.0, 1.0, 10.0])), rtol=1e-14)
+    assert float(rut_depth_in(2.0, 0.0, 100.0)) == 2.0
