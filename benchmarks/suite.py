@@ -275,6 +275,38 @@ def bench_calibration(quick: bool) -> dict:
     return row
 
 
+def bench_model_b_contact(quick: bool) -> dict:
+    from benchmarks import reference_contact as refc
+    from tiresoil_jax._contact import _batched_jit, _leaves
+    from tiresoil_jax._layer import VISCOELASTIC_SOILS
+    from tiresoil_jax._springtire import pi_tire
+
+    points = 20 if quick else 60
+    tire = pi_tire(15)
+    soils = jax.tree_util.tree_map(lambda *x: jnp.array(x)[:, None], *VISCOELASTIC_SOILS.values())
+    speeds = jnp.linspace(0.02, 1.6, points)[None, :] * soils.shear_wave_speed_kt
+    leaves = _leaves(tire, soils, 9300.0, speeds)
+    spring_x = jnp.asarray(tire.spring_x_in)
+    out, c_s, r_s, costs = _timed(_batched_jit, (spring_x, leaves), 3, {"slope_drag": True, "order": 12})
+    t_dict = {k: (np.asarray(getattr(tire, k)) if k == "spring_x_in" else float(getattr(tire, k)))
+              for k in tire._field_names}
+    names = list(VISCOELASTIC_SOILS)
+    picks = [(i, j) for i in range(4) for j in (0, points // 2, points - 1)][: 6 if quick else 12]
+
+    def scipy_case(ij):
+        i, j = ij
+        soil = {k: float(getattr(VISCOELASTIC_SOILS[names[i]], k)) for k in VISCOELASTIC_SOILS[names[i]]._field_names}
+        return refc.contact(t_dict, soil, 9300.0, float(speeds[i, j]))[0]
+
+    base, per, r_again = _baseline(scipy_case, picks, chunks=3)
+    want = np.array(base)
+    got = np.array([float(out.drag_lb[i, j]) for i, j in picks])
+    agree = float(np.max(np.abs(got / want - 1)))
+    return _row("model_b_contact", 4 * points, c_s, min(r_s, r_again), costs, len(picks), per * len(picks), agree,
+                note="15 strips, kernels included, 4 soils x speeds 0.02-1.6 V_s in one batch; baseline: numpy "
+                "kernels + scipy.optimize.root per case")
+
+
 def bench_not_built(name, issue):
     return {"name": name, "skipped": f"not built yet ({issue})"}
 
@@ -286,7 +318,7 @@ BENCHMARKS = {
     "takeoff_ground_roll": bench_takeoff,
     "landing_ground_roll": bench_landing,
     "calibration_fit": bench_calibration,
-    "model_b_contact": lambda quick: bench_not_built("model_b_contact", "Model B issue"),
+    "model_b_contact": bench_model_b_contact,
     "default_sweep": lambda quick: bench_not_built("default_sweep", "sweep issue"),
 }
 

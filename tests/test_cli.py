@@ -50,3 +50,23 @@ def test_float32_mode_runs_and_is_close_to_float64():
     ref = ts.tire_equilibrium(ts.Tire(28.0, 20.0, 60.0, 6.0), ts.bekker_soil("paper_sand"), 30000.0, 60.0)
     assert dtype == "float32" and status == "0"
     assert float(drag) == pytest.approx(float(ref.drag_lb), rel=1e-5)
+
+
+def test_reproduce_pi_contact_and_drag_sinkage(tmp_path):
+    import pandas as pd
+
+    from tiresoil_jax._cli import main
+
+    out = tmp_path / "contact.csv"
+    assert main(["reproduce", "pi-contact", "--out", str(out)]) == 0
+    frame = pd.read_csv(out)
+    assert list(frame.speed_ratio) == [0.02, 0.3, 0.91, 1.0, 1.05, 1.4]
+    assert (frame.status == 0).all() and (out.with_suffix(".png")).stat().st_size > 10_000
+    out = tmp_path / "ds.csv"
+    assert main(["reproduce", "pi-drag-sinkage", "--points", "60", "--out", str(out)]) == 0
+    frame = pd.read_csv(out)
+    for col in ("soil", "speed_ratio", "speed_kt", "drag_ratio", "sinkage_ratio", "drag_lb", "moment_in_lb",
+                "sinkage_in", "footprint_length_in"):
+        assert col in frame.columns
+    assert len(frame) == 240 and frame.groupby("soil").size().min() == 60
+    assert frame.speed_ratio.min() == 0.02 and abs(frame.speed_ratio.max() - 1.6) < 1e-12

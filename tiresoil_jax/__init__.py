@@ -46,19 +46,38 @@ from ._calibrate import (
     load_measurements,
     synthetic_measurements,
 )
+from ._contact import RollingContact, rolling_contact, rut_depth_in
 from ._equilibrium import TireEquilibrium, tire_equilibrium
 from ._gear import GearState, gear_equilibrium, thrust_lbf
 from ._groundroll import GroundRoll, landing_ground_roll, takeoff_ground_roll
+from ._layer import (
+    VISCOELASTIC_SOILS,
+    ViscoelasticSoil,
+    elastic_soil,
+    element_kernels,
+    point_kernels,
+    surface_compliance,
+    viscoelastic_soil,
+)
 from ._params import BekkerSoil, Tire
 from ._presets import BEKKER_SOIL_DESCRIPTIONS, BEKKER_SOILS, bekker_soil
 from ._pytree import replace
+from ._springtire import SpringTire, fit_spring_constants, pi_tire, rigid_load_lb
 from ._status import Status, status_message
+from ._strength import (
+    cbr_from_cone_index,
+    cone_index,
+    cone_index_curve,
+    soil_from_cbr,
+    thickness_from_cone_index,
+)
 from ._units import dynamic_pressure_psi
 from ._version import __version__
 
 __all__ = [
     "BEKKER_SOILS",
     "BEKKER_SOIL_DESCRIPTIONS",
+    "VISCOELASTIC_SOILS",
     "Aircraft",
     "Atmosphere",
     "BekkerSoil",
@@ -66,31 +85,49 @@ __all__ = [
     "GearState",
     "GroundRoll",
     "MeasurementError",
+    "RollingContact",
     "SoilForces",
+    "SpringTire",
     "Status",
     "Tire",
     "TireEquilibrium",
+    "ViscoelasticSoil",
     "__version__",
     "arc_from_flat",
     "bekker_integral",
     "bekker_soil",
     "bundled_aircraft_names",
     "calibrate",
+    "cbr_from_cone_index",
+    "cone_index",
+    "cone_index_curve",
     "critical_speed_kt",
     "dynamic_forces",
     "dynamic_pressure_psi",
+    "elastic_soil",
+    "element_kernels",
+    "fit_spring_constants",
     "flat_depth_in",
     "gear_equilibrium",
     "isa",
     "landing_ground_roll",
     "load_aircraft",
     "load_measurements",
+    "pi_tire",
+    "point_kernels",
     "replace",
+    "rigid_load_lb",
+    "rolling_contact",
+    "rut_depth_in",
     "soil_forces",
+    "soil_from_cbr",
     "static_forces",
     "status_message",
+    "surface_compliance",
     "synthetic_measurements",
     "takeoff_ground_roll",
+    "thickness_from_cone_index",
     "thrust_lbf",
     "tire_equilibrium",
+    "viscoelastic_soil",
 ]

@@ -105,9 +105,46 @@ def _cmd_equilibrium(args) -> int:
     return 0
 
 
+def _cmd_reproduce_pi(args) -> int:
+    from . import _pi
+
+    default = {"pi-drag-sinkage": "out/pi_drag_sinkage.csv", "pi-contact": "out/pi_contact.csv",
+               "pi-cone-index": "out/pi_cone_index.csv"}[args.what]
+    out = pathlib.Path(args.out or default)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    png = out.with_suffix(".png")
+    if args.what == "pi-drag-sinkage":
+        frame = _pi.drag_sinkage_sweep(points=args.points, springs=args.springs)
+        _pi.plot_drag_sinkage(frame, png)
+        summary = []
+        for name, g in frame.groupby("soil", sort=False):
+            low = g[(g.speed_ratio >= 0.1) & (g.speed_ratio <= 0.7)]
+            summary.append({"soil": name, "min drag ratio (0.1-0.7)": low.drag_ratio.min(),
+                            "drag peak at V/V_s": g.speed_ratio.iloc[int(np.argmax(g.drag_ratio.values))],
+                            "peak drag ratio": g.drag_ratio.max(),
+                            "sinkage peak at V/V_s": g.speed_ratio.iloc[int(np.argmax(g.sinkage_ratio.values))],
+                            "peak sinkage ratio": g.sinkage_ratio.max(), "failed cases": int((g.status != 0).sum())})
+        import pandas as pd
+
+        print(pd.DataFrame(summary).to_string(index=False, float_format=lambda x: f"{x:.4f}"))
+    elif args.what == "pi-contact":
+        frame, result = _pi.contact_cases(springs=args.springs)
+        _pi.plot_contact(frame, result, png)
+        print(frame.to_string(index=False, float_format=lambda x: f"{x:.4f}"))
+    else:
+        frame = _pi.cone_index_table()
+        _pi.plot_cone_index(frame, png)
+        print(frame.to_string(index=False, float_format=lambda x: f"{x:.2f}"))
+    frame.to_csv(out, index=False)
+    print(f"\nwrote {out}\nwrote {png}")
+    return 0
+
+
 def _cmd_reproduce(args) -> int:
     from . import _lockheed
 
+    if args.what.startswith("pi-"):
+        return _cmd_reproduce_pi(args)
     if args.what == "lockheed-calibration":
         out = pathlib.Path(args.out or "out/c130e_reference_calibration.toml")
         out.parent.mkdir(parents=True, exist_ok=True)
@@ -187,11 +224,18 @@ def build_parser() -> argparse.ArgumentParser:
     eq.set_defaults(func=_cmd_equilibrium)
 
     rep = sub.add_parser("reproduce", help="recompute the paper's tables (CSV, printed table, PNG)")
-    rep.add_argument("what", choices=["lockheed-tables", "lockheed-calibration"],
+    rep.add_argument("what", choices=["lockheed-tables", "lockheed-calibration", "pi-drag-sinkage", "pi-contact",
+                                      "pi-cone-index"],
                      help="lockheed-tables: the 32 cases of Tables 1 and 2; lockheed-calibration: re-fit the "
-                     "reference aircraft's unknowns to the paper's no-soil column")
+                     "reference aircraft's unknowns to the paper's no-soil column; pi-drag-sinkage: Model B drag "
+                     "and sinkage ratios vs V/V_s on the four soils (Figs. 5, 6); pi-contact: the six CI 80 "
+                     "contact cases (Fig. 7); pi-cone-index: CI vs layer thickness (Fig. 4)")
+    rep.add_argument("--points", type=int, default=80, help="pi-drag-sinkage: speeds per soil (%(default)s)")
+    rep.add_argument("--springs", type=int, default=21,
+                     help="Model B: springs of the 23-in tire at the paper's 24/14 in spacing; 15 is the paper's "
+                     "arrangement, whose footprint is truncated at 9300 lb (%(default)s)")
     rep.add_argument("--out", default=None, help="output path (out/lockheed_tables.csv with a PNG beside it, "
-                     "or out/c130e_reference_calibration.toml)")
+                     "or out/c130e_reference_calibration.toml, or out/pi_*.csv)")
     rep.set_defaults(func=_cmd_reproduce)
 
     cal = sub.add_parser("calibrate", help="fit soil parameters to measured ground rolls (JSON + PNG)",

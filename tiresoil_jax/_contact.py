@@ -31,7 +31,7 @@ import numpy as np
 
 from ._layer import ViscoelasticSoil, element_kernels, point_kernels
 from ._pytree import params_pytree
-from ._springtire import SpringTire, footprint_width, spring_geometry, spring_vertical_force
+from ._springtire import SpringTire, spring_geometry, spring_vertical_force
 from ._status import Status
 from ._validate import NON_NEGATIVE, POSITIVE, Range, check_eager, is_concrete, valid_mask
 
@@ -49,7 +49,9 @@ class RollingContact:
 
     drag_lb: jax.Array  #: F_D, horizontal soil force on the tire, against the motion [lb]
     vertical_lb: jax.Array  #: F_t = sum of the strips' vertical forces (= the load when solved) [lb]
-    moment_in_lb: jax.Array  #: moment of the soil forces about the axle, positive resisting rolling [in lb]
+    #: moment of the soil forces about the axle [in lb], counter-clockwise positive seen with travel to the
+    #: right: vertical forces ahead of the axle count positive, the drag acting below it negative
+    moment_in_lb: jax.Array
     sinkage_in: jax.Array  #: z_s, soil deflection at the footprint's trailing edge [in]
     footprint_length_in: jax.Array  #: distance between the rear and front contact edges [in]
     axle_height_in: jax.Array  #: axle height above the undisturbed surface [in]
@@ -118,7 +120,7 @@ def _deflection(w):
 
 
 def _tangential_ratio(tire, geo, kernels, p, slope_drag):
-    g1, g2, s1, s2 = kernels
+    _g1, _g2, s1, s2 = kernels
     c0 = tire.friction + geo
     if not slope_drag:
         return c0

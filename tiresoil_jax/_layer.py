@@ -379,8 +379,8 @@ def point_kernels(soil: ViscoelasticSoil, speed_kt, offsets_in, *, order: int = 
 
 
 __all__ = [
-    "ViscoelasticSoil",
     "VISCOELASTIC_SOILS",
+    "ViscoelasticSoil",
     "element_kernels",
     "point_kernels",
     "replace",
