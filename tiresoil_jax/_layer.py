@@ -53,7 +53,7 @@ import jax.numpy as jnp
 import numpy as np
 from jax.scipy.special import sici
 
-from ._pytree import params_pytree, replace
+from ._pytree import params_pytree
 from ._units import FT_S_PER_KNOT
 
 ArrayLike = Any
@@ -383,7 +383,6 @@ __all__ = [
     "ViscoelasticSoil",
     "element_kernels",
     "point_kernels",
-    "replace",
     "surface_compliance",
     "viscoelastic_soil",
 ]
