@@ -172,3 +172,16 @@ def test_kernels_batch_over_speed_equals_scalar():
     for i, v in enumerate(speeds):
         single = L.element_kernels(soil, v, x, x - 0.5, x + 0.5)
         np.testing.assert_allclose(np.asarray(batched[0][i]), np.asarray(single[0]), rtol=1e-12)
+
+
+@pytest.mark.parametrize("name", list(VISCOELASTIC_SOILS))
+def test_chebyshev_interpolation_above_one_per_inch_matches_direct_solves(name):
+    soil = VISCOELASTIC_SOILS[name]
+    nodes_sorted, _ = L._sorted_rule(12)
+    high = jnp.asarray(nodes_sorted[nodes_sorted >= 1.0])
+    for ratio in (0.0, 0.001, 0.3, 1.0, 1.6):
+        v = ratio * float(soil.shear_wave_speed_kt) * L.IN_S_PER_KNOT
+        vb, _tail = L._compliance_on_rule(soil, v, 12)
+        direct = jax.vmap(lambda b, v=v: L._vbar_one(soil, v, b, False))(high)
+        err = jnp.max(jnp.abs(vb[-high.shape[0]:] - direct) / jnp.abs(direct))
+        assert float(err) < 1e-8, (ratio, float(err))

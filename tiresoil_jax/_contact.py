@@ -29,7 +29,15 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ._layer import ViscoelasticSoil, element_kernels, point_kernels
+from ._layer import (
+    IN_S_PER_KNOT,
+    ViscoelasticSoil,
+    _compliance_on_rule,
+    _element_from,
+    _point_from,
+    element_kernels,
+    point_kernels,
+)
 from ._pytree import params_pytree
 from ._springtire import SpringTire, spring_geometry, spring_vertical_force
 from ._status import Status
@@ -83,9 +91,10 @@ def contact_kernels(tire: SpringTire, soil: ViscoelasticSoil, speed_kt, *, order
     x, dx, _lo, _hi = _strip_geometry(tire)
     n = x.shape[0]
     m = jnp.arange(-(n - 1), n, dtype=float)
-    e1, e2 = element_kernels(soil, speed_kt, m * dx, jnp.array([-0.5]) * dx, jnp.array([0.5]) * dx, order=order)
+    compliance = _compliance_on_rule(soil, jnp.asarray(speed_kt, dtype=float) * IN_S_PER_KNOT, order)
+    e1, e2 = _element_from(compliance, order, m * dx, jnp.array([-0.5]) * dx, jnp.array([0.5]) * dx)
     half = jnp.concatenate([m - 0.5, jnp.array([n - 0.5])]) * dx  # (2N,) offsets (m -/+ 1/2) dx
-    k1, k2 = point_kernels(soil, speed_kt, half, order=order)
+    k1, k2 = _point_from(compliance, order, half)
     idx = jnp.arange(n)[:, None] - jnp.arange(n)[None, :] + (n - 1)  # k - j shifted to >= 0
     # x_k - lo_j = (k - j + 1/2) dx -> half[idx + 1]; x_k - hi_j = (k - j - 1/2) dx -> half[idx]
     return e1[idx, 0], e2[idx, 0], k1[idx + 1] - k1[idx], k2[idx + 1] - k2[idx]

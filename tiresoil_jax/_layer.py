@@ -307,12 +307,54 @@ def beta_rule(order: int = 12):
     return nodes, weights, nodes < 1e-5
 
 
-def _compliance_on_rule(soil, speed_in_s, nodes, mask):
-    """vbar at the rule's nodes (transfer branch only on the masked low nodes) and at beta_c."""
-    low = jax.vmap(lambda bb: _vbar_one(soil, speed_in_s, bb, True))(nodes[mask])
-    high = jax.vmap(lambda bb: _vbar_one(soil, speed_in_s, bb, False))(nodes[~mask])
+_CHEB_NODES = 48
+
+
+def _chebyshev_map(order: int):
+    """First-kind Chebyshev nodes t_j in (0, 1) and the barycentric matrix onto t = 1/beta at the
+    rule's nodes with beta >= 1/in (numpy)."""
+    nodes, _w, _m = beta_rule(order)
+    k = _CHEB_NODES
+    theta = (2 * np.arange(k) + 1) * np.pi / (2 * k)
+    t_nodes = 0.5 * (1.0 + np.cos(theta))
+    bary = (-1.0) ** np.arange(k) * np.sin(theta)
+    t = 1.0 / nodes[nodes >= _FINE_STOP]
+    diff = t[:, None] - t_nodes[None, :]
+    exact = np.isclose(diff, 0.0, atol=1e-15)
+    diff = np.where(exact, 1.0, diff)
+    mat = bary[None, :] / diff
+    mat = np.where(exact.any(axis=1, keepdims=True), exact.astype(float), mat / mat.sum(axis=1, keepdims=True))
+    return t_nodes, mat
+
+
+def _compliance_on_rule(soil, speed_in_s, order: int):
+    """vbar at the rule's nodes, sorted (transfer-branch nodes first), and the tail constant.
+
+    Below beta = 1/in every node is solved. Above, beta vbar is a smooth function
+    of t = 1/beta (the layer is deep there: beta h >= h), so it is solved at 48
+    Chebyshev nodes in t and interpolated (barycentric) onto the 1,872 quadrature
+    nodes: 48 instead of 1,872 4x4 solves, at an interpolation error below
+    1e-10 relative on the four soils (tests/test_layer.py).
+    """
+    nodes, _w, mask = beta_rule(order)
+    high = nodes >= _FINE_STOP
+    mid = ~mask & ~high
+    t_nodes, mat = _chebyshev_map(order)
+    solve = jax.vmap(lambda bb: _vbar_one(soil, speed_in_s, bb, False))
+    low = jax.vmap(lambda bb: _vbar_one(soil, speed_in_s, bb, True))(jnp.asarray(nodes[mask]))
+    middle = solve(jnp.asarray(nodes[mid]))
+    f_cheb = solve(jnp.asarray(1.0 / t_nodes)) / jnp.asarray(t_nodes)[:, None]  # beta vbar at the Chebyshev nodes
+    upper = (jnp.asarray(mat) @ f_cheb) / jnp.asarray(nodes[high])[:, None]
     tail = _vbar_one(soil, speed_in_s, jnp.asarray(BETA_CUTOFF_PER_IN), False) * BETA_CUTOFF_PER_IN
-    return jnp.concatenate([low, high], axis=0), tail
+    return jnp.concatenate([low, middle, upper], axis=0), tail
+
+
+def _sorted_rule(order: int):
+    """The rule's nodes and weights in the order of ``_compliance_on_rule``."""
+    nodes, weights, mask = beta_rule(order)
+    high = nodes >= _FINE_STOP
+    keys = [mask, ~mask & ~high, high]
+    return np.concatenate([nodes[k] for k in keys]), np.concatenate([weights[k] for k in keys])
 
 
 def _tail_e(d):
@@ -343,11 +385,13 @@ def element_kernels(soil: ViscoelasticSoil, speed_kt, points_in, left_in, right_
     ``right_in`` (J,). Exact at the singular element (the log singularity of G1 and
     the jump of G2 are integrated in the Fourier domain).
     """
-    nodes, weights, mask = beta_rule(order)
-    nodes_sorted = np.concatenate([nodes[mask], nodes[~mask]])
-    weights_sorted = np.concatenate([weights[mask], weights[~mask]])
     v = jnp.asarray(speed_kt, dtype=float) * IN_S_PER_KNOT
-    vb, tail = _compliance_on_rule(soil, v, jnp.asarray(nodes), mask)
+    return _element_from(_compliance_on_rule(soil, v, order), order, points_in, left_in, right_in)
+
+
+def _element_from(compliance, order, points_in, left_in, right_in):
+    vb, tail = compliance
+    nodes_sorted, weights_sorted = _sorted_rule(order)
     x = jnp.asarray(points_in, dtype=float)[:, None]
     lo = jnp.asarray(left_in, dtype=float)[None, :]
     hi = jnp.asarray(right_in, dtype=float)[None, :]
@@ -365,11 +409,13 @@ def element_kernels(soil: ViscoelasticSoil, speed_kt, points_in, left_in, right_
 
 def point_kernels(soil: ViscoelasticSoil, speed_kt, offsets_in, *, order: int = 12):
     """Point values G1(d), G2(d) [in^2/lb] of the kernels at offsets d != 0 (any shape)."""
-    nodes, weights, mask = beta_rule(order)
-    nodes_sorted = np.concatenate([nodes[mask], nodes[~mask]])
-    weights_sorted = np.concatenate([weights[mask], weights[~mask]])
     v = jnp.asarray(speed_kt, dtype=float) * IN_S_PER_KNOT
-    vb, tail = _compliance_on_rule(soil, v, jnp.asarray(nodes), mask)
+    return _point_from(_compliance_on_rule(soil, v, order), order, offsets_in)
+
+
+def _point_from(compliance, order, offsets_in):
+    vb, tail = compliance
+    nodes_sorted, weights_sorted = _sorted_rule(order)
     d = jnp.asarray(offsets_in, dtype=float)
     phase = jnp.exp(1j * jnp.asarray(nodes_sorted)[:, None] * d.reshape(1, -1)) * jnp.asarray(weights_sorted)[:, None]
     e = _tail_e(d.reshape(-1))
