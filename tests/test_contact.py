@@ -163,3 +163,14 @@ def test_rut_recovery():
     z = rut_depth_in(2.0, 0.7, jnp.array([0.0, 1.0, 10.0]))
     np.testing.assert_allclose(np.asarray(z), 2.0 * np.exp(-0.7 * np.array([0.0, 1.0, 10.0])), rtol=1e-14)
     assert float(rut_depth_in(2.0, 0.0, 100.0)) == 2.0
+
+
+def test_soil_profile_matches_the_strip_deflections_and_decays_away():
+    from tiresoil_jax import soil_profile_in
+
+    tire, soil = pi_tire(21), VISCOELASTIC_SOILS["ci120"]
+    r = rolling_contact(tire, soil, LOAD, 60.0)
+    z = soil_profile_in(tire, soil, 60.0, r, r.strip_x_in)
+    np.testing.assert_allclose(np.asarray(z), np.asarray(r.soil_deflection_in), rtol=1e-10)
+    far = soil_profile_in(tire, soil, 60.0, r, jnp.array([-38.0, 38.0]))
+    assert float(jnp.max(jnp.abs(far))) < float(jnp.max(r.soil_deflection_in))

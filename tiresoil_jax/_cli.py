@@ -128,8 +128,15 @@ def _cmd_reproduce_pi(args) -> int:
 
         print(pd.DataFrame(summary).to_string(index=False, float_format=lambda x: f"{x:.4f}"))
     elif args.what == "pi-contact":
-        frame, result = _pi.contact_cases(springs=args.springs)
-        _pi.plot_contact(frame, result, png)
+        frame, result, profile = _pi.contact_cases(springs=args.springs)
+        _pi.plot_contact(frame, result, profile, png)
+        pd_profile = pathlib.Path(str(out.with_suffix("")) + "_profile.csv")
+        import pandas as pd
+
+        prof = pd.DataFrame(profile[1].T, columns=[f"z_in_at_{r:g}" for r in frame.speed_ratio])
+        prof.insert(0, "x_in", profile[0])
+        prof.to_csv(pd_profile, index=False)
+        print(f"wrote {pd_profile}")
         print(frame.to_string(index=False, float_format=lambda x: f"{x:.4f}"))
     else:
         frame = _pi.cone_index_table()

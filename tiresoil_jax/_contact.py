@@ -44,7 +44,11 @@ from ._status import Status
 from ._validate import NON_NEGATIVE, POSITIVE, Range, check_eager, is_concrete, valid_mask
 
 _MAX_STEPS = 60
-_TOL = 1e-11
+
+
+def _tol(dtype):
+    # 1.8e-11 in float64, 6e-5 in float32: about eps^(3/4), where Newton has converged quadratically
+    return 10.0 * float(jnp.finfo(dtype).eps) ** 0.75
 _HALVINGS = 10
 
 
@@ -69,6 +73,7 @@ class RollingContact:
     soil_deflection_in: jax.Array  #: (N,) downward soil deflection z at the strip centres [in]
     tire_deflection_in: jax.Array  #: (N,) vertical tire deflection eps_v (negative: a gap) [in]
     slope: jax.Array  #: (N,) tan alpha = -dz/dx of the deformed surface at the strips [-]
+    tangential_ratio: jax.Array  #: (N,) c_j = mu0 + tan alpha_j - cot theta_j, shear/normal load of each strip
     footprint_truncated: jax.Array  #: the first or last spring is in contact (extend the springs)
     steps: jax.Array  #: Newton steps taken
     status: jax.Array  #: ``Status`` code (int32)
@@ -187,7 +192,7 @@ def _newton(tire, kernels, load, u0, slope_drag):
 
     def cond(state):
         _u, r, i = state
-        return (i < _MAX_STEPS) & (jnp.max(jnp.abs(r)) > _TOL)
+        return (i < _MAX_STEPS) & (jnp.max(jnp.abs(r)) > _tol(r.dtype))
 
     def body(state):
         u, r, i = state
@@ -297,7 +302,7 @@ def _contact_scalar(spring_x, leaves, slope_drag: bool, order: int):
     x_rear = x[rear] - t_rear * dx
     x_front = x[front] + t_front * dx
     sinkage = z[rear] + t_rear * (z[rm] - z[rear])
-    converged = jnp.max(jnp.abs(r_plain)) <= 1e3 * _TOL
+    converged = jnp.max(jnp.abs(r_plain)) <= 1e3 * _tol(r_plain.dtype)
     sane = (h_axle > 0) & jnp.all(jnp.isfinite(u_plain)) & (jnp.sum(contact) > 0)
     status = jnp.where(
         ~ok,
@@ -322,6 +327,7 @@ def _contact_scalar(spring_x, leaves, slope_drag: bool, order: int):
         soil_deflection_in=mask(z),
         tire_deflection_in=mask(eps_v),
         slope=mask(slope),
+        tangential_ratio=mask(c),
         footprint_truncated=good & (contact[0] | contact[-1]),
         steps=steps,
         status=status,
@@ -419,6 +425,19 @@ def rolling_contact(
                 "pass on_error='status' to get status codes instead"
             )
     return result
+
+
+def soil_profile_in(tire: SpringTire, soil: ViscoelasticSoil, speed_kt, contact: RollingContact, x_in, *,
+                    order: int = 12):
+    """Downward soil deflection z(x) [in] at positions ``x_in`` (1-D, travel direction +x) for one solved case.
+
+    Superposes the element kernels of every strip with the solved pressures and
+    tangential ratios: z(x) = sum_j p_j [G1_j(x) + c_j G2_j(x)]. Offsets beyond
+    about 40 in from a strip are outside the kernels' quadrature design.
+    """
+    x, dx, lo, hi = _strip_geometry(tire)
+    g1, g2 = element_kernels(soil, speed_kt, jnp.asarray(x_in, dtype=float), lo, hi, order=order)
+    return g1 @ contact.pressure_psi + g2 @ (contact.tangential_ratio * contact.pressure_psi)
 
 
 def rut_depth_in(sinkage_in, recovery_per_s, time_s):

@@ -204,12 +204,39 @@ def _surface_modal(a, b, cs, nn, l1, l2, big_h):
     e1, e2 = jnp.exp(-l1 * big_h), jnp.exp(-l2 * big_h)
     dh = _divided_exp(l1, l2, -big_h)
     # columns: f1 = w(l1) e^{l1 s}, f2 = divided difference; g1, g2 the same for e^{-l (s + H)}
-    base = jnp.stack([w1p * e1, w1p * dh + dw_p * e2, w1m, dw_m], axis=1)
-    top = jnp.stack([w1p, dw_p, w1m * e1, w1m * dh + dw_m * e2], axis=1)
-    mat = jnp.concatenate([base[0:2], top[2:4]], axis=0)
-    rhs = jnp.array([[0.0, 0.0], [0.0, 0.0], [0.0, 1.0], [-1.0, 0.0]], dtype=mat.dtype)
-    coef = jnp.linalg.solve(mat, rhs)
-    return top[1] @ coef  # (normal, tangential)
+    # Rows: U, W at the base and t, sigma at the surface; columns f1, f2 (decaying downward) and
+    # g1, g2 (decaying upward). The f columns are O(1) at the surface and e^{-lambda H} at the base,
+    # the g columns the reverse, so block elimination by explicit 2x2 inverses (no pivoting needed)
+    # is as stable as LU and far cheaper under vmap than a batched LAPACK call.
+    f_base, f_top = (w1p * e1, w1p * dh + dw_p * e2), (w1p, dw_p)
+    g_base, g_top = (w1m, dw_m), (w1m * e1, w1m * dh + dw_m * e2)
+
+    def block(cols, r0, r1):
+        return ((cols[0][r0], cols[1][r0]), (cols[0][r1], cols[1][r1]))
+
+    def inv2(m):
+        (a, b), (c, d) = m
+        det = a * d - b * c
+        return ((d / det, -b / det), (-c / det, a / det))
+
+    def mul(x, y):
+        return tuple(tuple(x[i][0] * y[0][j] + x[i][1] * y[1][j] for j in range(2)) for i in range(2))
+
+    bg_inv = inv2(block(g_base, 0, 1))
+    bf, tg, tf = block(f_base, 0, 1), block(g_top, 2, 3), block(f_top, 2, 3)
+    k = mul(bg_inv, bf)  # x_g = -K x_f
+    tgk = mul(tg, k)
+    schur = tuple(tuple(tf[i][j] - tgk[i][j] for j in range(2)) for i in range(2))
+    s_inv = inv2(schur)
+    # right-hand sides (t, sigma) = (0, -1) normal, (1, 0) tangential: x_f = S^-1 rhs
+    xf_n = (-s_inv[0][1], -s_inv[1][1])
+    xf_t = (s_inv[0][0], s_inv[1][0])
+
+    def surface_w(xf):
+        xg = (-(k[0][0] * xf[0] + k[0][1] * xf[1]), -(k[1][0] * xf[0] + k[1][1] * xf[1]))
+        return f_top[0][1] * xf[0] + f_top[1][1] * xf[1] + g_top[0][1] * xg[0] + g_top[1][1] * xg[1]
+
+    return jnp.stack([surface_w(xf_n), surface_w(xf_t)])  # (normal, tangential)
 
 
 def _surface_transfer(a, b, cs, nn, big_h):

@@ -7,7 +7,7 @@ import jax.numpy as jnp
 import numpy as np
 import pandas as pd
 
-from ._contact import rolling_contact
+from ._contact import rolling_contact, soil_profile_in
 from ._layer import PI_SOIL_STRENGTH, VISCOELASTIC_SOILS
 from ._pytree import replace
 from ._springtire import pi_tire
@@ -52,13 +52,30 @@ def drag_sinkage_sweep(points: int = 80, springs: int = 21, lo: float = 0.02, hi
     return _frame(names, ratios, result, tire)
 
 
-def contact_cases(springs: int = 21, soil: str = "ci80"):
-    """The Fig. 7 cases on one soil: frame of scalars and the full ``RollingContact`` result."""
+def contact_cases(springs: int = 21, soil: str = "ci80", profile_x_in=None):
+    """The Fig. 7 cases on one soil: frame of scalars, the ``RollingContact`` result (batch (1, 6)),
+    and the deformed soil z(x) [in] on ``profile_x_in`` (default -36..36 in), shape (6, M)."""
     soils = _stacked_soils([soil])
     ratios = jnp.array(CONTACT_RATIOS)[None, :]
     tire = pi_tire(springs)
-    result = rolling_contact(tire, soils, PI_LOAD_LB, ratios * soils.shear_wave_speed_kt, on_error="status")
-    return _frame([soil], ratios, result, tire), result
+    speeds = ratios * soils.shear_wave_speed_kt
+    result = rolling_contact(tire, soils, PI_LOAD_LB, speeds, on_error="status")
+    xs = jnp.linspace(-36.0, 36.0, 145) if profile_x_in is None else jnp.asarray(profile_x_in, dtype=float)
+    one_soil = VISCOELASTIC_SOILS[soil]
+
+    @jax.jit
+    def profiles(v, p, c):
+        return jax.vmap(lambda vv, pp, cc: soil_profile_in(tire, one_soil, vv, _Solved(pp, cc), xs))(v, p, c)
+
+    z = profiles(speeds[0], result.pressure_psi[0], result.tangential_ratio[0])
+    return _frame([soil], ratios, result, tire), result, (np.asarray(xs), np.asarray(z))
+
+
+class _Solved:
+    """The two fields of a ``RollingContact`` that ``soil_profile_in`` reads."""
+
+    def __init__(self, pressure_psi, tangential_ratio):
+        self.pressure_psi, self.tangential_ratio = pressure_psi, tangential_ratio
 
 
 def cone_index_table(thickness_in=(10.0, 30.0, 100.0, 200.0, 1000.0)):
@@ -98,7 +115,7 @@ def plot_drag_sinkage(frame: pd.DataFrame, path):
     plt.close(fig)
 
 
-def plot_contact(frame: pd.DataFrame, result, path, radius_in: float = 23.0):
+def plot_contact(frame: pd.DataFrame, result, profile, path, radius_in: float = 23.0):
     import matplotlib
 
     matplotlib.use("Agg")
@@ -114,7 +131,8 @@ def plot_contact(frame: pd.DataFrame, result, path, radius_in: float = 23.0):
         axes[0, i].bar(x, p, width=0.8 * (x[1] - x[0]), color="tab:blue")
         axes[0, i].set(title=f"V/V_s = {frame.speed_ratio.iloc[i]:g}", ylabel="pressure (psi)" if i == 0 else None)
         xs = np.linspace(x[0], x[-1], 200)
-        axes[1, i].plot(x, -z, "o-", ms=3, color="tab:brown", label="soil surface")
+        axes[1, i].plot(profile[0], -profile[1][i], color="tab:brown", label="soil surface")
+        axes[1, i].plot(x, -z, "o", ms=2.5, color="tab:brown")
         axes[1, i].plot(xs, h - np.sqrt(radius_in**2 - xs**2), color="0.5", lw=0.8, label="undeflected tire")
         axes[1, i].axhline(0.0, color="0.7", lw=0.6)
         axes[1, i].set(xlabel="x (in), travel ->", ylabel="surface (in)" if i == 0 else None)
