@@ -435,7 +435,7 @@ def soil_profile_in(tire: SpringTire, soil: ViscoelasticSoil, speed_kt, contact:
     tangential ratios: z(x) = sum_j p_j [G1_j(x) + c_j G2_j(x)]. Offsets beyond
     about 40 in from a strip are outside the kernels' quadrature design.
     """
-    x, dx, lo, hi = _strip_geometry(tire)
+    _x, _dx, lo, hi = _strip_geometry(tire)
     g1, g2 = element_kernels(soil, speed_kt, jnp.asarray(x_in, dtype=float), lo, hi, order=order)
     return g1 @ contact.pressure_psi + g2 @ (contact.tangential_ratio * contact.pressure_psi)
 
