@@ -291,14 +291,14 @@ def bench_model_b_contact(quick: bool) -> dict:
     t_dict = {k: (np.asarray(getattr(tire, k)) if k == "spring_x_in" else float(getattr(tire, k)))
               for k in tire._field_names}
     names = list(VISCOELASTIC_SOILS)
-    picks = [(i, j) for i in range(4) for j in (0, points // 2, points - 1)][: 6 if quick else 12]
+    picks = [(i, j) for i in range(4) for j in (0, points // 2, points - 1)]
 
     def scipy_case(ij):
         i, j = ij
         soil = {k: float(getattr(VISCOELASTIC_SOILS[names[i]], k)) for k in VISCOELASTIC_SOILS[names[i]]._field_names}
         return refc.contact(t_dict, soil, 9300.0, float(speeds[i, j]))[0]
 
-    base, per, r_again = _baseline(scipy_case, picks, chunks=3)
+    base, per, r_again = _baseline(scipy_case, picks, chunks=4)  # one soil per chunk, as the JAX batch mixes them
     want = np.array(base)
     got = np.array([float(out.drag_lb[i, j]) for i, j in picks])
     agree = float(np.max(np.abs(got / want - 1)))

@@ -49,7 +49,7 @@ _MAX_STEPS = 60
 def _tol(dtype):
     # 1.8e-11 in float64, 6e-5 in float32: about eps^(3/4), where Newton has converged quadratically
     return 10.0 * float(jnp.finfo(dtype).eps) ** 0.75
-_HALVINGS = 10
+_HALVINGS = 5
 
 
 @params_pytree

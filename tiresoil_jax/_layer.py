@@ -239,6 +239,24 @@ def _surface_modal(a, b, cs, nn, l1, l2, big_h):
     return jnp.stack([surface_w(xf_n), surface_w(xf_t)])  # (normal, tangential)
 
 
+def _expm4(x):
+    """exp(x) of a small complex matrix: Taylor degree 14 after 10 fixed squarings.
+
+    Exact to ~1e-13 relative for ||x|| <= 1000 (the scaled norm is below 1 and the
+    degree-14 remainder below 1/15!). Fixed work, unlike ``jax.scipy.linalg.expm``,
+    whose Pade-degree selection evaluates every branch under vmap (10x the cost here).
+    """
+    y = x / 1024.0
+    eye = jnp.eye(x.shape[-1], dtype=x.dtype)
+    term, total = eye, eye
+    for k in range(1, 15):
+        term = term @ y / k
+        total = total + term
+    for _ in range(10):
+        total = total @ total
+    return total
+
+
 def _surface_transfer(a, b, cs, nn, big_h):
     """Surface W for both unit loads from the transfer matrix expm(H M) (times E beta)."""
     zero = jnp.zeros_like(a)
@@ -250,7 +268,7 @@ def _surface_transfer(a, b, cs, nn, big_h):
             [zero, -nn, -1j + zero, zero],
         ]
     )
-    phi = jax.scipy.linalg.expm(big_h * mm)
+    phi = _expm4(big_h * mm)
     tb = jnp.linalg.solve(phi[2:, 2:], jnp.array([[0.0, 1.0], [-1.0, 0.0]], dtype=phi.dtype))
     return (phi[:2, 2:] @ tb)[1]
 
@@ -368,7 +386,10 @@ def _compliance_on_rule(soil, speed_in_s, order: int):
     mid = ~mask & ~high
     t_nodes, mat = _chebyshev_map(order)
     solve = jax.vmap(lambda bb: _vbar_one(soil, speed_in_s, bb, False))
-    low = jax.vmap(lambda bb: _vbar_one(soil, speed_in_s, bb, True))(jnp.asarray(nodes[mask]))
+    # Below beta = 1e-5/in the modal branch loses up to 1e-8 relative (1e-12 at 1e-5), but those nodes
+    # carry under 1e-5 of the integral: their error stays below 1e-13, so the (costlier) transfer
+    # branch is kept for ``surface_compliance`` only.
+    low = solve(jnp.asarray(nodes[mask]))
     middle = solve(jnp.asarray(nodes[mid]))
     f_cheb = solve(jnp.asarray(1.0 / t_nodes)) / jnp.asarray(t_nodes)[:, None]  # beta vbar at the Chebyshev nodes
     upper = (jnp.asarray(mat) @ f_cheb) / jnp.asarray(nodes[high])[:, None]
