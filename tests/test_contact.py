@@ -174,3 +174,18 @@ def test_soil_profile_matches_the_strip_deflections_and_decays_away():
     np.testing.assert_allclose(np.asarray(z), np.asarray(r.soil_deflection_in), rtol=1e-10)
     far = soil_profile_in(tire, soil, 60.0, r, jnp.array([-38.0, 38.0]))
     assert float(jnp.max(jnp.abs(far))) < float(jnp.max(r.soil_deflection_in))
+
+
+def test_quasi_static_ci80_reports_no_equilibrium_instead_of_crashing():
+    # spec 03: with E2/E = 1 the relaxed CI 80 soil is nearly fluid in shear; below V/V_s ~ 0.001 the
+    # tire finds no equilibrium. That must come back as a status code, with the sinkage growing as V -> 0.
+    tire, soil = pi_tire(21), VISCOELASTIC_SOILS["ci80"]
+    ratios = jnp.array([0.0, 1e-4, 2e-3, 5e-3, 0.02])
+    r = rolling_contact(tire, soil, LOAD, ratios * soil.shear_wave_speed_kt, on_error="status")
+    status = np.asarray(r.status)
+    assert status[0] != Status.OK and status[1] != Status.OK
+    assert np.all(status[2:] == Status.OK)
+    sink = np.asarray(r.sinkage_in)[2:]
+    assert np.all(np.diff(sink) < 0) and sink[0] > 3 * sink[-1]
+    with pytest.raises(RuntimeError, match="no equilibrium"):
+        rolling_contact(tire, soil, LOAD, 0.0)
