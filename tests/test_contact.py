@@ -189,3 +189,23 @@ def test_quasi_static_ci80_reports_no_equilibrium_instead_of_crashing():
     assert np.all(np.diff(sink) < 0) and sink[0] > 3 * sink[-1]
     with pytest.raises(RuntimeError, match="no equilibrium"):
         rolling_contact(tire, soil, LOAD, 0.0)
+
+
+def test_strips_entering_contact_keep_outputs_continuous_and_gradients_finite():
+    # sweeping the load moves the footprint edges across strips: the drag must not jump, its
+    # load derivative must stay finite, and the contact count must change across the sweep
+    tire, soil = pi_tire(21), VISCOELASTIC_SOILS["ci120"]
+    loads = jnp.linspace(3000.0, 12000.0, 46)
+
+    def drag(load):
+        return rolling_contact(tire, soil, load, 45.0, on_error="status").drag_lb
+
+    r = rolling_contact(tire, soil, loads, 45.0)
+    counts = np.sum(np.asarray(r.tire_deflection_in) > 0, axis=-1)
+    assert counts.max() - counts.min() >= 4
+    grads = np.asarray(jax.vmap(jax.grad(drag))(loads))
+    assert np.all(np.isfinite(grads)) and np.all(grads > 0)
+    d = np.asarray(r.drag_lb)
+    step = float(loads[1] - loads[0])
+    # no jumps: every increment within 50 % of the local slope estimate
+    np.testing.assert_allclose(np.diff(d), 0.5 * (grads[1:] + grads[:-1]) * step, rtol=0.5)
