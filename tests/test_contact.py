@@ -209,3 +209,13 @@ def test_strips_entering_contact_keep_outputs_continuous_and_gradients_finite():
     step = float(loads[1] - loads[0])
     # no jumps: every increment within 50 % of the local slope estimate
     np.testing.assert_allclose(np.diff(d), 0.5 * (grads[1:] + grads[:-1]) * step, rtol=0.5)
+
+
+def test_contact_outputs_converge_with_kernel_quadrature_order():
+    # the softest soils above V_s are the hardest case for the beta rule (guided-wave poles near the axis)
+    tire, soil = pi_tire(21), VISCOELASTIC_SOILS["ci80"]
+    speeds = jnp.array([0.3, 1.0, 1.3, 1.6]) * soil.shear_wave_speed_kt
+    a = rolling_contact(tire, soil, LOAD, speeds, order=12)
+    b = rolling_contact(tire, soil, LOAD, speeds, order=20)
+    np.testing.assert_allclose(np.asarray(a.drag_lb), np.asarray(b.drag_lb), rtol=1e-6)
+    np.testing.assert_allclose(np.asarray(a.sinkage_in), np.asarray(b.sinkage_in), rtol=1e-6)

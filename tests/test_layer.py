@@ -145,10 +145,9 @@ def test_element_kernels_converge_with_quadrature_order(speed_ratio):
     g12, g22 = L.element_kernels(soil, speed, x, x - dx / 2, x + dx / 2, order=12)
     g20, g2_20 = L.element_kernels(soil, speed, x, x - dx / 2, x + dx / 2, order=20)
     scale = float(jnp.max(jnp.abs(g20)))
-    # 12 points per panel agree with 20 to 2e-7 of the largest coefficient (worst above V_s,
-    # where the layer's guided-wave ripple in beta is sharpest)
-    assert float(jnp.max(jnp.abs(g12 - g20))) < 1e-6 * scale
-    assert float(jnp.max(jnp.abs(g22 - g2_20))) < 1e-6 * scale
+    # worst above V_s, where the layer's guided-wave poles come closest to the real beta axis
+    assert float(jnp.max(jnp.abs(g12 - g20))) < 1e-8 * scale
+    assert float(jnp.max(jnp.abs(g22 - g2_20))) < 1e-8 * scale
 
 
 def test_element_kernel_is_the_integral_of_the_point_kernel():

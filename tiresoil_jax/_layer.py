@@ -316,7 +316,7 @@ def surface_compliance(soil: ViscoelasticSoil, speed_kt, beta_per_in):
 
 BETA_CUTOFF_PER_IN = 40.0
 _BETA_FLOOR = 1e-7
-_GEOMETRIC_RATIO = 10.0**0.5
+_GEOMETRIC_RATIO = 10.0**0.25
 _PANEL_WIDTH = 0.25
 _FINE_WIDTH = 0.02
 _FINE_STOP = 1.0
@@ -325,12 +325,17 @@ _FINE_STOP = 1.0
 def beta_rule(order: int = 12):
     """Composite Gauss-Legendre nodes and weights on [0, BETA_CUTOFF_PER_IN] (numpy).
 
-    Panels: [0, 1e-7]; geometric panels (ratio sqrt 10) until a panel would be
+    Panels: [0, 1e-7]; geometric panels (ratio 10^(1/4)) until a panel would be
     wider than 0.02/in; 0.02/in panels up to 1/in; 0.25/in panels up to beta_c.
     The geometric part resolves the layer (beta ~ 1/h) and relaxation
     (beta ~ n/V) scales, the 0.02/in part the layer's guided-wave ripple above
     the shear wave speed (period pi / (h Im lambda), about 0.024/in at h = 200 in),
     the 0.25/in part the oscillation e^{i beta d} for offsets |d| up to about 40 in.
+    The ratio 10^(1/4) (not sqrt 10) resolves the layer's guided-wave poles
+    near beta ~ 1/h above V_s, which sit about g beta from the real axis: with
+    sqrt 10 the contact outputs of the softest soils at 1.3-1.6 V_s moved by up
+    to 6e-5 between 12 and 20 points per panel; with 10^(1/4) they agree with a
+    24-point, 10^(1/8) rule to 3e-8.
     Returns (nodes, weights, transfer_mask): the mask marks the nodes where the
     transfer-matrix branch may be needed (beta < 1e-5/in). Above, the modal
     branch is used even where beta h |lambda| < 1: measured against the transfer
