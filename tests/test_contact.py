@@ -219,3 +219,20 @@ def test_contact_outputs_converge_with_kernel_quadrature_order():
     b = rolling_contact(tire, soil, LOAD, speeds, order=20)
     np.testing.assert_allclose(np.asarray(a.drag_lb), np.asarray(b.drag_lb), rtol=1e-6)
     np.testing.assert_allclose(np.asarray(a.sinkage_in), np.asarray(b.sinkage_in), rtol=1e-6)
+
+
+def test_solve_at_given_axle_height_is_the_inverse_of_the_load_search():
+    from tiresoil_jax import rolling_contact_at_height
+
+    tire, soil = pi_tire(21), VISCOELASTIC_SOILS["ci160"]
+    speeds = jnp.array([10.0, 60.0, 90.0])
+    by_load = rolling_contact(tire, soil, LOAD, speeds)
+    by_height = rolling_contact_at_height(tire, soil, by_load.axle_height_in, speeds)
+    assert np.all(np.asarray(by_height.status) == Status.OK)
+    np.testing.assert_allclose(np.asarray(by_height.vertical_lb), LOAD, rtol=1e-8)
+    np.testing.assert_allclose(np.asarray(by_height.drag_lb), np.asarray(by_load.drag_lb), rtol=1e-8)
+    # lower axle, more load; gradient of the load w.r.t. the height is finite and negative
+    dload = jax.grad(lambda h: rolling_contact_at_height(tire, soil, h, 60.0).vertical_lb)(by_load.axle_height_in[1])
+    assert np.isfinite(float(dload)) and float(dload) < 0
+    above = rolling_contact_at_height(tire, soil, 30.0, 60.0)  # axle above the tire's radius: no contact
+    assert int(above.status) == Status.INVALID_INPUT

@@ -142,7 +142,7 @@ def _tangential_ratio(tire, geo, kernels, p, slope_drag):
     return jnp.linalg.solve(jnp.eye(n) + s2 * p[None, :], c0 - s1 @ p)
 
 
-def _residual(tire, kernels, load, u, slope_drag):
+def _residual(tire, kernels, load, u, slope_drag, given_height=False):
     g1, g2, _s1, _s2 = kernels
     x, dx, _lo, _hi = _strip_geometry(tire)
     sin_t, geo = spring_geometry(tire.radius_in, x)
@@ -151,7 +151,9 @@ def _residual(tire, kernels, load, u, slope_drag):
     c = _tangential_ratio(tire, geo, kernels, p, slope_drag)
     z = g1 @ p + g2 @ (c * p)
     r = _deflection(w) + z - (tire.radius_in * sin_t - h_axle)
-    return jnp.concatenate([r, ((jnp.sum(force) - load) / load)[None]])
+    # the last equation fixes the load, or (given_height) the axle height carried in ``load``
+    last = (h_axle - load) if given_height else (jnp.sum(force) - load) / load
+    return jnp.concatenate([r, last[None]])
 
 
 def _rigid_deflection(tire, load):
@@ -170,9 +172,14 @@ def _rigid_deflection(tire, load):
     return 0.5 * (lo + hi)
 
 
-def _start(tire, kernels, load, slope_drag):
+def _start(tire, kernels, load, slope_drag, given_height=False):
     x, dx, _lo, _hi = _strip_geometry(tire)
     sin_t, geo = spring_geometry(tire.radius_in, x)
+    if given_height:
+        # start from the tire pressed into an undeformed surface at this axle height
+        e = tire.radius_in * sin_t - load
+        w = jnp.where(e > 0, jnp.sqrt(jnp.maximum(e, 0.0)), e)
+        return jnp.concatenate([w, jnp.asarray(load)[None]])
     d0 = _rigid_deflection(tire, load)
     e = d0 - tire.radius_in * (1.0 - sin_t)
     w = jnp.where(e > 0, jnp.sqrt(jnp.maximum(e, 0.0)), e)
@@ -184,9 +191,9 @@ def _start(tire, kernels, load, slope_drag):
     return jnp.concatenate([w, (tire.radius_in - d0 - z_mean)[None]])
 
 
-def _newton(tire, kernels, load, u0, slope_drag):
+def _newton(tire, kernels, load, u0, slope_drag, given_height=False):
     def res(u):
-        return _residual(tire, kernels, load, u, slope_drag)
+        return _residual(tire, kernels, load, u, slope_drag, given_height)
 
     alphas = 0.5 ** jnp.arange(_HALVINGS + 1, dtype=float)
 
@@ -255,19 +262,23 @@ def _split(leaves):
     return tire_v, soil_v, leaves[13], leaves[14]
 
 
-def _contact_scalar(spring_x, leaves, slope_drag: bool, order: int):
+def _contact_scalar(spring_x, leaves, slope_drag: bool, order: int, given_height: bool = False):
     ok = valid_mask(zip(leaves, (_RULES[f] for f in _FIELDS)))
-    leaves = tuple(jnp.where(ok, v, s) for v, s in zip(leaves, _SAFE))
+    if given_height:  # the axle must be below the undeflected radius for the tire to touch
+        ok = ok & (leaves[13] < leaves[0])
+    safe = _SAFE[:13] + ((18.0,) if given_height else (_SAFE[13],)) + _SAFE[14:]
+    leaves = tuple(jnp.where(ok, v, s) for v, s in zip(leaves, safe))
     (r, b, q1, q2, mu0), soil_v, load, speed = _split(leaves)
     tire = SpringTire(r, b, q1, q2, spring_x, mu0)
     soil = ViscoelasticSoil(*soil_v)
     sg = jax.lax.stop_gradient
     kernels = contact_kernels(tire, soil, speed, order=order)
-    u0 = sg(_start(tire, kernels, load, slope_drag))
-    u_plain, r_plain, steps = _newton(*jax.tree_util.tree_map(sg, (tire, kernels, load)), u0, slope_drag)
+    u0 = sg(_start(tire, kernels, load, slope_drag, given_height))
+    u_plain, r_plain, steps = _newton(*jax.tree_util.tree_map(sg, (tire, kernels, load)), u0, slope_drag,
+                                      given_height)
 
     def residual(u):
-        return _residual(tire, kernels, load, u, slope_drag)
+        return _residual(tire, kernels, load, u, slope_drag, given_height)
 
     def solve(_f, _x0):
         return u_plain
@@ -343,10 +354,10 @@ def _leaves(tire: SpringTire, soil: ViscoelasticSoil, load_lb, speed_kt):
     return tuple(jnp.asarray(v, dtype=float) for v in values)
 
 
-def _batched(spring_x, leaves, slope_drag, order):
+def _batched(spring_x, leaves, slope_drag, order, given_height=False):
     shape = jnp.broadcast_shapes(*(x.shape for x in leaves))
     flat = [jnp.broadcast_to(x, shape).reshape(-1) for x in leaves]
-    out = jax.vmap(lambda *lv: _contact_scalar(spring_x, lv, slope_drag, order))(*flat)
+    out = jax.vmap(lambda *lv: _contact_scalar(spring_x, lv, slope_drag, order, given_height))(*flat)
 
     def reshape(v):
         return v.reshape(shape + v.shape[1:])
@@ -355,7 +366,7 @@ def _batched(spring_x, leaves, slope_drag, order):
     return RollingContact(**{**{k: getattr(out, k) for k in out._field_names}, "strip_x_in": spring_x})
 
 
-_batched_jit = jax.jit(_batched, static_argnames=("slope_drag", "order"))
+_batched_jit = jax.jit(_batched, static_argnames=("slope_drag", "order", "given_height"))
 
 
 def rolling_contact(
@@ -425,6 +436,31 @@ def rolling_contact(
                 "pass on_error='status' to get status codes instead"
             )
     return result
+
+
+def rolling_contact_at_height(
+    tire: SpringTire,
+    soil: ViscoelasticSoil,
+    axle_height_in,
+    speed_kt,
+    *,
+    slope_drag: bool = True,
+    order: int = 12,
+) -> RollingContact:
+    """The contact solve at a given axle height (Eqs. 42-44 without the load search).
+
+    ``axle_height_in`` is the axle's height above the undisturbed surface [in],
+    0 < h < R (cases outside come back as ``Status.INVALID_INPUT``). Returns
+    the same fields as ``rolling_contact``; ``vertical_lb`` is now the result.
+    Batched, jit-compiled once per shape, differentiable (IFT) like
+    ``rolling_contact``; status codes only (no eager errors besides field checks).
+    """
+    spring_x = jnp.asarray(tire.spring_x_in, dtype=float)
+    leaves = _leaves(tire, soil, axle_height_in, speed_kt)
+    if is_concrete(leaves, spring_x):
+        for name, value in zip(_FIELDS, leaves):
+            check_eager("axle_height_in" if name == "load_lb" else name, value, _RULES[name])
+    return _batched_jit(spring_x, leaves, slope_drag=slope_drag, order=order, given_height=True)
 
 
 def soil_profile_in(tire: SpringTire, soil: ViscoelasticSoil, speed_kt, contact: RollingContact, x_in, *,
