@@ -46,7 +46,13 @@ from ._calibrate import (
     load_measurements,
     synthetic_measurements,
 )
-from ._contact import RollingContact, rolling_contact, rolling_contact_at_height, rut_depth_in, soil_profile_in
+from ._contact import (
+    RollingContact,
+    rolling_contact,
+    rolling_contact_at_height,
+    rut_depth_in,
+    soil_profile_in,
+)
 from ._equilibrium import TireEquilibrium, tire_equilibrium
 from ._gear import GearState, gear_equilibrium, thrust_lbf
 from ._groundroll import GroundRoll, landing_ground_roll, takeoff_ground_roll
