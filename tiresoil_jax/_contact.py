@@ -369,6 +369,23 @@ def _batched(spring_x, leaves, slope_drag, order, given_height=False):
 _batched_jit = jax.jit(_batched, static_argnames=("slope_drag", "order", "given_height"))
 
 
+def _checked_inputs(tire, soil, value, speed_kt, *, eager: bool, third: str = "load_lb"):
+    """(spring_x, leaves); when called eagerly, ValueErrors naming the field for bad input."""
+    spring_x = jnp.asarray(tire.spring_x_in, dtype=float)
+    if spring_x.ndim != 1 or spring_x.shape[0] < 3:
+        raise ValueError(f"tire.spring_x_in must be a 1-D array of >= 3 positions, got shape {spring_x.shape}")
+    leaves = _leaves(tire, soil, value, speed_kt)
+    if eager and is_concrete(leaves, spring_x):
+        for name, v in zip(_FIELDS, leaves):
+            check_eager(third if name == "load_lb" else name, v, _RULES[name])
+        gaps = np.diff(np.asarray(spring_x))
+        if np.any(gaps <= 0) or np.ptp(gaps) > 1e-9 * np.abs(gaps).max():
+            raise ValueError("tire.spring_x_in must be increasing and evenly spaced")
+        if np.abs(np.asarray(spring_x)).max() >= np.min(np.asarray(leaves[0])):
+            raise ValueError(f"tire.spring_x_in reaches |x| = {np.abs(spring_x).max():g} in, not inside the radius")
+    return spring_x, leaves
+
+
 def rolling_contact(
     tire: SpringTire,
     soil: ViscoelasticSoil,
@@ -406,20 +423,8 @@ def rolling_contact(
     """
     if on_error not in ("raise", "status"):
         raise ValueError(f"on_error = {on_error!r}; allowed: 'raise', 'status'")
-    spring_x = jnp.asarray(tire.spring_x_in, dtype=float)
-    if spring_x.ndim != 1 or spring_x.shape[0] < 3:
-        raise ValueError(f"tire.spring_x_in must be a 1-D array of >= 3 positions, got shape {spring_x.shape}")
-    leaves = _leaves(tire, soil, load_lb, speed_kt)
+    spring_x, leaves = _checked_inputs(tire, soil, load_lb, speed_kt, eager=on_error == "raise")
     eager = on_error == "raise" and is_concrete(leaves, spring_x)
-    if eager:
-        for name, value in zip(_FIELDS, leaves):
-            check_eager(name, value, _RULES[name])
-        gaps = np.diff(np.asarray(spring_x))
-        if np.any(gaps <= 0) or np.ptp(gaps) > 1e-9 * np.abs(gaps).max():
-            raise ValueError("tire.spring_x_in must be increasing and evenly spaced")
-        radius = np.asarray(leaves[0])
-        if np.any(np.abs(np.asarray(spring_x)).max() >= radius):
-            raise ValueError(f"tire.spring_x_in reaches |x| = {np.abs(spring_x).max():g} in, not inside the radius")
     result = _batched_jit(spring_x, leaves, slope_drag=slope_drag, order=order)
     if eager:
         bad = np.asarray(result.status) != Status.OK
@@ -455,11 +460,7 @@ def rolling_contact_at_height(
     Batched, jit-compiled once per shape, differentiable (IFT) like
     ``rolling_contact``; status codes only (no eager errors besides field checks).
     """
-    spring_x = jnp.asarray(tire.spring_x_in, dtype=float)
-    leaves = _leaves(tire, soil, axle_height_in, speed_kt)
-    if is_concrete(leaves, spring_x):
-        for name, value in zip(_FIELDS, leaves):
-            check_eager("axle_height_in" if name == "load_lb" else name, value, _RULES[name])
+    spring_x, leaves = _checked_inputs(tire, soil, axle_height_in, speed_kt, eager=True, third="axle_height_in")
     return _batched_jit(spring_x, leaves, slope_drag=slope_drag, order=order, given_height=True)
 
 
