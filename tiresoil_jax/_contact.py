@@ -40,7 +40,7 @@ from ._layer import (
 )
 from ._pytree import params_pytree
 from ._springtire import SpringTire, spring_geometry, spring_vertical_force
-from ._status import Status
+from ._status import Status, status_code
 from ._validate import NON_NEGATIVE, POSITIVE, Range, check_eager, is_concrete, valid_mask
 
 _MAX_STEPS = 60
@@ -142,14 +142,19 @@ def _tangential_ratio(tire, geo, kernels, p, slope_drag):
     return jnp.linalg.solve(jnp.eye(n) + s2 * p[None, :], c0 - s1 @ p)
 
 
-def _residual(tire, kernels, load, u, slope_drag, given_height=False):
+def _strip_state(tire, kernels, w, slope_drag):
+    """(sin theta, pressure, vertical force, tangential ratio c, soil deflection z) of the strips for unknowns w."""
     g1, g2, _s1, _s2 = kernels
     x, dx, _lo, _hi = _strip_geometry(tire)
     sin_t, geo = spring_geometry(tire.radius_in, x)
-    w, h_axle = u[:-1], u[-1]
     p, force = _pressure(tire, sin_t, dx, w)
     c = _tangential_ratio(tire, geo, kernels, p, slope_drag)
-    z = g1 @ p + g2 @ (c * p)
+    return sin_t, p, force, c, g1 @ p + g2 @ (c * p)
+
+
+def _residual(tire, kernels, load, u, slope_drag, given_height=False):
+    w, h_axle = u[:-1], u[-1]
+    sin_t, _p, force, _c, z = _strip_state(tire, kernels, w, slope_drag)
     r = _deflection(w) + z - (tire.radius_in * sin_t - h_axle)
     # the last equation fixes the load, or (given_height) the axle height carried in ``load``
     last = (h_axle - load) if given_height else (jnp.sum(force) - load) / load
@@ -173,8 +178,8 @@ def _rigid_deflection(tire, load):
 
 
 def _start(tire, kernels, load, slope_drag, given_height=False):
-    x, dx, _lo, _hi = _strip_geometry(tire)
-    sin_t, geo = spring_geometry(tire.radius_in, x)
+    x, _dx, _lo, _hi = _strip_geometry(tire)
+    sin_t, _geo = spring_geometry(tire.radius_in, x)
     if given_height:
         # start from the tire pressed into an undeformed surface at this axle height
         e = tire.radius_in * sin_t - load
@@ -183,10 +188,7 @@ def _start(tire, kernels, load, slope_drag, given_height=False):
     d0 = _rigid_deflection(tire, load)
     e = d0 - tire.radius_in * (1.0 - sin_t)
     w = jnp.where(e > 0, jnp.sqrt(jnp.maximum(e, 0.0)), e)
-    p, _ = _pressure(tire, sin_t, dx, w)
-    c = _tangential_ratio(tire, geo, kernels, p, slope_drag)
-    g1, g2, _s1, _s2 = kernels
-    z = g1 @ p + g2 @ (c * p)
+    _sin, p, _f, _c, z = _strip_state(tire, kernels, w, slope_drag)
     z_mean = jnp.sum(jnp.where(e > 0, z * p, 0.0)) / jnp.maximum(jnp.sum(p), 1e-300)
     return jnp.concatenate([w, (tire.radius_in - d0 - z_mean)[None]])
 
@@ -289,12 +291,9 @@ def _contact_scalar(spring_x, leaves, slope_drag: bool, order: int, given_height
 
     u = jax.lax.custom_root(residual, u0, solve, tangent_solve)
     x, dx, _lo, _hi = _strip_geometry(tire)
-    sin_t, geo = spring_geometry(r, x)
     w, h_axle = u[:-1], u[-1]
-    p, force = _pressure(tire, sin_t, dx, w)
-    c = _tangential_ratio(tire, geo, kernels, p, slope_drag)
-    g1, g2, s1, s2 = kernels
-    z = g1 @ p + g2 @ (c * p)
+    sin_t, p, force, c, z = _strip_state(tire, kernels, w, slope_drag)
+    _g1, _g2, s1, s2 = kernels
     slope = -(s1 @ p + s2 @ (c * p))
     eps_v = _deflection(w)
     drag = jnp.sum(c * force)
@@ -315,11 +314,7 @@ def _contact_scalar(spring_x, leaves, slope_drag: bool, order: int, given_height
     sinkage = z[rear] + t_rear * (z[rm] - z[rear])
     converged = jnp.max(jnp.abs(r_plain)) <= 1e3 * _tol(r_plain.dtype)
     sane = (h_axle > 0) & jnp.all(jnp.isfinite(u_plain)) & (jnp.sum(contact) > 0)
-    status = jnp.where(
-        ~ok,
-        Status.INVALID_INPUT,
-        jnp.where(~sane, Status.OVERLOAD, jnp.where(converged, Status.OK, Status.NOT_CONVERGED)),
-    ).astype(jnp.int32)
+    status = status_code(ok, sane, converged)
     good = status == Status.OK
 
     def mask(v):

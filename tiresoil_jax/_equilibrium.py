@@ -10,7 +10,7 @@ import jax.numpy as jnp
 from ._bekker import _critical_q_scalar, _soil_forces_scalar, arc_from_flat, cos_difference
 from ._params import BekkerSoil, Tire
 from ._roots import monotone_root
-from ._status import Status, status_message
+from ._status import Status, status_code, status_message
 from ._units import FT_S_PER_KNOT, dynamic_pressure_psi
 from ._validate import NON_NEGATIVE, POSITIVE, Range, check_eager, is_concrete, valid_mask
 
@@ -174,11 +174,7 @@ def _equilibrium_scalar(r, b, p_i, p_c, dmax, k_c, k_phi, n, rho, load, speed):
         dtheta2_rad=jnp.where(zero_load, 0.0, out.dtheta2_rad),
     )
     converged = jnp.abs(out.vertical_lb - load) <= jnp.sqrt(eps) * 1e-2 * scale
-    status = jnp.where(
-        ~ok,
-        Status.INVALID_INPUT,
-        jnp.where(~fits, Status.OVERLOAD, jnp.where(converged, Status.OK, Status.NOT_CONVERGED)),
-    ).astype(jnp.int32)
+    status = status_code(ok, fits, converged)
     good = status == Status.OK
     q_cr = _critical_q_scalar(P, k, n, r, theta, dtheta)
     v_cr = jnp.sqrt(288.0 * q_cr / rho) / FT_S_PER_KNOT

@@ -28,7 +28,7 @@ from ._atmosphere import SEA_LEVEL_DENSITY_SLUG_FT3
 from ._bekker import cos_difference
 from ._equilibrium import _path_forces, _path_state, _tire_path, _TirePath
 from ._params import BekkerSoil
-from ._status import Status
+from ._status import Status, status_code
 from ._units import FT_S_PER_KNOT, dynamic_pressure_psi
 
 G_FT_S2 = 32.174049  # standard gravity [ft/s^2]
@@ -233,11 +233,7 @@ def _state(gears, frame, q, weight_lb, thrust, u, unloaded, overloaded) -> GearS
         sinks = p.r * cos_difference(theta, theta + dtheta)
         res = jnp.abs(jnp.log(f.vertical_lb) - jnp.log(_tire_loads(gears, frame, u[2])))
         converged = jnp.all(res <= _RES_TOL)
-        status = jnp.where(
-            ~jnp.all(p.ok),
-            Status.INVALID_INPUT,
-            jnp.where(jnp.any(overloaded), Status.OVERLOAD, jnp.where(converged, Status.OK, Status.NOT_CONVERGED)),
-        )
+        status = status_code(jnp.all(p.ok), ~jnp.any(overloaded), converged)
     accel = (frame.net_force - jnp.sum(drags)) * G_FT_S2 / weight_lb
     accel = jnp.where(status == Status.OK, accel, jnp.nan)
     return GearState(

@@ -28,6 +28,17 @@ _MESSAGES = {
 }
 
 
+def status_code(valid, feasible, converged):
+    """The per-case status, in precedence INVALID_INPUT > OVERLOAD > NOT_CONVERGED > OK (int32, jit-safe)."""
+    import jax.numpy as jnp
+
+    return jnp.where(
+        ~valid,
+        Status.INVALID_INPUT,
+        jnp.where(~feasible, Status.OVERLOAD, jnp.where(converged, Status.OK, Status.NOT_CONVERGED)),
+    ).astype(jnp.int32)
+
+
 def status_message(code) -> str | np.ndarray:
     """Human-readable text of a status code (or an array of them)."""
     codes = np.asarray(code)
