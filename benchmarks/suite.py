@@ -226,7 +226,7 @@ def _roll(landing: bool, quick: bool) -> dict:
         v = v + 5.0
     as_array = lambda t: tuple(jnp.asarray(x, dtype=float) for x in jax.tree_util.tree_leaves(t))
     args = (as_array(ac), as_array(sand), tuple(jnp.asarray(x) for x in (w, h, v, p, np.zeros(n_cases))))
-    kw = {"landing": landing, "hard_runway": False, "all_main": True, "speed_nodes": SPEED_NODES,
+    kw = {"landing": landing, "soil_kind": "bekker", "all_main": True, "speed_nodes": SPEED_NODES,
           "lag_steps": LAG_STEPS}
     out, c_s, r_s, costs = _timed(_ground_roll_batched, args, 3, kw)
     name = "landing_ground_roll" if landing else "takeoff_ground_roll"

@@ -193,18 +193,20 @@ def _start(tire, kernels, load, slope_drag, given_height=False):
     return jnp.concatenate([w, (tire.radius_in - d0 - z_mean)[None]])
 
 
-def _newton(tire, kernels, load, u0, slope_drag, given_height=False):
+def _newton(tire, kernels, load, u0, slope_drag, given_height=False, max_steps=_MAX_STEPS, stall_limit=None):
+    """Damped Newton; ``stall_limit``: stop after that many steps in a row without an acceptable descent."""
     def res(u):
         return _residual(tire, kernels, load, u, slope_drag, given_height)
 
     alphas = 0.5 ** jnp.arange(_HALVINGS + 1, dtype=float)
+    stall_limit = max_steps if stall_limit is None else stall_limit
 
     def cond(state):
-        _u, r, i = state
-        return (i < _MAX_STEPS) & (jnp.max(jnp.abs(r)) > _tol(r.dtype))
+        _u, r, i, stalls = state
+        return (i < max_steps) & (jnp.max(jnp.abs(r)) > _tol(r.dtype)) & (stalls < stall_limit)
 
     def body(state):
-        u, r, i = state
+        u, r, i, stalls = state
         jac = jax.jacfwd(res)(u)
         step = jnp.linalg.solve(jac, r)
         step = jnp.where(jnp.all(jnp.isfinite(step)), step, 0.0)
@@ -215,9 +217,10 @@ def _newton(tire, kernels, load, u0, slope_drag, given_height=False):
         base = jnp.max(jnp.abs(r))
         ok = norms < (1.0 - 1e-4 * alphas) * base
         pick = jnp.where(jnp.any(ok), jnp.argmax(ok), jnp.argmin(norms))
-        return trials[pick], r_trials[pick], i + 1
+        stalls = jnp.where(jnp.any(ok), 0, stalls + 1)
+        return trials[pick], r_trials[pick], i + 1, stalls
 
-    u, r, i = jax.lax.while_loop(cond, body, (u0, res(u0), 0))
+    u, r, i, _ = jax.lax.while_loop(cond, body, (u0, res(u0), 0, 0))
     return u, r, i
 
 
@@ -272,12 +275,19 @@ def _contact_scalar(spring_x, leaves, slope_drag: bool, order: int, given_height
     leaves = tuple(jnp.where(ok, v, s) for v, s in zip(leaves, safe))
     (r, b, q1, q2, mu0), soil_v, load, speed = _split(leaves)
     tire = SpringTire(r, b, q1, q2, spring_x, mu0)
-    soil = ViscoelasticSoil(*soil_v)
+    kernels = contact_kernels(tire, ViscoelasticSoil(*soil_v), speed, order=order)
+    return _contact_with_kernels(tire, kernels, load, ok, slope_drag, given_height)
+
+
+def _contact_with_kernels(tire, kernels, load, ok, slope_drag: bool, given_height: bool = False,
+                          max_steps: int = _MAX_STEPS, stall_limit: int | None = None):
+    """The contact solve and its result for given strip kernels (which depend on speed and soil only)."""
+    r = tire.radius_in
+    spring_x = tire.spring_x_in
     sg = jax.lax.stop_gradient
-    kernels = contact_kernels(tire, soil, speed, order=order)
     u0 = sg(_start(tire, kernels, load, slope_drag, given_height))
     u_plain, r_plain, steps = _newton(*jax.tree_util.tree_map(sg, (tire, kernels, load)), u0, slope_drag,
-                                      given_height)
+                                      given_height, max_steps, stall_limit)
 
     def residual(u):
         return _residual(tire, kernels, load, u, slope_drag, given_height)

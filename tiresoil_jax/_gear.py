@@ -261,6 +261,8 @@ def _gear_step(ac, gears, weight_lb, speed_kt, density_ratio, *, ground_friction
         unloaded = jnp.where(nose < 0, -1, jnp.where(nose > frame.on_wheels, 1, 0)).astype(jnp.int32)
         u = jnp.stack([jnp.zeros_like(nose), jnp.zeros_like(nose), nose])
         return _state(None, frame, None, weight_lb, thrust, u, unloaded, None), u
+    if isinstance(gears, _TableGears):
+        return _table_step(ac, gears, weight_lb, speed_kt, frame, thrust)
     q = dynamic_pressure_psi(gears.path.rho[0], speed_kt)
     u, unloaded, overloaded = _solve(gears, frame, q, ac.wheelbase_ft, ac.cg_height_ft, u0)
     return _state(gears, frame, q, weight_lb, thrust, u, unloaded, overloaded), u
@@ -291,3 +293,65 @@ def gear_equilibrium(
     gears = None if soil is None else _gears(ac, soil, inflation_psi, all_main_tires_drag)
     state, _ = _gear_step(ac, gears, weight_lb, speed_kt, density_ratio, u0=u0, **kw)
     return state
+
+
+class _TableGears(NamedTuple):
+    """Model B soil on both gears: per-tire force tables (index 0 nose, 1 main) and the inflation."""
+
+    nose: object  #: ForceTable
+    main: object  #: ForceTable
+    tires: jax.Array
+    drag_tires: jax.Array
+    inflation_psi: jax.Array
+
+
+def _table_gears(ac: Aircraft, nose_table, main_table, inflation_psi, all_main_tires_drag: bool) -> _TableGears:
+    n_main_drag = ac.main_tires if all_main_tires_drag else ac.main_rut_following_tires
+    tires = jnp.stack([ac.nose_tires, ac.main_tires]).astype(float)
+    drag_tires = jnp.stack([ac.nose_tires, n_main_drag]).astype(float)
+    return _TableGears(nose_table, main_table, tires, drag_tires, jnp.asarray(inflation_psi, float))
+
+
+def _table_tire_forces(gears: _TableGears, frame, nose_load, speed_kt):
+    """(drag per tire (2,), sinkage (2,), inside (2,)) at nose load N."""
+    from ._soiltable import table_forces
+
+    loads = jnp.stack([nose_load, frame.on_wheels - nose_load]) / gears.tires
+    loads = jnp.maximum(loads, 0.0)
+    out = [table_forces(t, loads[i], speed_kt, gears.inflation_psi) for i, t in enumerate((gears.nose, gears.main))]
+    return tuple(jnp.stack(v) for v in zip(*out))
+
+
+def _table_step(ac, gears: _TableGears, weight_lb, speed_kt, frame, thrust):
+    """Gear split with Model B tables: the tire loads follow from N, so Eq. 26 is one scalar equation in N."""
+    from ._roots import monotone_root
+
+    wheelbase, h_cg = ac.wheelbase_ft, ac.cg_height_ft
+    w_on = frame.on_wheels
+
+    def moment(n):
+        drag, _s, _in = _table_tire_forces(gears, frame, n, speed_kt)
+        return _moment(gears, frame, wheelbase, h_cg, n, drag) / wheelbase
+
+    m_lo, m_hi = moment(jnp.zeros_like(w_on)), moment(w_on)
+    # d(moment)/dN = wheelbase - h_cg d(drag)/dN > 0 while soil drag grows slower than the
+    # moment arm (always, by orders of magnitude here): the root is bracketed by [0, W - L].
+    scale = jnp.maximum(w_on, 1.0)
+    root = monotone_root(moment, jnp.zeros_like(w_on), w_on, jnp.clip(-frame.moment0 / wheelbase, 0.0, w_on),
+                         xtol=1e-10 * scale, ftol=1e-12 * scale, max_steps=30, sign_lo=-1.0)
+    nose = jnp.where(m_lo >= 0, 0.0, jnp.where(m_hi <= 0, w_on, root))
+    unloaded = jnp.where(m_lo > 0, -1, jnp.where(m_hi < 0, 1, 0)).astype(jnp.int32)
+    drag, sink, inside = _table_tire_forces(gears, frame, nose, speed_kt)
+    drags = gears.drag_tires * drag
+    converged = (unloaded != 0) | (jnp.abs(moment(nose)) <= 1e-8 * scale)
+    yes = jnp.asarray(True)
+    status = jnp.where(jnp.all(inside), status_code(yes, yes, converged), Status.OUT_OF_TABLE)
+    accel = (frame.net_force - jnp.sum(drags)) * G_FT_S2 / weight_lb
+    accel = jnp.where(status == Status.OK, accel, jnp.nan)
+    state = GearState(
+        accel_ft_s2=accel, nose_load_lb=nose, main_load_lb=w_on - nose, nose_soil_drag_lb=drags[0],
+        main_soil_drag_lb=drags[1], main_sinkage_in=sink[1], nose_sinkage_in=sink[0], lift_lb=frame.lift,
+        aero_drag_lb=frame.drag, thrust_lb=thrust, nose_unloaded=unloaded < 0,
+        status=jnp.asarray(status, jnp.int32),
+    )
+    return state, jnp.stack([jnp.zeros_like(nose), jnp.zeros_like(nose), nose])

@@ -22,8 +22,10 @@ import numpy as np
 
 from ._aircraft import Aircraft
 from ._atmosphere import isa
-from ._gear import _cold_start, _gear_step, _gears, thrust_lbf
+from ._gear import _cold_start, _gear_step, _gears, _table_gears, thrust_lbf
+from ._layer import ViscoelasticSoil
 from ._params import BekkerSoil
+from ._soiltable import GearTables, gear_tables
 from ._status import Status
 from ._units import FT_S_PER_KNOT
 from ._validate import POSITIVE, Range, check_eager, is_concrete, valid_mask
@@ -95,10 +97,9 @@ def _speed_sweep(ac, gears, weight, sigma, speeds, u0, *, ground_friction, thrus
     return states
 
 
-def _takeoff_scalar(ac, soil, weight, altitude, v_lof, inflation, slope, all_main, speed_nodes, lag_steps):
+def _takeoff_scalar(ac, gears, weight, altitude, v_lof, slope, speed_nodes, lag_steps):
     del lag_steps
     sigma = isa(altitude).density_ratio
-    gears = None if soil is None else _gears(ac, soil, inflation, all_main)
     nodes, matrix, points, w = speed_rule(speed_nodes)
     speeds = v_lof * jnp.asarray(nodes)
     def thrust_fn(v):
@@ -134,9 +135,8 @@ def _takeoff_scalar(ac, soil, weight, altitude, v_lof, inflation, slope, all_mai
     )
 
 
-def _landing_scalar(ac, soil, weight, altitude, v_td, inflation, slope, all_main, speed_nodes, lag_steps):
+def _landing_scalar(ac, gears, weight, altitude, v_td, slope, speed_nodes, lag_steps):
     sigma = isa(altitude).density_ratio
-    gears = None if soil is None else _gears(ac, soil, inflation, all_main)
     braking = ac.brake_effectiveness * ac.mu_braking
     t_b, t_r = ac.brake_delay_s, ac.reverse_delay_s
 
@@ -221,8 +221,14 @@ _OPERATION_RULES = {
 }
 
 
-@functools.partial(jax.jit, static_argnames=("landing", "hard_runway", "all_main", "speed_nodes", "lag_steps"))
-def _ground_roll_batched(ac_leaves, soil_leaves, inputs, *, landing, hard_runway, all_main, speed_nodes, lag_steps):
+@functools.partial(jax.jit, static_argnames=("landing", "soil_kind", "all_main", "speed_nodes", "lag_steps"))
+def _ground_roll_batched(ac_leaves, soil_leaves, inputs, tables=None, *, landing, soil_kind, all_main, speed_nodes,
+                         lag_steps):
+    """All cases of one ground-roll batch, vmapped (``soil_kind``: "none", "bekker" or "table").
+
+    For "table", ``tables`` = (nose, main) ``ForceTable``s with a leading soil axis K,
+    and ``soil_leaves`` = (soil index per case,) picks each case's soil.
+    """
     leaves = (*ac_leaves, *soil_leaves, *inputs)
     shape = jnp.broadcast_shapes(*(x.shape for x in leaves))
     flat = [jnp.broadcast_to(x, shape).reshape(-1) for x in leaves]
@@ -233,12 +239,21 @@ def _ground_roll_batched(ac_leaves, soil_leaves, inputs, *, landing, hard_runway
 
     def one(*xs):
         ac = jax.tree_util.tree_unflatten(ac_def, xs[:n_ac])
-        soil = None if hard_runway else jax.tree_util.tree_unflatten(soil_def, xs[n_ac:n_ac + n_soil])
         weight, altitude, speed, inflation, slope = xs[n_ac + n_soil:]
         ok = valid_mask(zip((weight, altitude, speed, inflation, slope), _OPERATION_RULES.values()))
         safe = (jnp.where(ok, weight, 1e5), jnp.where(ok, altitude, 0.0), jnp.where(ok, speed, 80.0),
                 jnp.where(ok, inflation, 60.0), jnp.where(ok, slope, 0.0))
-        out = scalar(ac, soil, *safe, all_main, speed_nodes, lag_steps)
+        if soil_kind == "none":
+            gears = None
+        elif soil_kind == "bekker":
+            soil = jax.tree_util.tree_unflatten(soil_def, xs[n_ac:n_ac + n_soil])
+            gears = _gears(ac, soil, safe[3], all_main)
+        else:
+            k = xs[n_ac].astype(jnp.int32)
+            nose, main = (jax.tree_util.tree_map(lambda v: v[k], t) for t in tables)
+            infl = jnp.where(ok, inflation, main.inflation_nodes_psi[0])
+            gears = _table_gears(ac, nose, main, infl, all_main)
+        out = scalar(ac, gears, safe[0], safe[1], safe[2], safe[4], speed_nodes, lag_steps)
         nan = jnp.asarray(jnp.nan)
         return out._replace(
             distance_ft=jnp.where(ok, out.distance_ft, nan),
@@ -257,22 +272,39 @@ def _ground_roll(landing, aircraft, soil, gross_weight_lb, altitude_ft, speed_kt
         raise ValueError(f"on_error = {on_error!r}; allowed: 'raise', 'status'")
     if not isinstance(aircraft, Aircraft):
         raise TypeError(f"aircraft must be an Aircraft (see load_aircraft), got {type(aircraft).__name__}")
-    if soil is not None and not isinstance(soil, BekkerSoil):
-        raise TypeError(f"soil must be a BekkerSoil or None (hard runway), got {type(soil).__name__}")
+    if soil is not None and not isinstance(soil, (BekkerSoil, ViscoelasticSoil, GearTables)):
+        raise TypeError("soil must be a BekkerSoil (Model A), a ViscoelasticSoil or GearTables (Model B) or "
+                        f"None (hard runway), got {type(soil).__name__}")
     as_array = lambda x: jnp.asarray(x, dtype=float)
     ac_leaves = tuple(as_array(x) for x in jax.tree_util.tree_leaves(aircraft))
-    soil_leaves = () if soil is None else tuple(as_array(x) for x in jax.tree_util.tree_leaves(soil))
     inputs = tuple(as_array(x) for x in (gross_weight_lb, altitude_ft, speed_kt, inflation_psi, slope))
+    tables = None
+    if soil is None:
+        kind, soil_leaves = "none", ()
+    elif isinstance(soil, BekkerSoil):
+        kind, soil_leaves = "bekker", tuple(as_array(x) for x in jax.tree_util.tree_leaves(soil))
+    else:
+        if isinstance(soil, ViscoelasticSoil):
+            if not is_concrete(inputs[0], inputs[3]):
+                raise TypeError("with a ViscoelasticSoil the weights and inflations must be concrete (they size "
+                                "the force tables); build them with gear_tables() and pass those instead")
+            soil = gear_tables(aircraft, soil, gross_weight_lb=inputs[0], inflation_psi=inputs[3])
+        kind, soil_leaves = "table", (jnp.zeros((), float),)
+        tables = (soil.nose, soil.main)
     speed_name = "touchdown_speed_kt" if landing else "liftoff_speed_kt"
     names = ("gross_weight_lb", "altitude_ft", speed_name, "inflation_psi", "slope")
     if on_error == "raise" and is_concrete(ac_leaves, soil_leaves, inputs):
         for name, value, rule in zip(names, inputs, _OPERATION_RULES.values()):
             check_eager(name, value, rule)
     out = _ground_roll_batched(
-        ac_leaves, soil_leaves, inputs, landing=landing, hard_runway=soil is None,
+        ac_leaves, soil_leaves, inputs, tables, landing=landing, soil_kind=kind,
         all_main=bool(all_main_tires_drag), speed_nodes=int(speed_nodes), lag_steps=int(lag_steps),
     )
     if on_error == "raise" and is_concrete(out.status):
+        if bool(jnp.any(out.status == Status.OUT_OF_TABLE)):
+            raise ValueError("a case needs Model B soil forces outside its force tables (a tire load above "
+                             "the grid, or an overloaded tire at a grid node); pass on_error='status' to get "
+                             "Status.OUT_OF_TABLE instead")
         bad = out.status == Status.OVERLOAD
         if bool(jnp.any(bad)):
             idx = tuple(int(i) for i in jnp.unravel_index(jnp.argmax(bad), bad.shape)) if bad.shape else ()

@@ -137,3 +137,55 @@ def pi_tire(count: int = 15, *, fitted: bool = True) -> SpringTire:
     else:
         q1, q2 = PI_TIRE_Q
     return SpringTire(23.0, 16.0, q1, q2, jnp.asarray(x), 0.03, 100.0, 100.0)
+
+
+def pressure_area_load_lb(radius_in, width_in, contact_psi, deflection_in, samples: int = 4001):
+    """Rigid-surface load [lb] of a tire whose footprint carries a uniform ``contact_psi``.
+
+    The footprint at deflection d is the set where the undeflected tread
+    R - sqrt(R^2 - x^2) lies above d, with the local width of Eq. 41; the load is
+    contact_psi x its area (numpy, trapezoid rule in x). With contact_psi =
+    p_i + 0.08 p_rated this is Model A's pressure cap read on a rigid surface,
+    and it scales with (p + 0.08 p_rated) as Smiley and Horne (NASA TR R-64) found.
+    """
+    x = np.linspace(-radius_in, radius_in, samples)
+    d = np.atleast_1d(np.asarray(deflection_in, dtype=float))[:, None]
+    eps = d - (radius_in - np.sqrt(radius_in**2 - x**2))[None, :]
+    e = np.clip(eps, 0.0, 0.5 * width_in)
+    width = np.where(eps > 0, width_in * np.sqrt(1.0 - (1.0 - 2.0 * e / width_in) ** 2), 0.0)
+    return contact_psi * np.trapezoid(width, x, axis=1)
+
+
+def pressure_area_tire(radius_in: float, width_in: float, rated_psi: float, *, carcass_fraction: float = 0.08,
+                       count: int = 21, span: float = 0.8, max_deflection_fraction: float = 0.35,
+                       friction: float = 0.03) -> tuple[SpringTire, dict]:
+    """A Model B spring tire for a tire with no measured load-deflection curve.
+
+    Q1, Q2 are fitted (least squares in load) to ``pressure_area_load_lb`` at the
+    rated inflation, for deflections from 5 % to ``max_deflection_fraction`` of
+    the width (the working range of a loaded aircraft tire), with ``count``
+    springs evenly over x in +-``span`` R. The fit is constrained so that every
+    spring stiffens or stays linear up to the largest deflection fitted
+    (Q2 >= -Q1 / (2 d_max)): a spring whose force falls with deflection has no
+    unique contact solution. Returns (tire at rated inflation, fit report with the
+    load errors) -- an ASSUMPTION standing in for the manufacturer's curve.
+    """
+    x = np.linspace(-span * radius_in, span * radius_in, count)
+    d_max = max_deflection_fraction * width_in
+    d = np.linspace(0.05 * width_in, d_max, 31)
+    target = pressure_area_load_lb(radius_in, width_in, (1.0 + carcass_fraction) * rated_psi, d)
+    sin_t = np.sqrt(1.0 - (x / radius_in) ** 2)
+    e = np.maximum(d[:, None] - radius_in * (1.0 - sin_t), 0.0)
+    lin, quad = e.sum(axis=1), (e * e / sin_t).sum(axis=1)
+    (q1, q2), *_ = np.linalg.lstsq(np.stack([lin, quad], axis=1), target, rcond=None)
+    if q2 < -q1 / (2.0 * d_max):
+        basis = lin - quad / (2.0 * d_max)
+        q1 = float(basis @ target / (basis @ basis))
+        q2 = -q1 / (2.0 * d_max)
+    model = q1 * lin + q2 * quad
+    rel = model / target - 1.0
+    tire = SpringTire(float(radius_in), float(width_in), float(q1), float(q2), jnp.asarray(x), friction,
+                      float(rated_psi), float(rated_psi))
+    report = {"deflection_in": d, "target_lb": target, "model_lb": model,
+              "max_rel_error": float(np.max(np.abs(rel))), "rel_error_at_max": float(rel[-1])}
+    return tire, report

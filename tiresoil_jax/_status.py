@@ -18,6 +18,9 @@ class Status(enum.IntEnum):
     OVERLOAD = 2
     #: the root-find did not reach its tolerance (a bug or an extreme case: report it)
     NOT_CONVERGED = 3
+    #: Model B in a ground roll: a tire load or inflation outside its force table, or a table node
+    #: that failed (overloaded tire) is needed for this case
+    OUT_OF_TABLE = 4
 
 
 _MESSAGES = {
@@ -25,6 +28,7 @@ _MESSAGES = {
     Status.INVALID_INPUT: "invalid input (NaN, inf or out of range)",
     Status.OVERLOAD: "load exceeds the tire's capacity before its deflection limit",
     Status.NOT_CONVERGED: "root-find did not converge",
+    Status.OUT_OF_TABLE: "Model B force table: load/inflation outside its grid, or a failed (overloaded) node",
 }
 
 
