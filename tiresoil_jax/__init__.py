@@ -56,6 +56,8 @@ from ._contact import (
 from ._equilibrium import TireEquilibrium, tire_equilibrium
 from ._gear import GearState, gear_equilibrium, thrust_lbf
 from ._groundroll import GroundRoll, landing_ground_roll, takeoff_ground_roll
+from ._soiltable import ForceTable, GearTables, aircraft_spring_tires, force_table, gear_tables
+from ._sweep import DEFAULT_SWEEP, SweepConfigError, load_config, read_sweep, sweep
 from ._layer import (
     VISCOELASTIC_SOILS,
     ViscoelasticSoil,
@@ -68,7 +70,7 @@ from ._layer import (
 from ._params import BekkerSoil, Tire
 from ._presets import BEKKER_SOIL_DESCRIPTIONS, BEKKER_SOILS, bekker_soil
 from ._pytree import replace
-from ._springtire import SpringTire, fit_spring_constants, pi_tire, rigid_load_lb
+from ._springtire import SpringTire, fit_spring_constants, pi_tire, pressure_area_tire, rigid_load_lb
 from ._status import Status, status_message
 from ._strength import (
     cbr_from_cone_index,
@@ -81,6 +83,17 @@ from ._units import dynamic_pressure_psi
 from ._version import __version__
 
 __all__ = [
+    "pressure_area_tire",
+    "DEFAULT_SWEEP",
+    "ForceTable",
+    "GearTables",
+    "SweepConfigError",
+    "aircraft_spring_tires",
+    "force_table",
+    "gear_tables",
+    "load_config",
+    "read_sweep",
+    "sweep",
     "BEKKER_SOILS",
     "BEKKER_SOIL_DESCRIPTIONS",
     "VISCOELASTIC_SOILS",

@@ -206,6 +206,33 @@ def _cmd_calibrate(args) -> int:
     return 0 if fit.converged else 1
 
 
+def _cmd_sweep(args) -> int:
+    import time
+
+    from ._sweep import load_config, plot_sweep, sweep
+
+    cfg = load_config(args.config)  # fails on a bad config before anything is computed
+    if args.chunk_size:
+        cfg["run"]["chunk_size"] = args.chunk_size
+    t0 = time.perf_counter()
+    frame = sweep(cfg, args.out, quiet=args.quiet, max_chunks=args.max_chunks)
+    dt = time.perf_counter() - t0
+    out = pathlib.Path(args.out)
+    pngs = plot_sweep(frame, out) if len(frame) else []
+    ok = int((frame["status"] == 0).sum()) if len(frame) else 0
+    print(f"{len(frame)} cases in {out / 'cases'} ({ok} ok) in {dt:.1f} s")
+    if len(frame):
+        summary = frame.groupby(["operation", "soil"], sort=False).agg(
+            cases=("case_id", "size"), ok=("status", lambda s: int((s == 0).sum())),
+            takes_off=("can_take_off", "mean"),
+            median_ft=("distance_ft", lambda d: float(np.median(d[np.isfinite(d)])) if np.isfinite(d).any()
+                       else float("nan")))
+        print(summary.to_string(float_format=lambda v: f"{v:.3g}"))
+    for p in pngs:
+        print(f"wrote {p}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="tiresoil",
@@ -257,6 +284,19 @@ def build_parser() -> argparse.ArgumentParser:
     cal.add_argument("--max-iterations", type=int, default=100)
     cal.add_argument("--out", default="out/fit.json", help="JSON path; the PNG goes beside it (%(default)s)")
     cal.set_defaults(func=_cmd_calibrate)
+
+    sw = sub.add_parser("sweep", help="batch ground rolls over weight, altitude, inflation and soil (Parquet + PNG)",
+                        description="Run a sweep: the Cartesian product of the config's inputs, chunked, sharded "
+                        "over all JAX devices, written to OUT/cases/*.parquet with OUT/manifest.json; an "
+                        "interrupted run resumes. Without CONFIG: the bundled default (C-130-class aircraft, "
+                        "takeoff and landing, 100,000-155,000 lb, 0-6000 ft, 40-100 psi, CBR 2-6 (Model B) and "
+                        "the paper's sand (Model A): 59,892 cases).")
+    sw.add_argument("config", nargs="?", default=None, help="TOML sweep config (default: the bundled sweep)")
+    sw.add_argument("--out", default="out/sweep", help="output folder (%(default)s)")
+    sw.add_argument("--chunk-size", type=int, default=None, help="cases per chunk (config's run.chunk_size)")
+    sw.add_argument("--max-chunks", type=int, default=None, help="stop after this many chunks (resume later)")
+    sw.add_argument("--quiet", action="store_true", help="no progress bar")
+    sw.set_defaults(func=_cmd_sweep)
 
     soils = sub.add_parser("soils", help="list the named Bekker soils")
     soils.set_defaults(func=_cmd_soils)

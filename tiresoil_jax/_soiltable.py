@@ -64,7 +64,7 @@ class ForceTable:
         inflation_nodes_psi: (Np,) inflation nodes [psi] (Np = 1: one inflation).
         drag_ratio: (Ns, Nl, Np) F_D / F_t.
         sinkage_in: (Ns, Nl, Np) z_s [in].
-        bad: (Ns, Nl, Np) 1.0 where the contact solve failed (its values are 0 here).
+        bad: (Ns, Nl, Np) 1.0 where the contact solve failed (its values are extrapolated along load).
     """
 
     shear_wave_speed_kt: jax.Array
@@ -113,6 +113,43 @@ def hermite_weights(nodes, x):
     return h00 * e[i] + h01 * e[i + 1] + h * (h10 * slope_row(i) + h11 * slope_row(i + 1))
 
 
+def linear_weights(nodes, x):
+    """Weights (n,) of linear interpolation at x (clamped): nonzero on the bracketing nodes only."""
+    n = nodes.shape[0]
+    if n == 1:
+        return jnp.ones(1, jnp.result_type(nodes, x, float))
+    x = jnp.clip(x, nodes[0], nodes[-1])
+    i = jnp.clip(jnp.searchsorted(nodes, x, side="right") - 1, 0, n - 2)
+    t = (x - nodes[i]) / (nodes[i + 1] - nodes[i])
+    e = jnp.eye(n, dtype=jnp.result_type(nodes, x, float))
+    return (1.0 - t) * e[i] + t * e[i + 1]
+
+
+def _extrapolate(v, ok, log_loads, j, k1, k2):
+    """Fill failed node j (per speed, inflation) linearly from nodes k1, k2 (k2 may be off the grid)."""
+    n = v.shape[1]
+    if 0 <= k2 < n:
+        slope = (v[:, k1] - v[:, k2]) / (log_loads[k1] - log_loads[k2])
+        slope = jnp.where(ok[:, k1] & ok[:, k2], slope, 0.0)
+    else:
+        slope = 0.0
+    take = ~ok[:, j] & ok[:, k1]
+    v = v.at[:, j].set(jnp.where(take, v[:, k1] + slope * (log_loads[j] - log_loads[k1]), v[:, j]))
+    return v, ok.at[:, j].set(ok[:, j] | take)
+
+
+def _fill_failed(values, bad, log_loads):
+    """Failed nodes get values extrapolated linearly along log(load) from the nearest good ones below
+    (then above), so that the cubic slopes of the good cells next to them stay sensible."""
+    v, ok = values, ~bad
+    n = values.shape[1]
+    for j in range(1, n):
+        v, ok = _extrapolate(v, ok, log_loads, j, j - 1, j - 2)
+    for j in range(n - 2, -1, -1):
+        v, ok = _extrapolate(v, ok, log_loads, j, j + 1, j + 2)
+    return jnp.where(ok, v, 0.0)
+
+
 def table_forces(table: ForceTable, load_lb, speed_kt, inflation_psi):
     """(drag [lb], sinkage [in], inside) of one tire from its table (scalars; vmap for batches).
 
@@ -131,7 +168,11 @@ def table_forces(table: ForceTable, load_lb, speed_kt, inflation_psi):
 
     ratio = contract(table.drag_ratio)
     sink = contract(table.sinkage_in)
-    used_bad = jnp.einsum("s,l,p,slp->", jnp.abs(ws), jnp.abs(wl), jnp.abs(wp), table.bad) > 0
+    # flagged only when a corner of the cell that brackets the case failed; failed nodes further
+    # out only enter the cubic's slopes, with the values _fill_failed gave them
+    cell = [linear_weights(n, x) for n, x in ((table.speed_ratio_nodes, speed_kt / table.shear_wave_speed_kt),
+                                              (loads, log_load), (table.inflation_nodes_psi, inflation_psi))]
+    used_bad = jnp.einsum("s,l,p,slp->", *cell, table.bad) > 0
     scale = jnp.minimum(load_lb / floor, 1.0)  # below the lowest load node: drag ~ load
     p = table.inflation_nodes_psi
     tol = 1e-9 * jnp.maximum(jnp.abs(p[-1]), 1.0)
@@ -182,8 +223,8 @@ def _build(tire, soil_leaves, speed_ratios, log_loads, inflations, order):
         return jax.vmap(over_p, in_axes=(0, None))(loads, p)
 
     ratio, sink, bad = jax.lax.map(one_speed, s * v_s)
-    ratio = jnp.where(bad, 0.0, ratio)
-    sink = jnp.where(bad, 0.0, sink)
+    ratio = _fill_failed(jnp.where(bad, 0.0, ratio), bad, l_)
+    sink = _fill_failed(jnp.where(bad, 0.0, sink), bad, l_)
     return ForceTable(v_s, s, l_, p, ratio, sink, bad.astype(ratio.dtype))
 
 
@@ -240,8 +281,8 @@ def aircraft_spring_tires(aircraft) -> tuple[SpringTire, SpringTire]:
 def gear_tables(aircraft, soils, *, gross_weight_lb, inflation_psi, order: int = 12) -> GearTables:
     """Model B force tables of the nose and main tires on each of ``soils`` (a list, or one soil).
 
-    The load grid covers, per tire, 10 % of the lightest to 102 % of the heaviest
-    gross weight on the main tires, and 1 % to 20 % of it on the nose tires; the
+    The load grid covers, per tire, 20 % of the lightest to 102 % of the heaviest
+    gross weight on the main tires, and 2 % to 20 % of it on the nose tires; the
     inflation nodes are the distinct pressures given when there are at most 5,
     else ``inflation_nodes(min, max)``. Costs 2 x 27 x 7 x Np contact solves per soil.
     """
@@ -254,9 +295,9 @@ def gear_tables(aircraft, soils, *, gross_weight_lb, inflation_psi, order: int =
     w_lo, w_hi = float(w.min()), float(w.max())
     out = []
     for soil in soils:
-        nose = force_table(nose_tire, soil, load_range_lb=(0.01 * w_lo / n_nose, 0.2 * w_hi / n_nose),
+        nose = force_table(nose_tire, soil, load_range_lb=(0.02 * w_lo / n_nose, 0.2 * w_hi / n_nose),
                            inflation_psi=p_nodes, order=order)
-        main = force_table(main_tire, soil, load_range_lb=(0.10 * w_lo / n_main, 1.02 * w_hi / n_main),
+        main = force_table(main_tire, soil, load_range_lb=(0.20 * w_lo / n_main, 1.02 * w_hi / n_main),
                            inflation_psi=p_nodes, order=order)
         out.append(GearTables(nose, main))
     return jax.tree_util.tree_map(lambda *v: jnp.stack(v), *out)
