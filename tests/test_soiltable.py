@@ -85,10 +85,12 @@ def test_model_b_ground_roll_gradient_in_soil_modulus():
         out = ts.takeoff_ground_roll(ac, _small_tables(ac, soil), 120000.0, 0.0, 95.0, 70.0, on_error="status")
         return out.distance_ft
 
+    distance = jax.jit(distance)
     x0 = jnp.log(base.E_psi)
     d0 = distance(x0)
     assert np.isfinite(float(d0))
-    g = jax.grad(distance)(x0)
+    # forward mode: one tangent through the table's contact solves (IFT) and the ground roll
+    _, g = jax.jvp(distance, (x0,), (jnp.ones_like(x0),))
     h = 1e-3
     fd = (distance(x0 + h) - distance(x0 - h)) / (2 * h)
     assert float(g) < 0  # a stiffer soil sinks less and drags less

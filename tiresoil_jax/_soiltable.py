@@ -283,13 +283,13 @@ def gear_tables(aircraft, soils, *, gross_weight_lb, inflation_psi, order: int =
 
     The load grid covers, per tire, 20 % of the lightest to 102 % of the heaviest
     gross weight on the main tires, and 2 % to 20 % of it on the nose tires; the
-    inflation nodes are the distinct pressures given when there are at most 5,
+    inflation nodes are the distinct pressures given when there are at most 7,
     else ``inflation_nodes(min, max)``. Costs 2 x 27 x 7 x Np contact solves per soil.
     """
     soils = [soils] if isinstance(soils, ViscoelasticSoil) else list(soils)
     w = np.asarray(gross_weight_lb, dtype=float)
     p = np.unique(np.asarray(inflation_psi, dtype=float))
-    p_nodes = p if p.size <= 5 else inflation_nodes(p.min(), p.max())
+    p_nodes = p if p.size <= 7 else inflation_nodes(p.min(), p.max())
     nose_tire, main_tire = aircraft_spring_tires(aircraft)
     n_nose, n_main = (float(np.asarray(getattr(aircraft, f))) for f in ("nose_tires", "main_tires"))
     w_lo, w_hi = float(w.min()), float(w.max())
