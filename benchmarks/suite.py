@@ -311,6 +311,35 @@ def bench_not_built(name, issue):
     return {"name": name, "skipped": f"not built yet ({issue})"}
 
 
+# --- sweeps ---------------------------------------------------------------------------------
+
+#: The quick-mode sweep: Model B takeoffs on one CBR soil, 768 cases.
+QUICK_SWEEP = {"operation": ["takeoff"], "gross_weight_lb": {"min": 100000.0, "max": 155000.0, "num": 16},
+               "altitude_ft": {"min": 0.0, "max": 6000.0, "num": 12}, "inflation_psi": [70.0, 80.0, 90.0, 100.0],
+               "soil": {"cbr": [5.0]}}
+
+
+def bench_default_sweep(quick: bool) -> dict:
+    """End to end: the sweep run twice in this process; the first includes compiles and force tables."""
+    config = QUICK_SWEEP if quick else None
+    t0 = time.perf_counter()
+    frame = ts.sweep(config)
+    cold = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    ts.sweep(config)
+    warm = time.perf_counter() - t0
+    n = len(frame)
+    ok = int((frame["status"] == 0).sum())
+    costs = {"xla_flops": 0.0, "xla_transcendentals": 0.0, "peak_memory_bytes": None}
+    what = "quick sweep: 768 Model B takeoffs on CBR 5" if quick else "the bundled default sweep"
+    row = _row("default_sweep", n, cold - warm, warm, costs,
+               note=f"{what}; {ok} of {n} status OK; end to end {cold:.1f} s with compile (target < 60 s for the "
+               "default); warm run includes the force tables (jit-cached); no NumPy baseline of a whole sweep: "
+               "its kernels have theirs (ground rolls, contact)")
+    row["end_to_end_with_compile_s"] = cold
+    return row
+
+
 BENCHMARKS = {
     "bekker_integral": bench_bekker_integral,
     "soil_forces": bench_soil_forces,
@@ -319,7 +348,7 @@ BENCHMARKS = {
     "landing_ground_roll": bench_landing,
     "calibration_fit": bench_calibration,
     "model_b_contact": bench_model_b_contact,
-    "default_sweep": lambda quick: bench_not_built("default_sweep", "sweep issue"),
+    "default_sweep": bench_default_sweep,
 }
 
 
@@ -350,8 +379,8 @@ def check(rows, reference_path) -> list[str]:
     failures = []
     for r in rows:
         ref_row = reference.get(r["name"], {})
-        if "ratio_vs_baseline" in r and "ratio_vs_baseline" in ref_row:
-            if r["ratio_vs_baseline"] < REGRESSION_FLOOR * ref_row["ratio_vs_baseline"]:
-                failures.append(f"{r['name']}: ratio {r['ratio_vs_baseline']:.4g} < {REGRESSION_FLOOR} x reference "
-                                f"{ref_row['ratio_vs_baseline']:.4g}")
+        if ("ratio_vs_baseline" in r and "ratio_vs_baseline" in ref_row
+                and r["ratio_vs_baseline"] < REGRESSION_FLOOR * ref_row["ratio_vs_baseline"]):
+            failures.append(f"{r['name']}: ratio {r['ratio_vs_baseline']:.4g} < {REGRESSION_FLOOR} x reference "
+                            f"{ref_row['ratio_vs_baseline']:.4g}")
     return failures

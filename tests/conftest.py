@@ -1,7 +1,16 @@
+import os
+import tempfile
+
 import numpy as np
 import pytest
 
-import tiresoil_jax as ts
+# One persistent XLA compilation cache for the session, shared with the subprocesses and notebook
+# kernels the tests start (they compile the same sweep and ground-roll graphs again).
+os.environ.setdefault("JAX_COMPILATION_CACHE_DIR", tempfile.mkdtemp(prefix="tiresoil_xla_"))
+os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "1")
+os.environ.setdefault("TIRESOIL_JAX_CACHE_DIR", os.environ["JAX_COMPILATION_CACHE_DIR"])
+
+import tiresoil_jax as ts  # noqa: E402
 
 
 @pytest.fixture

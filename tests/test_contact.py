@@ -203,7 +203,7 @@ def test_strips_entering_contact_keep_outputs_continuous_and_gradients_finite():
     r = rolling_contact(tire, soil, loads, 45.0)
     counts = np.sum(np.asarray(r.tire_deflection_in) > 0, axis=-1)
     assert counts.max() - counts.min() >= 4
-    grads = np.asarray(jax.vmap(jax.grad(drag))(loads))
+    grads = np.asarray(jax.vmap(jax.jacfwd(drag))(loads))  # forward mode: the IFT tangent, cheaper to compile
     assert np.all(np.isfinite(grads)) and np.all(grads > 0)
     d = np.asarray(r.drag_lb)
     step = float(loads[1] - loads[0])
@@ -232,7 +232,7 @@ def test_solve_at_given_axle_height_is_the_inverse_of_the_load_search():
     np.testing.assert_allclose(np.asarray(by_height.vertical_lb), LOAD, rtol=1e-8)
     np.testing.assert_allclose(np.asarray(by_height.drag_lb), np.asarray(by_load.drag_lb), rtol=1e-8)
     # lower axle, more load; gradient of the load w.r.t. the height is finite and negative
-    dload = jax.grad(lambda h: rolling_contact_at_height(tire, soil, h, 60.0).vertical_lb)(by_load.axle_height_in[1])
+    dload = jax.jacfwd(lambda h: rolling_contact_at_height(tire, soil, h, 60.0).vertical_lb)(by_load.axle_height_in[1])
     assert np.isfinite(float(dload)) and float(dload) < 0
     above = rolling_contact_at_height(tire, soil, 30.0, 60.0)  # axle above the tire's radius: no contact
     assert int(above.status) == Status.INVALID_INPUT

@@ -13,14 +13,14 @@ from tiresoil_jax._strength import soil_from_cbr
 
 def test_hermite_weights_reproduce_quadratics_and_are_local():
     nodes = jnp.array([0.0, 0.3, 0.5, 1.1, 1.6, 2.0, 3.2])
-    f = lambda x: 2.0 - 1.5 * x + 0.7 * x**2  # noqa: E731
+    f = lambda x: 2.0 - 1.5 * x + 0.7 * x**2
     for x in np.linspace(0.0, 3.2, 37):
         w = hermite_weights(nodes, jnp.asarray(x))
         assert float(jnp.sum(w)) == pytest.approx(1.0, abs=1e-13)
         assert float(w @ f(nodes)) == pytest.approx(f(x), abs=1e-12)
         assert int(jnp.sum(w != 0)) <= 4
     # a cubic is not reproduced (the slopes are quadratic-exact): the test can fail
-    g = lambda x: x**3  # noqa: E731
+    g = lambda x: x**3
     w = hermite_weights(nodes, jnp.asarray(2.6))
     assert abs(float(w @ g(nodes)) - 2.6**3) > 1e-3
     # continuity across a node
@@ -69,7 +69,7 @@ def test_table_matches_direct_solves_along_speed(main_tire, cbr4_table):
 
 def _small_tables(ac, soil):
     nose_t, main_t = ts.aircraft_spring_tires(ac)
-    kw = dict(inflation_psi=[70.0], load_nodes=3, speed_ratio_nodes=np.array([0.05, 0.5, 1.0, 1.6, 3.0]))
+    kw = {"inflation_psi": [70.0], "load_nodes": 3, "speed_ratio_nodes": np.array([0.05, 0.5, 1.0, 1.6, 3.0])}
     nose = force_table(nose_t, soil, load_range_lb=(1000.0, 12000.0), **kw)
     main = force_table(main_t, soil, load_range_lb=(10000.0, 36000.0), **kw)
     return jax.tree_util.tree_map(lambda v: v[None], GearTables(nose, main))

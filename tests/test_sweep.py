@@ -91,7 +91,7 @@ def test_killed_sweep_resumes_sharded_over_4_devices_and_matches_in_memory(tmp_p
     mtimes = {p: (parts / p).stat().st_mtime_ns for p in first}
     proc = _cli([str(config), "--out", str(out), "--quiet"], env=env, stdout=subprocess.PIPE,
                 stderr=subprocess.PIPE)
-    stdout, stderr = proc.communicate(timeout=600)
+    _, stderr = proc.communicate(timeout=600)
     assert proc.returncode == 0, stderr.decode()
     # the chunks finished before the kill were not recomputed
     assert all((parts / p).stat().st_mtime_ns == t for p, t in mtimes.items())
@@ -111,14 +111,13 @@ def test_killed_sweep_resumes_sharded_over_4_devices_and_matches_in_memory(tmp_p
 
 
 def test_sweep_with_model_b_soil_matches_the_ground_roll_api():
-    cfg = {"gross_weight_lb": [110000.0, 130000.0], "altitude_ft": [0.0], "inflation_psi": [70.0, 85.0],
+    cfg = {"gross_weight_lb": [110000.0, 120000.0, 130000.0], "altitude_ft": [0.0, 3000.0], "inflation_psi": [70.0],
            "operation": ["landing"], "soil": {"cbr": [5.0]}, "run": {"chunk_size": 8}}
     frame = ts.sweep(cfg)
-    assert len(frame) == 4 and (frame["soil_model"] == "viscoelastic").all()
+    assert len(frame) == 6 and (frame["soil_model"] == "viscoelastic").all() and (frame["status"] == 0).all()
     ac = ts.load_aircraft("c130e_reference")
-    tables = ts.gear_tables(ac, ts.soil_from_cbr(5.0), gross_weight_lb=[110000.0, 130000.0],
-                            inflation_psi=[70.0, 85.0])
-    direct = ts.landing_ground_roll(ac, tables, frame["gross_weight_lb"].to_numpy(), 0.0,
+    tables = ts.gear_tables(ac, ts.soil_from_cbr(5.0), gross_weight_lb=[110000.0, 130000.0], inflation_psi=[70.0])
+    direct = ts.landing_ground_roll(ac, tables, frame["gross_weight_lb"].to_numpy(), frame["altitude_ft"].to_numpy(),
                                     frame["speed_kt"].to_numpy(), frame["inflation_psi"].to_numpy())
     np.testing.assert_allclose(frame["distance_ft"], np.asarray(direct.distance_ft), rtol=1e-10)
     assert (frame["max_main_sinkage_in"] > 0).all()

@@ -56,8 +56,6 @@ from ._contact import (
 from ._equilibrium import TireEquilibrium, tire_equilibrium
 from ._gear import GearState, gear_equilibrium, thrust_lbf
 from ._groundroll import GroundRoll, landing_ground_roll, takeoff_ground_roll
-from ._soiltable import ForceTable, GearTables, aircraft_spring_tires, force_table, gear_tables
-from ._sweep import DEFAULT_SWEEP, SweepConfigError, load_config, read_sweep, sweep
 from ._layer import (
     VISCOELASTIC_SOILS,
     ViscoelasticSoil,
@@ -70,6 +68,7 @@ from ._layer import (
 from ._params import BekkerSoil, Tire
 from ._presets import BEKKER_SOIL_DESCRIPTIONS, BEKKER_SOILS, bekker_soil
 from ._pytree import replace
+from ._soiltable import ForceTable, GearTables, aircraft_spring_tires, force_table, gear_tables
 from ._springtire import SpringTire, fit_spring_constants, pi_tire, pressure_area_tire, rigid_load_lb
 from ._status import Status, status_message
 from ._strength import (
@@ -79,39 +78,34 @@ from ._strength import (
     soil_from_cbr,
     thickness_from_cone_index,
 )
+from ._sweep import DEFAULT_SWEEP, SweepConfigError, load_config, read_sweep, sweep
 from ._units import dynamic_pressure_psi
 from ._version import __version__
 
 __all__ = [
-    "pressure_area_tire",
-    "DEFAULT_SWEEP",
-    "ForceTable",
-    "GearTables",
-    "SweepConfigError",
-    "aircraft_spring_tires",
-    "force_table",
-    "gear_tables",
-    "load_config",
-    "read_sweep",
-    "sweep",
     "BEKKER_SOILS",
     "BEKKER_SOIL_DESCRIPTIONS",
+    "DEFAULT_SWEEP",
     "VISCOELASTIC_SOILS",
     "Aircraft",
     "Atmosphere",
     "BekkerSoil",
     "CalibrationResult",
+    "ForceTable",
     "GearState",
+    "GearTables",
     "GroundRoll",
     "MeasurementError",
     "RollingContact",
     "SoilForces",
     "SpringTire",
     "Status",
+    "SweepConfigError",
     "Tire",
     "TireEquilibrium",
     "ViscoelasticSoil",
     "__version__",
+    "aircraft_spring_tires",
     "arc_from_flat",
     "bekker_integral",
     "bekker_soil",
@@ -127,13 +121,18 @@ __all__ = [
     "element_kernels",
     "fit_spring_constants",
     "flat_depth_in",
+    "force_table",
     "gear_equilibrium",
+    "gear_tables",
     "isa",
     "landing_ground_roll",
     "load_aircraft",
+    "load_config",
     "load_measurements",
     "pi_tire",
     "point_kernels",
+    "pressure_area_tire",
+    "read_sweep",
     "replace",
     "rigid_load_lb",
     "rolling_contact",
@@ -145,6 +144,7 @@ __all__ = [
     "static_forces",
     "status_message",
     "surface_compliance",
+    "sweep",
     "synthetic_measurements",
     "takeoff_ground_roll",
     "thickness_from_cone_index",

@@ -206,12 +206,27 @@ def _cmd_calibrate(args) -> int:
     return 0 if fit.converged else 1
 
 
+def _compilation_cache() -> str | None:
+    """Use JAX's persistent compilation cache for the CLI (TIRESOIL_JAX_CACHE_DIR; empty disables)."""
+    import os
+
+    import jax
+
+    path = os.environ.get("TIRESOIL_JAX_CACHE_DIR", str(pathlib.Path.home() / ".cache" / "tiresoil_jax" / "xla"))
+    if not path:
+        return None
+    jax.config.update("jax_compilation_cache_dir", path)
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", 1.0)
+    return path
+
+
 def _cmd_sweep(args) -> int:
     import time
 
     from ._sweep import load_config, plot_sweep, sweep
 
     cfg = load_config(args.config)  # fails on a bad config before anything is computed
+    _compilation_cache()  # a second run of a sweep skips its compiles
     if args.chunk_size:
         cfg["run"]["chunk_size"] = args.chunk_size
     t0 = time.perf_counter()

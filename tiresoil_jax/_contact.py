@@ -283,7 +283,6 @@ def _contact_with_kernels(tire, kernels, load, ok, slope_drag: bool, given_heigh
                           max_steps: int = _MAX_STEPS, stall_limit: int | None = None):
     """The contact solve and its result for given strip kernels (which depend on speed and soil only)."""
     r = tire.radius_in
-    spring_x = tire.spring_x_in
     sg = jax.lax.stop_gradient
     u0 = sg(_start(tire, kernels, load, slope_drag, given_height))
     u_plain, r_plain, steps = _newton(*jax.tree_util.tree_map(sg, (tire, kernels, load)), u0, slope_drag,

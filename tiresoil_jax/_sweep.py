@@ -89,7 +89,7 @@ def _values(key, spec, lo, hi):
             step = float(spec["step"])
             if not step > 0:
                 _fail(key, f"step = {step:g} must be > 0")
-            values = a + step * np.arange(int(math.floor((b - a) / step + 1e-9)) + 1)
+            values = a + step * np.arange(math.floor((b - a) / step + 1e-9) + 1)
         else:
             values = np.linspace(a, b, int(spec.get("num", 2)))
     elif isinstance(spec, list) and spec:
@@ -231,7 +231,7 @@ def _plan(cases: pd.DataFrame, chunk_size: int):
             n = i - start
             pieces = -(-n // chunk_size)
             edges = start + np.round(np.linspace(0, n, pieces + 1)).astype(int)
-            plan += [(keys[start], int(a), int(b)) for a, b in zip(edges[:-1], edges[1:])]
+            plan += [(keys[start], int(a), int(b)) for a, b in itertools.pairwise(edges)]
             start = i
     return plan
 
@@ -369,8 +369,7 @@ def sweep(config=None, out_dir=None, *, quiet: bool = True, max_chunks: int | No
         padded[g] = max(padded.get(g, 0), b - a)
     tables = {}
     results = {}
-    computed = 0
-    for i in todo:
+    for computed, i in enumerate(todo):
         if max_chunks is not None and computed >= max_chunks:
             break
         (ac_name, op, model), a, b = plan[i]
@@ -390,7 +389,6 @@ def sweep(config=None, out_dir=None, *, quiet: bool = True, max_chunks: int | No
                 _write_atomic(files[i], lambda p, f=frame: f.to_parquet(p, engine="pyarrow", index=False))
         else:
             results[i] = frame
-        computed += 1
         progress.update(b - a)
     progress.close()
     if out_dir is not None:
