@@ -10,7 +10,7 @@ os.environ.setdefault("JAX_COMPILATION_CACHE_DIR", tempfile.mkdtemp(prefix="tire
 os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "1")
 os.environ.setdefault("TIRESOIL_JAX_CACHE_DIR", os.environ["JAX_COMPILATION_CACHE_DIR"])
 
-import tiresoil_jax as ts  # noqa: E402
+import tiresoil_jax as ts
 
 
 @pytest.fixture
