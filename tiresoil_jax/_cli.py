@@ -220,12 +220,31 @@ def _compilation_cache() -> str | None:
     return path
 
 
+def _host_devices(count: int | None) -> int | None:
+    """Split the CPU into ``count`` JAX devices (default: one per core) so that the sweep's sharded batch
+    uses every core: XLA:CPU runs a vmapped while-loop on one thread per device. Only possible before
+    the backend starts, and only when XLA_FLAGS does not already set it."""
+    import os
+
+    from jax._src import xla_bridge
+
+    flags = os.environ.get("XLA_FLAGS", "")
+    if "xla_force_host_platform_device_count" in flags or xla_bridge._backends:
+        return None
+    if count is None:
+        count = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+    if count and count > 1:
+        os.environ["XLA_FLAGS"] = f"{flags} --xla_force_host_platform_device_count={count}".strip()
+    return count
+
+
 def _cmd_sweep(args) -> int:
     import time
 
     from ._sweep import load_config, plot_sweep, sweep
 
     cfg = load_config(args.config)  # fails on a bad config before anything is computed
+    _host_devices(args.host_devices)
     _compilation_cache()  # a second run of a sweep skips its compiles
     if args.chunk_size:
         cfg["run"]["chunk_size"] = args.chunk_size
@@ -311,6 +330,8 @@ def build_parser() -> argparse.ArgumentParser:
     sw.add_argument("--chunk-size", type=int, default=None, help="cases per chunk (config's run.chunk_size)")
     sw.add_argument("--max-chunks", type=int, default=None, help="stop after this many chunks (resume later)")
     sw.add_argument("--quiet", action="store_true", help="no progress bar")
+    sw.add_argument("--host-devices", type=int, default=None,
+                    help="CPU only: split the CPU into this many JAX devices (default: one per core; 1: off)")
     sw.set_defaults(func=_cmd_sweep)
 
     soils = sub.add_parser("soils", help="list the named Bekker soils")

@@ -427,7 +427,9 @@ def plot_sweep(frame: pd.DataFrame, out_dir) -> list[pathlib.Path]:
             d = g["distance_ft"].where(np.isfinite(g["distance_ft"]))
             ax.plot(g["gross_weight_lb"] / 1000, d, marker=".", label=soil)
         ax.set(title=f"{op}, {alt:g} ft, {p_ref:g} psi", xlabel="gross weight [1000 lb]", ylabel="ground roll [ft]")
-        ax.grid(alpha=0.3)
+        if op == "takeoff":  # near-marginal takeoffs (a(V) close to 0) run off any linear scale
+            ax.set_yscale("log")
+        ax.grid(alpha=0.3, which="both")
     axes[0].legend(fontsize=8)
     fig.tight_layout()
     path = out / "ground_roll_vs_weight.png"
@@ -442,7 +444,8 @@ def plot_sweep(frame: pd.DataFrame, out_dir) -> list[pathlib.Path]:
         im = ax.imshow(carpet.to_numpy(float), aspect="auto", cmap="RdYlGn", vmin=0, vmax=1, origin="lower",
                        extent=(carpet.columns.min() / 1000, carpet.columns.max() / 1000, -0.5, len(carpet) - 0.5))
         ax.set_yticks(range(len(carpet)), carpet.index)
-        ax.set(title=f"takeoff feasible (share of inflations), {alt:g} ft", xlabel="gross weight [1000 lb]")
+        ax.set(title=f"takeoff feasible (share of inflations, status OK), {alt:g} ft",
+               xlabel="gross weight [1000 lb]")
         fig.colorbar(im, ax=ax, label="share of cases that take off")
         fig.tight_layout()
         path = out / "takeoff_feasibility.png"
