@@ -24,7 +24,7 @@ def config(cases: int) -> dict:
     n = max(1, round(cases / 40))
     return {"operation": ["takeoff"], "gross_weight_lb": {"min": 100000.0, "max": 155000.0, "num": n},
             "altitude_ft": {"min": 0.0, "max": 6000.0, "num": 10}, "inflation_psi": [70.0, 80.0, 90.0, 100.0],
-            "soil": {"cbr": [5.0]}, "run": {"chunk_size": 8192}}
+            "soil": {"cbr": [5.0]}, "run": {"chunk_size": 1000}}  # one chunk shape for every size
 
 
 def timed(cases: int) -> tuple[int, float]:
@@ -34,7 +34,7 @@ def timed(cases: int) -> tuple[int, float]:
 
 
 def inner(cases: int) -> None:
-    timed(8192)  # compile the chunk shape and the tables
+    timed(1000)  # compile the chunk shape and the tables
     n, dt = timed(cases)
     print(json.dumps({"cases": n, "s": dt, "cases_per_s": n / dt}))
 

@@ -293,11 +293,9 @@ def gear_tables(aircraft, soils, *, gross_weight_lb, inflation_psi, order: int =
     nose_tire, main_tire = aircraft_spring_tires(aircraft)
     n_nose, n_main = (float(np.asarray(getattr(aircraft, f))) for f in ("nose_tires", "main_tires"))
     w_lo, w_hi = float(w.min()), float(w.max())
-    out = []
-    for soil in soils:
-        nose = force_table(nose_tire, soil, load_range_lb=(0.02 * w_lo / n_nose, 0.2 * w_hi / n_nose),
-                           inflation_psi=p_nodes, order=order)
-        main = force_table(main_tire, soil, load_range_lb=(0.20 * w_lo / n_main, 1.02 * w_hi / n_main),
-                           inflation_psi=p_nodes, order=order)
-        out.append(GearTables(nose, main))
+    ranges = ((0.02 * w_lo / n_nose, 0.2 * w_hi / n_nose), (0.20 * w_lo / n_main, 1.02 * w_hi / n_main))
+    # One soil at a time on the default device. (A version with the soil axis split over several
+    # host devices deadlocked XLA:CPU in its first run here; not pursued.)
+    out = [GearTables(*(force_table(t, s, load_range_lb=r, inflation_psi=p_nodes, order=order)
+                        for t, r in zip((nose_tire, main_tire), ranges))) for s in soils]
     return jax.tree_util.tree_map(lambda *v: jnp.stack(v), *out)

@@ -34,6 +34,7 @@ import pandas as pd
 from ._aircraft import bundled_aircraft_names, load_aircraft
 from ._groundroll import LAG_STEPS, SPEED_NODES, _ground_roll_batched
 from ._presets import BEKKER_SOILS, bekker_soil
+from ._sharding import case_mesh, gather, replicate, split
 from ._soiltable import gear_tables
 from ._strength import soil_from_cbr
 from ._version import __version__
@@ -236,25 +237,6 @@ def _plan(cases: pd.DataFrame, chunk_size: int):
     return plan
 
 
-def _mesh():
-    devices = np.array(jax.devices())
-    return jax.sharding.Mesh(devices, ("cases",))
-
-
-def _sharded(x: np.ndarray, mesh):
-    """A global array of per-case values, split over the mesh's devices (works across hosts)."""
-    sharding = jax.sharding.NamedSharding(mesh, jax.sharding.PartitionSpec("cases"))
-    return jax.make_array_from_callback(x.shape, sharding, lambda idx: x[idx])
-
-
-def _gather(tree):
-    if jax.process_count() > 1:
-        from jax.experimental import multihost_utils
-
-        tree = multihost_utils.process_allgather(tree, tiled=True)
-    return jax.tree_util.tree_map(np.asarray, tree)
-
-
 def run_chunk(aircraft, operation, model, chunk: pd.DataFrame, *, soil_index=None, tables=None, mesh=None,
               padded_size=None):
     """Ground rolls of one chunk (one group) as a dict of numpy output columns; one jitted, sharded call.
@@ -262,20 +244,18 @@ def run_chunk(aircraft, operation, model, chunk: pd.DataFrame, *, soil_index=Non
     The chunk is padded to ``padded_size`` cases (a multiple of the device count), so that every
     chunk of a sweep has the same shape and compiles once.
     """
-    mesh = _mesh() if mesh is None else mesh
+    mesh = case_mesh() if mesh is None else mesh
     n = len(chunk)
     n_dev = mesh.devices.size
     padded = -(-max(n, padded_size or 0) // n_dev) * n_dev
 
     def column(values, fill):
         v = np.asarray(values, dtype=float)
-        return _sharded(np.concatenate([v, np.full(padded - n, fill)]), mesh)
+        return split(np.concatenate([v, np.full(padded - n, fill)]), mesh)
 
     inputs = (column(chunk["gross_weight_lb"], 1e5), column(chunk["altitude_ft"], 0.0),
               column(chunk["speed_kt"], 80.0), column(chunk["inflation_psi"], 60.0), column(np.zeros(n), 0.0))
-    replicated = jax.sharding.NamedSharding(mesh, jax.sharding.PartitionSpec())
-    ac_leaves = tuple(jax.device_put(np.asarray(x, dtype=float), replicated)
-                      for x in jax.tree_util.tree_leaves(aircraft))
+    ac_leaves = replicate(tuple(np.asarray(x, dtype=float) for x in jax.tree_util.tree_leaves(aircraft)), mesh)
     if model == "bekker":
         soils = [bekker_soil(name) for name in chunk["soil"]]
         leaves = [np.array([float(getattr(s, f)) for s in soils]) for f in ("k_c", "k_phi", "n", "density_slug_ft3")]
@@ -283,10 +263,10 @@ def run_chunk(aircraft, operation, model, chunk: pd.DataFrame, *, soil_index=Non
         kind, tabs = "bekker", None
     else:
         soil_leaves = (column(soil_index, 0.0),)
-        kind, tabs = "table", jax.device_put((tables.nose, tables.main), replicated)
+        kind, tabs = "table", replicate((tables.nose, tables.main), mesh)
     out = _ground_roll_batched(ac_leaves, soil_leaves, inputs, tabs, landing=operation == "landing",
                                soil_kind=kind, all_main=True, speed_nodes=SPEED_NODES, lag_steps=LAG_STEPS)
-    out = _gather(out)
+    out = gather(out)
     return {k: getattr(out, k)[:n] for k in OUTPUT_COLUMNS}
 
 
@@ -361,7 +341,7 @@ def sweep(config=None, out_dir=None, *, quiet: bool = True, max_chunks: int | No
     todo = [i for i in range(len(plan)) if not (i in files and files[i].exists())]
     done_cases = sum(plan[i][2] - plan[i][1] for i in range(len(plan)) if i not in todo)
     progress = _Progress(len(cases), done_cases, quiet)
-    mesh = _mesh()
+    mesh = case_mesh()
     aircraft = {name: load_aircraft(name) for name in cfg["aircraft"]}
     cbr = cfg["soil"]["cbr"]
     padded = {}  # one padded chunk shape per group
