@@ -50,7 +50,7 @@ DEFAULT_SWEEP = {
     "speed": {"rule": "constant_cl", "takeoff_kt_eas": 102.0, "takeoff_weight_lb": 135000.0,
               "landing_kt_eas": 108.0, "landing_weight_lb": 136000.0},
     "soil": {"cbr": [2.0, 3.0, 4.0, 5.0, 6.0], "bekker": ["paper_sand"]},
-    "run": {"chunk_size": 8192},
+    "run": {"chunk_size": 1024},  # small batches: fewer vmapped lanes wait on the slowest case
 }
 
 _AXES = {"gross_weight_lb": (1.0, 1e7), "altitude_ft": (-2000.0, 36089.0), "inflation_psi": (1.0, 1000.0)}
