@@ -28,6 +28,8 @@ from ._atmosphere import SEA_LEVEL_DENSITY_SLUG_FT3
 from ._bekker import cos_difference
 from ._equilibrium import _path_forces, _path_state, _tire_path, _TirePath
 from ._params import BekkerSoil
+from ._roots import monotone_root
+from ._soiltable import table_forces
 from ._status import Status, status_code
 from ._units import FT_S_PER_KNOT, dynamic_pressure_psi
 
@@ -314,8 +316,6 @@ def _table_gears(ac: Aircraft, nose_table, main_table, inflation_psi, all_main_t
 
 def _table_tire_forces(gears: _TableGears, frame, nose_load, speed_kt):
     """(drag per tire (2,), sinkage (2,), inside (2,)) at nose load N."""
-    from ._soiltable import table_forces
-
     loads = jnp.stack([nose_load, frame.on_wheels - nose_load]) / gears.tires
     loads = jnp.maximum(loads, 0.0)
     out = [table_forces(t, loads[i], speed_kt, gears.inflation_psi) for i, t in enumerate((gears.nose, gears.main))]
@@ -324,8 +324,6 @@ def _table_tire_forces(gears: _TableGears, frame, nose_load, speed_kt):
 
 def _table_step(ac, gears: _TableGears, weight_lb, speed_kt, frame, thrust):
     """Gear split with Model B tables: the tire loads follow from N, so Eq. 26 is one scalar equation in N."""
-    from ._roots import monotone_root
-
     wheelbase, h_cg = ac.wheelbase_ft, ac.cg_height_ft
     w_on = frame.on_wheels
 

@@ -257,8 +257,10 @@ def run_chunk(aircraft, operation, model, chunk: pd.DataFrame, *, soil_index=Non
               column(chunk["speed_kt"], 80.0), column(chunk["inflation_psi"], 60.0), column(np.zeros(n), 0.0))
     ac_leaves = replicate(tuple(np.asarray(x, dtype=float) for x in jax.tree_util.tree_leaves(aircraft)), mesh)
     if model == "bekker":
-        soils = [bekker_soil(name) for name in chunk["soil"]]
-        leaves = [np.array([float(getattr(s, f)) for s in soils]) for f in ("k_c", "k_phi", "n", "density_slug_ft3")]
+        names = chunk["soil"]
+        presets = {name: bekker_soil(name) for name in names.unique()}
+        leaves = [names.map({k: float(getattr(v, f)) for k, v in presets.items()}).to_numpy(float)
+                  for f in ("k_c", "k_phi", "n", "density_slug_ft3")]
         soil_leaves = tuple(column(v, v[0]) for v in leaves)
         kind, tabs = "bekker", None
     else:
