@@ -81,10 +81,15 @@ def _gears(ac: Aircraft, soil: BekkerSoil, inflation_psi, all_main_tires_drag: b
     path = jax.vmap(_tire_path, in_axes=(0, 0, 0, 0, 0, None, None, None, None))(
         r, b, p_i, p_c, 0.9 * b, soil.k_c, soil.k_phi, soil.n, soil.density_slug_ft3
     )
+    return _Gears(path, *_tire_counts(ac, all_main_tires_drag))
+
+
+def _tire_counts(ac: Aircraft, all_main_tires_drag: bool):
+    """(tires sharing each gear's load, tires making soil drag), (2,) each: nose, main."""
     n_main_drag = ac.main_tires if all_main_tires_drag else ac.main_rut_following_tires
-    tires = jnp.stack([ac.nose_tires, ac.main_tires]).astype(r.dtype)
-    drag_tires = jnp.stack([ac.nose_tires, n_main_drag]).astype(r.dtype)
-    return _Gears(path, tires, drag_tires)
+    tires = jnp.stack([ac.nose_tires, ac.main_tires]).astype(float)
+    drag_tires = jnp.stack([ac.nose_tires, n_main_drag]).astype(float)
+    return tires, drag_tires
 
 
 class _Airframe(NamedTuple):
@@ -308,10 +313,8 @@ class _TableGears(NamedTuple):
 
 
 def _table_gears(ac: Aircraft, nose_table, main_table, inflation_psi, all_main_tires_drag: bool) -> _TableGears:
-    n_main_drag = ac.main_tires if all_main_tires_drag else ac.main_rut_following_tires
-    tires = jnp.stack([ac.nose_tires, ac.main_tires]).astype(float)
-    drag_tires = jnp.stack([ac.nose_tires, n_main_drag]).astype(float)
-    return _TableGears(nose_table, main_table, tires, drag_tires, jnp.asarray(inflation_psi, float))
+    return _TableGears(nose_table, main_table, *_tire_counts(ac, all_main_tires_drag),
+                       jnp.asarray(inflation_psi, float))
 
 
 def _table_tire_forces(gears: _TableGears, frame, nose_load, speed_kt):
@@ -341,7 +344,8 @@ def _table_step(ac, gears: _TableGears, weight_lb, speed_kt, frame, thrust):
     unloaded = jnp.where(m_lo > 0, -1, jnp.where(m_hi < 0, 1, 0)).astype(jnp.int32)
     drag, sink, inside = _table_tire_forces(gears, frame, nose, speed_kt)
     drags = gears.drag_tires * drag
-    converged = (unloaded != 0) | (jnp.abs(moment(nose)) <= 1e-8 * scale)
+    residual = _moment(gears, frame, wheelbase, h_cg, nose, drag) / wheelbase  # moment(nose), forces reused
+    converged = (unloaded != 0) | (jnp.abs(residual) <= 1e-8 * scale)
     yes = jnp.asarray(True)
     status = jnp.where(jnp.all(inside), status_code(yes, yes, converged), Status.OUT_OF_TABLE)
     accel = (frame.net_force - jnp.sum(drags)) * G_FT_S2 / weight_lb

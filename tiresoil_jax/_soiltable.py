@@ -37,8 +37,8 @@ import numpy as np
 
 from ._contact import _contact_with_kernels, contact_kernels
 from ._layer import ViscoelasticSoil
-from ._pytree import params_pytree
-from ._springtire import SpringTire
+from ._pytree import params_pytree, replace
+from ._springtire import SpringTire, pressure_area_tire
 
 #: Speed-ratio nodes V / V_s: dense at low speed (creep drag) and around 1 (the wave-speed peak).
 SPEED_RATIO_NODES = np.array([
@@ -76,6 +76,15 @@ class ForceTable:
     bad: jax.Array
 
 
+def _bracket(nodes, x):
+    """(interval i, position t in [0, 1] within it, identity rows e) of x clamped to the nodes (n >= 2)."""
+    n = nodes.shape[0]
+    x = jnp.clip(x, nodes[0], nodes[-1])
+    i = jnp.clip(jnp.searchsorted(nodes, x, side="right") - 1, 0, n - 2)
+    t = (x - nodes[i]) / (nodes[i + 1] - nodes[i])
+    return i, t, jnp.eye(n, dtype=jnp.result_type(nodes, x, float))
+
+
 def hermite_weights(nodes, x):
     """Weights w (n,) with sum_k w_k f_k the cubic Hermite interpolant at x (clamped to the nodes).
 
@@ -83,17 +92,12 @@ def hermite_weights(nodes, x):
     the ends; n = 1 gives [1], n = 2 linear interpolation.
     """
     n = nodes.shape[0]
-    dtype = jnp.result_type(nodes, x, float)
     if n == 1:
-        return jnp.ones(1, dtype)
-    x = jnp.clip(x, nodes[0], nodes[-1])
-    i = jnp.clip(jnp.searchsorted(nodes, x, side="right") - 1, 0, n - 2)
-    x0, x1 = nodes[i], nodes[i + 1]
-    h = x1 - x0
-    t = (x - x0) / h
-    e = jnp.eye(n, dtype=dtype)
+        return jnp.ones(1, jnp.result_type(nodes, x, float))
+    i, t, e = _bracket(nodes, x)
     if n == 2:
         return (1.0 - t) * e[i] + t * e[i + 1]
+    h = nodes[i + 1] - nodes[i]
 
     def slope_row(j):
         # three-point derivative at node j from nodes (k-1, k, k+1), k = clip(j, 1, n - 2)
@@ -115,13 +119,9 @@ def hermite_weights(nodes, x):
 
 def linear_weights(nodes, x):
     """Weights (n,) of linear interpolation at x (clamped): nonzero on the bracketing nodes only."""
-    n = nodes.shape[0]
-    if n == 1:
+    if nodes.shape[0] == 1:
         return jnp.ones(1, jnp.result_type(nodes, x, float))
-    x = jnp.clip(x, nodes[0], nodes[-1])
-    i = jnp.clip(jnp.searchsorted(nodes, x, side="right") - 1, 0, n - 2)
-    t = (x - nodes[i]) / (nodes[i + 1] - nodes[i])
-    e = jnp.eye(n, dtype=jnp.result_type(nodes, x, float))
+    i, t, e = _bracket(nodes, x)
     return (1.0 - t) * e[i] + t * e[i + 1]
 
 
@@ -159,9 +159,9 @@ def table_forces(table: ForceTable, load_lb, speed_kt, inflation_psi):
     loads = table.log_load_nodes
     log_load = jnp.log(jnp.maximum(load_lb, 1e-300))
     floor = jnp.exp(loads[0])
-    ws = hermite_weights(table.speed_ratio_nodes, speed_kt / table.shear_wave_speed_kt)
-    wl = hermite_weights(loads, log_load)
-    wp = hermite_weights(table.inflation_nodes_psi, inflation_psi)
+    axes = ((table.speed_ratio_nodes, speed_kt / table.shear_wave_speed_kt), (loads, log_load),
+            (table.inflation_nodes_psi, inflation_psi))
+    ws, wl, wp = (hermite_weights(n, x) for n, x in axes)
 
     def contract(values):
         return jnp.einsum("s,l,p,slp->", ws, wl, wp, values)
@@ -170,8 +170,7 @@ def table_forces(table: ForceTable, load_lb, speed_kt, inflation_psi):
     sink = contract(table.sinkage_in)
     # flagged only when a corner of the cell that brackets the case failed; failed nodes further
     # out only enter the cubic's slopes, with the values _fill_failed gave them
-    cell = [linear_weights(n, x) for n, x in ((table.speed_ratio_nodes, speed_kt / table.shear_wave_speed_kt),
-                                              (loads, log_load), (table.inflation_nodes_psi, inflation_psi))]
+    cell = [linear_weights(n, x) for n, x in axes]
     used_bad = jnp.einsum("s,l,p,slp->", *cell, table.bad) > 0
     scale = jnp.minimum(load_lb / floor, 1.0)  # below the lowest load node: drag ~ load
     p = table.inflation_nodes_psi
@@ -204,8 +203,7 @@ def _build(tire, soil_leaves, speed_ratios, log_loads, inflations, order):
     soil = ViscoelasticSoil(*soil_leaves)
     v_s = soil.shear_wave_speed_kt
     s, l_, p = (jnp.asarray(a) for a in (speed_ratios, log_loads, inflations))
-    spring_x = jnp.asarray(tire.spring_x_in, dtype=float)
-    geometry = SpringTire(tire.radius_in, tire.width_in, tire.q1_lb_in, tire.q2_lb_in2, spring_x, tire.friction)
+    geometry = replace(tire, spring_x_in=jnp.asarray(tire.spring_x_in, dtype=float))
     loads = jnp.exp(l_)
 
     def one_speed(speed_kt):
@@ -213,9 +211,7 @@ def _build(tire, soil_leaves, speed_ratios, log_loads, inflations, order):
         kernels = contact_kernels(geometry, soil, speed_kt, order=order)
 
         def one(load, inflation):
-            t = tire.at_inflation(inflation)
-            t = SpringTire(t.radius_in, t.width_in, t.q1_lb_in, t.q2_lb_in2, spring_x, t.friction)
-            c = _contact_with_kernels(t, kernels, load, jnp.asarray(True), True, max_steps=_TABLE_STEPS,
+            c = _contact_with_kernels(geometry.at_inflation(inflation), kernels, load, jnp.asarray(True), True, max_steps=_TABLE_STEPS,
                                       stall_limit=3)
             return c.drag_lb / load, c.sinkage_in, (c.status != 0) | c.footprint_truncated
 
@@ -263,8 +259,6 @@ class GearTables:
 
 @functools.cache
 def _spring_tires(nose_geometry, main_geometry, carcass_fraction):
-    from ._springtire import pressure_area_tire
-
     return tuple(pressure_area_tire(r, b, p, carcass_fraction=carcass_fraction)[0]
                  for r, b, p in (nose_geometry, main_geometry))
 
