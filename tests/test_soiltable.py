@@ -111,3 +111,14 @@ def test_model_b_ground_roll_statuses_and_monotone_in_weight():
     assert int(bad.status) == Status.OUT_OF_TABLE and np.isnan(float(bad.distance_ft))
     with pytest.raises(ValueError, match="force tables"):
         ts.takeoff_ground_roll(ac, tables, 110000.0, 0.0, 90.0, 90.0)
+
+
+def test_spring_tires_first_made_under_jit_are_cached_without_tracers():
+    """aircraft_spring_tires is cached; a first call inside a trace must not leave a tracer in the cache."""
+    from tiresoil_jax._soiltable import _spring_tires
+
+    _spring_tires.cache_clear()
+    ac = ts.load_aircraft("c130e_reference")
+    jax.jit(lambda x: ts.aircraft_spring_tires(ac)[1].spring_x_in * x)(1.0)
+    leaves = jax.tree_util.tree_leaves(ts.aircraft_spring_tires(ac))
+    assert not any(isinstance(v, jax.core.Tracer) for v in leaves)

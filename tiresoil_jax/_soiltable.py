@@ -244,9 +244,15 @@ def force_table(tire: SpringTire, soil: ViscoelasticSoil, *, load_range_lb, infl
     reaches the end springs counts as a failed node.
     """
     log_loads, p = _grid(load_range_lb, inflation_psi, load_nodes)
+    return _table(tire, soil, log_loads, p, speed_ratio_nodes, order)
+
+
+def _table(tire, soil, log_loads, inflations, speed_ratio_nodes=SPEED_RATIO_NODES, order: int = 12) -> ForceTable:
+    """``force_table`` on a given grid; the grid arrays may be traced (their shapes fix the table's)."""
     leaves = tuple(jnp.asarray(v, dtype=float) for v in jax.tree_util.tree_leaves(soil))
-    fn = _build_jit if not any(isinstance(v, jax.core.Tracer) for v in leaves) else _build
-    return fn(tire, leaves, np.asarray(speed_ratio_nodes, dtype=float), log_loads, p, order=order)
+    traced = any(isinstance(v, jax.core.Tracer) for v in (*leaves, log_loads, inflations))
+    fn = _build if traced else _build_jit
+    return fn(tire, leaves, np.asarray(speed_ratio_nodes, dtype=float), log_loads, inflations, order=order)
 
 
 @params_pytree
@@ -272,24 +278,42 @@ def aircraft_spring_tires(aircraft) -> tuple[SpringTire, SpringTire]:
     return _spring_tires(geometry("nose"), geometry("main"), float(np.asarray(aircraft.carcass_fraction_of_rated)))
 
 
-def gear_tables(aircraft, soils, *, gross_weight_lb, inflation_psi, order: int = 12) -> GearTables:
-    """Model B force tables of the nose and main tires on each of ``soils`` (a list, or one soil).
+def gear_grid(aircraft, *, gross_weight_lb, inflation_psi, load_nodes: int = 7):
+    """The grid of ``gear_tables``: ((nose log-load nodes, inflation nodes), (main ..., ...)), numpy.
 
-    The load grid covers, per tire, 20 % of the lightest to 102 % of the heaviest
-    gross weight on the main tires, and 2 % to 20 % of it on the nose tires; the
+    Per tire, the loads span 20 % of the lightest to 102 % of the heaviest gross
+    weight on the main tires, and 2 % to 20 % of it on the nose tires; the
     inflation nodes are the distinct pressures given when there are at most 7,
-    else ``inflation_nodes(min, max)``. Costs 2 x 27 x 7 x Np contact solves per soil.
+    else ``inflation_nodes(min, max)``.
     """
-    soils = [soils] if isinstance(soils, ViscoelasticSoil) else list(soils)
     w = np.asarray(gross_weight_lb, dtype=float)
     p = np.unique(np.asarray(inflation_psi, dtype=float))
     p_nodes = p if p.size <= 7 else inflation_nodes(p.min(), p.max())
-    nose_tire, main_tire = aircraft_spring_tires(aircraft)
     n_nose, n_main = (float(np.asarray(getattr(aircraft, f))) for f in ("nose_tires", "main_tires"))
     w_lo, w_hi = float(w.min()), float(w.max())
     ranges = ((0.02 * w_lo / n_nose, 0.2 * w_hi / n_nose), (0.20 * w_lo / n_main, 1.02 * w_hi / n_main))
+    return tuple(_grid(r, p_nodes, load_nodes) for r in ranges)
+
+
+def gear_tables_on_grid(tires, soil: ViscoelasticSoil, grid, order: int = 12) -> GearTables:
+    """Force tables of (nose, main) ``tires`` on one soil, on a ``gear_grid`` (no leading soil axis).
+
+    Everything may be traced (soil fields, grid values): this is the
+    differentiable core that ``gear_tables`` and the Model B calibration share.
+    """
+    return GearTables(*(_table(t, soil, log_loads, p, order=order) for t, (log_loads, p) in zip(tires, grid)))
+
+
+def gear_tables(aircraft, soils, *, gross_weight_lb, inflation_psi, order: int = 12) -> GearTables:
+    """Model B force tables of the nose and main tires on each of ``soils`` (a list, or one soil).
+
+    The grid is ``gear_grid(aircraft, gross_weight_lb=..., inflation_psi=...)``.
+    Costs 2 x 27 x 7 x Np contact solves per soil.
+    """
+    soils = [soils] if isinstance(soils, ViscoelasticSoil) else list(soils)
+    grid = gear_grid(aircraft, gross_weight_lb=gross_weight_lb, inflation_psi=inflation_psi)
+    tires = aircraft_spring_tires(aircraft)
     # One soil at a time on the default device. (A version with the soil axis split over several
     # host devices deadlocked XLA:CPU in its first run here; not pursued.)
-    out = [GearTables(*(force_table(t, s, load_range_lb=r, inflation_psi=p_nodes, order=order)
-                        for t, r in zip((nose_tire, main_tire), ranges))) for s in soils]
+    out = [gear_tables_on_grid(tires, s, grid, order) for s in soils]
     return jax.tree_util.tree_map(lambda *v: jnp.stack(v), *out)

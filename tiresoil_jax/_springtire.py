@@ -184,7 +184,7 @@ def pressure_area_tire(radius_in: float, width_in: float, rated_psi: float, *, c
         q2 = -q1 / (2.0 * d_max)
     model = q1 * lin + q2 * quad
     rel = model / target - 1.0
-    tire = SpringTire(float(radius_in), float(width_in), float(q1), float(q2), jnp.asarray(x), friction,
+    tire = SpringTire(float(radius_in), float(width_in), float(q1), float(q2), np.asarray(x, dtype=float), friction,
                       float(rated_psi), float(rated_psi))
     report = {"deflection_in": d, "target_lb": target, "model_lb": model,
               "max_rel_error": float(np.max(np.abs(rel))), "rel_error_at_max": float(rel[-1])}
