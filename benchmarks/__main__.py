@@ -3,7 +3,8 @@
 Runs the suite (benchmarks/suite.py), prints a table, writes JSON with the
 machine's description. --quick is the short CI form (< 3 min on 2 cores);
 --check fails (exit 1) when a JAX/baseline ratio fell by more than 30 % from
-the reference file's.
+the reference file's. --count-flops (default in full mode) counts the executed
+FLOPs of the loop kernels with their real trip counts.
 """
 
 from __future__ import annotations
@@ -23,7 +24,11 @@ def main(argv=None) -> int:
     parser.add_argument("--only", default="", help="comma-separated names: " + ", ".join(suite.BENCHMARKS))
     parser.add_argument("--json", default=None, help="results file (default benchmarks/results/suite[_quick].json)")
     parser.add_argument("--check", default=None, help="reference JSON to compare ratios against")
+    parser.add_argument("--count-flops", action=argparse.BooleanOptionalAction, default=None,
+                        help="count executed FLOPs of loop kernels with real trip counts (default: on in full "
+                        "mode, off with --quick: it interprets each kernel for 20-60 s)")
     args = parser.parse_args(argv)
+    suite.COUNT_LOOPS[0] = (not args.quick) if args.count_flops is None else args.count_flops
     names = [n for n in args.only.split(",") if n] or list(suite.BENCHMARKS)
     unknown = [n for n in names if n not in suite.BENCHMARKS]
     if unknown:

@@ -25,9 +25,13 @@ import numpy as np
 import tiresoil_jax as ts
 from benchmarks import reference as ref
 from benchmarks import reference_groundroll as refgr
+from benchmarks.flops import executed_costs
 
 #: A ratio may fall to this fraction of the reference before --check fails.
 REGRESSION_FLOOR = 0.7
+#: Count the executed work of loop kernels (benchmarks/flops.py): 20-60 s of interpretation per
+#: kernel, so on in full mode and off in --quick unless --count-flops asks for it.
+COUNT_LOOPS = [True]
 
 
 def machine() -> dict:
@@ -69,8 +73,12 @@ def _costs(compiled) -> dict:
             "peak_memory_bytes": peak}
 
 
-def _timed(jitted, args, repeats, kwargs=None):
-    """(output, compile_s, best run_s, cost dict) of a jitted function on args."""
+def _timed(jitted, args, repeats, kwargs=None, count_loops=False):
+    """(output, compile_s, best run_s, cost dict) of a jitted function on args.
+
+    ``count_loops``: also count the work executed with every loop's real trip count
+    (``benchmarks.flops``: the jaxpr interpreted on these arguments, untimed).
+    """
     kwargs = kwargs or {}
     t0 = time.perf_counter()
     compiled = jitted.lower(*args, **kwargs).compile()
@@ -82,7 +90,12 @@ def _timed(jitted, args, repeats, kwargs=None):
         jax.block_until_ready(compiled(*args))
         best = min(best, time.perf_counter() - t0)
     _LAST_JAX[0] = lambda: jax.block_until_ready(compiled(*args))
-    return out, compile_s, best, _costs(compiled)
+    costs = _costs(compiled)
+    if count_loops and COUNT_LOOPS[0]:
+        t0 = time.perf_counter()
+        costs.update(executed_costs(jitted, *args, **kwargs))
+        costs["count_s"] = time.perf_counter() - t0
+    return out, compile_s, best, costs
 
 
 # The last compiled JAX call, re-timed between baseline chunks (see _baseline).
@@ -121,11 +134,16 @@ def _row(name, cases, compile_s, run_s, costs, baseline_cases=None, baseline_s=N
         row["baseline_cases_per_s"] = baseline_cases / baseline_s
         row["ratio_vs_baseline"] = rate / row["baseline_cases_per_s"]
     row["agreement"] = agreement
-    # XLA counts a while-loop body once: FLOP/s are exact only for loop-free kernels.
-    row["flops_exact"] = loop_free
-    row["achieved_flops_per_s"] = costs["xla_flops"] / run_s if costs.get("xla_flops") else None
-    row["achieved_transcendentals_per_s"] = (costs["xla_transcendentals"] / run_s
-                                             if costs.get("xla_transcendentals") else None)
+    # XLA counts a while-loop body once: its FLOP/s are right only for loop-free kernels. Loop
+    # kernels get the executed count (every trip counted, benchmarks.flops) where it was taken.
+    counted = "executed_flops" in costs
+    flops = costs["executed_flops"] if counted else costs.get("xla_flops")
+    trans = costs["executed_transcendentals"] if counted else costs.get("xla_transcendentals")
+    row["flops_exact"] = loop_free or counted
+    row["achieved_flops_per_s"] = flops / run_s if flops else None
+    row["achieved_transcendentals_per_s"] = trans / run_s if trans else None
+    peak = machine()["peak_fp64_flops_estimate"] if jax.default_backend() == "cpu" else None
+    row["fraction_of_peak"] = row["achieved_flops_per_s"] / peak if peak and row["achieved_flops_per_s"] else None
     row["note"] = note
     return row
 
@@ -191,7 +209,7 @@ def bench_tire_equilibrium(quick: bool) -> dict:
     from tiresoil_jax._equilibrium import _equilibrium_batched, _leaves
 
     leaves = _leaves(tire, soil, x[:, 0], x[:, 1])
-    out, c_s, r_s, costs = _timed(_equilibrium_batched, (leaves,), 5)
+    out, c_s, r_s, costs = _timed(_equilibrium_batched, (leaves,), 5, count_loops=True)
     m = 30 if quick else 60
 
     def scipy_case(c):
@@ -228,7 +246,7 @@ def _roll(landing: bool, quick: bool) -> dict:
     args = (as_array(ac), as_array(sand), tuple(jnp.asarray(x) for x in (w, h, v, p, np.zeros(n_cases))))
     kw = {"landing": landing, "soil_kind": "bekker", "all_main": True, "speed_nodes": SPEED_NODES,
           "lag_steps": LAG_STEPS}
-    out, c_s, r_s, costs = _timed(_ground_roll_batched, args, 3, kw)
+    out, c_s, r_s, costs = _timed(_ground_roll_batched, args, 3, kw, count_loops=True)
     name = "landing_ground_roll" if landing else "takeoff_ground_roll"
     if landing and quick:  # one SciPy landing takes 30-40 s: full mode only
         return _row(name, n_cases, c_s, r_s, costs,
@@ -287,7 +305,8 @@ def bench_model_b_contact(quick: bool) -> dict:
     speeds = jnp.linspace(0.02, 1.6, points)[None, :] * soils.shear_wave_speed_kt
     leaves = _leaves(tire, soils, 9300.0, speeds)
     spring_x = jnp.asarray(tire.spring_x_in)
-    out, c_s, r_s, costs = _timed(_batched_jit, (spring_x, leaves), 3, {"slope_drag": True, "order": 12})
+    out, c_s, r_s, costs = _timed(_batched_jit, (spring_x, leaves), 3, {"slope_drag": True, "order": 12},
+                                  count_loops=True)
     t_dict = {k: (np.asarray(getattr(tire, k)) if k == "spring_x_in" else float(getattr(tire, k)))
               for k in tire._field_names}
     names = list(VISCOELASTIC_SOILS)
@@ -368,8 +387,9 @@ def table(rows) -> str:
             f"{fmt(r.get('baseline_cases_per_s'), '{:10.4g}'):>10s} {fmt(r.get('ratio_vs_baseline'), '{:9.4g}'):>9s} "
             f"{fmt(gflops, '{:8.3g}') + ('' if r['flops_exact'] else '*'):>8s} {fmt(mb, '{:8.1f}'):>8s} "
             f"{fmt(r.get('agreement'), '{:9.1e}'):>9s}")
-    lines.append("* loop kernels: XLA's cost analysis counts each while-loop body once, so their FLOP/s are "
-                 "a lower bound (per iteration); loop-free kernels are exact.")
+    lines.append("GFLOP/s: executed operations (loop kernels: every while/scan trip counted on the benchmark's "
+                 "own arguments, benchmarks/flops.py); * = XLA's count, which counts a loop body once (a lower "
+                 "bound).")
     return "\n".join(lines)
 
 
