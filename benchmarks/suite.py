@@ -293,6 +293,30 @@ def bench_calibration(quick: bool) -> dict:
     return row
 
 
+def bench_calibration_model_b(quick: bool) -> dict:
+    """E and G of a viscoelastic layer from 20 runs: force tables rebuilt (with tangents) every step."""
+    if quick:
+        return {"name": "calibration_fit_model_b", "skipped": "full mode only (about 2-3 min)"}
+    truth = ts.viscoelastic_soil("ci160")
+    runs = ts.synthetic_measurements(truth, 20, seed=1, inflation_psi=(55.0, 70.0, 85.0))
+    start = ts.replace(truth, E_psi=1.5 * truth.E_psi, G_psi=0.8 * truth.G_psi,
+                       E_over_eta2_per_s=1.5 * truth.E_over_eta2_per_s)
+    params = ("E_psi", "G_psi")
+    t0 = time.perf_counter()
+    fit = ts.calibrate(runs, params=params, initial=start)
+    first = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    ts.calibrate(runs, params=params, initial=start)
+    again = time.perf_counter() - t0
+    err = max(abs(fit.params[k] / float(getattr(truth, k)) - 1) for k in params)
+    costs = {"xla_flops": 0.0, "xla_transcendentals": 0.0, "peak_memory_bytes": None}
+    row = _row("calibration_fit_model_b", 1, first - again, again, costs, agreement=err,
+               note=f"E, G of CBR 4 (ci160) from 20 runs at 3 inflations, {fit.iterations} iterations; tables of "
+               f"2 x 27 x 7 x 3 contact solves and their tangents per step; first fit with compile {first:.1f} s")
+    row["first_fit_with_compile_s"] = first
+    return row
+
+
 def bench_model_b_contact(quick: bool) -> dict:
     from benchmarks import reference_contact as refc
     from tiresoil_jax._contact import _batched_jit, _leaves
@@ -366,6 +390,7 @@ BENCHMARKS = {
     "takeoff_ground_roll": bench_takeoff,
     "landing_ground_roll": bench_landing,
     "calibration_fit": bench_calibration,
+    "calibration_fit_model_b": bench_calibration_model_b,
     "model_b_contact": bench_model_b_contact,
     "default_sweep": bench_default_sweep,
 }

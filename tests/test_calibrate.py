@@ -76,8 +76,12 @@ def test_bad_measurements_are_rejected_with_row_and_column(runs, tmp_path):
         C.load_measurements(path)
     with pytest.raises(ValueError, match="unknown parameter 'k_x'"):
         C.calibrate(runs, params=("k_x",))
-    with pytest.raises(NotImplementedError, match="Model B"):
+    with pytest.raises(C.MeasurementError, match=r"row 0, column 'soil_model': 'bekker' differs"):
         C.calibrate(runs, soil_model="viscoelastic")
+    with pytest.raises(ValueError, match=r"unknown parameter 'k_phi'; allowed for soil_model='viscoelastic'"):
+        C.calibrate(runs.drop(columns="soil_model"), soil_model="viscoelastic", params=("k_phi",))
+    with pytest.raises(TypeError, match="initial must be a ViscoelasticSoil"):
+        C.calibrate(runs.drop(columns="soil_model"), soil_model="viscoelastic", initial=ts.bekker_soil("paper_sand"))
 
 
 def test_cli_writes_fit_json_and_plot(runs, tmp_path):
@@ -94,3 +98,49 @@ def test_cli_writes_fit_json_and_plot(runs, tmp_path):
     assert doc["params"]["n"] == pytest.approx(1.15, rel=1e-4)
     assert len(doc["residuals"]) == len(runs) and doc["converged"]
     assert out.with_suffix(".png").stat().st_size > 5_000
+
+
+# --- Model B ---------------------------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def model_b():
+    """Runs on the CBR 4 soil (three inflations: 3 table nodes) and a start 50 % / 20 % off in E, G."""
+    truth = ts.viscoelastic_soil("ci160")
+    runs = C.synthetic_measurements(truth, 20, seed=1, inflation_psi=(55.0, 70.0, 85.0))
+    # eta2 = E / m is held at the truth: only E and G are fitted
+    start = ts.replace(truth, E_psi=1.5 * truth.E_psi, G_psi=0.8 * truth.G_psi,
+                       E_over_eta2_per_s=1.5 * truth.E_over_eta2_per_s)
+    return truth, runs, start
+
+
+def test_model_b_noise_free_recovery(model_b):
+    truth, runs, start = model_b
+    assert set(runs.soil_model) == {"viscoelastic"}
+    t0 = time.perf_counter()
+    fit = C.calibrate(runs, params=("E_psi", "G_psi"), initial=start)  # soil_model from the column
+    elapsed = time.perf_counter() - t0
+    assert fit.converged, fit.message
+    assert fit.params["E_psi"] == pytest.approx(float(truth.E_psi), rel=1e-4)
+    assert fit.params["G_psi"] == pytest.approx(float(truth.G_psi), rel=1e-4)
+    assert isinstance(fit.soil, ts.ViscoelasticSoil)
+    assert float(fit.soil.E_psi / fit.soil.E_over_eta2_per_s) == pytest.approx(
+        float(truth.E_psi / truth.E_over_eta2_per_s), rel=1e-12)  # eta2 held
+    assert np.abs(fit.residuals.relative_residual).max() < 1e-5
+    assert np.all(fit.residuals.status == 0)
+    assert all(fit.identifiable.values()) and fit.condition_number < 1e4
+    print(f"2-parameter Model B fit to 20 runs: {elapsed:.1f} s, {fit.iterations} iterations, "
+          f"condition {fit.condition_number:.3g}")
+
+
+def test_model_b_noisy_recovery_within_the_reported_uncertainty(model_b):
+    truth, runs, start = model_b
+    noisy = runs.assign(ground_roll_ft=runs.ground_roll_ft * (1 + 0.03 * np.random.default_rng(7).standard_normal(
+        len(runs))))
+    fit = C.calibrate(noisy, params=("E_psi", "G_psi"), initial=start)
+    assert fit.converged, fit.message
+    for name in ("E_psi", "G_psi"):
+        true, se = float(getattr(truth, name)), fit.std_errors[name]
+        assert 0 < se < 0.5 * true
+        assert abs(fit.params[name] - true) < 3.0 * se, (name, fit.params[name], se)
+    assert -1 < fit.correlation[0, 1] < 0  # a stiffer layer and a faster shear wave both shorten the roll

@@ -185,7 +185,7 @@ def _cmd_calibrate(args) -> int:
 
     from ._calibrate import calibrate
 
-    params = tuple(p.strip() for p in args.params.split(",") if p.strip())
+    params = None if args.params is None else tuple(p.strip() for p in args.params.split(",") if p.strip())
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         fit = calibrate(args.measurements, soil_model=args.soil_model, params=params, initial=args.initial_soil,
@@ -311,10 +311,14 @@ def build_parser() -> argparse.ArgumentParser:
                          "Parquet file with one row per run: operation, aircraft, gross_weight_lb, altitude_ft, "
                          "speed_kt, inflation_psi, ground_roll_ft [, weight, soil_model].")
     cal.add_argument("measurements", help="CSV or Parquet file of runs")
-    cal.add_argument("--soil-model", choices=["bekker", "viscoelastic"], default="bekker")
-    cal.add_argument("--params", default="k_phi", help="comma-separated: k_phi, k_c, n, density_slug_ft3 "
-                     "(%(default)s)")
-    cal.add_argument("--initial-soil", default="paper_sand", help="named soil to start from (%(default)s)")
+    cal.add_argument("--soil-model", choices=["bekker", "viscoelastic"], default=None,
+                     help="Model A (bekker) or Model B (viscoelastic); default: the file's soil_model column, "
+                     "else bekker")
+    cal.add_argument("--params", default=None, help="comma-separated; bekker: k_phi, k_c, n, density_slug_ft3 "
+                     "(default k_phi); viscoelastic: E_psi, E2_psi, G_psi, eta2_psi_s, density_lb_s2_in4, "
+                     "damping, thickness_in, nu (default E_psi,G_psi)")
+    cal.add_argument("--initial-soil", default=None, help="named soil to start from (bekker: paper_sand; "
+                     "viscoelastic: ci160 by default)")
     cal.add_argument("--max-iterations", type=int, default=100)
     cal.add_argument("--out", default="out/fit.json", help="JSON path; the PNG goes beside it (%(default)s)")
     cal.set_defaults(func=_cmd_calibrate)
