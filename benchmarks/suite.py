@@ -350,6 +350,42 @@ def bench_model_b_contact(quick: bool) -> dict:
                 "kernels + scipy.optimize.root per case")
 
 
+def bench_model_b_kernels(quick: bool) -> dict:
+    """The strip kernel matrices (G1, G2, S1, S2) of one speed and soil: the layer's moving-load solution."""
+    from benchmarks import reference_contact as refc
+    from tiresoil_jax._contact import contact_kernels
+    from tiresoil_jax._layer import VISCOELASTIC_SOILS
+    from tiresoil_jax._springtire import pi_tire
+
+    points = 20 if quick else 250
+    tire = pi_tire(21)
+    soils = jax.tree_util.tree_map(lambda *x: jnp.array(x)[:, None], *VISCOELASTIC_SOILS.values())
+    speeds = jnp.linspace(0.02, 1.6, points)[None, :] * soils.shear_wave_speed_kt
+
+    def kernels(soil_leaves, v):
+        soil = ts.ViscoelasticSoil(*soil_leaves)
+        per_case = jax.vmap(jax.vmap(lambda s, u: contact_kernels(tire, s, u, order=12)))
+        return per_case(jax.tree_util.tree_map(lambda x: jnp.broadcast_to(x, v.shape), soil), v)
+
+    leaves = tuple(jnp.asarray(x, dtype=float) for x in jax.tree_util.tree_leaves(soils))
+    out, c_s, r_s, costs = _timed(jax.jit(kernels), (leaves, speeds), 3, count_loops=True)
+    names = list(VISCOELASTIC_SOILS)
+    x = np.asarray(tire.spring_x_in)
+    picks = [(i, j) for i in range(4) for j in range(0, points, max(points // 5, 1))]
+
+    def numpy_case(ij):
+        i, j = ij
+        soil = {k: float(getattr(VISCOELASTIC_SOILS[names[i]], k)) for k in VISCOELASTIC_SOILS[names[i]]._field_names}
+        return refc.kernels(soil, float(speeds[i, j]), x)
+
+    base, per, r_again = _baseline(numpy_case, picks, chunks=4)
+    agree = max(float(np.max(np.abs(np.asarray(out[0][i, j]) - b[0])) / np.max(np.abs(b[0])))
+                for (i, j), b in zip(picks, base))
+    return _row("model_b_kernels", 4 * points, c_s, min(r_s, r_again), costs, len(picks), per * len(picks), agree,
+                note="21 strips: G1, G2, S1, S2 (Toeplitz) per soil and speed, 2,604-node beta rule + exact tail; "
+                "baseline: the same rule in vectorised numpy per case")
+
+
 def bench_not_built(name, issue):
     return {"name": name, "skipped": f"not built yet ({issue})"}
 
@@ -391,6 +427,7 @@ BENCHMARKS = {
     "landing_ground_roll": bench_landing,
     "calibration_fit": bench_calibration,
     "calibration_fit_model_b": bench_calibration_model_b,
+    "model_b_kernels": bench_model_b_kernels,
     "model_b_contact": bench_model_b_contact,
     "default_sweep": bench_default_sweep,
 }

@@ -144,3 +144,21 @@ def test_model_b_noisy_recovery_within_the_reported_uncertainty(model_b):
         assert 0 < se < 0.5 * true
         assert abs(fit.params[name] - true) < 3.0 * se, (name, fit.params[name], se)
     assert -1 < fit.correlation[0, 1] < 0  # a stiffer layer and a faster shear wave both shorten the roll
+
+
+def test_model_b_cli_takes_the_soil_model_from_the_file(model_b, tmp_path, capsys):
+    from tiresoil_jax._cli import main
+
+    truth, runs, _ = model_b
+    path = tmp_path / "runs_b.csv"
+    runs.to_csv(path, index=False)
+    out = tmp_path / "fit_b.json"
+    # no --soil-model: the file's soil_model column says viscoelastic; started at the truth
+    assert main(["calibrate", str(path), "--params", "E_psi,G_psi", "--initial-soil", "ci160", "--out",
+                 str(out)]) == 0
+    import json
+
+    doc = json.loads(out.read_text())
+    assert doc["params"]["E_psi"] == pytest.approx(float(truth.E_psi), rel=1e-6)
+    assert doc["soil"]["G_psi"] == pytest.approx(float(truth.G_psi), rel=1e-6)
+    assert "E_psi" in capsys.readouterr().out
