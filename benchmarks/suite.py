@@ -447,7 +447,7 @@ def table(rows) -> str:
         lines.append(
             f"{r['name']:22s} {r['cases']:8d} {r['compile_s']:9.1f} {r['run_s']:8.3f} {r['cases_per_s']:10.4g} "
             f"{fmt(r.get('baseline_cases_per_s'), '{:10.4g}'):>10s} {fmt(r.get('ratio_vs_baseline'), '{:9.4g}'):>9s} "
-            f"{fmt(gflops, '{:8.3g}') + ('' if r['flops_exact'] else '*'):>8s} {fmt(mb, '{:8.1f}'):>8s} "
+            f"{fmt(gflops, '{:8.3g}') + ('' if r['flops_exact'] or gflops is None else '*'):>8s} {fmt(mb, '{:8.1f}'):>8s} "
             f"{fmt(r.get('agreement'), '{:9.1e}'):>9s}")
     lines.append("GFLOP/s: executed operations (loop kernels: every while/scan trip counted on the benchmark's "
                  "own arguments, benchmarks/flops.py); * = XLA's count, which counts a loop body once (a lower "
