@@ -275,22 +275,27 @@ def bench_landing(quick: bool) -> dict:
 # --- calibration ----------------------------------------------------------------------------
 
 
-def bench_calibration(quick: bool) -> dict:
-    truth = ts.replace(ts.bekker_soil("paper_sand"), k_phi=26.0, n=1.15)
-    runs = ts.synthetic_measurements(truth, 20)
+def _fit_row(name, runs, truth, params, initial, note):
+    """A calibration row: the fit timed twice in this process (the first includes the compiles)."""
     t0 = time.perf_counter()
-    fit = ts.calibrate(runs, params=("k_phi", "n"), initial=ts.replace(truth, k_phi=40.0, n=0.9))
+    fit = ts.calibrate(runs, params=params, initial=initial)
     first = time.perf_counter() - t0
     t0 = time.perf_counter()
-    ts.calibrate(runs, params=("k_phi", "n"), initial=ts.replace(truth, k_phi=40.0, n=0.9))
+    ts.calibrate(runs, params=params, initial=initial)
     again = time.perf_counter() - t0
-    err = max(abs(fit.params["k_phi"] / 26.0 - 1), abs(fit.params["n"] / 1.15 - 1))
+    err = max(abs(fit.params[k] / float(getattr(truth, k)) - 1) for k in params)
     costs = {"xla_flops": 0.0, "xla_transcendentals": 0.0, "peak_memory_bytes": None}
-    row = _row("calibration_fit", 1, first - again, again, costs, agreement=err,
-               note=f"k_phi, n from 20 runs (15 takeoffs, 5 landings), {fit.iterations} iterations; "
-               f"first fit with compile {first:.1f} s (target < 30 s)")
+    row = _row(name, 1, first - again, again, costs, agreement=err,
+               note=f"{note}, {fit.iterations} iterations; first fit with compile {first:.1f} s")
     row["first_fit_with_compile_s"] = first
     return row
+
+
+def bench_calibration(quick: bool) -> dict:
+    truth = ts.replace(ts.bekker_soil("paper_sand"), k_phi=26.0, n=1.15)
+    return _fit_row("calibration_fit", ts.synthetic_measurements(truth, 20), truth, ("k_phi", "n"),
+                    ts.replace(truth, k_phi=40.0, n=0.9),
+                    "k_phi, n from 20 runs (15 takeoffs, 5 landings; target < 30 s with compile)")
 
 
 def bench_calibration_model_b(quick: bool) -> dict:
@@ -301,20 +306,9 @@ def bench_calibration_model_b(quick: bool) -> dict:
     runs = ts.synthetic_measurements(truth, 20, seed=1, inflation_psi=(55.0, 70.0, 85.0))
     start = ts.replace(truth, E_psi=1.5 * truth.E_psi, G_psi=0.8 * truth.G_psi,
                        E_over_eta2_per_s=1.5 * truth.E_over_eta2_per_s)
-    params = ("E_psi", "G_psi")
-    t0 = time.perf_counter()
-    fit = ts.calibrate(runs, params=params, initial=start)
-    first = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    ts.calibrate(runs, params=params, initial=start)
-    again = time.perf_counter() - t0
-    err = max(abs(fit.params[k] / float(getattr(truth, k)) - 1) for k in params)
-    costs = {"xla_flops": 0.0, "xla_transcendentals": 0.0, "peak_memory_bytes": None}
-    row = _row("calibration_fit_model_b", 1, first - again, again, costs, agreement=err,
-               note=f"E, G of CBR 4 (ci160) from 20 runs at 3 inflations, {fit.iterations} iterations; tables of "
-               f"2 x 27 x 7 x 3 contact solves and their tangents per step; first fit with compile {first:.1f} s")
-    row["first_fit_with_compile_s"] = first
-    return row
+    return _fit_row("calibration_fit_model_b", runs, truth, ("E_psi", "G_psi"), start,
+                    "E, G of CBR 4 (ci160) from 20 runs at 3 inflations; tables of 2 x 27 x 7 x 3 contact "
+                    "solves and their tangents per step")
 
 
 def bench_model_b_contact(quick: bool) -> dict:

@@ -382,7 +382,9 @@ def _table_groups(frame, aircraft, soil0, params, kinds, order):
         for op in ("takeoff", "landing"):
             i = rows[frame["operation"].to_numpy()[rows] == op]
             if len(i):
-                ops.append(op), idx.append(i), cols.append(_columns(frame, i))
+                ops.append(op)
+                idx.append(i)
+                cols.append(_columns(frame, i))
         grid = jax.tree_util.tree_map(jnp.asarray, grid)
         ac = jax.tree_util.tree_map(lambda x: jnp.asarray(x, dtype=float), ac)
         groups.append((np.concatenate(idx), functools.partial(
