@@ -3,7 +3,8 @@
 Runs the suite (benchmarks/suite.py), prints a table, writes JSON with the
 machine's description. --quick is the short CI form (< 3 min on 2 cores);
 --check fails (exit 1) when a JAX/baseline ratio fell by more than 30 % from
-the reference file's. --count-flops (default in full mode) counts the executed
+the reference file's in two measurements in a row (a row below the floor is
+measured once more). --count-flops (default in full mode) counts the executed
 FLOPs of the loop kernels with their real trip counts.
 """
 
@@ -50,8 +51,15 @@ def main(argv=None) -> int:
     print(f"wrote {out}")
     if args.check:
         failures = suite.check(rows, args.check)
-        for f in failures:
-            print("REGRESSION:", f)
+        if failures:
+            # A shared host's slow spell can hold one benchmark's JAX side for seconds (XLA uses both
+            # cores, the baseline one): a row below the floor is measured once more, and only a ratio
+            # that stays below the floor twice in a row is a regression.
+            for message in failures.values():
+                print(f"below the floor once, measuring again: {message}", flush=True)
+            failures = suite.check([suite.BENCHMARKS[name](args.quick) for name in failures], args.check)
+        for message in failures.values():
+            print("REGRESSION:", message)
         if failures:
             return 1
         print(f"no ratio fell below {suite.REGRESSION_FLOOR} x {args.check}")

@@ -449,14 +449,14 @@ def table(rows) -> str:
     return "\n".join(lines)
 
 
-def check(rows, reference_path) -> list[str]:
-    """Names whose ratio vs baseline fell below REGRESSION_FLOOR x the reference's."""
+def check(rows, reference_path) -> dict[str, str]:
+    """{name: message} of the rows whose ratio vs baseline fell below REGRESSION_FLOOR x the reference's."""
     reference = {r["name"]: r for r in json.loads(pathlib.Path(reference_path).read_text())["results"]}
-    failures = []
+    failures = {}
     for r in rows:
         ref_row = reference.get(r["name"], {})
         if ("ratio_vs_baseline" in r and "ratio_vs_baseline" in ref_row
                 and r["ratio_vs_baseline"] < REGRESSION_FLOOR * ref_row["ratio_vs_baseline"]):
-            failures.append(f"{r['name']}: ratio {r['ratio_vs_baseline']:.4g} < {REGRESSION_FLOOR} x reference "
-                            f"{ref_row['ratio_vs_baseline']:.4g}")
+            failures[r["name"]] = (f"{r['name']}: ratio {r['ratio_vs_baseline']:.4g} < {REGRESSION_FLOOR} x "
+                                   f"reference {ref_row['ratio_vs_baseline']:.4g}")
     return failures
