@@ -12,6 +12,7 @@ by more than 30 %.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import json
 import os
 import pathlib
@@ -34,6 +35,7 @@ REGRESSION_FLOOR = 0.7
 COUNT_LOOPS = [True]
 
 
+@functools.cache
 def machine() -> dict:
     """CPU model, cores, clock, a peak double-precision FLOP/s estimate, JAX version and backend."""
     model, mhz, flags = platform.processor() or platform.machine(), None, ""

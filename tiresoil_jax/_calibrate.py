@@ -196,6 +196,11 @@ def _dforward(kind, u):
     return _UPPER[kind] * s * (1.0 - s)
 
 
+def _physical(u, params, kinds) -> dict:
+    """{parameter: physical value} of the transformed vector u."""
+    return {p: _forward(k, u[i]) for i, (p, k) in enumerate(zip(params, kinds))}
+
+
 def _in_range(kind, value) -> bool:
     return value > 0 and (kind == "log" or value < _UPPER[kind])
 
@@ -324,7 +329,7 @@ def _rolls_and_jacobian(u, soil0, ac, cols, *, op, params, kinds):
     slower than two). Forward mode: a handful of parameters.
     """
     def rolls(u):
-        soil = _soil_with(soil0, {p: _forward(k, u[i]) for i, (p, k) in enumerate(zip(params, kinds))})
+        soil = _soil_with(soil0, _physical(u, params, kinds))
         out = _ROLLS[op](ac, soil, *cols, on_error="status")
         return out.distance_ft, out.status
 
@@ -340,7 +345,7 @@ def _table_rolls_and_jacobian(u, soil0, tires, grid, ac, cols_by_op, *, ops, par
     IFT tangents of every table node's contact solve.
     """
     def rolls(u):
-        soil = _soil_with(soil0, {p: _forward(k, u[i]) for i, (p, k) in enumerate(zip(params, kinds))})
+        soil = _soil_with(soil0, _physical(u, params, kinds))
         tables = jax.tree_util.tree_map(lambda v: v[None], gear_tables_on_grid(tires, soil, grid, order))
         outs = [_ROLLS[op](ac, tables, *cols, on_error="status") for op, cols in zip(ops, cols_by_op)]
         return jnp.concatenate([o.distance_ft for o in outs]), jnp.concatenate([o.status for o in outs])
@@ -528,7 +533,7 @@ def calibrate(measurements, aircraft: Aircraft | None = None, soil_model: str | 
         u, r, jac, value, grad, status = u_try, r_try, jac_try, value_try, grad_try, status_try
         history.append(value)
     u_np = np.asarray(u)
-    values = {p: float(_forward(k, u_np[i])) for i, (p, k) in enumerate(zip(params, kinds))}
+    values = {p: float(v) for p, v in _physical(u_np, params, kinds).items()}
 
     # Gauss-Newton covariance: cov_u = s^2 (J^T W J)^-1, W = run weights, s^2 = weighted residual variance.
     W = weights * len(r)
