@@ -61,21 +61,39 @@ _MAX_NEWTON_STEPS = 30
 _SAFE = (28.0, 20.0, 60.0, 6.0, 18.0, 0.0, 33.0, 1.0, 3.0, 1.0e4, 0.0)
 
 
-def _path_state(x, s_flat, z0_over_r):
-    """(theta, dtheta) along the monotone load path, parametrised by x.
+def _path_state(x, path):
+    """(theta, dtheta) along the monotone load path of ``path``, parametrised by x.
 
-    x <= 0: not flattened, dtheta = s_flat e^x; x > 0: flattened, sin(theta) = x.
-    The solve uses log F_z as its residual: before flattening F_z is close to a
-    sum of powers of dtheta (static ~ dtheta^(2n+1), dynamic ~ dtheta^3), i.e.
-    nearly linear in log-log, and after it F_z ~ F_flat + 2 P r b sin(theta), so
-    Newton converges in a few steps for every case. That matters under vmap,
-    where the slowest case sets the iteration count of the whole batch.
+    x <= 0: not flattened, dtheta = s_flat e^x; x > 0: flattened, with
+    sin(theta) = (B s_flat / 2) (e^(c x) - 1), c = 2n + 1, B = ``_flat_shape(n)``.
+    The solves use log F_z as their residual. Before flattening F_z is close to
+    F_flat e^((2n+1) x) (static ~ dtheta^(2n+1)); after it F_z ~ F_flat + 2 P r b
+    sin(theta) with F_flat ~ B P r b s_flat, so the flattened branch's map makes
+    log F_z ~ log F_flat + c x there too: log F_z is close to one straight line
+    across x = 0. With sin(theta) = x instead, the slope of log F_z jumped by
+    2 P r b / F_flat at x = 0 (x 130 on a stiff clay, where Z0 << r), and an
+    unguarded Newton step cycled between the two branches. A near-linear
+    residual matters under vmap, where the slowest case sets the iteration
+    count of the whole batch.
     """
     flattened = x > 0.0
-    theta = jnp.where(flattened, jnp.arcsin(jnp.clip(x, 0.0, 1.0)), 0.0)
-    dtheta_flat = arc_from_flat(theta, jnp.minimum(z0_over_r, 1.0))
-    dtheta = jnp.where(flattened, dtheta_flat, s_flat * jnp.exp(jnp.minimum(x, 0.0)))
+    c = 2.0 * path.n + 1.0
+    sin_theta = path.flat_sin_scale * jnp.expm1(c * jnp.clip(x, 0.0, path.x_max))
+    theta = jnp.where(flattened, jnp.arcsin(jnp.clip(sin_theta, 0.0, 1.0)), 0.0)
+    dtheta_flat = arc_from_flat(theta, jnp.minimum(path.z0 / path.r, 1.0))
+    dtheta = jnp.where(flattened, dtheta_flat, path.s_flat * jnp.exp(jnp.minimum(x, 0.0)))
     return theta, dtheta
+
+
+def _flat_shape(n):
+    """B(n) = int_0^1 (1 - s^2)^n ds ~ F_flat / (P r b s_flat) for a small flattening arc.
+
+    Near the bottom point cos t - cos a ~ (a^2 - t^2) / 2, so the static arc at
+    the flattening point (k r^n (a^2/2)^n = P) carries P r b a B(n). Exact at
+    n = 0 and 1, within 7 % on [0, 2] (exact 8/15 at n = 2): it only scales the
+    path coordinate, so it needs no more.
+    """
+    return 1.0 / (1.0 + 0.5 * n)
 
 
 class _TirePath(NamedTuple):
@@ -89,6 +107,8 @@ class _TirePath(NamedTuple):
     rho: jax.Array
     z0: jax.Array  #: Z0 = (P/k)^(1/n) [in]
     s_flat: jax.Array  #: dtheta at the flattening point (x = 0)
+    flat_sin_scale: jax.Array  #: B s_flat / 2: sin(theta) = flat_sin_scale (e^(c x) - 1) for x > 0
+    x_min: jax.Array  #: lowest x a solve needs: F_z(x_min) < 1e-9 P r b (the gear's load floor)
     x_max: jax.Array  #: end of the path (deflection limit or soil at axle height)
     scale: jax.Array  #: P r b [lb], the force scale
     ok: jax.Array  #: the inputs are valid (invalid ones were replaced by a safe case)
@@ -107,16 +127,24 @@ def _tire_path(r, b, p_i, p_c, dmax, k_c, k_phi, n, rho):
     flattens = z0_over_r < 1.0
     z0r_safe = jnp.where(flattens, z0_over_r, 0.5)
     s_flat = jnp.where(flattens, 2.0 * jnp.arcsin(jnp.sqrt(0.5 * z0r_safe)), 0.5 * jnp.pi)
+    # A flattening arc below the dtype's range (n -> 0 on a stiff soil: Z0 = (P/k)^(1/n)
+    # underflows) is floored; the path then starts 1e-154 rad (float64) too deep.
+    s_flat = jnp.maximum(s_flat, jnp.sqrt(jnp.finfo(s_flat.dtype).tiny))
+    flat_sin_scale = 0.5 * _flat_shape(n) * s_flat
     # Flattening stops at the deflection limit, or when the soil reaches axle height (a = pi/2).
     theta_bottom = 2.0 * jnp.arcsin(jnp.sqrt(0.5 * jnp.minimum(dmax / r, 1.0)))
     theta_axle = jnp.arccos(jnp.minimum(z0r_safe, 1.0))
-    x_max = jnp.where(flattens, jnp.sin(jnp.minimum(theta_bottom, theta_axle)), 0.0)
-    return _TirePath(r, b, P, k, n, rho, z0, s_flat, x_max, P * r * b, ok)
+    sin_max = jnp.sin(jnp.minimum(theta_bottom, theta_axle))
+    x_max = jnp.where(flattens, jnp.log1p(sin_max / flat_sin_scale) / (2.0 * n + 1.0), 0.0)
+    # F_z(x) <= F_flat e^x on the unflattened branch (convexity, see _path_lower_bound) and
+    # F_flat ~ B s_flat P r b, so x_min is below any load the gear solve asks of a tire.
+    x_min = jnp.maximum(jnp.log(1e-9 / (2.0 * flat_sin_scale)) - 2.0, -700.0)
+    return _TirePath(r, b, P, k, n, rho, z0, s_flat, flat_sin_scale, x_min, x_max, P * r * b, ok)
 
 
 def _path_forces(path: _TirePath, q, x):
     """Capped soil forces of the path state x at dynamic pressure q [psi]."""
-    theta, dtheta = _path_state(x, path.s_flat, path.z0 / path.r)
+    theta, dtheta = _path_state(x, path)
     return _soil_forces_scalar(path.r, path.b, path.P, path.k, path.n, q, theta, dtheta)
 
 
@@ -154,7 +182,8 @@ def _equilibrium_scalar(r, b, p_i, p_c, dmax, k_c, k_phi, n, rho, load, speed):
     # F_z(s_flat e^x) <= F_flat e^x (F_z is convex in dtheta from 0), so x = log(L/F_flat) - 1 brackets.
     lo = jnp.where(in_flat, zero, _path_lower_bound(path, f_flat, load_pos))
     hi = jnp.where(in_flat, x_max, zero)
-    x0_flat = (load_pos - f_flat) / jnp.maximum(capacity - f_flat, 1e-300) * x_max
+    # On the flattened branch log F_z is close to linear in x (see _path_state).
+    x0_flat = jnp.log(load_pos / f_flat) / jnp.log(jnp.maximum(capacity / f_flat, 1.0 + eps)) * x_max
     x0 = jnp.clip(jnp.where(in_flat, x0_flat, log_ratio / (2.0 * n + 1.0)), lo, hi)
     # Tolerances at the round-off floor of log F_z (a stricter one would only spin
     # the batched loop to max_steps on the cases that cannot reach it).
@@ -164,7 +193,7 @@ def _equilibrium_scalar(r, b, p_i, p_c, dmax, k_c, k_phi, n, rho, load, speed):
     )
 
     out = forces(x)
-    theta, dtheta = _path_state(x, path.s_flat, z0 / r)
+    theta, dtheta = _path_state(x, path)
     theta = jnp.where(zero_load, 0.0, theta)
     dtheta = jnp.where(zero_load, 0.0, dtheta)
     out = out._replace(

@@ -34,9 +34,8 @@ from ._status import Status, status_code
 from ._units import FT_S_PER_KNOT, dynamic_pressure_psi
 
 G_FT_S2 = 32.174049  # standard gravity [ft/s^2]
-_MAX_STEPS = 40
-_STEP_TOL = 1e-6  # residual (relative) below which one more Newton step is the last
-_RES_TOL = 1e-10  # residual (relative) of a converged solution
+_MAX_STEPS = 40  # force evaluations of one gear solve (accepted steps and halvings)
+_MAX_HALVINGS = 5  # rejected trials before a step is taken regardless
 
 
 class GearState(NamedTuple):
@@ -152,14 +151,59 @@ def _residual(gears, frame, q, wheelbase, h_cg, u, unloaded):
     return jnp.concatenate([r_tires, (r3 / w1)[None]])
 
 
-def _newton(gears, frame, q, wheelbase, h_cg, u0):
-    """Newton's method on the 3 x 3 system: (u, unloaded flag, overloaded tires (2,), steps)."""
-    x_max = gears.path.x_max
-    eps = jnp.finfo(u0.dtype).eps
-    ftol = 1024 * eps
-    w_on = frame.on_wheels
+def _tolerances(dtype):
+    """(step_tol, res_tol) of the gear solve for a dtype.
 
-    def step(u):
+    res_tol is the relative residual of a converged split: 1e-9 in float64 (the
+    forces' regime breakpoints are located to about 1e-9, which bounds how far
+    Newton gets near a regime change), but at least 256 eps (3e-5 in float32,
+    whose log F_z is not reliable below that). Once the residual at the start of
+    a step is below step_tol on a quadratically converging sequence, that step
+    is the last one: from there one Newton step lands at the round-off floor.
+    """
+    eps = float(jnp.finfo(dtype).eps)
+    res_tol = max(1e-9, 256.0 * eps)
+    return max(1e-6, 16.0 * res_tol), res_tol
+
+
+def _newton(gears, frame, q, wheelbase, h_cg, u0):
+    """Damped Newton's method on the 3 x 3 system: (u, unloaded flag, overloaded tires (2,), steps).
+
+    The nose load is kept where both tires can carry their share: N <= n_nose
+    C_nose and W - L - N <= n_main C_main, with C the capacity of each tire at
+    this speed (its force at the end of the path, one evaluation). Inside that
+    range every tire equation has its root on the path, so the solve never
+    chases a load a tire cannot carry. When the moment balance wants N past a
+    capacity bound the tire at that bound is overloaded (past 0 or W - L, a gear
+    lifts off instead).
+
+    Each iteration evaluates the forces (with their slopes) once, at a trial
+    point u + t du. The trial is accepted when it lowers the residual norm; the
+    Newton direction at the accepted point comes from the same evaluation. A
+    rejected trial halves t; after ``_MAX_HALVINGS`` it is taken regardless.
+    Full steps are accepted almost always (log F_z is close to linear along the
+    path); halving is what keeps a lane whose soil drag swings the nose load
+    (heavy, braking, on a soft soil) from cycling between the bounds.
+    """
+    x_lo, x_max = gears.path.x_min, gears.path.x_max
+    step_tol, res_tol = _tolerances(u0.dtype)
+    w_on = frame.on_wheels
+    cap_per_tire = jax.vmap(_path_forces, in_axes=(0, None, 0))(gears.path, q, x_max).vertical_lb
+    capacity = cap_per_tire * gears.tires
+    n_hi = jnp.minimum(w_on, capacity[0])
+    n_lo = jnp.maximum(0.0, w_on - capacity[1])
+    infeasible = n_lo > n_hi  # the gears together cannot carry W - L
+    n_lo = jnp.where(infeasible, n_hi, n_lo)
+    zero = jnp.zeros_like(cap_per_tire)
+
+    def evaluate(u, bracket):
+        """(residual norm, max |residual|, Newton target, unloaded, overloaded, bracket) at u.
+
+        ``bracket`` = (x_l, F_l, x_u, F_u) per tire: path points whose forces F_l <= load <= F_u
+        bracket the tire's root. F_z is monotone along the path, so every evaluation tightens
+        it; a Newton step for x that leaves it (at a kink of F_z(x), where Newton cycles) is
+        replaced by the log-secant point of the bracket, kept off its ends.
+        """
         x, nose_load = u[:2], u[2]
         f, df = _forces_and_slopes(gears, q, x)
         loads = _tire_loads(gears, frame, nose_load)
@@ -171,35 +215,76 @@ def _newton(gears, frame, q, wheelbase, h_cg, u0):
         moment = _moment(gears, frame, wheelbase, h_cg, nose_load, f.drag_lb)
         c = h_cg * gears.drag_tires * df.drag_lb  # d(moment)/dx = -c
         # dx = (-r - dr_dn dN) / a, then wheelbase dN + sum(c (r + dr_dn dN) / a) = -moment.
+        # The moment balance wants N below its range (nose lifts, or the main gear is
+        # overloaded) or above it (main gear lifts, or the nose gear is overloaded): N
+        # stays at the bound and the step solves the tire equations alone.
+        below = (nose_load <= n_lo) & (moment > 0)
+        above = (nose_load >= n_hi) & (moment < 0)
         denom = wheelbase + jnp.sum(c * dr_dn / a)
-        dn = (-moment - jnp.sum(c * r / a)) / denom
-        n_new = jnp.clip(nose_load + dn, 0.0, w_on)
+        dn = jnp.where(below | above, 0.0, (-moment - jnp.sum(c * r / a)) / denom)
+        n_new = jnp.clip(nose_load + dn, n_lo, n_hi)
         dn = n_new - nose_load
-        x_new = jnp.clip(x + (-r - dr_dn * dn) / a, -700.0, x_max)
-        overloaded = (x >= x_max) & (r < -ftol)
-        # The moment balance wants N < 0 (nose lifts) or N > W - L.
-        unloaded = jnp.where((nose_load <= 0) & (moment > 0), -1,
-                             jnp.where((nose_load >= w_on) & (moment < 0), 1, 0)).astype(jnp.int32)
-        r3 = jnp.where(unloaded != 0, 0.0, moment / (wheelbase * jnp.maximum(w_on, 1.0)))
-        res = jnp.max(jnp.abs(jnp.concatenate([jnp.where(overloaded, 0.0, r), r3[None]])))
-        return jnp.concatenate([x_new, n_new[None]]), res, unloaded, overloaded
+        x_new = jnp.clip(x + (-r - dr_dn * dn) / a, x_lo, x_max)
+        # Tighten each tire's bracket with this evaluation, then check it against the loads
+        # at the new N (a side that no longer brackets goes back to the end of the path).
+        x_l, f_l, x_u, f_u = bracket
+        fz = f.vertical_lb
+        low = fz <= loads
+        x_l, f_l = jnp.where(low & (x > x_l), x, x_l), jnp.where(low & (x > x_l), fz, f_l)
+        x_u, f_u = jnp.where(~low & (x < x_u), x, x_u), jnp.where(~low & (x < x_u), fz, f_u)
+        loads_new = _tire_loads(gears, frame, n_new)
+        reset_l, reset_u = loads_new < f_l, loads_new > f_u
+        x_l, f_l = jnp.where(reset_l, x_lo, x_l), jnp.where(reset_l, zero, f_l)
+        x_u, f_u = jnp.where(reset_u, x_max, x_u), jnp.where(reset_u, cap_per_tire, f_u)
+        width = x_u - x_l
+        frac = jnp.where(f_l > 0, jnp.log(loads_new / jnp.where(f_l > 0, f_l, 1.0))
+                         / jnp.log(jnp.maximum(f_u / jnp.where(f_l > 0, f_l, 1.0), 1.0 + 1e-12)), 0.5)
+        secant = x_l + jnp.clip(jnp.where(jnp.isfinite(frac), frac, 0.5), 0.05, 0.95) * width
+        # Round-off at a converged point can put the step an ulp outside: only a real
+        # overshoot (a Newton step across a kink) falls back to the secant point.
+        slack = 1e-6 * (1.0 + jnp.abs(x))
+        outside = (x_new < x_l - slack) | (x_new > x_u + slack)
+        x_new = jnp.where(outside, secant, x_new)
+        lifts_off = (below & (n_lo <= 0)) | (above & (n_hi >= w_on))
+        unloaded = jnp.where(lifts_off, jnp.where(below, -1, 1), 0).astype(jnp.int32)
+        overloaded = jnp.stack([above & (n_hi < w_on), below & (n_lo > 0)]) | infeasible
+        r3 = jnp.where(below | above, 0.0, moment / (wheelbase * jnp.maximum(w_on, 1.0)))
+        res = jnp.concatenate([r, r3[None]])
+        res = jnp.where(jnp.isfinite(res), res, jnp.inf)
+        target = jnp.concatenate([x_new, n_new[None]])
+        return (jnp.sqrt(jnp.sum(res * res)), jnp.max(jnp.abs(res)), target, unloaded, overloaded,
+                (x_l, f_l, x_u, f_u))
 
     def cond(state):
-        _, res, _, overloaded, i = state
-        # res is the residual where the last step started: one Newton step from
-        # res <= _STEP_TOL lands at the round-off floor (quadratic convergence).
-        return (i < _MAX_STEPS) & (res > _STEP_TOL) & ~jnp.any(overloaded)
+        *_, res_max, res_prev, _overloaded, _bracket, i = state
+        # res_max is the residual at the last accepted point. The step from there is the last
+        # one once it is at res_tol, or below step_tol on a quadratically converging sequence
+        # (near a regime change of the forces, a kink in F_z(x), convergence is only linear).
+        quadratic = res_max <= 10.0 * res_prev * res_prev
+        done = (res_max <= res_tol) | ((res_max <= step_tol) & quadratic)
+        return (i < _MAX_STEPS) & ~done & ~infeasible
 
     def body(state):
-        u, *_, i = state
-        # The residual returned is the one at u, where the step started.
-        u_new, res, unloaded, overloaded = step(u)
-        return u_new, res, unloaded, overloaded, i + 1
+        u, du, t, norm_u, halvings, unloaded_u, res_u, res_prev, overloaded_u, bracket, i = state
+        trial = u + t * du
+        norm, res_max, target, unloaded, overloaded, bracket = evaluate(trial, bracket)
+        accept = (norm < (1.0 - 1e-4 * t) * norm_u) | (halvings >= _MAX_HALVINGS)
+        pick = lambda new, old: jnp.where(accept, new, old)
+        return (pick(trial, u), pick(target - trial, du), pick(jnp.ones_like(t), 0.5 * t), pick(norm, norm_u),
+                pick(0, halvings + 1), pick(unloaded, unloaded_u), pick(res_max, res_u), pick(res_u, res_prev),
+                pick(overloaded, overloaded_u), bracket, i + 1)
 
-    big = jnp.asarray(jnp.inf, u0.dtype)
-    init = (u0, big, jnp.zeros((), jnp.int32), jnp.zeros(2, bool), jnp.zeros((), jnp.int32))
-    u, _, unloaded, overloaded, steps = jax.lax.while_loop(cond, body, init)
-    return u, unloaded, overloaded, steps
+    u0 = u0.at[2].set(jnp.clip(u0[2], n_lo, n_hi))
+    bracket0 = (jnp.broadcast_to(x_lo, (2,)), zero, jnp.broadcast_to(x_max, (2,)), cap_per_tire)
+    norm0, res0, target0, unloaded0, overloaded0, bracket0 = evaluate(u0, bracket0)
+    one = jnp.ones((), u0.dtype)
+    # No previous residual yet (0 fails the quadratic test): it needs two accepted points.
+    init = (u0, target0 - u0, one, norm0, jnp.zeros((), jnp.int32), unloaded0, res0, 0.0 * one, overloaded0,
+            bracket0, jnp.ones((), jnp.int32))
+    u, du, _t, _norm, _h, unloaded, _res, _prev, overloaded, _bracket, steps = jax.lax.while_loop(cond, body, init)
+    # The last accepted point's residual is below the tolerance (or the evaluations ran
+    # out): take the full Newton step from it.
+    return u + du, unloaded, overloaded, steps
 
 
 def _solve(gears, frame, q, wheelbase, h_cg, u0):
@@ -235,11 +320,11 @@ def _state(gears, frame, q, weight_lb, thrust, u, unloaded, overloaded) -> GearS
     else:
         f = jax.vmap(_path_forces, in_axes=(0, None, 0))(gears.path, q, u[:2])
         p = gears.path
-        theta, dtheta = jax.vmap(_path_state)(u[:2], p.s_flat, p.z0 / p.r)
+        theta, dtheta = jax.vmap(_path_state)(u[:2], p)
         drags = gears.drag_tires * f.drag_lb
         sinks = p.r * cos_difference(theta, theta + dtheta)
         res = jnp.abs(jnp.log(f.vertical_lb) - jnp.log(_tire_loads(gears, frame, u[2])))
-        converged = jnp.all(res <= _RES_TOL)
+        converged = jnp.all(res <= _tolerances(res.dtype)[1])
         status = status_code(jnp.all(p.ok), ~jnp.any(overloaded), converged)
     accel = (frame.net_force - jnp.sum(drags)) * G_FT_S2 / weight_lb
     accel = jnp.where(status == Status.OK, accel, jnp.nan)

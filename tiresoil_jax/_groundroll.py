@@ -71,6 +71,16 @@ class GroundRoll(NamedTuple):
     status: jax.Array
 
 
+def _first_failure(statuses):
+    """The status of the roll: that of its first gear solve (in the order the roll meets them) that is not OK.
+
+    A tire overloaded at 10 kt makes the roll OVERLOAD, whatever the solves
+    warm-started from that broken state do further on.
+    """
+    bad = statuses != Status.OK
+    return jnp.where(jnp.any(bad), statuses[jnp.argmax(bad)], Status.OK).astype(jnp.int32)
+
+
 def _roll_integrals(accel_magnitude, v_top_kt, points, weights):
     """(s [ft], t [s]) = (int V / |a| dV, int dV / |a|) over [0, v_top] from |a| at the rule's points."""
     v_fts = v_top_kt * FT_S_PER_KNOT
@@ -122,7 +132,7 @@ def _takeoff_scalar(ac, gears, weight, altitude, v_lof, slope, speed_nodes, lag_
     a0, v0 = a_grid[prev], v_grid[prev]
     a1, v1 = a_grid[first], v_grid[first]
     stall = jnp.where(first > 0, v0 + a0 * (v1 - v0) / jnp.where(a0 != a1, a0 - a1, 1.0), 0.0)
-    status = jnp.max(states.status)
+    status = _first_failure(states.status)
     bad = status != Status.OK
     return GroundRoll(
         distance_ft=jnp.where(bad, jnp.nan, jnp.where(can, distance, jnp.inf)),
@@ -196,7 +206,7 @@ def _landing_scalar(ac, gears, weight, altitude, v_td, slope, speed_nodes, lag_s
     decelerates = jnp.all(a < 0) & jnp.all(a_nodes[1:] < 0)
     a_safe = jnp.where(a < 0, -a, 1.0)
     s_final, t_final = _roll_integrals(a_safe, v_end, points, w)
-    status = jnp.max(statuses)
+    status = _first_failure(statuses)
     bad = status != Status.OK
     distance = jnp.where(stopped_in_lag, s, s + s_final)
     time = jnp.where(stopped_in_lag, t2, t2 + t_final)
