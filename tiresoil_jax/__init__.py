@@ -55,7 +55,7 @@ from ._contact import (
 )
 from ._equilibrium import TireEquilibrium, tire_equilibrium
 from ._gear import GearState, gear_equilibrium, thrust_lbf
-from ._groundroll import GroundRoll, landing_ground_roll, takeoff_ground_roll
+from ._groundroll import MARGINAL_ACCEL_G, GroundRoll, landing_ground_roll, takeoff_ground_roll
 from ._layer import (
     VISCOELASTIC_SOILS,
     ViscoelasticSoil,
@@ -78,7 +78,7 @@ from ._strength import (
     soil_from_cbr,
     thickness_from_cone_index,
 )
-from ._sweep import DEFAULT_SWEEP, SweepConfigError, load_config, read_sweep, sweep
+from ._sweep import DEFAULT_SWEEP, SweepConfigError, SweepOutputError, load_config, read_sweep, summarize_sweep, sweep
 from ._units import dynamic_pressure_psi
 from ._version import __version__
 
@@ -86,6 +86,7 @@ __all__ = [
     "BEKKER_SOILS",
     "BEKKER_SOIL_DESCRIPTIONS",
     "DEFAULT_SWEEP",
+    "MARGINAL_ACCEL_G",
     "VISCOELASTIC_SOILS",
     "Aircraft",
     "Atmosphere",
@@ -101,6 +102,7 @@ __all__ = [
     "SpringTire",
     "Status",
     "SweepConfigError",
+    "SweepOutputError",
     "Tire",
     "TireEquilibrium",
     "ViscoelasticSoil",
@@ -144,6 +146,7 @@ __all__ = [
     "static_forces",
     "status_message",
     "surface_compliance",
+    "summarize_sweep",
     "sweep",
     "synthetic_measurements",
     "takeoff_ground_roll",

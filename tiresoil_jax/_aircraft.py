@@ -4,46 +4,56 @@ from __future__ import annotations
 
 import math
 import pathlib
+import re
 import tomllib
 from typing import Any
 
+import numpy as np
+
 from ._pytree import params_pytree
+from ._validate import Range, as_float, check_eager, valid_mask
 
 ArrayLike = Any
 
-# (section, key) -> (Aircraft field, allowed lower bound, strictly greater?)
+# (section, key) of the TOML file -> (Aircraft field, allowed range). One table serves the
+# file loader (errors naming file, section and key), the ground rolls' eager errors
+# ("aircraft.<field>") and their in-jit INVALID_INPUT status. The upper bounds are the
+# widest a transport aircraft's data can sensibly take; they catch unit mistakes.
+_POS = Range(0.0, lower_open=True)
 _SCHEMA = {
-    ("aero", "wing_area_ft2"): ("wing_area_ft2", 0.0, True),
-    ("aero", "mean_chord_ft"): ("mean_chord_ft", 0.0, True),
-    ("aero", "cl_ground"): ("cl_ground", -math.inf, False),
-    ("aero", "cd_ground"): ("cd_ground", 0.0, False),
-    ("aero", "cm_ground"): ("cm_ground", -math.inf, False),
-    ("thrust", "n_engines"): ("n_engines", 0.0, True),
-    ("thrust", "static_lbf"): ("thrust_static_lbf", 0.0, False),
-    ("thrust", "per_kt_lbf"): ("thrust_per_kt_lbf", -math.inf, False),
-    ("thrust", "per_kt2_lbf"): ("thrust_per_kt2_lbf", -math.inf, False),
-    ("thrust", "density_exponent"): ("thrust_density_exponent", 0.0, False),
-    ("thrust", "reverse_lbf"): ("reverse_thrust_lbf", 0.0, False),
-    ("geometry", "thrust_line_height_ft"): ("thrust_line_height_ft", -math.inf, False),
-    ("geometry", "cg_height_ft"): ("cg_height_ft", 0.0, False),
-    ("geometry", "cg_ahead_of_main_ft"): ("cg_ahead_of_main_ft", 0.0, True),
-    ("geometry", "wheelbase_ft"): ("wheelbase_ft", 0.0, True),
-    ("main_gear", "n_tires"): ("main_tires", 0.0, True),
-    ("main_gear", "radius_in"): ("main_radius_in", 0.0, True),
-    ("main_gear", "width_in"): ("main_width_in", 0.0, True),
-    ("main_gear", "rated_psi"): ("main_rated_psi", 0.0, True),
-    ("main_gear", "rut_following_tires"): ("main_rut_following_tires", 0.0, False),
-    ("nose_gear", "n_tires"): ("nose_tires", 0.0, True),
-    ("nose_gear", "radius_in"): ("nose_radius_in", 0.0, True),
-    ("nose_gear", "width_in"): ("nose_width_in", 0.0, True),
-    ("nose_gear", "rated_psi"): ("nose_rated_psi", 0.0, True),
-    ("tires", "carcass_fraction_of_rated"): ("carcass_fraction_of_rated", 0.0, False),
-    ("friction", "mu_rolling"): ("mu_rolling", 0.0, False),
-    ("friction", "mu_braking"): ("mu_braking", 0.0, False),
-    ("friction", "brake_effectiveness"): ("brake_effectiveness", 0.0, False),
-    ("friction", "brake_delay_s"): ("brake_delay_s", 0.0, False),
-    ("friction", "reverse_delay_s"): ("reverse_delay_s", 0.0, False),
+    ("aero", "wing_area_ft2"): ("wing_area_ft2", Range(0.0, 1e5, lower_open=True)),
+    ("aero", "mean_chord_ft"): ("mean_chord_ft", Range(0.0, 200.0, lower_open=True)),
+    ("aero", "cl_ground"): ("cl_ground", Range(-2.0, 4.0)),
+    ("aero", "cd_ground"): ("cd_ground", Range(0.0, 2.0)),
+    ("aero", "cm_ground"): ("cm_ground", Range(-2.0, 2.0)),
+    ("thrust", "n_engines"): ("n_engines", Range(1.0, 16.0)),
+    ("thrust", "static_lbf"): ("thrust_static_lbf", Range(0.0, 2e5)),
+    ("thrust", "per_kt_lbf"): ("thrust_per_kt_lbf", Range(-2e3, 2e3)),
+    ("thrust", "per_kt2_lbf"): ("thrust_per_kt2_lbf", Range(-20.0, 20.0)),
+    ("thrust", "density_exponent"): ("thrust_density_exponent", Range(0.0, 3.0)),
+    ("thrust", "reverse_lbf"): ("reverse_thrust_lbf", Range(0.0, 2e5)),
+    ("geometry", "thrust_line_height_ft"): ("thrust_line_height_ft", Range(-50.0, 100.0)),
+    ("geometry", "cg_height_ft"): ("cg_height_ft", Range(0.0, 100.0)),
+    ("geometry", "cg_ahead_of_main_ft"): ("cg_ahead_of_main_ft", Range(0.0, 200.0, lower_open=True)),
+    ("geometry", "wheelbase_ft"): ("wheelbase_ft", Range(0.0, 300.0, lower_open=True)),
+    ("main_gear", "n_tires"): ("main_tires", Range(1.0, 64.0)),
+    ("main_gear", "radius_in"): ("main_radius_in", Range(0.0, 60.0, lower_open=True)),
+    ("main_gear", "width_in"): ("main_width_in", Range(0.0, 40.0, lower_open=True)),
+    ("main_gear", "rated_psi"): ("main_rated_psi", Range(0.0, 400.0, lower_open=True)),
+    ("main_gear", "rut_following_tires"): ("main_rut_following_tires", Range(0.0, 64.0)),
+    ("nose_gear", "n_tires"): ("nose_tires", Range(1.0, 8.0)),
+    ("nose_gear", "radius_in"): ("nose_radius_in", Range(0.0, 60.0, lower_open=True)),
+    ("nose_gear", "width_in"): ("nose_width_in", Range(0.0, 40.0, lower_open=True)),
+    ("nose_gear", "rated_psi"): ("nose_rated_psi", Range(0.0, 400.0, lower_open=True)),
+    ("tires", "carcass_fraction_of_rated"): ("carcass_fraction_of_rated", Range(0.0, 1.0)),
+    ("friction", "mu_rolling"): ("mu_rolling", Range(0.0, 1.0)),
+    ("friction", "mu_braking"): ("mu_braking", Range(0.0, 1.5)),
+    ("friction", "brake_effectiveness"): ("brake_effectiveness", Range(0.0, 1.0)),
+    ("friction", "brake_delay_s"): ("brake_delay_s", Range(0.0, 60.0)),
+    ("friction", "reverse_delay_s"): ("reverse_delay_s", Range(0.0, 60.0)),
 }
+#: Aircraft field -> allowed range (see _SCHEMA).
+AIRCRAFT_RULES = {field: rule for field, rule in _SCHEMA.values()}
 _SECTIONS = {section for section, _ in _SCHEMA}
 
 
@@ -113,6 +123,10 @@ def load_aircraft(name_or_path: str | pathlib.Path) -> Aircraft:
     """
     path = pathlib.Path(name_or_path)
     if not path.suffix:
+        # A bundled name is a bare file stem: "../x" or "a/b" would reach outside the data folder.
+        if not re.fullmatch(r"[A-Za-z0-9_\-]+", str(name_or_path)):
+            raise ValueError(f"aircraft name {str(name_or_path)!r} is not a bundled name (letters, digits, _ and -); "
+                             f"bundled: {', '.join(bundled_aircraft_names())}; pass a path ending in .toml for a file")
         path = _data_dir() / f"{name_or_path}.toml"
         if not path.is_file():
             raise ValueError(f"unknown aircraft {str(name_or_path)!r}; bundled: {', '.join(bundled_aircraft_names())}")
@@ -121,20 +135,38 @@ def load_aircraft(name_or_path: str | pathlib.Path) -> Aircraft:
     except (OSError, tomllib.TOMLDecodeError) as err:
         raise ValueError(f"{path}: cannot read aircraft file: {err}") from err
     values = {}
-    for (section, key), (field, lower, strict) in _SCHEMA.items():
+    for (section, key), (field, rule) in _SCHEMA.items():
         where = f"{path.name}: [{section}] {key}"
         if section not in doc or key not in doc[section]:
             raise ValueError(f"{where} is missing")
         value = doc[section][key]
         if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
             raise ValueError(f"{where} = {value!r} is not a finite number")
-        if value < lower or (strict and value == lower):
-            bound = f"> {lower:g}" if strict else f">= {lower:g}"
-            raise ValueError(f"{where} = {value!r} is outside the allowed range ({bound})")
+        if not rule.ok(value):
+            raise ValueError(f"{where} = {value!r} is outside the allowed range {rule}")
         values[field] = float(value)
+    if values["main_rut_following_tires"] > values["main_tires"]:
+        raise ValueError(f"{path.name}: [main_gear] rut_following_tires = {values['main_rut_following_tires']!r} "
+                         f"exceeds n_tires = {values['main_tires']!r}")
     for section, table in doc.items():
         if isinstance(table, dict):
             for key in table:
                 if section in _SECTIONS and (section, key) not in _SCHEMA:
                     raise ValueError(f"{path.name}: [{section}] {key} is not a known field")
     return Aircraft(**values)
+
+
+def check_aircraft(aircraft: Aircraft) -> None:
+    """Raise ValueError naming the first aircraft field outside its range (eager, concrete fields)."""
+    for field, rule in AIRCRAFT_RULES.items():
+        check_eager(f"aircraft.{field}", as_float(f"aircraft.{field}", getattr(aircraft, field)), rule)
+    extra = np.asarray(aircraft.main_rut_following_tires, float) - np.asarray(aircraft.main_tires, float)
+    if np.any(extra > 0):
+        raise ValueError(f"aircraft.main_rut_following_tires = {aircraft.main_rut_following_tires!r} exceeds "
+                         f"aircraft.main_tires = {aircraft.main_tires!r}")
+
+
+def aircraft_valid_mask(aircraft: Aircraft):
+    """Per-case validity of every aircraft field (jit-safe)."""
+    ok = valid_mask((getattr(aircraft, f), rule) for f, rule in AIRCRAFT_RULES.items())
+    return ok & (aircraft.main_rut_following_tires <= aircraft.main_tires)

@@ -11,6 +11,8 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
+from ._validate import Range, as_float, check_eager, is_concrete
+
 _T0_K = 288.15  # sea-level temperature
 _LAPSE_K_PER_M = 0.0065
 _G_M_S2 = 9.80665
@@ -30,9 +32,20 @@ class Atmosphere(NamedTuple):
     density_slug_ft3: jax.Array
 
 
+#: pressure altitudes the model covers [ft]: 2,000 ft below sea level to the tropopause
+ALTITUDE_RANGE = Range(-2000.0, TROPOPAUSE_FT)
+
+
 def isa(altitude_ft) -> Atmosphere:
-    """ISA troposphere at pressure altitude ``altitude_ft`` (valid 0 .. 36,089 ft)."""
-    h_m = jnp.asarray(altitude_ft, dtype=float) * _M_PER_FT
+    """ISA troposphere at pressure altitude ``altitude_ft`` [ft], valid on ``ALTITUDE_RANGE``.
+
+    Outside it (or NaN): a ValueError when called eagerly, NaN outputs under jit.
+    """
+    altitude_ft = as_float("altitude_ft", altitude_ft)
+    if is_concrete(altitude_ft):
+        check_eager("altitude_ft", altitude_ft, ALTITUDE_RANGE)
+    altitude_ft = jnp.where(ALTITUDE_RANGE.ok(altitude_ft, xp=jnp), altitude_ft, jnp.nan)
+    h_m = altitude_ft * _M_PER_FT
     theta = 1.0 - _LAPSE_K_PER_M * h_m / _T0_K
     delta = theta**_EXPONENT
     sigma = theta ** (_EXPONENT - 1.0)

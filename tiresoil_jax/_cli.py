@@ -241,27 +241,24 @@ def _host_devices(count: int | None) -> int | None:
 def _cmd_sweep(args) -> int:
     import time
 
-    from ._sweep import load_config, plot_sweep, sweep
+    from ._sweep import load_config, plot_sweep, summarize_sweep, sweep
 
     cfg = load_config(args.config)  # fails on a bad config before anything is computed
+    if args.chunk_size is not None:
+        cfg = load_config({**cfg, "run": {**cfg["run"], "chunk_size": args.chunk_size}})
+    if args.max_chunks is not None and args.max_chunks < 0:
+        raise ValueError(f"--max-chunks = {args.max_chunks} must be >= 0")
     _host_devices(args.host_devices)
     _compilation_cache()  # a second run of a sweep skips its compiles
-    if args.chunk_size:
-        cfg["run"]["chunk_size"] = args.chunk_size
     t0 = time.perf_counter()
     frame = sweep(cfg, args.out, quiet=args.quiet, max_chunks=args.max_chunks)
     dt = time.perf_counter() - t0
     out = pathlib.Path(args.out)
     pngs = plot_sweep(frame, out) if len(frame) else []
     ok = int((frame["status"] == 0).sum()) if len(frame) else 0
-    print(f"{len(frame)} cases in {out / 'cases'} ({ok} ok) in {dt:.1f} s")
+    print(f"{len(frame)} cases in {out / 'cases'} ({ok} ok, {len(frame) - ok} not computed) in {dt:.1f} s")
     if len(frame):
-        summary = frame.groupby(["operation", "soil"], sort=False).agg(
-            cases=("case_id", "size"), ok=("status", lambda s: int((s == 0).sum())),
-            takes_off=("can_take_off", "mean"),
-            median_ft=("distance_ft", lambda d: float(np.median(d[np.isfinite(d)])) if np.isfinite(d).any()
-                       else float("nan")))
-        print(summary.to_string(float_format=lambda v: f"{v:.3g}"))
+        print(summarize_sweep(frame).to_string(float_format=lambda v: f"{v:.3g}"))
     for p in pngs:
         print(f"wrote {p}")
     return 0

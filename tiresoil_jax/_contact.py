@@ -41,7 +41,7 @@ from ._layer import (
 from ._pytree import params_pytree
 from ._springtire import SpringTire, spring_geometry, spring_vertical_force
 from ._status import Status, status_code
-from ._validate import NON_NEGATIVE, POSITIVE, Range, check_eager, is_concrete, valid_mask
+from ._validate import NON_NEGATIVE, POSITIVE, Range, as_float, check_eager, is_concrete, valid_mask
 
 _MAX_STEPS = 60
 
@@ -255,6 +255,7 @@ _RULES = {
     "soil.density_lb_s2_in4": POSITIVE,
     "soil.damping": NON_NEGATIVE,
     "soil.thickness_in": Range(1.0, 1e5),
+    "soil.recovery_per_s": NON_NEGATIVE,
     "load_lb": POSITIVE,
     "speed_kt": NON_NEGATIVE,
 }
@@ -371,6 +372,15 @@ def _batched(spring_x, leaves, slope_drag, order, given_height=False):
 
 
 _batched_jit = jax.jit(_batched, static_argnames=("slope_drag", "order", "given_height"))
+
+
+def check_viscoelastic_soil(soil: ViscoelasticSoil) -> None:
+    """Eager ValueErrors naming the first ``soil.<field>`` of a Model B soil outside its range."""
+    if not isinstance(soil, ViscoelasticSoil):
+        raise TypeError(f"soil must be a ViscoelasticSoil, got {type(soil).__name__}")
+    for field in soil._field_names:
+        name = f"soil.{field}"
+        check_eager(name, as_float(name, getattr(soil, field)), _RULES[name])
 
 
 def _checked_inputs(tire, soil, value, speed_kt, *, eager: bool, third: str = "load_lb"):

@@ -61,6 +61,19 @@ _MAX_NEWTON_STEPS = 30
 _SAFE = (28.0, 20.0, 60.0, 6.0, 18.0, 0.0, 33.0, 1.0, 3.0, 1.0e4, 0.0)
 
 
+def check_bekker_soil(soil_leaves, widths_in=()) -> None:
+    """Eager ValueErrors for a Bekker soil's fields (k_c, k_phi, n, density), named ``soil.<field>``.
+
+    ``widths_in``: footprint widths the soil will meet; k_phi + k_c / b must be > 0 for each.
+    """
+    names = ("soil.k_c", "soil.k_phi", "soil.n", "soil.density_slug_ft3")
+    for name, value in zip(names, soil_leaves):
+        check_eager(name, value, _RULES[name])
+    for b in widths_in:
+        check_eager("soil.k_phi + soil.k_c / width_in", soil_leaves[1] + soil_leaves[0] / jnp.asarray(b, float),
+                    POSITIVE)
+
+
 def _path_state(x, path):
     """(theta, dtheta) along the monotone load path of ``path``, parametrised by x.
 

@@ -423,14 +423,18 @@ def _table_step(ac, gears: _TableGears, weight_lb, speed_kt, frame, thrust):
     # d(moment)/dN = wheelbase - h_cg d(drag)/dN > 0 while soil drag grows slower than the
     # moment arm (always, by orders of magnitude here): the root is bracketed by [0, W - L].
     scale = jnp.maximum(w_on, 1.0)
+    # Relative tolerances at the dtype's reach (float32 cannot resolve 1e-8 of the moment).
+    eps = float(jnp.finfo(w_on.dtype).eps)
+    res_tol = max(1e-8, 256.0 * eps)
     root = monotone_root(moment, jnp.zeros_like(w_on), w_on, jnp.clip(-frame.moment0 / wheelbase, 0.0, w_on),
-                         xtol=1e-10 * scale, ftol=1e-12 * scale, max_steps=30, sign_lo=-1.0)
+                         xtol=max(1e-10, 16.0 * eps) * scale, ftol=max(1e-12, 16.0 * eps) * scale, max_steps=30,
+                         sign_lo=-1.0)
     nose = jnp.where(m_lo >= 0, 0.0, jnp.where(m_hi <= 0, w_on, root))
     unloaded = jnp.where(m_lo > 0, -1, jnp.where(m_hi < 0, 1, 0)).astype(jnp.int32)
     drag, sink, inside = _table_tire_forces(gears, frame, nose, speed_kt)
     drags = gears.drag_tires * drag
     residual = _moment(gears, frame, wheelbase, h_cg, nose, drag) / wheelbase  # moment(nose), forces reused
-    converged = (unloaded != 0) | (jnp.abs(residual) <= 1e-8 * scale)
+    converged = (unloaded != 0) | (jnp.abs(residual) <= res_tol * scale)
     yes = jnp.asarray(True)
     status = jnp.where(jnp.all(inside), status_code(yes, yes, converged), Status.OUT_OF_TABLE)
     accel = (frame.net_force - jnp.sum(drags)) * G_FT_S2 / weight_lb

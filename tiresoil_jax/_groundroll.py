@@ -20,15 +20,17 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ._aircraft import Aircraft
-from ._atmosphere import isa
-from ._gear import _cold_start, _gear_step, _gears, _table_gears, thrust_lbf
+from ._aircraft import Aircraft, aircraft_valid_mask, check_aircraft, load_aircraft
+from ._atmosphere import ALTITUDE_RANGE, isa
+from ._contact import check_viscoelastic_soil
+from ._equilibrium import check_bekker_soil
+from ._gear import G_FT_S2, _cold_start, _gear_step, _gears, _table_gears, thrust_lbf
 from ._layer import ViscoelasticSoil
 from ._params import BekkerSoil
 from ._soiltable import GearTables, gear_tables
 from ._status import Status
 from ._units import FT_S_PER_KNOT
-from ._validate import POSITIVE, Range, check_eager, is_concrete, valid_mask
+from ._validate import POSITIVE, Range, as_float, check_eager, check_int_option, is_concrete, valid_mask
 
 
 def composite_gauss_legendre(panels: int, order: int):
@@ -59,16 +61,45 @@ def speed_rule(speed_nodes: int):
     return nodes, matrix, points, weights
 
 
+#: A roll whose smallest acceleration along the way (takeoff) or deceleration (landing) is below this
+#: fraction of g is flagged ``marginal``: there 1 % of the weight in extra drag changes the local
+#: acceleration by half or more, so the distance is as uncertain as the soil data (documented in the README).
+MARGINAL_ACCEL_G = 0.02
+
+
 class GroundRoll(NamedTuple):
-    """Result of a takeoff or landing ground roll (every leaf has the broadcast shape)."""
+    """Result of a takeoff or landing ground roll (every leaf has the broadcast shape).
+
+    A case whose ``status`` is not OK has NaN in every float output and False in every flag.
+    """
 
     distance_ft: jax.Array  #: ground roll [ft]; inf if the aircraft cannot take off
     time_s: jax.Array  #: ground-roll time [s]; inf if it cannot take off
-    can_take_off: jax.Array  #: takeoff: a(V) > 0 all the way to lift-off (landing: True)
+    can_take_off: jax.Array  #: takeoff: a(V) > 0 all the way to lift-off; landing: status OK
     stall_speed_kt: jax.Array  #: takeoff: first speed where a(V) <= 0 (NaN if none)
     max_main_sinkage_in: jax.Array
     max_soil_drag_lb: jax.Array  #: largest total soil drag of all tires along the roll
+    min_accel_g: jax.Array  #: smallest |acceleration| along the roll as a fraction of g (takeoff: may be < 0)
+    marginal: jax.Array  #: OK and finite, but min_accel_g < MARGINAL_ACCEL_G (bool)
     status: jax.Array
+
+
+def _masked(out: GroundRoll) -> GroundRoll:
+    """NaN floats and False flags wherever the status is not OK; the marginal flag from min_accel_g."""
+    good = out.status == Status.OK
+    nan = jnp.asarray(jnp.nan)
+    finite = good & jnp.isfinite(out.distance_ft)
+    return out._replace(
+        distance_ft=jnp.where(good, out.distance_ft, nan),
+        time_s=jnp.where(good, out.time_s, nan),
+        can_take_off=good & out.can_take_off,
+        stall_speed_kt=jnp.where(good, out.stall_speed_kt, nan),
+        max_main_sinkage_in=jnp.where(good, out.max_main_sinkage_in, nan),
+        max_soil_drag_lb=jnp.where(good, out.max_soil_drag_lb, nan),
+        min_accel_g=jnp.where(good, out.min_accel_g, nan),
+        marginal=finite & (out.min_accel_g < MARGINAL_ACCEL_G),
+        status=out.status.astype(jnp.int32),
+    )
 
 
 def _first_failure(statuses):
@@ -91,6 +122,8 @@ def _roll_integrals(accel_magnitude, v_top_kt, points, weights):
 
 SPEED_NODES = 25
 LAG_STEPS = 4
+MAX_SPEED_NODES = 129
+MAX_LAG_STEPS = 64
 
 
 def _speed_sweep(ac, gears, weight, sigma, speeds, u0, *, ground_friction, thrust_fn, slope):
@@ -133,16 +166,17 @@ def _takeoff_scalar(ac, gears, weight, altitude, v_lof, slope, speed_nodes, lag_
     a1, v1 = a_grid[first], v_grid[first]
     stall = jnp.where(first > 0, v0 + a0 * (v1 - v0) / jnp.where(a0 != a1, a0 - a1, 1.0), 0.0)
     status = _first_failure(states.status)
-    bad = status != Status.OK
-    return GroundRoll(
-        distance_ft=jnp.where(bad, jnp.nan, jnp.where(can, distance, jnp.inf)),
-        time_s=jnp.where(bad, jnp.nan, jnp.where(can, time, jnp.inf)),
-        can_take_off=can & ~bad,
-        stall_speed_kt=jnp.where(can | bad, jnp.nan, stall),
+    return _masked(GroundRoll(
+        distance_ft=jnp.where(can, distance, jnp.inf),
+        time_s=jnp.where(can, time, jnp.inf),
+        can_take_off=can,
+        stall_speed_kt=jnp.where(can, jnp.nan, stall),
         max_main_sinkage_in=jnp.max(states.main_sinkage_in),
         max_soil_drag_lb=jnp.max(states.nose_soil_drag_lb + states.main_soil_drag_lb),
+        min_accel_g=jnp.minimum(jnp.min(a_grid), jnp.min(a_nodes)) / G_FT_S2,
+        marginal=jnp.asarray(False),
         status=status,
-    )
+    ))
 
 
 def _landing_scalar(ac, gears, weight, altitude, v_td, slope, speed_nodes, lag_steps):
@@ -207,28 +241,37 @@ def _landing_scalar(ac, gears, weight, altitude, v_td, slope, speed_nodes, lag_s
     a_safe = jnp.where(a < 0, -a, 1.0)
     s_final, t_final = _roll_integrals(a_safe, v_end, points, w)
     status = _first_failure(statuses)
-    bad = status != Status.OK
     distance = jnp.where(stopped_in_lag, s, s + s_final)
     time = jnp.where(stopped_in_lag, t2, t2 + t_final)
     finite = decelerates | stopped_in_lag
-    return GroundRoll(
-        distance_ft=jnp.where(bad, jnp.nan, jnp.where(finite, distance, jnp.inf)),
-        time_s=jnp.where(bad, jnp.nan, jnp.where(finite, time, jnp.inf)),
+    # Deceleration of the final (braked, reversed) phase; the lag phases coast by design.
+    min_decel = jnp.where(stopped_in_lag, jnp.inf, jnp.minimum(jnp.min(-a), jnp.min(-a_nodes[1:])))
+    return _masked(GroundRoll(
+        distance_ft=jnp.where(finite, distance, jnp.inf),
+        time_s=jnp.where(finite, time, jnp.inf),
         can_take_off=jnp.asarray(True),
         stall_speed_kt=jnp.asarray(jnp.nan),
         max_main_sinkage_in=jnp.max(sinks),
         max_soil_drag_lb=jnp.max(drags),
+        min_accel_g=min_decel / G_FT_S2,
+        marginal=jnp.asarray(False),
         status=status,
-    )
+    ))
 
 
 _OPERATION_RULES = {
     "gross_weight_lb": POSITIVE,
-    "altitude_ft": Range(-2000.0, 36089.0),
+    "altitude_ft": ALTITUDE_RANGE,
     "speed_kt": POSITIVE,
     "inflation_psi": POSITIVE,
     "slope": Range(-0.2, 0.2),
 }
+
+
+@functools.cache
+def _safe_aircraft_leaves():
+    """The bundled C-130E's fields: a valid case substituted for invalid aircraft under jit."""
+    return tuple(float(x) for x in jax.tree_util.tree_leaves(load_aircraft("c130e_reference")))
 
 
 @functools.partial(jax.jit, static_argnames=("landing", "soil_kind", "all_main", "speed_nodes", "lag_steps"))
@@ -247,10 +290,16 @@ def _ground_roll_batched(ac_leaves, soil_leaves, inputs, tables=None, *, landing
     soil_def = jax.tree_util.tree_structure(BekkerSoil(0.0, 0.0, 0.0, 0.0))
     scalar = _landing_scalar if landing else _takeoff_scalar
 
+    safe_ac = _safe_aircraft_leaves()
+
     def one(*xs):
         ac = jax.tree_util.tree_unflatten(ac_def, xs[:n_ac])
         weight, altitude, speed, inflation, slope = xs[n_ac + n_soil:]
         ok = valid_mask(zip((weight, altitude, speed, inflation, slope), _OPERATION_RULES.values()))
+        # An invalid aircraft is swapped for the bundled one so its lane costs no more than any other.
+        ac_ok = aircraft_valid_mask(ac)
+        ok = ok & ac_ok
+        ac = jax.tree_util.tree_unflatten(ac_def, [jnp.where(ac_ok, x, s) for x, s in zip(xs[:n_ac], safe_ac)])
         safe = (jnp.where(ok, weight, 1e5), jnp.where(ok, altitude, 0.0), jnp.where(ok, speed, 80.0),
                 jnp.where(ok, inflation, 60.0), jnp.where(ok, slope, 0.0))
         if soil_kind == "none":
@@ -264,13 +313,7 @@ def _ground_roll_batched(ac_leaves, soil_leaves, inputs, tables=None, *, landing
             infl = jnp.where(ok, inflation, main.inflation_nodes_psi[0])
             gears = _table_gears(ac, nose, main, infl, all_main)
         out = scalar(ac, gears, safe[0], safe[1], safe[2], safe[4], speed_nodes, lag_steps)
-        nan = jnp.asarray(jnp.nan)
-        return out._replace(
-            distance_ft=jnp.where(ok, out.distance_ft, nan),
-            time_s=jnp.where(ok, out.time_s, nan),
-            can_take_off=ok & out.can_take_off,
-            status=jnp.where(ok, out.status, Status.INVALID_INPUT).astype(jnp.int32),
-        )
+        return _masked(out._replace(status=jnp.where(ok, out.status, Status.INVALID_INPUT)))
 
     out = jax.vmap(one)(*flat)
     return jax.tree_util.tree_map(lambda x: x.reshape(shape), out)
@@ -285,44 +328,66 @@ def _ground_roll(landing, aircraft, soil, gross_weight_lb, altitude_ft, speed_kt
     if soil is not None and not isinstance(soil, (BekkerSoil, ViscoelasticSoil, GearTables)):
         raise TypeError("soil must be a BekkerSoil (Model A), a ViscoelasticSoil or GearTables (Model B) or "
                         f"None (hard runway), got {type(soil).__name__}")
-    as_array = lambda x: jnp.asarray(x, dtype=float)
-    ac_leaves = tuple(as_array(x) for x in jax.tree_util.tree_leaves(aircraft))
-    inputs = tuple(as_array(x) for x in (gross_weight_lb, altitude_ft, speed_kt, inflation_psi, slope))
+    speed_nodes = check_int_option("speed_nodes", speed_nodes, 3, MAX_SPEED_NODES)
+    lag_steps = check_int_option("lag_steps", lag_steps, 1, MAX_LAG_STEPS)
+    speed_name = "touchdown_speed_kt" if landing else "liftoff_speed_kt"
+    names = ("gross_weight_lb", "altitude_ft", speed_name, "inflation_psi", "slope")
+    ac_leaves = tuple(as_float(f"aircraft.{f}", getattr(aircraft, f)) for f in aircraft._field_names)
+    inputs = tuple(as_float(n, x) for n, x in zip(names, (gross_weight_lb, altitude_ft, speed_kt, inflation_psi,
+                                                          slope)))
+    eager = on_error == "raise" and is_concrete(ac_leaves, inputs)
+    if eager:
+        check_aircraft(aircraft)
+        for name, value, rule in zip(names, inputs, _OPERATION_RULES.values()):
+            check_eager(name, value, rule)
     tables = None
     if soil is None:
         kind, soil_leaves = "none", ()
     elif isinstance(soil, BekkerSoil):
-        kind, soil_leaves = "bekker", tuple(as_array(x) for x in jax.tree_util.tree_leaves(soil))
+        soil_leaves = tuple(as_float(f"soil.{f}", getattr(soil, f)) for f in soil._field_names)
+        if eager and is_concrete(soil_leaves):
+            check_bekker_soil(soil_leaves, (aircraft.nose_width_in, aircraft.main_width_in))
+        kind = "bekker"
     else:
         if isinstance(soil, ViscoelasticSoil):
             if not is_concrete(inputs[0], inputs[3]):
                 raise TypeError("with a ViscoelasticSoil the weights and inflations must be concrete (they size "
                                 "the force tables); build them with gear_tables() and pass those instead")
+            if is_concrete(soil):
+                # Always: the tables are built here, from this soil, whatever on_error says.
+                check_viscoelastic_soil(soil)
             soil = gear_tables(aircraft, soil, gross_weight_lb=inputs[0], inflation_psi=inputs[3])
         kind, soil_leaves = "table", (jnp.zeros((), float),)
         tables = (soil.nose, soil.main)
-    speed_name = "touchdown_speed_kt" if landing else "liftoff_speed_kt"
-    names = ("gross_weight_lb", "altitude_ft", speed_name, "inflation_psi", "slope")
-    if on_error == "raise" and is_concrete(ac_leaves, soil_leaves, inputs):
-        for name, value, rule in zip(names, inputs, _OPERATION_RULES.values()):
-            check_eager(name, value, rule)
     out = _ground_roll_batched(
         ac_leaves, soil_leaves, inputs, tables, landing=landing, soil_kind=kind,
-        all_main=bool(all_main_tires_drag), speed_nodes=int(speed_nodes), lag_steps=int(lag_steps),
+        all_main=bool(all_main_tires_drag), speed_nodes=speed_nodes, lag_steps=lag_steps,
     )
-    if on_error == "raise" and is_concrete(out.status):
-        if bool(jnp.any(out.status == Status.OUT_OF_TABLE)):
-            raise ValueError("a case needs Model B soil forces outside its force tables (a tire load above "
-                             "the grid, or an overloaded tire at a grid node); pass on_error='status' to get "
-                             "Status.OUT_OF_TABLE instead")
-        bad = out.status == Status.OVERLOAD
-        if bool(jnp.any(bad)):
-            idx = tuple(int(i) for i in jnp.unravel_index(jnp.argmax(bad), bad.shape)) if bad.shape else ()
-            raise ValueError(
-                f"a tire is overloaded on this soil (case {idx}): its load exceeds what it carries before "
-                "its deflection limit; pass on_error='status' to get Status.OVERLOAD instead"
-            )
+    if eager and is_concrete(out.status):
+        _raise_on_status(out.status)
     return out
+
+
+def _raise_on_status(status) -> None:
+    """The eager errors of ``on_error="raise"``: the first non-OK case, named by its index."""
+    status = np.asarray(status)
+    bad = status != Status.OK
+    if not bad.any():
+        return
+    idx = tuple(int(i) for i in np.unravel_index(int(np.argmax(bad)), status.shape))
+    where = f"case {idx}" if status.shape else "this case"
+    code = Status(int(status[idx]))
+    hint = f"pass on_error='status' to get Status.{code.name} instead"
+    if code == Status.OUT_OF_TABLE:
+        raise ValueError(f"{where} needs Model B soil forces outside its force tables (a tire load above the "
+                         f"grid, or an overloaded tire at a grid node); {hint}")
+    if code == Status.OVERLOAD:
+        raise ValueError(f"a tire is overloaded on this soil ({where}): its load exceeds what it carries before "
+                         f"its deflection limit; {hint}")
+    if code == Status.INVALID_INPUT:
+        raise ValueError(f"{where}: an input is invalid; {hint}")
+    raise RuntimeError(f"ground roll: the gear solve did not converge ({where}, {int(bad.sum())} case(s) in all); "
+                       f"please report it; {hint}")
 
 
 def takeoff_ground_roll(aircraft: Aircraft, soil: BekkerSoil | None, gross_weight_lb, altitude_ft,

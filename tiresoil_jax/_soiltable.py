@@ -35,10 +35,11 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ._contact import _contact_with_kernels, contact_kernels
+from ._contact import _contact_with_kernels, check_viscoelastic_soil, contact_kernels
 from ._layer import ViscoelasticSoil
 from ._pytree import params_pytree, replace
 from ._springtire import SpringTire, pressure_area_tire
+from ._validate import is_concrete
 
 #: Speed-ratio nodes V / V_s: dense at low speed (creep drag) and around 1 (the wave-speed peak).
 SPEED_RATIO_NODES = np.array([
@@ -311,6 +312,9 @@ def gear_tables(aircraft, soils, *, gross_weight_lb, inflation_psi, order: int =
     Costs 2 x 27 x 7 x Np contact solves per soil.
     """
     soils = [soils] if isinstance(soils, ViscoelasticSoil) else list(soils)
+    for s in soils:
+        if is_concrete(s):
+            check_viscoelastic_soil(s)
     grid = gear_grid(aircraft, gross_weight_lb=gross_weight_lb, inflation_psi=inflation_psi)
     tires = aircraft_spring_tires(aircraft)
     # One soil at a time on the default device. (A version with the soil axis split over several

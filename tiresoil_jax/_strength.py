@@ -33,6 +33,7 @@ import numpy as np
 
 from ._layer import PI_SOIL_STRENGTH, VISCOELASTIC_SOILS, ViscoelasticSoil, _vbar_one
 from ._pytree import replace
+from ._validate import POSITIVE, Range, as_float, check_eager, is_concrete
 
 CONE_BASE_AREA_IN2 = 0.5
 CONE_HALF_ANGLE_RAD = np.deg2rad(15.0)
@@ -82,8 +83,17 @@ def disc_compliance_in_per_psi(soil: ViscoelasticSoil, radius_in):
     return 2.0 * (body + tail)
 
 
+def _check_soil(soil):
+    """Eager field checks of a concrete Model B soil (traced soils are the caller's to validate)."""
+    from ._contact import check_viscoelastic_soil  # _contact builds on _layer, as this module does
+
+    if is_concrete(soil):
+        check_viscoelastic_soil(soil)
+
+
 def cone_index_curve(soil: ViscoelasticSoil, depth_in):
     """WES cone index C_WES(d) [psi] = cone force / 0.5 in^2 at tip depths ``depth_in`` (1-D)."""
+    _check_soil(soil)
     d = jnp.asarray(depth_in, dtype=float)
     a = jnp.minimum(d * jnp.tan(CONE_HALF_ANGLE_RAD), CONE_BASE_RADIUS_IN)
     a_safe = jnp.maximum(a, 1e-6)
@@ -100,13 +110,22 @@ def cone_index_curve_jit(soil, depth_in):
 
 def cone_index(soil: ViscoelasticSoil, *, points: int = 16):
     """CI [psi]: C_WES averaged over 0 <= d <= 6 in (Gauss-Legendre, ``points`` nodes)."""
+    _check_soil(soil)
     x, w = np.polynomial.legendre.leggauss(points)
     d = 0.5 * CI_DEPTH_IN * (x + 1.0)
     return jnp.sum(jnp.asarray(0.5 * w) * cone_index_curve_jit(soil, jnp.asarray(d)))
 
 
-@jax.jit
 def thickness_from_cone_index(soil: ViscoelasticSoil, ci_psi, lo_in=1.0, hi_in=1e4):
+    """Layer thickness h [in] at which ``cone_index`` equals ``ci_psi`` (see ``_thickness_from_cone_index``)."""
+    _check_soil(soil)
+    if is_concrete(ci_psi):
+        check_eager("ci_psi", as_float("ci_psi", ci_psi), POSITIVE)
+    return _thickness_from_cone_index(soil, ci_psi, lo_in, hi_in)
+
+
+@jax.jit
+def _thickness_from_cone_index(soil: ViscoelasticSoil, ci_psi, lo_in=1.0, hi_in=1e4):
     """Layer thickness h [in] at which ``cone_index`` equals ``ci_psi`` (bisection in log h).
 
     Returns (h, bracketed): ``bracketed`` is False when CI(h) does not cross
@@ -133,6 +152,8 @@ def thickness_from_cone_index(soil: ViscoelasticSoil, ci_psi, lo_in=1.0, hi_in=1
 
 
 _CBR_ORDER = ("ci80", "ci120", "ci160", "ci240")
+#: CBR range of ``soil_from_cbr``: the paper's four soils, CBR 2 to 6.
+CBR_RANGE = Range(2.0, 6.0)
 
 
 def soil_from_cbr(cbr) -> ViscoelasticSoil:
@@ -142,9 +163,14 @@ def soil_from_cbr(cbr) -> ViscoelasticSoil:
     (E spans a factor 7.5); G is 300 psi in all four. Differentiable in ``cbr``;
     values outside [2, 6] are clamped to the end soils (validate at the edge).
     This interpolation is an ASSUMPTION for intermediate soils: the paper gives
-    only the four points.
+    only the four points. A CBR outside [2, 6] (or NaN) is a ValueError when
+    called eagerly; under jit it gives a soil of NaN fields, which every Model B
+    entry point reports as INVALID_INPUT.
     """
-    cbr = jnp.asarray(cbr, dtype=float)
+    cbr = as_float("cbr", cbr)
+    if is_concrete(cbr):
+        check_eager("cbr", cbr, CBR_RANGE)
+    inside = CBR_RANGE.ok(cbr, xp=jnp)
     table = [VISCOELASTIC_SOILS[n] for n in _CBR_ORDER]
     xs = jnp.array([PI_SOIL_STRENGTH[n][1] for n in _CBR_ORDER], dtype=float)
 
@@ -153,15 +179,18 @@ def soil_from_cbr(cbr) -> ViscoelasticSoil:
 
     e = jnp.exp(lin([np.log(s.E_psi) for s in table]))
     ratio = lin([s.E2_psi / s.E_psi for s in table])
+    def field(v):
+        return jnp.where(inside, v, jnp.nan)
+
     return ViscoelasticSoil(
-        E_psi=e,
-        E2_psi=ratio * e,
-        E_over_eta2_per_s=lin([s.E_over_eta2_per_s for s in table]),
-        G_psi=lin([s.G_psi for s in table]),
-        nu=lin([s.nu for s in table]),
-        density_lb_s2_in4=lin([s.density_lb_s2_in4 for s in table]),
-        damping=lin([s.damping for s in table]),
-        thickness_in=lin([s.thickness_in for s in table]),
+        E_psi=field(e),
+        E2_psi=field(ratio * e),
+        E_over_eta2_per_s=field(lin([s.E_over_eta2_per_s for s in table])),
+        G_psi=field(lin([s.G_psi for s in table])),
+        nu=field(lin([s.nu for s in table])),
+        density_lb_s2_in4=field(lin([s.density_lb_s2_in4 for s in table])),
+        damping=field(lin([s.damping for s in table])),
+        thickness_in=field(lin([s.thickness_in for s in table])),
     )
 
 

@@ -60,13 +60,21 @@ _UNITLESS = {"gross_weight": "gross_weight_lb", "weight": "gross_weight_lb", "al
              "speed_kt": "speed (table: rule, or speed_kt_eas)"}
 _SPEED_KEYS = {"rule", "takeoff_kt_eas", "takeoff_weight_lb", "landing_kt_eas", "landing_weight_lb", "speed_kt_eas"}
 _SOIL_KEYS = {"cbr", "bekker"}
-_RUN_KEYS = {"chunk_size"}
+_RUN_KEYS = {"chunk_size", "max_cases"}
 OUTPUT_COLUMNS = ["distance_ft", "time_s", "can_take_off", "stall_speed_kt", "max_main_sinkage_in",
-                  "max_soil_drag_lb", "status"]
+                  "max_soil_drag_lb", "min_accel_g", "marginal", "status"]
+#: A sweep with more cases is refused unless its config raises ``run.max_cases`` (a guard against a
+#: mistyped range: the case table is built chunk by chunk, but the result has a row per case).
+MAX_CASES = 2_000_000
+MAX_CHUNK_SIZE = 1 << 20
 
 
 class SweepConfigError(ValueError):
     """A bad sweep config (the message names the key)."""
+
+
+class SweepOutputError(ValueError):
+    """An output folder that cannot be used (a file, not writable, unverifiable parts)."""
 
 
 def _fail(key, msg):
@@ -92,8 +100,13 @@ def _values(key, spec, lo, hi):
                 _fail(key, f"step = {step:g} must be > 0")
             values = a + step * np.arange(math.floor((b - a) / step + 1e-9) + 1)
         else:
-            values = np.linspace(a, b, int(spec.get("num", 2)))
+            num = spec.get("num", 2)
+            if isinstance(num, bool) or not isinstance(num, int) or num < 1:
+                _fail(key, f"num = {num!r} must be a positive integer")
+            values = np.linspace(a, b, num)
     elif isinstance(spec, list) and spec:
+        if any(isinstance(v, bool) for v in spec):
+            _fail(key, f"values must be numbers, got {spec!r}")
         try:
             values = np.array([float(v) for v in spec])
         except (TypeError, ValueError):
@@ -147,11 +160,15 @@ def load_config(config=None) -> dict:
             cfg[k] = v
     names = cfg["aircraft"] if isinstance(cfg["aircraft"], list) else [cfg["aircraft"]]
     known = set(bundled_aircraft_names())
+    if not names:
+        _fail("aircraft", "no aircraft: give at least one bundled name or TOML file path")
     for a in names:
-        if a not in known and not pathlib.Path(str(a)).is_file():
+        if not isinstance(a, str) or (a not in known and not pathlib.Path(a).is_file()):
             _fail("aircraft", f"unknown aircraft {a!r}; bundled: {sorted(known)} (or a TOML file path)")
-    cfg["aircraft"] = [str(a) for a in names]
+    cfg["aircraft"] = list(dict.fromkeys(str(a) for a in names))  # a name given twice is one aircraft
     ops = cfg["operation"] if isinstance(cfg["operation"], list) else [cfg["operation"]]
+    if not ops:
+        _fail("operation", "no operation: give 'takeoff' and/or 'landing'")
     for op in ops:
         if op not in ("takeoff", "landing"):
             _fail("operation", f"unknown operation {op!r}; allowed: 'takeoff', 'landing'")
@@ -163,9 +180,9 @@ def load_config(config=None) -> dict:
     bek = cfg["soil"].get("bekker", [])
     bek = [bek] if isinstance(bek, str) else list(bek)
     for name in bek:
-        if name not in BEKKER_SOILS:
+        if not isinstance(name, str) or name not in BEKKER_SOILS:
             _fail("soil.bekker", f"unknown Bekker soil {name!r}; known: {sorted(BEKKER_SOILS)}")
-    cfg["soil"]["bekker"] = bek
+    cfg["soil"]["bekker"] = list(dict.fromkeys(bek))
     if not cfg["soil"]["cbr"] and not bek:
         _fail("soil", "no soil: give soil.cbr (Model B) and/or soil.bekker (Model A)")
     sp = cfg["speed"]
@@ -175,12 +192,24 @@ def load_config(config=None) -> dict:
     elif sp.get("rule") != "constant_cl":
         _fail("speed.rule", f"unknown rule {sp.get('rule')!r}; allowed: 'constant_cl' (or give speed.speed_kt_eas)")
     else:
-        for k in ("takeoff_kt_eas", "takeoff_weight_lb", "landing_kt_eas", "landing_weight_lb"):
-            if not float(sp[k]) > 0:
-                _fail(f"speed.{k}", f"must be > 0, got {sp[k]!r}")
+        for k, (lo, hi) in (("takeoff_kt_eas", (1.0, 400.0)), ("takeoff_weight_lb", _AXES["gross_weight_lb"]),
+                            ("landing_kt_eas", (1.0, 400.0)), ("landing_weight_lb", _AXES["gross_weight_lb"])):
+            v = sp[k]
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not (math.isfinite(v) and lo <= v <= hi):
+                _fail(f"speed.{k}", f"must be a finite number in [{lo:g}, {hi:g}], got {v!r}")
+            sp[k] = float(v)
     size = cfg["run"]["chunk_size"]
-    if not isinstance(size, int) or size < 1:
-        _fail("run.chunk_size", f"must be a positive integer, got {size!r}")
+    if isinstance(size, bool) or not isinstance(size, int) or not 1 <= size <= MAX_CHUNK_SIZE:
+        _fail("run.chunk_size", f"must be an integer in [1, {MAX_CHUNK_SIZE}], got {size!r}")
+    limit = cfg["run"].get("max_cases", MAX_CASES)
+    if isinstance(limit, bool) or not isinstance(limit, int) or limit < 1:
+        _fail("run.max_cases", f"must be a positive integer, got {limit!r}")
+    cfg["run"]["max_cases"] = limit
+    n = case_count(cfg)
+    if n > limit:
+        _fail("run.max_cases", f"the sweep has {n:,} cases, more than the limit of {limit:,}; set "
+                               f"run.max_cases = {n} to run it (it is computed chunk by chunk; the result "
+                               "holds one row per case)")
     return cfg
 
 
@@ -195,45 +224,80 @@ def _sigma(alt_ft):
     return np.asarray(isa(jnp.asarray(alt_ft)).density_ratio)
 
 
-def case_table(cfg: dict) -> pd.DataFrame:
-    """The Cartesian product of the config's inputs: one row per case, in a fixed order."""
+def _axes(cfg: dict):
+    """The product axes of the case table, in its order (the last varies fastest)."""
     soils = [("viscoelastic", f"cbr_{c:g}", c) for c in cfg["soil"]["cbr"]]
     soils += [("bekker", name, np.nan) for name in cfg["soil"]["bekker"]]
     sp = cfg["speed"]
     speeds = sp["speed_kt_eas"] if sp["rule"] == "table" else [np.nan]
-    rows = itertools.product(cfg["aircraft"], cfg["operation"], soils, cfg["gross_weight_lb"], cfg["altitude_ft"],
-                             cfg["inflation_psi"], speeds)
-    frame = pd.DataFrame(
-        [(a, op, m, s, c, w, h, p, v) for a, op, (m, s, c), w, h, p, v in rows],
-        columns=["aircraft", "operation", "soil_model", "soil", "cbr", "gross_weight_lb", "altitude_ft",
-                 "inflation_psi", "speed_kt_eas"],
-    )
+    return [cfg["aircraft"], cfg["operation"], soils, cfg["gross_weight_lb"], cfg["altitude_ft"],
+            cfg["inflation_psi"], speeds]
+
+
+def case_count(cfg: dict) -> int:
+    """Number of cases of a (normalised) config, without building them."""
+    return math.prod(len(a) for a in _axes(cfg))
+
+
+def case_rows(cfg: dict, start: int = 0, stop: int | None = None) -> pd.DataFrame:
+    """Cases ``start:stop`` of the config's Cartesian product (fixed order), built from their ids alone.
+
+    A chunk's rows come straight from its case ids (a mixed-radix decode), so a sweep never holds
+    more of its case table than one chunk.
+    """
+    axes = _axes(cfg)
+    stop = case_count(cfg) if stop is None else stop
+    ids = np.arange(start, stop, dtype=np.int64)
+    idx = np.unravel_index(ids, [len(a) for a in axes]) if len(ids) else [ids] * len(axes)
+    pick = lambda axis, i: np.asarray(axes[axis], dtype=object)[i] if len(ids) else np.array([], dtype=object)
+    soils = axes[2]
+    frame = pd.DataFrame({
+        "case_id": ids,
+        "aircraft": pick(0, idx[0]).astype(str),
+        "operation": pick(1, idx[1]).astype(str),
+        "soil_model": np.array([soils[i][0] for i in idx[2]], dtype=object).astype(str),
+        "soil": np.array([soils[i][1] for i in idx[2]], dtype=object).astype(str),
+        "cbr": np.array([soils[i][2] for i in idx[2]], dtype=float),
+        "gross_weight_lb": np.asarray(axes[3], float)[idx[3]],
+        "altitude_ft": np.asarray(axes[4], float)[idx[4]],
+        "inflation_psi": np.asarray(axes[5], float)[idx[5]],
+        "speed_kt_eas": np.asarray(axes[6], float)[idx[6]],
+    })
+    sp = cfg["speed"]
     if sp["rule"] == "constant_cl":
-        take = frame["operation"] == "takeoff"
+        take = frame["operation"].to_numpy() == "takeoff"
         v_ref = np.where(take, sp["takeoff_kt_eas"], sp["landing_kt_eas"])
         w_ref = np.where(take, sp["takeoff_weight_lb"], sp["landing_weight_lb"])
         frame["speed_kt_eas"] = v_ref * np.sqrt(frame["gross_weight_lb"].to_numpy() / w_ref)
     frame["speed_kt"] = frame["speed_kt_eas"] / np.sqrt(_sigma(frame["altitude_ft"].to_numpy()))
-    frame.insert(0, "case_id", np.arange(len(frame), dtype=np.int64))
     return frame
 
 
-def _plan(cases: pd.DataFrame, chunk_size: int):
+def case_table(cfg: dict) -> pd.DataFrame:
+    """The Cartesian product of the config's inputs: one row per case, in a fixed order."""
+    return case_rows(cfg)
+
+
+def _plan(cfg: dict, chunk_size: int):
     """Chunks [(group key, start, stop)]: contiguous case ranges within one (aircraft, operation, model) group.
 
-    A group of n cases is cut into ceil(n / chunk_size) chunks of (nearly) equal size, so that
-    padding every chunk of a group to one shape (one compile per group) wastes at most a case
-    per chunk.
+    The groups follow from the product's shape (the soil axis lists the Model B soils, then the
+    Model A ones). A group of n cases is cut into ceil(n / chunk_size) chunks of (nearly) equal
+    size, so that padding every chunk of a group to one shape (one compile per group) wastes at
+    most a case per chunk.
     """
-    keys = list(zip(cases["aircraft"], cases["operation"], cases["soil_model"]))
+    axes = _axes(cfg)
+    inner = math.prod(len(a) for a in axes[3:])
+    models = [m for m, _, _ in axes[2]]
     plan, start = [], 0
-    for i in range(1, len(keys) + 1):
-        if i == len(keys) or keys[i] != keys[start]:
-            n = i - start
-            pieces = -(-n // chunk_size)
-            edges = start + np.round(np.linspace(0, n, pieces + 1)).astype(int)
-            plan += [(keys[start], int(a), int(b)) for a, b in itertools.pairwise(edges)]
-            start = i
+    for ac_name in axes[0]:
+        for op in axes[1]:
+            for model in dict.fromkeys(models):
+                n = models.count(model) * inner
+                pieces = -(-n // chunk_size)
+                edges = start + np.round(np.linspace(0, n, pieces + 1)).astype(int)
+                plan += [((ac_name, op, model), int(a), int(b)) for a, b in itertools.pairwise(edges)]
+                start += n
     return plan
 
 
@@ -303,6 +367,56 @@ def _write_atomic(path: pathlib.Path, write):
     os.replace(tmp, path)
 
 
+def _input_fingerprint(cfg: dict) -> dict:
+    """SHA-256 of every input file a sweep reads (each aircraft's TOML), keyed by the config's name for it.
+
+    Part of the sweep's hash: editing an aircraft file and resuming would otherwise mix two aircraft.
+    """
+    from ._aircraft import _data_dir
+
+    out = {}
+    for name in cfg["aircraft"]:
+        path = pathlib.Path(name)
+        path = path if path.suffix else _data_dir() / f"{name}.toml"
+        out[name] = hashlib.sha256(path.read_bytes()).hexdigest()
+    return out
+
+
+def _file_sha256(path: pathlib.Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def _part_ok(path: pathlib.Path, record: dict | None) -> bool:
+    """A finished part is trusted only if the manifest recorded it and its size, checksum and rows agree."""
+    if record is None or not path.is_file():
+        return False
+    try:
+        if path.stat().st_size != record["bytes"] or _file_sha256(path) != record["sha256"]:
+            return False
+        import pyarrow.parquet as pq
+
+        return pq.ParquetFile(path).metadata.num_rows == record["rows"]
+    except (OSError, KeyError, ValueError, TypeError, Exception):  # pyarrow raises its own error types
+        return False
+
+
+def _prepare_out_dir(out: pathlib.Path) -> None:
+    """Create the output folder, or a one-line SweepOutputError saying why it cannot be used."""
+    if out.exists() and not out.is_dir():
+        raise SweepOutputError(f"--out {out}: exists and is not a folder")
+    try:
+        (out / "cases").mkdir(parents=True, exist_ok=True)
+        probe = out / f".write-test-{os.getpid()}"
+        probe.write_text("")
+        probe.unlink()
+    except OSError as err:
+        raise SweepOutputError(f"--out {out}: cannot write there ({err.strerror or err})") from None
+
+
 def sweep(config=None, out_dir=None, *, quiet: bool = True, max_chunks: int | None = None) -> pd.DataFrame:
     """Run a sweep; returns one row per case: its inputs, outputs, status and the toolkit version.
 
@@ -312,37 +426,64 @@ def sweep(config=None, out_dir=None, *, quiet: bool = True, max_chunks: int | No
             ``out_dir/cases/part-NNNNN.parquet`` and a re-run resumes; None keeps
             everything in memory.
         quiet: no progress bar (it shows only on a terminal anyway).
-        max_chunks: stop after computing this many chunks (testing, staged runs).
-    Columns carry units: distance_ft, time_s, max_main_sinkage_in, max_soil_drag_lb, ...
-    Rows whose status is not 0 have NaN outputs (``status_message`` says why).
+        max_chunks: stop after computing this many chunks (testing, staged runs); >= 0.
+    Columns carry units: distance_ft, time_s, max_main_sinkage_in, max_soil_drag_lb, min_accel_g, ...
+    Rows whose status is not 0 have NaN outputs and False flags (``status_message`` says why);
+    ``marginal`` marks OK rows whose smallest acceleration is below ``MARGINAL_ACCEL_G`` of g.
+
+    Resume trusts nothing it cannot check: the hash covers the config, the content of every
+    input file and the toolkit version; the manifest records each finished part's rows, size
+    and SHA-256, and a part that disagrees (truncated, edited, missing from the manifest) is
+    recomputed. A folder with parts but no readable manifest is refused.
     """
+    if max_chunks is not None and (isinstance(max_chunks, bool) or not isinstance(max_chunks, int)
+                                   or max_chunks < 0):
+        raise SweepConfigError(f"max_chunks = {max_chunks!r} must be an integer >= 0")
     cfg = load_config(config)
-    digest = config_hash(cfg)
-    cases = case_table(cfg)
-    plan = _plan(cases, cfg["run"]["chunk_size"])
+    inputs = _input_fingerprint(cfg)
+    digest = config_hash({"config": cfg, "inputs": inputs, "version": __version__})
+    n_cases = case_count(cfg)
+    plan = _plan(cfg, cfg["run"]["chunk_size"])
     writer = jax.process_index() == 0
-    files = {}
+    files, records = {}, {}
+    manifest = None
     if out_dir is not None:
         out = pathlib.Path(out_dir)
         parts = out / "cases"
         manifest_path = out / "manifest.json"
-        if manifest_path.exists():
-            old = json.loads(manifest_path.read_text())
-            if old.get("config_hash") != digest:
-                raise SweepConfigError(
-                    f"sweep config: {out} holds a different sweep (hash {old.get('config_hash')} != {digest}); "
-                    "use another --out directory or delete it")
         if writer:
-            parts.mkdir(parents=True, exist_ok=True)
-            manifest = {"config": cfg, "config_hash": digest, "tiresoil_jax_version": __version__,
-                        "cases": len(cases), "columns": list(cases.columns) + OUTPUT_COLUMNS + ["version"],
-                        "chunks": [{"chunk": i, "group": list(g), "start": a, "stop": b,
-                                    "file": f"cases/part-{i:05d}.parquet"} for i, (g, a, b) in enumerate(plan)]}
-            _write_atomic(manifest_path, lambda p: p.write_text(json.dumps(manifest, indent=1)))
+            _prepare_out_dir(out)
+        if manifest_path.exists():
+            try:
+                old = json.loads(manifest_path.read_text())
+                old_hash, records = old["config_hash"], {int(k): v for k, v in old.get("parts", {}).items()}
+            except (OSError, ValueError, KeyError, TypeError, AttributeError):
+                raise SweepOutputError(f"--out {out}: manifest.json is unreadable; the folder cannot be "
+                                       "resumed: use another --out folder or delete it") from None
+            if old_hash != digest:
+                raise SweepConfigError(
+                    f"sweep config: {out} holds a different sweep (hash {old_hash} != {digest}: the config, an "
+                    "input file or the toolkit version changed); use another --out directory or delete it")
+        elif list(parts.glob("part-*.parquet")):
+            raise SweepOutputError(f"--out {out}: holds result parts but no manifest.json; they cannot be "
+                                   "verified: use another --out folder or delete it")
+        manifest = {"config": cfg, "inputs": inputs, "config_hash": digest, "tiresoil_jax_version": __version__,
+                    "cases": n_cases, "columns": [*case_rows(cfg, 0, 0).columns, *OUTPUT_COLUMNS, "version"],
+                    "chunks": [{"chunk": i, "group": list(g), "start": a, "stop": b,
+                                "file": f"cases/part-{i:05d}.parquet"} for i, (g, a, b) in enumerate(plan)],
+                    "parts": {}}
         files = {i: parts / f"part-{i:05d}.parquet" for i in range(len(plan))}
-    todo = [i for i in range(len(plan)) if not (i in files and files[i].exists())]
+        records = {i: r for i, r in records.items() if i in files and _part_ok(files[i], r)}
+        manifest["parts"] = {str(i): r for i, r in sorted(records.items())}
+
+        def save_manifest():
+            if writer:
+                _write_atomic(manifest_path, lambda p: p.write_text(json.dumps(manifest, indent=1)))
+
+        save_manifest()
+    todo = [i for i in range(len(plan)) if i not in records]
     done_cases = sum(plan[i][2] - plan[i][1] for i in range(len(plan)) if i not in todo)
-    progress = _Progress(len(cases), done_cases, quiet)
+    progress = _Progress(n_cases, done_cases, quiet)
     mesh = case_mesh()
     aircraft = {name: load_aircraft(name) for name in cfg["aircraft"]}
     cbr = cfg["soil"]["cbr"]
@@ -355,7 +496,7 @@ def sweep(config=None, out_dir=None, *, quiet: bool = True, max_chunks: int | No
         if max_chunks is not None and computed >= max_chunks:
             break
         (ac_name, op, model), a, b = plan[i]
-        chunk = cases.iloc[a:b]
+        chunk = case_rows(cfg, a, b)
         index = None
         if model == "viscoelastic":
             if ac_name not in tables:
@@ -365,26 +506,64 @@ def sweep(config=None, out_dir=None, *, quiet: bool = True, max_chunks: int | No
             index = np.searchsorted(np.asarray(cbr), chunk["cbr"].to_numpy())
         cols = run_chunk(aircraft[ac_name], op, model, chunk, soil_index=index, tables=tables.get(ac_name),
                          mesh=mesh, padded_size=padded[plan[i][0]])
-        frame = chunk.reset_index(drop=True).assign(**cols, version=__version__)
+        frame = chunk.assign(**cols, version=__version__)
         if i in files:
             if writer:
                 _write_atomic(files[i], lambda p, f=frame: f.to_parquet(p, engine="pyarrow", index=False))
+                manifest["parts"][str(i)] = {"rows": len(frame), "bytes": files[i].stat().st_size,
+                                             "sha256": _file_sha256(files[i])}
+                save_manifest()
         else:
             results[i] = frame
         progress.update(b - a)
     progress.close()
     if out_dir is not None:
         return read_sweep(out_dir)
-    return pd.concat([results[i] for i in sorted(results)], ignore_index=True) if results else cases.iloc[:0]
+    return pd.concat([results[i] for i in sorted(results)], ignore_index=True) if results else case_rows(cfg, 0, 0)
 
 
 def read_sweep(out_dir) -> pd.DataFrame:
-    """The finished chunks of a sweep directory as one DataFrame, ordered by case_id."""
-    parts = sorted((pathlib.Path(out_dir) / "cases").glob("part-*.parquet"))
-    if not parts:
+    """The verified, finished chunks of a sweep directory as one DataFrame, ordered by case_id.
+
+    Only parts that the manifest records, with matching size and checksum, are read.
+    """
+    out = pathlib.Path(out_dir)
+    try:
+        records = json.loads((out / "manifest.json").read_text()).get("parts", {})
+    except (OSError, ValueError):
         return pd.DataFrame()
-    frame = pd.concat([pd.read_parquet(p, engine="pyarrow") for p in parts], ignore_index=True)
-    return frame.sort_values("case_id", ignore_index=True)
+    paths = [out / "cases" / f"part-{int(i):05d}.parquet" for i in sorted(records, key=int)]
+    frames = [pd.read_parquet(p, engine="pyarrow") for p, i in zip(paths, sorted(records, key=int))
+              if _part_ok(p, records[i])]
+    if not frames:
+        return pd.DataFrame()
+    return pd.concat(frames, ignore_index=True).sort_values("case_id", ignore_index=True)
+
+
+def summarize_sweep(frame: pd.DataFrame) -> pd.DataFrame:
+    """Per (operation, soil): case counts by outcome and the median distance of the OK rows.
+
+    Not-OK rows (any status but 0) are their own columns, never counted as "does not take off";
+    ``marginal`` counts OK rows whose smallest acceleration is below ``MARGINAL_ACCEL_G`` of g.
+    """
+    from ._status import Status
+
+    f = frame.assign(_ok=frame["status"] == 0)
+    take = f["operation"] == "takeoff"
+    f = f.assign(_takes_off=f["_ok"] & take & f["can_take_off"], _grounded=f["_ok"] & take & ~f["can_take_off"],
+                 _marginal=f["_ok"] & f["marginal"].astype(bool))
+    for code in (Status.OVERLOAD, Status.NOT_CONVERGED, Status.OUT_OF_TABLE, Status.INVALID_INPUT):
+        f[f"_{code.name.lower()}"] = f["status"] == int(code)
+    groups = f.groupby(["operation", "soil"], sort=False)
+    out = groups.agg(cases=("case_id", "size"), ok=("_ok", "sum"), takes_off=("_takes_off", "sum"),
+                     cannot_take_off=("_grounded", "sum"), marginal=("_marginal", "sum"),
+                     overload=("_overload", "sum"), out_of_table=("_out_of_table", "sum"),
+                     not_converged=("_not_converged", "sum"), invalid=("_invalid_input", "sum"))
+    finite = f[f["_ok"] & np.isfinite(f["distance_ft"])]
+    out["median_ok_ft"] = finite.groupby(["operation", "soil"], sort=False)["distance_ft"].median()
+    landing = out.index.get_level_values("operation") == "landing"
+    out.loc[landing, ["takes_off", "cannot_take_off"]] = -1  # not a landing's question
+    return out.astype({c: int for c in out.columns if c != "median_ok_ft"}).replace(-1, pd.NA)
 
 
 def plot_sweep(frame: pd.DataFrame, out_dir) -> list[pathlib.Path]:
@@ -420,15 +599,23 @@ def plot_sweep(frame: pd.DataFrame, out_dir) -> list[pathlib.Path]:
     written.append(path)
     take = frame[(frame["operation"] == "takeoff") & (frame["altitude_ft"] == alt)]
     if not take.empty:
-        ok = take.assign(feasible=take["can_take_off"] & (take["status"] == 0))
-        carpet = ok.groupby(["soil", "gross_weight_lb"], sort=False)["feasible"].mean().unstack()
+        # One colour per outcome, a non-OK row is never "does not take off": the cell shows the
+        # worst outcome over its inflations (not computed > cannot > marginal > takes off).
+        ok = take["status"] == 0
+        outcome = np.select([~ok, ~take["can_take_off"], take["marginal"].astype(bool)], [3, 2, 1], 0)
+        carpet = take.assign(outcome=outcome).groupby(["soil", "gross_weight_lb"], sort=False)["outcome"]
+        carpet = carpet.max().unstack()
+        from matplotlib.colors import BoundaryNorm, ListedColormap
+
+        cmap = ListedColormap(["#1a9850", "#fee08b", "#d73027", "#9e9e9e"])
         fig, ax = plt.subplots(figsize=(8, 3.6))
-        im = ax.imshow(carpet.to_numpy(float), aspect="auto", cmap="RdYlGn", vmin=0, vmax=1, origin="lower",
+        im = ax.imshow(carpet.to_numpy(float), aspect="auto", cmap=cmap, norm=BoundaryNorm([-0.5, 0.5, 1.5, 2.5,
+                       3.5], 4), origin="lower",
                        extent=(carpet.columns.min() / 1000, carpet.columns.max() / 1000, -0.5, len(carpet) - 0.5))
         ax.set_yticks(range(len(carpet)), carpet.index)
-        ax.set(title=f"takeoff feasible (share of inflations, status OK), {alt:g} ft",
-               xlabel="gross weight [1000 lb]")
-        fig.colorbar(im, ax=ax, label="share of cases that take off")
+        ax.set(title=f"takeoff outcome (worst over the inflations), {alt:g} ft", xlabel="gross weight [1000 lb]")
+        bar = fig.colorbar(im, ax=ax, ticks=[0, 1, 2, 3])
+        bar.ax.set_yticklabels(["takes off", "marginal", "cannot take off", "not computed"])
         fig.tight_layout()
         path = out / "takeoff_feasibility.png"
         fig.savefig(path, dpi=110)

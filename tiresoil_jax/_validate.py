@@ -60,6 +60,25 @@ def check_eager(name: str, value, allowed: Range) -> None:
     raise ValueError(f"{name} = {shown!r}{where} is outside the allowed range {allowed}")
 
 
+def as_float(name: str, value):
+    """``jnp.asarray(value, float)``, or a TypeError naming the field when it is not numeric."""
+    if isinstance(value, (str, bytes)) or value is None:
+        raise TypeError(f"{name} = {value!r} is not a number (or an array of numbers)")
+    try:
+        return jnp.asarray(value, dtype=float)
+    except (TypeError, ValueError) as err:
+        raise TypeError(f"{name} = {value!r} is not a number (or an array of numbers)") from err
+
+
+def check_int_option(name: str, value, lower: int, upper: int) -> int:
+    """A static integer option in [lower, upper], or a ValueError naming it."""
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
+        raise TypeError(f"{name} = {value!r} must be an integer in [{lower}, {upper}]")
+    if not lower <= int(value) <= upper:
+        raise ValueError(f"{name} = {value!r} is outside the allowed range [{lower}, {upper}]")
+    return int(value)
+
+
 def valid_mask(pairs) -> jax.Array:
     """Elementwise AND of ``allowed.ok(value)`` over (value, allowed) pairs (jit-safe)."""
     mask = True
