@@ -162,3 +162,24 @@ def test_model_b_cli_takes_the_soil_model_from_the_file(model_b, tmp_path, capsy
     assert doc["params"]["E_psi"] == pytest.approx(float(truth.E_psi), rel=1e-6)
     assert doc["soil"]["G_psi"] == pytest.approx(float(truth.G_psi), rel=1e-6)
     assert "E_psi" in capsys.readouterr().out
+
+
+def test_single_run_has_no_error_estimate_and_is_not_identifiable(truth):
+    """Trustworthy-numbers item 11: one run for one parameter reported a standard error of 0.0."""
+    one = synthetic_runs(truth, count=1, seed=3)
+    with pytest.warns(UserWarning, match="no error estimate"):
+        fit = C.calibrate(one, params=("k_phi",), initial=ts.replace(truth, k_phi=30.0))
+    assert fit.converged, fit.message
+    assert np.isnan(fit.std_errors["k_phi"]) and not fit.identifiable["k_phi"]
+    assert fit.headline.startswith("FIT CONVERGED, BUT NOT IDENTIFIABLE")
+    assert fit.to_dict()["headline"] == fit.headline
+
+
+def test_max_iterations_stop_is_not_converged_and_bad_options_are_rejected(runs, truth, tmp_path):
+    """Items 11, 12: a negative max_iterations was accepted; a max-iterations stop exited 0."""
+    with pytest.raises(ValueError, match=r"max_iterations = -1 is outside the allowed range"):
+        C.calibrate(runs, params=("k_phi",), max_iterations=-1)
+    with pytest.raises(TypeError, match="max_iterations"):
+        C.calibrate(runs, params=("k_phi",), max_iterations=2.5)
+    fit = C.calibrate(runs, params=("k_phi", "n"), initial=ts.replace(truth, k_phi=40.0, n=0.9), max_iterations=1)
+    assert not fit.converged and fit.headline.startswith("FIT DID NOT CONVERGE")

@@ -88,7 +88,11 @@ def test_killed_sweep_resumes_sharded_over_4_devices_and_matches_in_memory(tmp_p
     assert not list(parts.glob(".*tmp*")) or True  # a torn temporary file may remain; it is never read
     manifest = json.loads((out / "manifest.json").read_text())
     assert manifest["cases"] == 24 and len(manifest["chunks"]) == 6
-    mtimes = {p: (parts / p).stat().st_mtime_ns for p in first}
+    # A part is finished once the manifest records it (its rows, size, SHA-256): the kill may land
+    # between a part's rename and that record, and such a part is recomputed.
+    recorded = [f"part-{int(i):05d}.parquet" for i in manifest["parts"]]
+    assert len(recorded) >= 1 and set(recorded) <= set(first)
+    mtimes = {p: (parts / p).stat().st_mtime_ns for p in recorded}
     proc = _cli([str(config), "--out", str(out), "--quiet"], env=env, stdout=subprocess.PIPE,
                 stderr=subprocess.PIPE)
     _, stderr = proc.communicate(timeout=600)
@@ -121,3 +125,120 @@ def test_sweep_with_model_b_soil_matches_the_ground_roll_api():
                                     frame["speed_kt"].to_numpy(), frame["inflation_psi"].to_numpy())
     np.testing.assert_allclose(frame["distance_ft"], np.asarray(direct.distance_ft), rtol=1e-10)
     assert (frame["max_main_sinkage_in"] > 0).all()
+
+
+@pytest.mark.parametrize("config, key", [
+    ({"gross_weight_lb": {"min": 1e5, "max": 1.2e5, "num": 0}}, "gross_weight_lb: num = 0 must be a positive"),
+    ({"operation": []}, "operation: no operation"),
+    ({"aircraft": []}, "aircraft: no aircraft"),
+    ({"speed": {"takeoff_kt_eas": float("inf")}}, "speed.takeoff_kt_eas: must be a finite number"),
+    ({"run": {"chunk_size": True}}, "run.chunk_size: must be an integer"),
+    ({"run": {"chunk_size": 0}}, "run.chunk_size: must be an integer"),
+    ({"inflation_psi": [True]}, "inflation_psi: values must be numbers"),
+    ({"gross_weight_lb": {"min": 1e5, "max": 1.5e5, "num": 1000}, "altitude_ft": {"min": 0, "max": 9000, "num": 1000},
+      "inflation_psi": {"min": 40, "max": 100, "num": 1000}}, "run.max_cases: the sweep has"),
+])
+def test_config_gaps_are_rejected(config, key):
+    """Trustworthy-numbers item 9 (and 7: a 1000 x 1000 x 1000 sweep ran out of memory building its table)."""
+    with pytest.raises(ts.SweepConfigError, match=key.replace(".", r"\.")):
+        ts.load_config(config)
+
+
+def test_duplicated_names_give_one_row_each():
+    cfg = ts.load_config({**SMALL, "soil": {"bekker": ["paper_sand", "paper_sand"]},
+                          "aircraft": ["c130e_reference", "c130e_reference"]})
+    cases = case_table(cfg)
+    # 2 operations x 1 soil x 3 weights x 2 altitudes, each once
+    assert len(cases) == 12
+    assert cases[["operation", "soil", "gross_weight_lb", "altitude_ft"]].duplicated().sum() == 0
+
+
+def test_case_rows_are_lazy_and_agree_with_the_full_table():
+    """Item 7: the case table is decoded per chunk from case ids (memory of one chunk)."""
+    from tiresoil_jax._sweep import case_count, case_rows
+
+    cfg = ts.load_config(None)
+    full = case_table(cfg)
+    assert case_count(cfg) == len(full) == 59_892
+    piece = case_rows(cfg, 30_000, 30_010)
+    pd.testing.assert_frame_equal(piece.reset_index(drop=True), full.iloc[30_000:30_010].reset_index(drop=True))
+    big = ts.load_config({"gross_weight_lb": {"min": 1e5, "max": 1.5e5, "num": 1000},
+                          "altitude_ft": {"min": 0, "max": 9000, "num": 1000},
+                          "inflation_psi": {"min": 40, "max": 100, "num": 10},
+                          "run": {"max_cases": 10**9}})
+    assert case_count(big) == 2 * 6 * 10**7
+    tail = case_rows(big, case_count(big) - 3)
+    assert len(tail) == 3 and tail["case_id"].iloc[-1] == case_count(big) - 1
+    assert tail["operation"].iloc[-1] == "landing" and tail["soil"].iloc[-1] == "paper_sand"
+
+
+def test_resume_verifies_every_part_and_input(tmp_path):
+    """Item 5: a truncated part broke every later run; an edited aircraft file was mixed in silently."""
+    import shutil
+
+    out = tmp_path / "out"
+    clean = ts.sweep(SMALL)
+    first = ts.sweep(SMALL, out)
+    pd.testing.assert_frame_equal(first, clean)
+    parts = sorted((out / "cases").glob("part-*.parquet"))
+    assert len(parts) == 6
+    manifest = json.loads((out / "manifest.json").read_text())
+    assert set(manifest["parts"]) == {str(i) for i in range(6)}
+    # truncate one part, delete another, flip a byte of a third
+    data = parts[1].read_bytes()
+    parts[1].write_bytes(data[: len(data) // 2])
+    parts[2].unlink()
+    raw = bytearray(parts[3].read_bytes())
+    raw[len(raw) // 2] ^= 0xFF
+    parts[3].write_bytes(bytes(raw))
+    untouched = {p.name: p.stat().st_mtime_ns for p in (parts[0], parts[4], parts[5])}
+    resumed = ts.sweep(SMALL, out)
+    pd.testing.assert_frame_equal(resumed, clean)
+    assert {p.name: p.stat().st_mtime_ns for p in (parts[0], parts[4], parts[5])} == untouched
+    # a part the manifest does not record is recomputed, never read
+    manifest = json.loads((out / "manifest.json").read_text())
+    del manifest["parts"]["4"]
+    (out / "manifest.json").write_text(json.dumps(manifest))
+    assert len(ts.read_sweep(out)) == 20
+    pd.testing.assert_frame_equal(ts.sweep(SMALL, out), clean)
+    # parts without a (readable) manifest: the folder is refused
+    (out / "manifest.json").write_text("{not json")
+    with pytest.raises(ts.SweepOutputError, match="manifest.json is unreadable"):
+        ts.sweep(SMALL, out)
+    (out / "manifest.json").unlink()
+    with pytest.raises(ts.SweepOutputError, match="no manifest.json"):
+        ts.sweep(SMALL, out)
+    # an edited aircraft file changes the hash: the old folder is not resumed with it
+    shutil.rmtree(out)
+    toml = tmp_path / "c130_copy.toml"
+    toml.write_text((ROOT / "data" / "c130e_reference.toml").read_text())
+    cfg = {**SMALL, "aircraft": [str(toml)]}
+    ts.sweep(cfg, out, max_chunks=2)
+    toml.write_text(toml.read_text().replace("mu_rolling = 0.02", "mu_rolling = 0.03"))
+    with pytest.raises(ts.SweepConfigError, match="an input file"):
+        ts.sweep(cfg, out)
+
+
+def test_cli_output_folder_errors_are_one_line_with_status_2(tmp_path):
+    """Item 9: an output folder that is a file escaped as a traceback; --chunk-size 0, --max-chunks -1 ran."""
+    from tiresoil_jax._cli import main
+
+    config = tmp_path / "small.toml"
+    config.write_text(SMALL_TOML)
+    a_file = tmp_path / "file"
+    a_file.write_text("x")
+    for args in ([str(config), "--out", str(a_file)], [str(config), "--out", str(tmp_path / "o"), "--chunk-size",
+                 "0"], [str(config), "--out", str(tmp_path / "o"), "--max-chunks", "-1"]):
+        assert main(["sweep", *args, "--quiet"]) == 2
+
+
+def test_summary_counts_non_ok_rows_as_their_own_category():
+    """Item 12: OUT_OF_TABLE/OVERLOAD rows were counted as "does not take off"."""
+    frame = ts.sweep({**SMALL, "soil": {"bekker": ["paper_sand", "snow_us"]}, "operation": ["takeoff"]})
+    summary = ts.summarize_sweep(frame)
+    snow = summary.loc[("takeoff", "snow_us")]
+    assert snow["ok"] == 0 and snow["overload"] == 6 and snow["takes_off"] == 0 and snow["cannot_take_off"] == 0
+    sand = summary.loc[("takeoff", "paper_sand")]
+    assert sand["ok"] == 6 and sand["takes_off"] == 6
+    assert frame.loc[frame["status"] != 0, ["distance_ft", "max_main_sinkage_in"]].isna().all().all()
+    assert not frame.loc[frame["status"] != 0, "can_take_off"].any()

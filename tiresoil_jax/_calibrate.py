@@ -34,6 +34,7 @@ from ._presets import bekker_soil
 from ._pytree import replace
 from ._soiltable import aircraft_spring_tires, gear_grid, gear_tables, gear_tables_on_grid
 from ._status import status_message
+from ._validate import Range, as_float, check_eager, check_int_option
 
 REQUIRED_COLUMNS = ("operation", "aircraft", "gross_weight_lb", "altitude_ft", "speed_kt", "inflation_psi",
                     "ground_roll_ft")
@@ -64,6 +65,10 @@ _DEFAULT_INITIAL = {"bekker": "paper_sand", "viscoelastic": "ci160"}
 _DEFAULT_PARAMS = {"bekker": ("k_phi",), "viscoelastic": ("E_psi", "G_psi")}
 #: J^T W J (columns scaled to unit norm) with a condition number above this is "not identifiable".
 IDENTIFIABILITY_CONDITION = 1e8
+#: A parameter whose standard error exceeds this fraction of its value is "not identifiable".
+IDENTIFIABILITY_RELATIVE_ERROR = 0.5
+#: Two parameters whose estimates correlate beyond this (in magnitude) are reported as correlated.
+IDENTIFIABILITY_CORRELATION = 0.99
 #: The largest change of a transformed parameter in the first step (log: a factor e^0.5).
 TRUST_STEP = 0.5
 
@@ -240,9 +245,12 @@ class CalibrationResult:
     """Outcome of ``calibrate`` (physical units throughout)."""
 
     params: dict  #: fitted values
-    std_errors: dict  #: Gauss-Newton standard errors (nan where not identifiable)
+    std_errors: dict  #: Gauss-Newton standard errors (nan where J^T W J is singular, or no dof is left)
     correlation: np.ndarray  #: correlation matrix of the fitted parameters
-    identifiable: dict  #: per parameter: False when J^T W J is near-singular in its direction
+    #: per parameter: False when J^T W J is near-singular in its direction, its standard error exceeds
+    #: IDENTIFIABILITY_RELATIVE_ERROR of its value, it correlates with another beyond
+    #: IDENTIFIABILITY_CORRELATION, or there are no more runs than parameters
+    identifiable: dict
     condition_number: float  #: of the column-scaled J^T W J
     soil: BekkerSoil | ViscoelasticSoil  #: the fitted soil
     residuals: object  #: pandas.DataFrame, per run: inputs, measured, predicted, relative residual
@@ -250,9 +258,25 @@ class CalibrationResult:
     iterations: int
     converged: bool
     message: str
+    #: (a, b, r): pairs whose estimates correlate beyond IDENTIFIABILITY_CORRELATION
+    correlated: list = dataclasses.field(default_factory=list)
+
+    @property
+    def headline(self) -> str:
+        """One line: whether this fit can be used (the first line of every report)."""
+        if not self.converged:
+            return f"FIT DID NOT CONVERGE: {self.message}"
+        bad = [p for p, ok in self.identifiable.items() if not ok]
+        if bad:
+            return f"FIT CONVERGED, BUT NOT IDENTIFIABLE: {', '.join(bad)}"
+        if self.correlated:
+            pairs = ", ".join(f"{a}/{b} r = {r:+.3f}" for a, b, r in self.correlated)
+            return f"fit converged ({self.message}); strongly correlated: {pairs}"
+        return f"fit converged ({self.message})"
 
     def to_dict(self) -> dict:
         return {
+            "headline": self.headline,
             "params": self.params,
             "std_errors": self.std_errors,
             "identifiable": self.identifiable,
@@ -264,6 +288,7 @@ class CalibrationResult:
             "iterations": self.iterations,
             "converged": self.converged,
             "message": self.message,
+            "correlated": [list(c) for c in self.correlated],
         }
 
     def to_json(self, path) -> pathlib.Path:
@@ -289,7 +314,8 @@ class CalibrationResult:
         ax.set_xlabel("measured ground roll [ft]")
         ax.set_ylabel("predicted ground roll [ft]")
         fitted = ", ".join(f"{k} = {v:.4g} +- {self.std_errors[k]:.2g}" for k, v in self.params.items())
-        ax.set_title(fitted, fontsize=8)
+        ax.set_title(f"{self.headline}\n{fitted}", fontsize=8,
+                     color="black" if self.converged and all(self.identifiable.values()) else "red")
         ax.legend(fontsize=8)
         fig.tight_layout()
         path = pathlib.Path(path)
@@ -440,6 +466,9 @@ def calibrate(measurements, aircraft: Aircraft | None = None, soil_model: str | 
     import optax
     import pandas as pd
 
+    max_iterations = check_int_option("max_iterations", max_iterations, 0, 100_000)
+    memory_size = check_int_option("memory_size", memory_size, 1, 1000)
+    check_eager("tolerance", as_float("tolerance", tolerance), Range(0.0, 1.0))
     frame = load_measurements(measurements)
     if soil_model is None:
         column = frame["soil_model"].dropna().unique() if "soil_model" in frame.columns else []
@@ -498,8 +527,10 @@ def calibrate(measurements, aircraft: Aircraft | None = None, soil_model: str | 
     converged, message = False, f"stopped after max_iterations = {max_iterations}"
     if not np.isfinite(value):
         failed = np.flatnonzero(~np.isfinite(r))
+        code = int(status[failed[0]])
+        why = status_message(code) if code != 0 else "the aircraft cannot take off (a(V) <= 0 before lift-off)"
         message = (f"loss is not finite at the start: {len(failed)} run(s) have no ground roll on the initial "
-                   f"soil, first row {int(failed[0])} ({status_message(int(status[failed[0]]))})")
+                   f"soil, first row {int(failed[0])} ({why})")
     solver = optax.scale_by_lbfgs(memory_size=memory_size)
     precondition = jax.jit(solver.update)
     state = solver.init(jnp.asarray(u))
@@ -542,24 +573,42 @@ def calibrate(measurements, aircraft: Aircraft | None = None, soil_model: str | 
     scaled = jtj / np.outer(scale, scale)
     eig, vec = np.linalg.eigh(scaled)
     cond = float(eig.max() / max(eig.min(), 1e-300))
-    dof = max(len(r) - len(params), 1)
-    s2 = float(np.sum(W * r * r) / dof)
-    identifiable = {p: True for p in params}
+    dof = len(r) - len(params)
+    # No residual degrees of freedom (as many runs as parameters): no error estimate is possible.
+    s2 = float(np.sum(W * r * r) / dof) if dof > 0 else math.nan
+    identifiable = {p: dof > 0 for p in params}
+    reasons = [] if dof > 0 else [f"{len(r)} run(s) for {len(params)} parameter(s): no error estimate"]
+    singular = set()
     if cond > IDENTIFIABILITY_CONDITION or not np.all(np.isfinite(jtj)):
         weak = vec[:, np.argmin(eig)]
-        for i, p in enumerate(params):
-            if abs(weak[i]) > 0.1:
-                identifiable[p] = False
-        bad = [p for p, ok in identifiable.items() if not ok]
-        warnings.warn(f"calibrate: {bad} not identifiable from these runs (condition number of J^T W J = "
-                      f"{cond:.3g}); their values and standard errors are not to be trusted", stacklevel=2)
+        singular = {p for i, p in enumerate(params) if abs(weak[i]) > 0.1}
+        reasons.append(f"condition number of J^T W J = {cond:.3g} (> {IDENTIFIABILITY_CONDITION:g})")
     cov_scaled = np.linalg.pinv(scaled)
     cov_u = s2 * cov_scaled / np.outer(scale, scale)
     dpdu = np.array([_dforward(k, u_np[i]) for i, k in enumerate(kinds)])
     cov_p = cov_u * np.outer(dpdu, dpdu)
     sd = np.sqrt(np.maximum(np.diag(cov_p), 0.0))
-    std_errors = {p: (float(sd[i]) if identifiable[p] else math.nan) for i, p in enumerate(params)}
     corr = cov_p / np.outer(np.maximum(sd, 1e-300), np.maximum(sd, 1e-300))
+    for i, p in enumerate(params):
+        rel = sd[i] / abs(values[p]) if values[p] != 0 else math.inf
+        if rel > IDENTIFIABILITY_RELATIVE_ERROR:
+            identifiable[p] = False
+            reasons.append(f"{p}: standard error {rel:.0%} of its value (> {IDENTIFIABILITY_RELATIVE_ERROR:.0%})")
+    correlated = [(p, params[j], float(corr[i, j])) for i, p in enumerate(params) for j in range(i + 1, len(params))
+                  if abs(corr[i, j]) > IDENTIFIABILITY_CORRELATION]
+    for p in singular:
+        identifiable[p] = False
+    std_errors = {p: (float(sd[i]) if p not in singular else math.nan) for i, p in enumerate(params)}
+    if not all(identifiable.values()):
+        bad = [p for p, ok in identifiable.items() if not ok]
+        warnings.warn(f"calibrate: {bad} not identifiable from these runs ({'; '.join(reasons)}); their values "
+                      "and standard errors are not to be trusted", stacklevel=2)
+    if correlated:
+        # The data pin down a combination better than the parts: say so, although with small
+        # standard errors (noise-free or plentiful runs) each part is still determined.
+        pairs = "; ".join(f"{a} and {b} at {r:+.4f}" for a, b, r in correlated)
+        warnings.warn(f"calibrate: strongly correlated estimates (|r| > {IDENTIFIABILITY_CORRELATION}): {pairs}; "
+                      "the runs determine their combination better than each one", stacklevel=2)
     table = frame[list(REQUIRED_COLUMNS) + ["weight"]].copy()
     table["predicted_ft"] = (r + 1.0) * frame["ground_roll_ft"].to_numpy()
     table["relative_residual"] = r
@@ -569,4 +618,4 @@ def calibrate(measurements, aircraft: Aircraft | None = None, soil_model: str | 
             float(soil0.recovery_per_s), float(soil0.E_over_eta2_per_s * soil0.E2_psi / soil0.E_psi)):
         soil = replace(soil, recovery_per_s=soil.E_over_eta2_per_s * soil.E2_psi / soil.E_psi)
     return CalibrationResult(values, std_errors, corr, identifiable, cond, soil, pd.DataFrame(table),
-                             history, len(history) - 1, converged, message)
+                             history, len(history) - 1, converged, message, correlated)

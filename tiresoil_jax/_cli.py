@@ -194,6 +194,7 @@ def _cmd_calibrate(args) -> int:
     out.parent.mkdir(parents=True, exist_ok=True)
     fit.to_json(out)
     png = fit.plot(out.with_suffix(".png"))
+    print(fit.headline)
     for name, value in fit.params.items():
         print(f"{name:18s} {value:12.6g} +- {fit.std_errors[name]:.3g}"
               + ("" if fit.identifiable[name] else "   NOT IDENTIFIABLE"))
@@ -203,7 +204,8 @@ def _cmd_calibrate(args) -> int:
     for w in caught:
         print(f"WARNING: {w.message}", file=sys.stderr)
     print(f"wrote {out}\nwrote {png}")
-    return 0 if fit.converged else 1
+    # 1: not converged (max_iterations reached, line search failed); 3: converged but not identifiable
+    return 1 if not fit.converged else (3 if not all(fit.identifiable.values()) else 0)
 
 
 def _compilation_cache() -> str | None:
@@ -240,6 +242,7 @@ def _host_devices(count: int | None) -> int | None:
 
 def _cmd_sweep(args) -> int:
     import time
+    import warnings
 
     from ._sweep import load_config, plot_sweep, summarize_sweep, sweep
 
@@ -251,7 +254,11 @@ def _cmd_sweep(args) -> int:
     _host_devices(args.host_devices)
     _compilation_cache()  # a second run of a sweep skips its compiles
     t0 = time.perf_counter()
-    frame = sweep(cfg, args.out, quiet=args.quiet, max_chunks=args.max_chunks)
+    with warnings.catch_warnings():
+        # Notes (e.g. the part of a Model B grid with no contact equilibrium) print as they arise.
+        warnings.simplefilter("always")
+        warnings.showwarning = lambda message, *_a, **_k: print(f"note: {message}", file=sys.stderr)
+        frame = sweep(cfg, args.out, quiet=args.quiet, max_chunks=args.max_chunks)
     dt = time.perf_counter() - t0
     out = pathlib.Path(args.out)
     pngs = plot_sweep(frame, out) if len(frame) else []

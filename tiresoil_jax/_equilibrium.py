@@ -138,7 +138,9 @@ def _tire_path(r, b, p_i, p_c, dmax, k_c, k_phi, n, rho):
     z0 = jnp.exp(jnp.log(P / k) / n)
     z0_over_r = z0 / r
     flattens = z0_over_r < 1.0
-    z0r_safe = jnp.where(flattens, z0_over_r, 0.5)
+    # Floored well above 0: sqrt'(0) is infinite, Z0 underflows to 0 as n -> 0 on a stiff soil, and
+    # XLA flushes denormals to 0 (so the floor is sqrt(tiny), not tiny: a 1e-154 in rut, float64).
+    z0r_safe = jnp.where(flattens, jnp.maximum(z0_over_r, jnp.sqrt(jnp.finfo(z0_over_r.dtype).tiny)), 0.5)
     s_flat = jnp.where(flattens, 2.0 * jnp.arcsin(jnp.sqrt(0.5 * z0r_safe)), 0.5 * jnp.pi)
     # A flattening arc below the dtype's range (n -> 0 on a stiff soil: Z0 = (P/k)^(1/n)
     # underflows) is floored; the path then starts 1e-154 rad (float64) too deep.
@@ -151,7 +153,9 @@ def _tire_path(r, b, p_i, p_c, dmax, k_c, k_phi, n, rho):
     x_max = jnp.where(flattens, jnp.log1p(sin_max / flat_sin_scale) / (2.0 * n + 1.0), 0.0)
     # F_z(x) <= F_flat e^x on the unflattened branch (convexity, see _path_lower_bound) and
     # F_flat ~ B s_flat P r b, so x_min is below any load the gear solve asks of a tire.
-    x_min = jnp.maximum(jnp.log(1e-9 / (2.0 * flat_sin_scale)) - 2.0, -700.0)
+    # (When F_flat itself is below that, x_min lies on the flattened branch, log F_z ~ log F_flat + c x.)
+    x_raw = jnp.log(1e-9 / (2.0 * flat_sin_scale)) - 2.0
+    x_min = jnp.maximum(jnp.where(x_raw > 0, x_raw / (2.0 * n + 1.0), x_raw), -700.0)
     return _TirePath(r, b, P, k, n, rho, z0, s_flat, flat_sin_scale, x_min, x_max, P * r * b, ok)
 
 
@@ -187,7 +191,8 @@ def _equilibrium_scalar(r, b, p_i, p_c, dmax, k_c, k_phi, n, rho, load, speed):
         return jnp.log(forces(x).vertical_lb) - jnp.log(load_pos)
 
     zero = jnp.zeros_like(x_max)
-    f_flat = forces(zero).vertical_lb
+    # F_flat underflows to 0 when the flattening arc does (n -> 0 on a stiff soil): floor it for the logs.
+    f_flat = jnp.maximum(forces(zero).vertical_lb, scale * jnp.sqrt(jnp.finfo(scale.dtype).tiny))
     capacity = forces(x_max).vertical_lb
     fits = load <= capacity
     in_flat = load_pos > f_flat

@@ -25,6 +25,7 @@ import pathlib
 import sys
 import time
 import tomllib
+import warnings
 
 import jax
 import jax.numpy as jnp
@@ -367,6 +368,35 @@ def _write_atomic(path: pathlib.Path, write):
     os.replace(tmp, path)
 
 
+def table_gaps(tables, cbr) -> list[str]:
+    """What part of a sweep's Model B grid cannot be computed, and why: one line per soil, tire and inflation.
+
+    A failed table node is a contact solve with no equilibrium (the tire cannot carry that load
+    on that soil at that speed). Cases whose bracketing cell holds such a node are OUT_OF_TABLE;
+    this says where, before any case runs.
+    """
+    notes = []
+    for k, c in enumerate(cbr):
+        for tire, table in (("nose", tables.nose), ("main", tables.main)):
+            bad = np.asarray(table.bad)[k] > 0  # (speed, load, inflation)
+            if not bad.any():
+                continue
+            loads = np.exp(np.asarray(table.log_load_nodes)[k])
+            ratios = np.asarray(table.speed_ratio_nodes)[k]
+            v_s = float(np.asarray(table.shear_wave_speed_kt)[k])
+            for j, p in enumerate(np.asarray(table.inflation_nodes_psi)[k]):
+                sub = bad[:, :, j]
+                if not sub.any():
+                    continue
+                first_load = loads[np.argmax(sub.any(axis=0))]
+                speeds = ratios[sub.any(axis=1)] * v_s
+                notes.append(f"CBR {c:g}, {tire} tire at {p:g} psi: no contact equilibrium (the contact solve "
+                             f"fails: the tire overloads on this soil) at {int(sub.sum())} of {sub.size} grid "
+                             f"nodes, from {first_load:,.0f} lb per tire, at {speeds.min():.0f}-{speeds.max():.0f} "
+                             "kt; the cases that need those nodes are OUT_OF_TABLE")
+    return notes
+
+
 def _input_fingerprint(cfg: dict) -> dict:
     """SHA-256 of every input file a sweep reads (each aircraft's TOML), keyed by the config's name for it.
 
@@ -503,6 +533,8 @@ def sweep(config=None, out_dir=None, *, quiet: bool = True, max_chunks: int | No
                 tables[ac_name] = gear_tables(aircraft[ac_name], [soil_from_cbr(c) for c in cbr],
                                               gross_weight_lb=cfg["gross_weight_lb"],
                                               inflation_psi=cfg["inflation_psi"])
+                for note in table_gaps(tables[ac_name], cbr):
+                    warnings.warn(f"sweep: {ac_name}: {note}", stacklevel=2)
             index = np.searchsorted(np.asarray(cbr), chunk["cbr"].to_numpy())
         cols = run_chunk(aircraft[ac_name], op, model, chunk, soil_index=index, tables=tables.get(ac_name),
                          mesh=mesh, padded_size=padded[plan[i][0]])
