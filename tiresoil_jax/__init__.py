@@ -78,7 +78,15 @@ from ._strength import (
     soil_from_cbr,
     thickness_from_cone_index,
 )
-from ._sweep import DEFAULT_SWEEP, SweepConfigError, SweepOutputError, load_config, read_sweep, summarize_sweep, sweep
+from ._sweep import (
+    DEFAULT_SWEEP,
+    SweepConfigError,
+    SweepOutputError,
+    load_config,
+    read_sweep,
+    summarize_sweep,
+    sweep,
+)
 from ._units import dynamic_pressure_psi
 from ._version import __version__
 
@@ -145,8 +153,8 @@ __all__ = [
     "soil_profile_in",
     "static_forces",
     "status_message",
-    "surface_compliance",
     "summarize_sweep",
+    "surface_compliance",
     "sweep",
     "synthetic_measurements",
     "takeoff_ground_roll",

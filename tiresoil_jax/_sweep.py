@@ -424,13 +424,14 @@ def _part_ok(path: pathlib.Path, record: dict | None) -> bool:
     """A finished part is trusted only if the manifest recorded it and its size, checksum and rows agree."""
     if record is None or not path.is_file():
         return False
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
     try:
         if path.stat().st_size != record["bytes"] or _file_sha256(path) != record["sha256"]:
             return False
-        import pyarrow.parquet as pq
-
         return pq.ParquetFile(path).metadata.num_rows == record["rows"]
-    except (OSError, KeyError, ValueError, TypeError, Exception):  # pyarrow raises its own error types
+    except (OSError, KeyError, ValueError, TypeError, pa.ArrowException):
         return False
 
 
