@@ -19,7 +19,6 @@ ArrayLike = Any
 # file loader (errors naming file, section and key), the ground rolls' eager errors
 # ("aircraft.<field>") and their in-jit INVALID_INPUT status. The upper bounds are the
 # widest a transport aircraft's data can sensibly take; they catch unit mistakes.
-_POS = Range(0.0, lower_open=True)
 _SCHEMA = {
     ("aero", "wing_area_ft2"): ("wing_area_ft2", Range(0.0, 1e5, lower_open=True)),
     ("aero", "mean_chord_ft"): ("mean_chord_ft", Range(0.0, 200.0, lower_open=True)),

@@ -249,8 +249,6 @@ def _cmd_sweep(args) -> int:
     cfg = load_config(args.config)  # fails on a bad config before anything is computed
     if args.chunk_size is not None:
         cfg = load_config({**cfg, "run": {**cfg["run"], "chunk_size": args.chunk_size}})
-    if args.max_chunks is not None and args.max_chunks < 0:
-        raise ValueError(f"--max-chunks = {args.max_chunks} must be >= 0")
     _host_devices(args.host_devices)
     _compilation_cache()  # a second run of a sweep skips its compiles
     t0 = time.perf_counter()

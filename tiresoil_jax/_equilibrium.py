@@ -66,8 +66,8 @@ def check_bekker_soil(soil_leaves, widths_in=()) -> None:
 
     ``widths_in``: footprint widths the soil will meet; k_phi + k_c / b must be > 0 for each.
     """
-    names = ("soil.k_c", "soil.k_phi", "soil.n", "soil.density_slug_ft3")
-    for name, value in zip(names, soil_leaves):
+    names = tuple(f for f in _FIELDS if f.startswith("soil."))  # k_c, k_phi, n, density: BekkerSoil's order
+    for name, value in zip(names, soil_leaves, strict=True):
         check_eager(name, value, _RULES[name])
     for b in widths_in:
         check_eager("soil.k_phi + soil.k_c / width_in", soil_leaves[1] + soil_leaves[0] / jnp.asarray(b, float),

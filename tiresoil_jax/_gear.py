@@ -126,10 +126,15 @@ def _moment(gears, frame, wheelbase, h_cg, nose_load, drag_per_tire):
     return wheelbase * nose_load + frame.moment0 - h_cg * jnp.sum(gears.drag_tires * drag_per_tire)
 
 
+def _gear_forces(gears, q, x):
+    """Soil forces of the nose and main tire at path states x (2,)."""
+    return jax.vmap(_path_forces, in_axes=(0, None, 0))(gears.path, q, x)
+
+
 def _forces_and_slopes(gears, q, x):
     """Soil forces of both tires and their derivatives along the path, (2,) each."""
     def forces(x):
-        return jax.vmap(_path_forces, in_axes=(0, None, 0))(gears.path, q, x)
+        return _gear_forces(gears, q, x)
 
     f, df = jax.jvp(forces, (x,), (jnp.ones_like(x),))
     return f, df
@@ -143,7 +148,7 @@ def _residual(gears, frame, q, wheelbase, h_cg, u, unloaded):
     stops pretending it balances.
     """
     x, nose_load = u[:2], u[2]
-    f = jax.vmap(_path_forces, in_axes=(0, None, 0))(gears.path, q, x)
+    f = _gear_forces(gears, q, x)
     r_tires = jnp.log(f.vertical_lb) - jnp.log(_tire_loads(gears, frame, nose_load))
     w1 = jnp.maximum(frame.on_wheels, 1.0)
     moment = _moment(gears, frame, wheelbase, h_cg, nose_load, f.drag_lb)
@@ -188,7 +193,7 @@ def _newton(gears, frame, q, wheelbase, h_cg, u0):
     x_lo, x_max = gears.path.x_min, gears.path.x_max
     step_tol, res_tol = _tolerances(u0.dtype)
     w_on = frame.on_wheels
-    cap_per_tire = jax.vmap(_path_forces, in_axes=(0, None, 0))(gears.path, q, x_max).vertical_lb
+    cap_per_tire = _gear_forces(gears, q, x_max).vertical_lb
     capacity = cap_per_tire * gears.tires
     n_hi = jnp.minimum(w_on, capacity[0])
     n_lo = jnp.maximum(0.0, w_on - capacity[1])
@@ -237,8 +242,9 @@ def _newton(gears, frame, q, wheelbase, h_cg, u0):
         x_l, f_l = jnp.where(reset_l, x_lo, x_l), jnp.where(reset_l, zero, f_l)
         x_u, f_u = jnp.where(reset_u, x_max, x_u), jnp.where(reset_u, cap_per_tire, f_u)
         width = x_u - x_l
-        frac = jnp.where(f_l > 0, jnp.log(loads_new / jnp.where(f_l > 0, f_l, 1.0))
-                         / jnp.log(jnp.maximum(f_u / jnp.where(f_l > 0, f_l, 1.0), 1.0 + 1e-12)), 0.5)
+        f_l_safe = jnp.where(f_l > 0, f_l, 1.0)
+        frac = jnp.where(f_l > 0, jnp.log(loads_new / f_l_safe) / jnp.log(jnp.maximum(f_u / f_l_safe, 1.0 + 1e-12)),
+                         0.5)
         secant = x_l + jnp.clip(jnp.where(jnp.isfinite(frac), frac, 0.5), 0.05, 0.95) * width
         # Round-off at a converged point can put the step an ulp outside: only a real
         # overshoot (a Newton step across a kink) falls back to the secant point.
@@ -318,7 +324,7 @@ def _state(gears, frame, q, weight_lb, thrust, u, unloaded, overloaded) -> GearS
         drags = sinks = jnp.stack([zero, zero])
         status = Status.OK
     else:
-        f = jax.vmap(_path_forces, in_axes=(0, None, 0))(gears.path, q, u[:2])
+        f = _gear_forces(gears, q, u[:2])
         p = gears.path
         theta, dtheta = jax.vmap(_path_state)(u[:2], p)
         drags = gears.drag_tires * f.drag_lb

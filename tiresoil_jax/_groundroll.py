@@ -22,7 +22,6 @@ import numpy as np
 
 from ._aircraft import Aircraft, aircraft_valid_mask, check_aircraft, load_aircraft
 from ._atmosphere import ALTITUDE_RANGE, isa
-from ._contact import check_viscoelastic_soil
 from ._equilibrium import check_bekker_soil
 from ._gear import G_FT_S2, _cold_start, _gear_step, _gears, _table_gears, thrust_lbf
 from ._layer import ViscoelasticSoil
@@ -166,7 +165,7 @@ def _takeoff_scalar(ac, gears, weight, altitude, v_lof, slope, speed_nodes, lag_
     a1, v1 = a_grid[first], v_grid[first]
     stall = jnp.where(first > 0, v0 + a0 * (v1 - v0) / jnp.where(a0 != a1, a0 - a1, 1.0), 0.0)
     status = _first_failure(states.status)
-    return _masked(GroundRoll(
+    return GroundRoll(  # masked by the caller (_masked)
         distance_ft=jnp.where(can, distance, jnp.inf),
         time_s=jnp.where(can, time, jnp.inf),
         can_take_off=can,
@@ -176,7 +175,7 @@ def _takeoff_scalar(ac, gears, weight, altitude, v_lof, slope, speed_nodes, lag_
         min_accel_g=jnp.minimum(jnp.min(a_grid), jnp.min(a_nodes)) / G_FT_S2,
         marginal=jnp.asarray(False),
         status=status,
-    ))
+    )
 
 
 def _landing_scalar(ac, gears, weight, altitude, v_td, slope, speed_nodes, lag_steps):
@@ -246,7 +245,7 @@ def _landing_scalar(ac, gears, weight, altitude, v_td, slope, speed_nodes, lag_s
     finite = decelerates | stopped_in_lag
     # Deceleration of the final (braked, reversed) phase; the lag phases coast by design.
     min_decel = jnp.where(stopped_in_lag, jnp.inf, jnp.minimum(jnp.min(-a), jnp.min(-a_nodes[1:])))
-    return _masked(GroundRoll(
+    return GroundRoll(  # masked by the caller (_masked)
         distance_ft=jnp.where(finite, distance, jnp.inf),
         time_s=jnp.where(finite, time, jnp.inf),
         can_take_off=jnp.asarray(True),
@@ -256,7 +255,7 @@ def _landing_scalar(ac, gears, weight, altitude, v_td, slope, speed_nodes, lag_s
         min_accel_g=min_decel / G_FT_S2,
         marginal=jnp.asarray(False),
         status=status,
-    ))
+    )
 
 
 _OPERATION_RULES = {
@@ -353,9 +352,7 @@ def _ground_roll(landing, aircraft, soil, gross_weight_lb, altitude_ft, speed_kt
             if not is_concrete(inputs[0], inputs[3]):
                 raise TypeError("with a ViscoelasticSoil the weights and inflations must be concrete (they size "
                                 "the force tables); build them with gear_tables() and pass those instead")
-            if is_concrete(soil):
-                # Always: the tables are built here, from this soil, whatever on_error says.
-                check_viscoelastic_soil(soil)
+            # gear_tables checks the soil (always: the tables are built from it, whatever on_error says).
             soil = gear_tables(aircraft, soil, gross_weight_lb=inputs[0], inflation_psi=inputs[3])
         kind, soil_leaves = "table", (jnp.zeros((), float),)
         tables = (soil.nose, soil.main)

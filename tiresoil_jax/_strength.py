@@ -31,6 +31,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from ._contact import check_viscoelastic_soil
 from ._layer import PI_SOIL_STRENGTH, VISCOELASTIC_SOILS, ViscoelasticSoil, _vbar_one
 from ._pytree import replace
 from ._validate import POSITIVE, Range, as_float, check_eager, is_concrete
@@ -85,8 +86,6 @@ def disc_compliance_in_per_psi(soil: ViscoelasticSoil, radius_in):
 
 def _check_soil(soil):
     """Eager field checks of a concrete Model B soil (traced soils are the caller's to validate)."""
-    from ._contact import check_viscoelastic_soil  # _contact builds on _layer, as this module does
-
     if is_concrete(soil):
         check_viscoelastic_soil(soil)
 

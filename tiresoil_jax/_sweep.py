@@ -249,16 +249,15 @@ def case_rows(cfg: dict, start: int = 0, stop: int | None = None) -> pd.DataFram
     axes = _axes(cfg)
     stop = case_count(cfg) if stop is None else stop
     ids = np.arange(start, stop, dtype=np.int64)
-    idx = np.unravel_index(ids, [len(a) for a in axes]) if len(ids) else [ids] * len(axes)
-    pick = lambda axis, i: np.asarray(axes[axis], dtype=object)[i] if len(ids) else np.array([], dtype=object)
-    soils = axes[2]
+    idx = np.unravel_index(ids, [len(a) for a in axes])
+    models, names, cbrs = zip(*axes[2])
     frame = pd.DataFrame({
         "case_id": ids,
-        "aircraft": pick(0, idx[0]).astype(str),
-        "operation": pick(1, idx[1]).astype(str),
-        "soil_model": np.array([soils[i][0] for i in idx[2]], dtype=object).astype(str),
-        "soil": np.array([soils[i][1] for i in idx[2]], dtype=object).astype(str),
-        "cbr": np.array([soils[i][2] for i in idx[2]], dtype=float),
+        "aircraft": np.asarray(axes[0], dtype=str)[idx[0]],
+        "operation": np.asarray(axes[1], dtype=str)[idx[1]],
+        "soil_model": np.asarray(models, dtype=str)[idx[2]],
+        "soil": np.asarray(names, dtype=str)[idx[2]],
+        "cbr": np.asarray(cbrs, dtype=float)[idx[2]],
         "gross_weight_lb": np.asarray(axes[3], float)[idx[3]],
         "altitude_ft": np.asarray(axes[4], float)[idx[4]],
         "inflation_psi": np.asarray(axes[5], float)[idx[5]],
@@ -551,7 +550,8 @@ def sweep(config=None, out_dir=None, *, quiet: bool = True, max_chunks: int | No
         progress.update(b - a)
     progress.close()
     if out_dir is not None:
-        return read_sweep(out_dir)
+        # Every recorded part was verified at the start of this run or written by it: no second checksum pass.
+        return _read_parts(pathlib.Path(out_dir), {int(i): r for i, r in manifest["parts"].items()}, verify=False)
     return pd.concat([results[i] for i in sorted(results)], ignore_index=True) if results else case_rows(cfg, 0, 0)
 
 
@@ -565,9 +565,13 @@ def read_sweep(out_dir) -> pd.DataFrame:
         records = json.loads((out / "manifest.json").read_text()).get("parts", {})
     except (OSError, ValueError):
         return pd.DataFrame()
-    paths = [out / "cases" / f"part-{int(i):05d}.parquet" for i in sorted(records, key=int)]
-    frames = [pd.read_parquet(p, engine="pyarrow") for p, i in zip(paths, sorted(records, key=int))
-              if _part_ok(p, records[i])]
+    return _read_parts(out, {int(i): r for i, r in records.items()}, verify=True)
+
+
+def _read_parts(out: pathlib.Path, records: dict, *, verify: bool) -> pd.DataFrame:
+    """The parts of ``records`` (chunk -> manifest record) as one frame; ``verify`` re-checks each first."""
+    paths = {i: out / "cases" / f"part-{i:05d}.parquet" for i in sorted(records)}
+    frames = [pd.read_parquet(p, engine="pyarrow") for i, p in paths.items() if not verify or _part_ok(p, records[i])]
     if not frames:
         return pd.DataFrame()
     return pd.concat(frames, ignore_index=True).sort_values("case_id", ignore_index=True)
@@ -592,11 +596,12 @@ def summarize_sweep(frame: pd.DataFrame) -> pd.DataFrame:
                      cannot_take_off=("_grounded", "sum"), marginal=("_marginal", "sum"),
                      overload=("_overload", "sum"), out_of_table=("_out_of_table", "sum"),
                      not_converged=("_not_converged", "sum"), invalid=("_invalid_input", "sum"))
+    out = out.astype("Int64")
+    landing = out.index.get_level_values("operation") == "landing"
+    out.loc[landing, ["takes_off", "cannot_take_off"]] = pd.NA  # not a landing's question
     finite = f[f["_ok"] & np.isfinite(f["distance_ft"])]
     out["median_ok_ft"] = finite.groupby(["operation", "soil"], sort=False)["distance_ft"].median()
-    landing = out.index.get_level_values("operation") == "landing"
-    out.loc[landing, ["takes_off", "cannot_take_off"]] = -1  # not a landing's question
-    return out.astype({c: int for c in out.columns if c != "median_ok_ft"}).replace(-1, pd.NA)
+    return out
 
 
 def plot_sweep(frame: pd.DataFrame, out_dir) -> list[pathlib.Path]:

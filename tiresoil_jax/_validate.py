@@ -71,7 +71,7 @@ def as_float(name: str, value):
 
 
 def check_int_option(name: str, value, lower: int, upper: int) -> int:
-    """A static integer option in [lower, upper], or a ValueError naming it."""
+    """A static integer option in [lower, upper]: a TypeError (not an integer) or ValueError naming it."""
     if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
         raise TypeError(f"{name} = {value!r} must be an integer in [{lower}, {upper}]")
     if not lower <= int(value) <= upper:
