@@ -193,3 +193,59 @@ def test_takeoff_on_sand_matches_the_independent_scipy_roll(ac, sand):
     assert got == pytest.approx(want, rel=1e-3)
     hard = float(ts.takeoff_ground_roll(ac, None, 120e3, 2000.0, 90.0, 60.0).distance_ft)
     assert got > 1.05 * hard  # the comparison is about soil, not only the airframe
+
+
+def test_nested_fallback_agrees_with_joint_newton(ac):
+    """The straggler path (nested solve in N) lands where joint Newton does, from a poor start."""
+    from tiresoil_jax import _gear as g
+    from tiresoil_jax._units import dynamic_pressure_psi
+
+    rng = np.random.default_rng(7)
+    m = 24
+    soils = ts.BekkerSoil(rng.uniform(0, 50, m), 10 ** rng.uniform(0, 4, m), rng.uniform(0.2, 1.8, m),
+                          rng.uniform(2.5, 4.0, m))
+    weight, speed = rng.uniform(60e3, 155e3, m), rng.uniform(0.0, 90.0, m)
+    braking = rng.uniform(size=m) < 0.5
+    friction = jnp.where(braking, ac.brake_effectiveness * ac.mu_braking, ac.mu_rolling)
+    thrust = jnp.where(braking, 0.0, ts.thrust_lbf(ac, speed, 1.0))
+
+    def both(soil, w, v, mu, t):
+        gears = g._gears(ac, soil, 70.0, True)
+        frame = g._airframe(ac, w, v, 1.0, mu, t, 0.0)
+        q = dynamic_pressure_psi(gears.path.rho[0], v)
+        u0 = g._cold_start(ac, w, v, 1.0, mu, t, 0.0)
+        u_j, unl_j, ovl_j, conv_j, bounds, _ = g._newton(gears, frame, q, ac.wheelbase_ft, ac.cg_height_ft, u0)
+        # A poor start: both tires at the start of their paths, the nose unloaded.
+        bad = jnp.stack([gears.path.x_min[0], gears.path.x_min[1], 0.0])
+        f_bad = g._gear_forces(gears, q, bad[:2])
+        u_n, unl_n, ovl_n, conv_n, f_n = g._nested(gears, frame, q, ac.wheelbase_ft, ac.cg_height_ft, bad, f_bad,
+                                                   bounds, jnp.asarray(True))
+        # The forces it hands back are those at its answer.
+        f_check = g._gear_forces(gears, q, u_n[:2])
+        conv_n = conv_n & jnp.allclose(f_n.drag_lb, f_check.drag_lb, rtol=1e-12)
+        return u_j, conv_j & ~jnp.any(ovl_j), u_n, conv_n & ~jnp.any(ovl_n), frame.on_wheels
+
+    u_j, ok_j, u_n, ok_n, w_on = jax.jit(jax.vmap(both))(soils, weight, speed, friction, thrust)
+    ok_j, ok_n = np.asarray(ok_j), np.asarray(ok_n)
+    assert ok_j.sum() >= m // 2  # most cases are ordinary splits
+    np.testing.assert_array_equal(ok_n[ok_j], True)
+    np.testing.assert_allclose(np.asarray(u_n[:, 2])[ok_j], np.asarray(u_j[:, 2])[ok_j],
+                               rtol=1e-7, atol=1e-7 * float(np.max(w_on)))
+    np.testing.assert_allclose(np.asarray(u_n[:, :2])[ok_j], np.asarray(u_j[:, :2])[ok_j], atol=1e-6)
+
+
+def test_landing_that_needs_the_fallback_is_ok_and_differentiable(ac):
+    """dry_sand, 120,000 lb, 100 psi: joint Newton ran out of steps at touchdown (NOT_CONVERGED before)."""
+    dry = ts.bekker_soil("dry_sand")
+
+    def dist(k_phi):
+        soil = ts.replace(dry, k_phi=k_phi)
+        return ts.landing_ground_roll(ac, soil, 120e3, 0.0, 90.0, 100.0, on_error="status")
+
+    out = dist(dry.k_phi)
+    assert int(out.status) == 0 and np.isfinite(float(out.distance_ft))
+    grad = jax.grad(lambda k: dist(k).distance_ft)(dry.k_phi)
+    h = 1e-4 * dry.k_phi
+    fd = (float(dist(dry.k_phi + h).distance_ft) - float(dist(dry.k_phi - h).distance_ft)) / (2 * h)
+    assert np.isfinite(float(grad))
+    np.testing.assert_allclose(float(grad), fd, rtol=1e-4)

@@ -70,11 +70,12 @@ def test_bundled_bekker_presets_never_report_not_converged():
     w = jnp.array([60e3, 120e3, 155e3])[:, None]
     p = jnp.array([40.0, 60.0, 85.0, 100.0])[None, :]
     for name in ts.BEKKER_SOILS:
-        out = ts.takeoff_ground_roll(AC, ts.bekker_soil(name), w, 0.0, 95.0, p, on_error="status")
-        status = np.asarray(out.status)
-        assert not np.any(status == Status.NOT_CONVERGED), (name, status)
-        ok = status == Status.OK
-        assert np.all(np.isfinite(np.asarray(out.distance_ft))[ok] | ~np.asarray(out.can_take_off)[ok])
+        for fn, v in ((ts.takeoff_ground_roll, 95.0), (ts.landing_ground_roll, 90.0)):
+            out = fn(AC, ts.bekker_soil(name), w, 0.0, v, p, on_error="status")
+            status = np.asarray(out.status)
+            assert not np.any(status == Status.NOT_CONVERGED), (name, fn.__name__, status)
+            ok = status == Status.OK
+            assert np.all(np.isfinite(np.asarray(out.distance_ft))[ok] | ~np.asarray(out.can_take_off)[ok])
     clay = ts.takeoff_ground_roll(AC, ts.bekker_soil("heavy_clay_25"), w, 0.0, 95.0, p)
     # a stiff clay barely ruts: soil drag only adds to the hard runway's roll, by a few percent
     hard = ts.takeoff_ground_roll(AC, None, w, 0.0, 95.0, p)
@@ -82,7 +83,8 @@ def test_bundled_bekker_presets_never_report_not_converged():
     np.testing.assert_allclose(clay.distance_ft, hard.distance_ft, rtol=5e-2)
 
 
-def test_random_valid_bekker_soils_converge_in_takeoffs():
+@pytest.mark.parametrize("fn, v", [(ts.takeoff_ground_roll, 95.0), (ts.landing_ground_roll, 90.0)])
+def test_random_valid_bekker_soils_never_report_not_converged(fn, v):
     """Item 3: random soils over k_phi in [1, 1e4], n in [0.2, 1.8], k_c in [0, 50] (fixed seed)."""
     rng = np.random.default_rng(20261216)
     m = 60
@@ -90,9 +92,9 @@ def test_random_valid_bekker_soils_converge_in_takeoffs():
                          rng.uniform(0.2, 1.8, m)[:, None, None], rng.uniform(2.5, 4.0, m)[:, None, None])
     w = jnp.array([60e3, 155e3])[None, :, None]
     p = jnp.array([40.0, 70.0, 100.0])[None, None, :]
-    out = ts.takeoff_ground_roll(AC, soil, w, 0.0, 95.0, p, on_error="status")
+    out = fn(AC, soil, w, 0.0, v, p, on_error="status")
     status = np.asarray(out.status)
-    assert np.mean(status == Status.NOT_CONVERGED) <= 0.01, np.unique(status, return_counts=True)
+    assert not np.any(status == Status.NOT_CONVERGED), np.unique(status, return_counts=True)
     ok = status == Status.OK
     d = np.asarray(out.distance_ft)[ok]
     assert np.all((d > 0) | ~np.isfinite(d)) and not np.any(np.isnan(d))
@@ -256,4 +258,4 @@ def test_ground_rolls_random_valid_inputs(seed):
         assert not np.any(np.isnan(d[ok])), fn.__name__
         assert np.all(d[ok] > 0)
         assert np.all(np.isnan(d[~ok]))
-        assert np.mean(status == Status.NOT_CONVERGED) <= 0.1, (fn.__name__, status)
+        assert not np.any(status == Status.NOT_CONVERGED), (fn.__name__, status)

@@ -170,6 +170,39 @@ def _path_lower_bound(path: _TirePath, f_flat, load):
     return jnp.maximum(jnp.log(load / f_flat) - 1.0, -700.0)
 
 
+def _load_root(path: _TirePath, q, load, capacity):
+    """Path state x in [x_min, x_max] whose F_z is ``load`` [lb] (> 0), at dynamic pressure q [psi].
+
+    ``capacity`` = F_z(x_max); a load above it returns x_max. Safeguarded Newton on
+    log F_z (``monotone_root``: gradients by the implicit function theorem), from a
+    log-linear first guess on the branch the load falls on.
+    """
+    eps = jnp.finfo(path.scale.dtype).eps
+
+    def residual(x):
+        return jnp.log(_path_forces(path, q, x).vertical_lb) - jnp.log(load)
+
+    zero = jnp.zeros_like(path.x_max)
+    # F_flat underflows to 0 when the flattening arc does (n -> 0 on a stiff soil): floor it for the logs.
+    f_flat = jnp.maximum(_path_forces(path, q, zero).vertical_lb,
+                         path.scale * jnp.sqrt(jnp.finfo(path.scale.dtype).tiny))
+    in_flat = load > f_flat
+    log_ratio = jnp.log(load / f_flat)
+    # F_z(s_flat e^x) <= F_flat e^x (F_z is convex in dtheta from 0), so x = log(L/F_flat) - 1 brackets.
+    lo = jnp.where(in_flat, zero, _path_lower_bound(path, f_flat, load))
+    hi = jnp.where(in_flat, path.x_max, zero)
+    # On the flattened branch log F_z is close to linear in x (see _path_state).
+    x0_flat = log_ratio / jnp.log(jnp.maximum(capacity / f_flat, 1.0 + eps)) * path.x_max
+    x0 = jnp.clip(jnp.where(in_flat, x0_flat, log_ratio / (2.0 * path.n + 1.0)), lo, hi)
+    # Tolerances at the round-off floor of log F_z (a stricter one would only spin
+    # the batched loop to max_steps on the cases that cannot reach it).
+    x = monotone_root(
+        residual, lo, hi, x0, xtol=64 * eps * (1.0 + jnp.abs(x0)), ftol=1024 * eps, max_steps=_MAX_NEWTON_STEPS,
+        sign_lo=-1.0,  # F_z(lo) <= load by construction of the bracket
+    )
+    return jnp.where(load >= capacity, path.x_max, x)
+
+
 def _equilibrium_scalar(r, b, p_i, p_c, dmax, k_c, k_phi, n, rho, load, speed):
     path = _tire_path(r, b, p_i, p_c, dmax, k_c, k_phi, n, rho)
     ok = path.ok & valid_mask([(load, _RULES["load_lb"]), (speed, _RULES["speed_kt"])])
@@ -187,28 +220,9 @@ def _equilibrium_scalar(r, b, p_i, p_c, dmax, k_c, k_phi, n, rho, load, speed):
     def forces(x):
         return _path_forces(path, q, x)
 
-    def residual(x):
-        return jnp.log(forces(x).vertical_lb) - jnp.log(load_pos)
-
-    zero = jnp.zeros_like(x_max)
-    # F_flat underflows to 0 when the flattening arc does (n -> 0 on a stiff soil): floor it for the logs.
-    f_flat = jnp.maximum(forces(zero).vertical_lb, scale * jnp.sqrt(jnp.finfo(scale.dtype).tiny))
     capacity = forces(x_max).vertical_lb
     fits = load <= capacity
-    in_flat = load_pos > f_flat
-    log_ratio = jnp.log(load_pos / f_flat)
-    # F_z(s_flat e^x) <= F_flat e^x (F_z is convex in dtheta from 0), so x = log(L/F_flat) - 1 brackets.
-    lo = jnp.where(in_flat, zero, _path_lower_bound(path, f_flat, load_pos))
-    hi = jnp.where(in_flat, x_max, zero)
-    # On the flattened branch log F_z is close to linear in x (see _path_state).
-    x0_flat = jnp.log(load_pos / f_flat) / jnp.log(jnp.maximum(capacity / f_flat, 1.0 + eps)) * x_max
-    x0 = jnp.clip(jnp.where(in_flat, x0_flat, log_ratio / (2.0 * n + 1.0)), lo, hi)
-    # Tolerances at the round-off floor of log F_z (a stricter one would only spin
-    # the batched loop to max_steps on the cases that cannot reach it).
-    x = monotone_root(
-        residual, lo, hi, x0, xtol=64 * eps * (1.0 + jnp.abs(x0)), ftol=1024 * eps, max_steps=_MAX_NEWTON_STEPS,
-        sign_lo=-1.0,  # F_z(lo) <= load by construction of the bracket
-    )
+    x = _load_root(path, q, load_pos, capacity)
 
     out = forces(x)
     theta, dtheta = _path_state(x, path)

@@ -13,7 +13,9 @@ only to N), differentiated by the implicit function theorem. One Newton step
 costs one force evaluation (with its tangent) per tire; a solve warm-started
 from the neighbouring speed of a ground roll takes 2-3 steps. The nested
 alternative -- a root-find in N whose every residual runs two tire root-finds --
-costs about twenty times more.
+costs about twenty times more, and is what finishes the few lanes (about 1 in
+10^3 solves on random soils: a heavy braked touchdown, the nose near its
+capacity) where joint Newton runs out of steps (``_nested``).
 """
 
 from __future__ import annotations
@@ -36,6 +38,7 @@ from ._units import FT_S_PER_KNOT, dynamic_pressure_psi
 G_FT_S2 = 32.174049  # standard gravity [ft/s^2]
 _MAX_STEPS = 40  # force evaluations of one gear solve (accepted steps and halvings)
 _MAX_HALVINGS = 5  # rejected trials before a step is taken regardless
+_MAX_NESTED = 160  # force evaluations of the nested fallback (about 10 values of N, a few tire steps each)
 
 
 class GearState(NamedTuple):
@@ -198,6 +201,9 @@ def _newton(gears, frame, q, wheelbase, h_cg, u0):
     n_hi = jnp.minimum(w_on, capacity[0])
     n_lo = jnp.maximum(0.0, w_on - capacity[1])
     infeasible = n_lo > n_hi  # the gears together cannot carry W - L
+    # A NaN start (a roll after its first failed solve, see _speed_sweep) or NaN forces:
+    # no iterations, so one dead lane does not hold a whole batch for _MAX_STEPS.
+    live = jnp.all(jnp.isfinite(u0)) & jnp.isfinite(w_on) & jnp.isfinite(frame.moment0) & jnp.isfinite(q)
     n_lo = jnp.where(infeasible, n_hi, n_lo)
     zero = jnp.zeros_like(cap_per_tire)
 
@@ -261,14 +267,16 @@ def _newton(gears, frame, q, wheelbase, h_cg, u0):
         return (jnp.sqrt(jnp.sum(res * res)), jnp.max(jnp.abs(res)), target, unloaded, overloaded,
                 (x_l, f_l, x_u, f_u))
 
-    def cond(state):
-        *_, res_max, res_prev, _overloaded, _bracket, i = state
+    def done(res_max, res_prev):
         # res_max is the residual at the last accepted point. The step from there is the last
         # one once it is at res_tol, or below step_tol on a quadratically converging sequence
         # (near a regime change of the forces, a kink in F_z(x), convergence is only linear).
         quadratic = res_max <= 10.0 * res_prev * res_prev
-        done = (res_max <= res_tol) | ((res_max <= step_tol) & quadratic)
-        return (i < _MAX_STEPS) & ~done & ~infeasible
+        return (res_max <= res_tol) | ((res_max <= step_tol) & quadratic)
+
+    def cond(state):
+        *_, res_max, res_prev, _overloaded, _bracket, i = state
+        return (i < _MAX_STEPS) & ~done(res_max, res_prev) & ~infeasible & live
 
     def body(state):
         u, du, t, norm_u, halvings, unloaded_u, res_u, res_prev, overloaded_u, bracket, i = state
@@ -287,10 +295,101 @@ def _newton(gears, frame, q, wheelbase, h_cg, u0):
     # No previous residual yet (0 fails the quadratic test): it needs two accepted points.
     init = (u0, target0 - u0, one, norm0, jnp.zeros((), jnp.int32), unloaded0, res0, 0.0 * one, overloaded0,
             bracket0, jnp.ones((), jnp.int32))
-    u, du, _t, _norm, _h, unloaded, _res, _prev, overloaded, _bracket, steps = jax.lax.while_loop(cond, body, init)
+    u, du, _t, _norm, _h, unloaded, res, prev, overloaded, _bracket, steps = jax.lax.while_loop(cond, body, init)
     # The last accepted point's residual is below the tolerance (or the evaluations ran
     # out): take the full Newton step from it.
-    return u + du, unloaded, overloaded, steps
+    converged = done(res, prev) | infeasible
+    return u + du, unloaded, overloaded, converged, (n_lo, n_hi), steps
+
+
+def _nested(gears, frame, q, wheelbase, h_cg, u_newton, f_newton, n_bounds, need):
+    """The gear split by a nested solve, for the lanes (``need``) where joint Newton gave up.
+
+    The moment balance g(N) (Eq. 26 over wheelbase (W - L), each tire at its own
+    equilibrium under its share of N) increases with N (the wheelbase is far larger
+    than h_cg times the slope of soil drag with load), so its root is bracketed by
+    the capacity bounds [n_lo, n_hi] of ``_newton``. One ``while_loop``, one force
+    evaluation (with slopes) per iteration: while a tire is off its equilibrium under
+    the current N, a Newton step in that tire's x (bisection of its bracket when the
+    step leaves it); once both are on it, g(N) is read off the same evaluation and N
+    moves: to n_lo, then n_hi (a sign there means a bound: a gear lifts off or a tire
+    is overloaded), then by the Illinois variant of regula falsi inside the bracket.
+
+    About ten values of N at a few tire steps each: some twenty times a joint solve,
+    so it runs only for the lanes that need it -- a batch whose lanes all converged
+    makes no pass at all (a ``lax.cond`` under vmap would run it for every lane).
+    ``f_newton``: the forces at ``u_newton``, returned as they are where no pass is made;
+    ``n_bounds``: (n_lo, n_hi) of ``_newton``.
+    Returns (u, unloaded, overloaded, converged, forces at u).
+    """
+    res_tol = _tolerances(u_newton.dtype)[1]
+    tire_tol = 0.1 * res_tol
+    w_on = frame.on_wheels
+    scale = wheelbase * jnp.maximum(w_on, 1.0)
+    x_lo, x_max = jnp.broadcast_to(gears.path.x_min, (2,)), jnp.broadcast_to(gears.path.x_max, (2,))
+    eps = jnp.finfo(w_on.dtype).eps
+
+    def body(state):
+        x, x_l, x_u, n, phase, a, ga, b, gb, side, n_bounds, flags, i, _f_prev = state
+        n_lo, n_hi = n_bounds
+        f, df = _forces_and_slopes(gears, q, x)
+        loads = _tire_loads(gears, frame, n)
+        r = jnp.log(f.vertical_lb) - jnp.log(loads)
+        # A load past a tire's capacity leaves it at the end of its path (r < 0 at x_max).
+        on = (jnp.abs(r) <= tire_tol) | ((x >= x_max) & (r < 0)) | ((x <= x_lo) & (r > 0))
+        tires_on = jnp.all(on)
+        # Tire step: Newton on log F_z (monotone in x), inside the bracket.
+        x_l = jnp.where(r < 0, jnp.maximum(x_l, x), x_l)
+        x_u = jnp.where(r > 0, jnp.minimum(x_u, x), x_u)
+        slope = df.vertical_lb / f.vertical_lb
+        x_newton = x - r / jnp.where(jnp.isfinite(slope) & (slope > 0), slope, 1.0)
+        inside = jnp.isfinite(x_newton) & (x_newton >= x_l) & (x_newton <= x_u)
+        x_step = jnp.where(on, x, jnp.where(inside, x_newton, 0.5 * (x_l + x_u)))
+        # N step, once both tires carry their share.
+        g = _moment(gears, frame, wheelbase, h_cg, n, f.drag_lb) / scale
+        at_lo, at_hi, falsi = phase == 0, phase == 1, phase == 2
+        below = at_lo & (g >= 0)
+        above = at_hi & (g <= 0)
+        # Illinois: the end kept twice in a row has its g halved.
+        a, ga, b, gb, side = (
+            jnp.where(at_lo, n, jnp.where(falsi & (g < 0), n, a)),
+            jnp.where(at_lo, g, jnp.where(falsi & (g < 0), g, jnp.where(falsi & (side > 0), 0.5 * ga, ga))),
+            jnp.where(at_hi, n, jnp.where(falsi & (g > 0), n, b)),
+            jnp.where(at_hi, g, jnp.where(falsi & (g > 0), g, jnp.where(falsi & (side < 0), 0.5 * gb, gb))),
+            jnp.where(falsi, jnp.where(g < 0, -1, 1), 0),
+        )
+        rooted = falsi & ((jnp.abs(g) <= res_tol) | (b - a <= 16.0 * eps * jnp.maximum(w_on, 1.0)))
+        finished = below | above | rooted
+        n_falsi = a - ga * (b - a) / jnp.where(gb != ga, gb - ga, 1.0)
+        n_next = jnp.where(at_lo, n_hi, jnp.clip(n_falsi, a, b))
+        move = tires_on & ~finished
+        new_flags = (below, above, rooted)
+        flags = tuple(jnp.where(tires_on, nf, of) for nf, of in zip(new_flags, flags))
+        keep = lambda new, old: jnp.where(tires_on, new, old)
+        return (
+            jnp.where(tires_on, x, x_step),
+            jnp.where(move, x_lo, x_l), jnp.where(move, x_max, x_u),
+            jnp.where(move, n_next, n),
+            keep(jnp.minimum(phase + 1, 2), phase),
+            keep(a, state[5]), keep(ga, state[6]), keep(b, state[7]), keep(gb, state[8]), keep(side, state[9]),
+            n_bounds, flags, i + 1,
+            f,  # the forces at x once it stops moving: at the answer
+        )
+
+    def cond(state):
+        flags, i = state[-3], state[-2]
+        return need & ~(flags[0] | flags[1] | flags[2]) & (i < _MAX_NESTED)
+
+    n_lo, n_hi = n_bounds
+    zero = jnp.zeros_like(w_on)
+    no = jnp.asarray(False)
+    init = (u_newton[:2], x_lo, x_max, n_lo, jnp.zeros((), jnp.int32), zero, zero, zero, zero,
+            jnp.zeros((), jnp.int32), (n_lo, n_hi), (no, no, no), jnp.zeros((), jnp.int32), f_newton)
+    x, *_, n, _phase, _a, _ga, _b, _gb, _side, _nb, (below, above, rooted), _i, f = jax.lax.while_loop(
+        cond, body, init)
+    unloaded = jnp.where(below & (n_lo <= 0), -1, jnp.where(above & (n_hi >= w_on), 1, 0)).astype(jnp.int32)
+    overloaded = jnp.stack([above & (n_hi < w_on), below & (n_lo > 0)])
+    return jnp.concatenate([x, n[None]]), unloaded, overloaded, below | above | rooted, f
 
 
 def _solve(gears, frame, q, wheelbase, h_cg, u0):
@@ -298,9 +397,26 @@ def _solve(gears, frame, q, wheelbase, h_cg, u0):
     sg = jax.lax.stop_gradient
     u0 = sg(u0)
     # The solve itself runs on stopped-gradient inputs: custom_root differentiates the residual instead.
-    u_plain, unloaded, overloaded, _ = _newton(
-        *(jax.tree_util.tree_map(sg, t) for t in (gears, frame, q, wheelbase, h_cg)), u0
-    )
+    plain = tuple(jax.tree_util.tree_map(sg, t) for t in (gears, frame, q, wheelbase, h_cg))
+    u_plain, unloaded, overloaded, converged, n_bounds, _ = _newton(*plain, u0)
+    # Newton's last step is taken without evaluating where it lands (at a quadratic rate it
+    # lands at round-off): check the tire equations there. ``_state`` reuses these forces
+    # (``_known_forces``), so the check costs no evaluation.
+    g_sg, frame_sg, q_sg = plain[:3]
+    f_end = _gear_forces(g_sg, q_sg, u_plain[:2])
+    res_end = jnp.abs(jnp.log(f_end.vertical_lb) - jnp.log(_tire_loads(g_sg, frame_sg, u_plain[2])))
+    converged = converged & jnp.all(res_end <= _tolerances(res_end.dtype)[1])
+    # Stragglers (a few lanes in a thousand) are finished by the nested solve. A lane at a
+    # capacity bound is overloaded whatever the split, and a lane whose inputs are already
+    # NaN (a roll after its first failed solve) has nothing to finish.
+    finite = (jnp.isfinite(frame_sg.on_wheels) & jnp.isfinite(frame_sg.moment0) & jnp.isfinite(q_sg)
+              & jnp.all(jnp.isfinite(u0)))
+    need = ~converged & ~jnp.any(overloaded) & finite
+    u_n, unloaded_n, overloaded_n, converged_n, f_n = _nested(*plain, u_plain, f_end, n_bounds, need)
+    pick = lambda nested, joint: jnp.where(need, nested, joint)
+    u_plain, unloaded, overloaded = pick(u_n, u_plain), pick(unloaded_n, unloaded), pick(overloaded_n, overloaded)
+    converged = pick(converged_n, converged)
+    forces = jax.tree_util.tree_map(pick, f_n, f_end)
 
     def residual(u):
         return _residual(gears, frame, q, wheelbase, h_cg, u, unloaded)
@@ -313,24 +429,45 @@ def _solve(gears, frame, q, wheelbase, h_cg, u0):
         return jnp.linalg.solve(jac, y)
 
     u = jax.lax.custom_root(residual, u0, solve, tangent_solve)
-    return u, unloaded, overloaded
+    return u, unloaded, overloaded, converged, forces
 
 
-def _state(gears, frame, q, weight_lb, thrust, u, unloaded, overloaded) -> GearState:
-    """GearState of a solved (or hard-runway) split."""
+@jax.custom_jvp
+def _known_forces(gears, q, x, forces):
+    """``_gear_forces(gears, q, x)``, already computed by the solve as ``forces``.
+
+    The value is taken as given (the solve evaluated it at this very x); only a
+    derivative evaluates the forces again, with their tangent. A ground roll
+    that is not differentiated saves one force evaluation per solve.
+    """
+    del gears, q, x
+    return forces
+
+
+@_known_forces.defjvp
+def _known_forces_jvp(primals, tangents):
+    gears, q, x, forces = primals
+    d_gears, d_q, d_x, _ = tangents
+    _, d_forces = jax.jvp(_gear_forces, (gears, q, x), (d_gears, d_q, d_x))
+    return forces, d_forces
+
+
+def _state(gears, frame, q, weight_lb, thrust, u, unloaded, overloaded, converged=True, forces=None) -> GearState:
+    """GearState of a solved (or hard-runway) split; ``forces``: the solve's forces at u, if it has them."""
     nose_load = jnp.clip(u[2], 0.0, frame.on_wheels)
     if gears is None:
         zero = jnp.zeros_like(nose_load)
         drags = sinks = jnp.stack([zero, zero])
         status = Status.OK
     else:
-        f = _gear_forces(gears, q, u[:2])
+        f = _gear_forces(gears, q, u[:2]) if forces is None else _known_forces(gears, q, u[:2], forces)
         p = gears.path
         theta, dtheta = jax.vmap(_path_state)(u[:2], p)
         drags = gears.drag_tires * f.drag_lb
         sinks = p.r * cos_difference(theta, theta + dtheta)
         res = jnp.abs(jnp.log(f.vertical_lb) - jnp.log(_tire_loads(gears, frame, u[2])))
-        converged = jnp.all(res <= _tolerances(res.dtype)[1])
+        # The tire equations at the returned state, and the solver's own verdict on the moment balance.
+        converged = jnp.all(res <= _tolerances(res.dtype)[1]) & converged
         status = status_code(jnp.all(p.ok), ~jnp.any(overloaded), converged)
     accel = (frame.net_force - jnp.sum(drags)) * G_FT_S2 / weight_lb
     accel = jnp.where(status == Status.OK, accel, jnp.nan)
@@ -362,8 +499,8 @@ def _gear_step(ac, gears, weight_lb, speed_kt, density_ratio, *, ground_friction
     if isinstance(gears, _TableGears):
         return _table_step(ac, gears, weight_lb, speed_kt, frame, thrust)
     q = dynamic_pressure_psi(gears.path.rho[0], speed_kt)
-    u, unloaded, overloaded = _solve(gears, frame, q, ac.wheelbase_ft, ac.cg_height_ft, u0)
-    return _state(gears, frame, q, weight_lb, thrust, u, unloaded, overloaded), u
+    u, unloaded, overloaded, converged, forces = _solve(gears, frame, q, ac.wheelbase_ft, ac.cg_height_ft, u0)
+    return _state(gears, frame, q, weight_lb, thrust, u, unloaded, overloaded, converged, forces), u
 
 
 def _cold_start(ac, weight_lb, speed_kt, density_ratio, ground_friction, thrust, slope):

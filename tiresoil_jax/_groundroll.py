@@ -133,6 +133,9 @@ def _speed_sweep(ac, gears, weight, sigma, speeds, u0, *, ground_friction, thrus
         ratio = jnp.where(v1 != v0, (v - v1) / jnp.where(v1 != v0, v1 - v0, 1.0), 0.0)
         state, u = _gear_step(ac, gears, weight, v, sigma, ground_friction=ground_friction, thrust=thrust_fn(v),
                               slope=slope, u0=u1 + (u1 - u0) * ratio)
+        # After its first failed solve a roll's answer is settled (``_first_failure``): a NaN
+        # warm start makes the later solves of that lane free (no iterations).
+        u = jnp.where(state.status == Status.OK, u, jnp.nan)
         return (u, u1, v, v1), state
 
     _, states = jax.lax.scan(body, (u0, u0, speeds[0], speeds[0]), speeds)
@@ -213,6 +216,7 @@ def _landing_scalar(ac, gears, weight, altitude, v_td, slope, speed_nodes, lag_s
         ratio = jnp.where(final & (dv_prev != 0), (v_eval - v_prev) / jnp.where(dv_prev != 0, dv_prev, 1.0), 0.0)
         guess = u + (u - u_prev) * jnp.clip(ratio, -2.0, 2.0)
         st, u_new = accel(v_eval, brake_i | final, rev_i | final, guess)
+        u_new = jnp.where(st.status == Status.OK, u_new, jnp.nan)  # settled after a failure (_speed_sweep)
         kv, ks = st.accel_ft_s2 / FT_S_PER_KNOT, v_eval * FT_S_PER_KNOT
         dv, ds = dv + wgt * h_i * kv, ds + wgt * h_i * ks
         # After the 4th stage of an RK4 step, advance the state and reset the increments.
