@@ -223,7 +223,7 @@ def test_nested_fallback_agrees_with_joint_newton(ac):
         # The forces it hands back are those at its answer.
         f_check = g._gear_forces(gears, q, u_n[:2])
         conv_n = conv_n & jnp.allclose(f_n.drag_lb, f_check.drag_lb, rtol=1e-12)
-        return u_j, conv_j & ~jnp.any(ovl_j), u_n, conv_n & ~jnp.any(ovl_n), frame.on_wheels
+        return u_j, conv_j & ~jnp.any(ovl_j), u_n, conv_n & ~jnp.any(ovl_n) & (unl_n == unl_j), frame.on_wheels
 
     u_j, ok_j, u_n, ok_n, w_on = jax.jit(jax.vmap(both))(soils, weight, speed, friction, thrust)
     ok_j, ok_n = np.asarray(ok_j), np.asarray(ok_n)

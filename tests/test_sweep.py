@@ -13,7 +13,7 @@ import pandas as pd
 import pytest
 
 import tiresoil_jax as ts
-from tiresoil_jax._sweep import case_table
+from tiresoil_jax._sweep import case_count, case_table
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 
@@ -242,3 +242,43 @@ def test_summary_counts_non_ok_rows_as_their_own_category():
     assert sand["ok"] == 6 and sand["takes_off"] == 6
     assert frame.loc[frame["status"] != 0, ["distance_ft", "max_main_sinkage_in"]].isna().all().all()
     assert not frame.loc[frame["status"] != 0, "can_take_off"].any()
+
+
+def test_uncollected_sweep_streams_its_summary_and_plots(tmp_path):
+    """Bounded memory: collect=False keeps no cases; the summary and plots read the folder part by part."""
+    cfg = {**SMALL, "soil": {"bekker": ["paper_sand", "snow_us"]}, "inflation_psi": [60.0, 70.0, 85.0]}
+    out = tmp_path / "big"
+    assert ts.sweep(cfg, out, collect=False) is None
+    frame = ts.read_sweep(out)
+    assert len(frame) == case_count(ts.load_config(cfg)) == 72
+    exact, streamed = ts.summarize_sweep(frame), ts.summarize_sweep(out)
+    counts = [c for c in exact.columns if c != "median_ok_ft"]
+    pd.testing.assert_frame_equal(streamed[counts], exact[counts])
+    # The streamed median is the (lower) middle OK distance, to the histogram's 2.3e-4.
+    ok = frame[(frame["status"] == 0) & np.isfinite(frame["distance_ft"])]
+    for key, g in ok.groupby(["operation", "soil"]):
+        d = np.sort(g["distance_ft"].to_numpy())
+        lower = d[(len(d) - 1) // 2]
+        np.testing.assert_allclose(streamed.loc[key, "median_ok_ft"], lower, rtol=2.5e-4)
+    assert streamed["median_ok_ft"].notna().sum() == exact["median_ok_ft"].notna().sum()
+    (tmp_path / "plots").mkdir()
+    pngs = ts.plot_sweep(out, tmp_path / "plots")
+    assert [p.name for p in pngs] == ["ground_roll_vs_weight.png", "takeoff_feasibility.png"]
+    with pytest.raises(ts.SweepConfigError, match="collect = False needs out_dir"):
+        ts.sweep(cfg, None, collect=False)
+
+
+def test_cli_streams_a_sweep_above_its_collect_limit(tmp_path, monkeypatch, capsys):
+    import tiresoil_jax._sweep as sw
+    from tiresoil_jax._cli import main
+
+    monkeypatch.setattr(sw, "COLLECT_LIMIT", 0)
+    calls = []
+    real = sw.sweep
+    monkeypatch.setattr(sw, "sweep", lambda *a, **k: calls.append(k["collect"]) or real(*a, **k))
+    config = tmp_path / "small.toml"
+    config.write_text(SMALL_TOML)
+    assert main(["sweep", str(config), "--out", str(tmp_path / "o"), "--quiet"]) == 0
+    assert calls == [False]
+    text = capsys.readouterr().out
+    assert "24 cases in" in text and "(24 ok, 0 not computed)" in text and "takeoff_feasibility.png" in text

@@ -244,7 +244,7 @@ def _cmd_sweep(args) -> int:
     import time
     import warnings
 
-    from ._sweep import load_config, plot_sweep, summarize_sweep, sweep
+    from ._sweep import COLLECT_LIMIT, case_count, load_config, plot_sweep, summarize_sweep, sweep
 
     cfg = load_config(args.config)  # fails on a bad config before anything is computed
     if args.chunk_size is not None:
@@ -256,14 +256,18 @@ def _cmd_sweep(args) -> int:
         # Notes (e.g. the part of a Model B grid with no contact equilibrium) print as they arise.
         warnings.simplefilter("always")
         warnings.showwarning = lambda message, *_a, **_k: print(f"note: {message}", file=sys.stderr)
-        frame = sweep(cfg, args.out, quiet=args.quiet, max_chunks=args.max_chunks)
+        # Above COLLECT_LIMIT cases nothing holds the whole sweep: the summary and the plots stream its parts.
+        big = case_count(cfg) > COLLECT_LIMIT
+        frame = sweep(cfg, args.out, quiet=args.quiet, max_chunks=args.max_chunks, collect=not big)
     dt = time.perf_counter() - t0
     out = pathlib.Path(args.out)
-    pngs = plot_sweep(frame, out) if len(frame) else []
-    ok = int((frame["status"] == 0).sum()) if len(frame) else 0
-    print(f"{len(frame)} cases in {out / 'cases'} ({ok} ok, {len(frame) - ok} not computed) in {dt:.1f} s")
-    if len(frame):
-        print(summarize_sweep(frame).to_string(float_format=lambda v: f"{v:.3g}"))
+    source = out if big else frame
+    summary = summarize_sweep(source)
+    n, ok = int(summary["cases"].sum()), int(summary["ok"].sum())
+    pngs = plot_sweep(source, out) if n else []
+    print(f"{n} cases in {out / 'cases'} ({ok} ok, {n - ok} not computed) in {dt:.1f} s")
+    if n:
+        print(summary.to_string(float_format=lambda v: f"{v:.3g}"))
     for p in pngs:
         print(f"wrote {p}")
     return 0

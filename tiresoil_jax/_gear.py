@@ -331,7 +331,7 @@ def _nested(gears, frame, q, wheelbase, h_cg, u_newton, f_newton, n_bounds, need
 
     def body(state):
         x, x_l, x_u, n, phase, a, ga, b, gb, side, n_bounds, flags, i, _f_prev = state
-        n_lo, n_hi = n_bounds
+        n_hi = n_bounds[1]
         f, df = _forces_and_slopes(gears, q, x)
         loads = _tire_loads(gears, frame, n)
         r = jnp.log(f.vertical_lb) - jnp.log(loads)

@@ -226,8 +226,8 @@ def plot_tables(frame, path) -> None:
     fig, axes = plt.subplots(1, 2, figsize=(12, 4.5))
     for ax, operation in zip(axes, ("takeoff", "landing")):
         sub = frame[frame.table == operation]
-        labels, x = [], 0
-        for (alt, name), grp in sub.groupby(["altitude_ft", "weight_condition"], sort=False):
+        labels = []
+        for x, ((alt, name), grp) in enumerate(sub.groupby(["altitude_ft", "weight_condition"], sort=False)):
             hard = grp[~grp.with_soil].iloc[0]
             soft = grp[grp.with_soil].iloc[0]
             ax.bar(x - 0.2, hard.ground_roll_ft, 0.4, color="C0", label="no soil" if x == 0 else None)
@@ -235,7 +235,6 @@ def plot_tables(frame, path) -> None:
             ax.plot([x - 0.4, x], [hard.paper_ground_roll_ft] * 2, color="k", lw=2,
                     label="paper, no soil" if x == 0 else None)
             labels.append(f"{name}\n{alt:g} ft")
-            x += 1
         ax.set_xticks(range(len(labels)), labels, fontsize=7)
         ax.set_ylabel("ground roll [ft]")
         ax.set_title(f"{operation}, paper's sand")

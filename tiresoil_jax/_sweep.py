@@ -65,8 +65,11 @@ _RUN_KEYS = {"chunk_size", "max_cases"}
 OUTPUT_COLUMNS = ["distance_ft", "time_s", "can_take_off", "stall_speed_kt", "max_main_sinkage_in",
                   "max_soil_drag_lb", "min_accel_g", "marginal", "status"]
 #: A sweep with more cases is refused unless its config raises ``run.max_cases`` (a guard against a
-#: mistyped range: the case table is built chunk by chunk, but the result has a row per case).
+#: mistyped range: the case table is built chunk by chunk, but the returned frame has a row per case;
+#: ``sweep(..., collect=False)`` keeps none and the CLI streams sweeps above ``COLLECT_LIMIT``).
 MAX_CASES = 2_000_000
+#: The CLI keeps a sweep's cases in memory up to this many; above, it streams them from the folder.
+COLLECT_LIMIT = 500_000
 MAX_CHUNK_SIZE = 1 << 20
 
 
@@ -447,7 +450,8 @@ def _prepare_out_dir(out: pathlib.Path) -> None:
         raise SweepOutputError(f"--out {out}: cannot write there ({err.strerror or err})") from None
 
 
-def sweep(config=None, out_dir=None, *, quiet: bool = True, max_chunks: int | None = None) -> pd.DataFrame:
+def sweep(config=None, out_dir=None, *, quiet: bool = True, max_chunks: int | None = None,
+          collect: bool = True) -> pd.DataFrame | None:
     """Run a sweep; returns one row per case: its inputs, outputs, status and the toolkit version.
 
     Args:
@@ -457,6 +461,9 @@ def sweep(config=None, out_dir=None, *, quiet: bool = True, max_chunks: int | No
             everything in memory.
         quiet: no progress bar (it shows only on a terminal anyway).
         max_chunks: stop after computing this many chunks (testing, staged runs); >= 0.
+        collect: False (with ``out_dir``) returns None instead of the cases as one frame:
+            each chunk is written and dropped, so memory stays flat in the case count
+            (``summarize_sweep`` and ``plot_sweep`` take the folder and stream its parts).
     Columns carry units: distance_ft, time_s, max_main_sinkage_in, max_soil_drag_lb, min_accel_g, ...
     Rows whose status is not 0 have NaN outputs and False flags (``status_message`` says why);
     ``marginal`` marks OK rows whose smallest acceleration is below ``MARGINAL_ACCEL_G`` of g.
@@ -469,6 +476,8 @@ def sweep(config=None, out_dir=None, *, quiet: bool = True, max_chunks: int | No
     if max_chunks is not None and (isinstance(max_chunks, bool) or not isinstance(max_chunks, int)
                                    or max_chunks < 0):
         raise SweepConfigError(f"max_chunks = {max_chunks!r} must be an integer >= 0")
+    if not collect and out_dir is None:
+        raise SweepConfigError("collect = False needs out_dir: the cases must go somewhere")
     cfg = load_config(config)
     inputs = _input_fingerprint(cfg)
     digest = config_hash({"config": cfg, "inputs": inputs, "version": __version__})
@@ -549,6 +558,8 @@ def sweep(config=None, out_dir=None, *, quiet: bool = True, max_chunks: int | No
             results[i] = frame
         progress.update(b - a)
     progress.close()
+    if not collect:
+        return None
     if out_dir is not None:
         # Every recorded part was verified at the start of this run or written by it: no second checksum pass.
         return _read_parts(pathlib.Path(out_dir), {int(i): r for i, r in manifest["parts"].items()}, verify=False)
@@ -577,12 +588,13 @@ def _read_parts(out: pathlib.Path, records: dict, *, verify: bool) -> pd.DataFra
     return pd.concat(frames, ignore_index=True).sort_values("case_id", ignore_index=True)
 
 
-def summarize_sweep(frame: pd.DataFrame) -> pd.DataFrame:
-    """Per (operation, soil): case counts by outcome and the median distance of the OK rows.
+_SUMMARY_COLUMNS = ["case_id", "operation", "soil", "status", "can_take_off", "marginal", "distance_ft"]
+# Log-spaced distance bins of a streamed median: 1 ft to 1e7 ft, 2.3e-4 relative width.
+_MEDIAN_BINS = np.linspace(0.0, 7.0, 70_001)
 
-    Not-OK rows (any status but 0) are their own columns, never counted as "does not take off";
-    ``marginal`` counts OK rows whose smallest acceleration is below ``MARGINAL_ACCEL_G`` of g.
-    """
+
+def _outcome_counts(frame: pd.DataFrame) -> pd.DataFrame:
+    """Per (operation, soil): case counts by outcome (int64, additive over parts of a sweep)."""
     from ._status import Status
 
     f = frame.assign(_ok=frame["status"] == 0)
@@ -592,20 +604,94 @@ def summarize_sweep(frame: pd.DataFrame) -> pd.DataFrame:
     for code in (Status.OVERLOAD, Status.NOT_CONVERGED, Status.OUT_OF_TABLE, Status.INVALID_INPUT):
         f[f"_{code.name.lower()}"] = f["status"] == int(code)
     groups = f.groupby(["operation", "soil"], sort=False)
-    out = groups.agg(cases=("case_id", "size"), ok=("_ok", "sum"), takes_off=("_takes_off", "sum"),
-                     cannot_take_off=("_grounded", "sum"), marginal=("_marginal", "sum"),
-                     overload=("_overload", "sum"), out_of_table=("_out_of_table", "sum"),
-                     not_converged=("_not_converged", "sum"), invalid=("_invalid_input", "sum"))
-    out = out.astype("Int64")
+    return groups.agg(cases=("case_id", "size"), ok=("_ok", "sum"), takes_off=("_takes_off", "sum"),
+                      cannot_take_off=("_grounded", "sum"), marginal=("_marginal", "sum"),
+                      overload=("_overload", "sum"), out_of_table=("_out_of_table", "sum"),
+                      not_converged=("_not_converged", "sum"), invalid=("_invalid_input", "sum"))
+
+
+def _ok_distances(frame: pd.DataFrame) -> pd.DataFrame:
+    return frame[(frame["status"] == 0) & np.isfinite(frame["distance_ft"])]
+
+
+def _finish_summary(counts: pd.DataFrame, medians) -> pd.DataFrame:
+    out = counts.astype("Int64")
     landing = out.index.get_level_values("operation") == "landing"
     out.loc[landing, ["takes_off", "cannot_take_off"]] = pd.NA  # not a landing's question
-    finite = f[f["_ok"] & np.isfinite(f["distance_ft"])]
-    out["median_ok_ft"] = finite.groupby(["operation", "soil"], sort=False)["distance_ft"].median()
+    out["median_ok_ft"] = medians
     return out
 
 
-def plot_sweep(frame: pd.DataFrame, out_dir) -> list[pathlib.Path]:
-    """PNGs of a sweep next to its data: ground roll vs weight per soil, and the takeoff-feasibility carpet."""
+def summarize_sweep(frame) -> pd.DataFrame:
+    """Per (operation, soil): case counts by outcome and the median distance of the OK rows.
+
+    ``frame``: a sweep's cases, or its output folder. A folder is read one verified part
+    at a time (the columns the summary needs only), so memory stays flat in the case
+    count; its medians come from log-spaced histograms, to 2.3e-4 relative (those of a
+    frame are exact).
+
+    Not-OK rows (any status but 0) are their own columns, never counted as "does not take off";
+    ``marginal`` counts OK rows whose smallest acceleration is below ``MARGINAL_ACCEL_G`` of g.
+    """
+    if not isinstance(frame, pd.DataFrame):
+        return _summarize_dir(pathlib.Path(frame))
+    medians = _ok_distances(frame).groupby(["operation", "soil"], sort=False)["distance_ft"].median()
+    return _finish_summary(_outcome_counts(frame), medians)
+
+
+def _verified_parts(out: pathlib.Path):
+    """(path, manifest record) of each finished part that checks out, in chunk order."""
+    try:
+        records = json.loads((out / "manifest.json").read_text()).get("parts", {})
+    except (OSError, ValueError) as err:
+        raise SweepOutputError(f"{out}: no readable manifest.json ({err})") from None
+    for i in sorted(int(k) for k in records):
+        path = out / "cases" / f"part-{i:05d}.parquet"
+        if _part_ok(path, records[str(i)]):
+            yield path
+
+
+def _summarize_dir(out: pathlib.Path) -> pd.DataFrame:
+    counts, hists = [], {}
+    for path in _verified_parts(out):
+        part = pd.read_parquet(path, engine="pyarrow", columns=_SUMMARY_COLUMNS)
+        counts.append(_outcome_counts(part))
+        for key, g in _ok_distances(part).groupby(["operation", "soil"], sort=False):
+            h, _ = np.histogram(np.clip(np.log10(np.maximum(g["distance_ft"].to_numpy(), 1.0)), 0.0, 7.0),
+                                _MEDIAN_BINS)
+            hists[key] = hists.get(key, 0) + h
+    if not counts:
+        return _finish_summary(_outcome_counts(pd.DataFrame(columns=_SUMMARY_COLUMNS)), np.nan)
+    total = pd.concat(counts).groupby(level=["operation", "soil"], sort=False).sum()
+    medians = pd.Series(np.nan, index=total.index)
+    for key, h in hists.items():
+        cum = np.cumsum(h)
+        j = int(np.searchsorted(cum, 0.5 * cum[-1]))  # the bin holding the middle case
+        medians[key] = 10.0 ** (0.5 * (_MEDIAN_BINS[j] + _MEDIAN_BINS[j + 1]))
+    return _finish_summary(total, medians)
+
+
+def _lowest_altitude_slice(out: pathlib.Path) -> pd.DataFrame:
+    """The plotted rows of a sweep folder (its lowest altitude), read part by part with a filter."""
+    cols = ["operation", "soil", "gross_weight_lb", "altitude_ft", "inflation_psi", "distance_ft", "status",
+            "can_take_off", "marginal"]
+    try:
+        alt = min(json.loads((out / "manifest.json").read_text())["config"]["altitude_ft"])
+    except (OSError, ValueError, KeyError, TypeError) as err:
+        raise SweepOutputError(f"{out}: no readable manifest.json ({err})") from None
+    frames = [pd.read_parquet(p, engine="pyarrow", columns=cols, filters=[("altitude_ft", "==", alt)])
+              for p in _verified_parts(out)]
+    return pd.concat(frames, ignore_index=True) if frames else pd.DataFrame(columns=cols)
+
+
+def plot_sweep(frame, out_dir) -> list[pathlib.Path]:
+    """PNGs of a sweep next to its data: ground roll vs weight per soil, and the takeoff-feasibility carpet.
+
+    ``frame``: the sweep's cases, or its output folder (then only the plotted slice, the
+    lowest altitude, is read, part by part).
+    """
+    if not isinstance(frame, pd.DataFrame):
+        frame = _lowest_altitude_slice(pathlib.Path(frame))
     import matplotlib
 
     matplotlib.use("Agg")
