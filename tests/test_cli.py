@@ -70,3 +70,24 @@ def test_reproduce_pi_contact_and_drag_sinkage(tmp_path):
         assert col in frame.columns
     assert len(frame) == 240 and frame.groupby("soil").size().min() == 60
     assert frame.speed_ratio.min() == 0.02 and abs(frame.speed_ratio.max() - 1.6) < 1e-12
+
+
+def test_host_devices_uses_the_public_jax_option():
+    """Issue 15 item 5: the CLI read jax._src.xla_bridge._backends (private) to split the CPU."""
+    import subprocess
+    import sys
+
+    code = """
+import os, jax
+os.environ.pop("XLA_FLAGS", None)
+from tiresoil_jax._cli import _host_devices
+assert _host_devices(2) == 2
+assert len(jax.devices("cpu")) == 2, jax.devices()
+assert _host_devices(3) is None  # the backend has started: left as it is
+assert len(jax.devices("cpu")) == 2
+"""
+    env = {k: v for k, v in __import__("os").environ.items() if k != "XLA_FLAGS"}
+    env["TIRESOIL_JAX_KEEP_XLA_FLAGS"] = "1"
+    run = subprocess.run([sys.executable, "-c", code], check=False, capture_output=True, text=True, timeout=300,
+                         env=env)
+    assert run.returncode == 0, run.stderr[-2000:]

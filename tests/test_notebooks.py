@@ -15,8 +15,12 @@ def test_notebook_runs(path):
     client = nbclient.NotebookClient(nb, timeout=600, kernel_name="python3",
                                      resources={"metadata": {"path": str(path.parent)}})
     client.execute()  # raises CellExecutionError with the failing cell's traceback
-    errors = [o for c in nb.cells if c.cell_type == "code" for o in c.get("outputs", []) if o.output_type == "error"]
-    assert not errors
+    outputs = [o for c in nb.cells if c.cell_type == "code" for o in c.get("outputs", [])]
+    assert not [o for o in outputs if o.output_type == "error"]
+    # A notebook that draws shows its figures inline (the package never switches the backend).
+    draws = any("subplots(" in c.source for c in nb.cells if c.cell_type == "code")
+    shown = [o for o in outputs if o.output_type in ("display_data", "execute_result") and "image/png" in o.get("data", {})]
+    assert shown or not draws
 
 
 def test_there_are_notebooks():

@@ -259,3 +259,23 @@ def test_ground_rolls_random_valid_inputs(seed):
         assert np.all(d[ok] > 0)
         assert np.all(np.isnan(d[~ok]))
         assert not np.any(status == Status.NOT_CONVERGED), (fn.__name__, status)
+
+
+def test_plots_leave_matplotlib_and_pyplot_alone(tmp_path):
+    """Issue 15 item 5: plotting called matplotlib.use('Agg') (the user's backend switched) and pyplot."""
+    code = f'''
+import sys, matplotlib
+matplotlib.use("pdf")
+import numpy as np, pandas as pd, tiresoil_jax as ts
+rows = [dict(operation=op, soil=s, gross_weight_lb=w, altitude_ft=0.0, inflation_psi=70.0, distance_ft=1000.0 + w / 100,
+             status=0, can_take_off=True, marginal=False)
+        for op in ("takeoff", "landing") for s in ("a", "b") for w in (1e5, 1.2e5)]
+paths = ts.plot_sweep(pd.DataFrame(rows), {str(tmp_path)!r})
+assert len(paths) == 2 and all(p.stat().st_size > 0 for p in paths), paths
+assert matplotlib.get_backend() == "pdf", matplotlib.get_backend()
+assert "matplotlib.pyplot" not in sys.modules
+'''
+    import subprocess
+    import sys
+    run = subprocess.run([sys.executable, "-c", code], check=False, capture_output=True, text=True, timeout=300)
+    assert run.returncode == 0, run.stderr[-2000:]

@@ -4,8 +4,12 @@ Model A (Bekker sinkage + dynamic soil pressure on a flattening tire) is
 available as pure, jit/vmap-able, differentiable functions of parameter
 pytrees; ``tire_equilibrium`` is the batched public entry point.
 
-float64 is enabled on import (set ``TIRESOIL_JAX_ENABLE_X64=0`` before importing
-to keep JAX's float32 default; see the README for what float32 costs).
+Importing it changes two process-wide settings, both stated first in the README's
+"Using it from Python" with their opt-outs: float64 is enabled
+(``TIRESOIL_JAX_ENABLE_X64=0`` before importing keeps JAX's float32 default), and
+an XLA:CPU scheduler flag is added to XLA_FLAGS (``TIRESOIL_JAX_KEEP_XLA_FLAGS=1``
+leaves it alone). Nothing else global is touched: plots never select a matplotlib
+backend.
 """
 
 import os as _os

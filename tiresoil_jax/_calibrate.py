@@ -298,13 +298,10 @@ class CalibrationResult:
 
     def plot(self, path) -> pathlib.Path:
         """Predicted vs measured ground roll, one marker per run (PNG)."""
-        import matplotlib
-
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
+        from ._plots import subplots
 
         r = self.residuals
-        fig, ax = plt.subplots(figsize=(5, 5))
+        fig, ax = subplots(figsize=(5, 5))
         for op, marker in (("takeoff", "o"), ("landing", "s")):
             sub = r[r.operation == op]
             ax.plot(sub.ground_roll_ft, sub.predicted_ft, marker, label=op, alpha=0.8)
@@ -320,7 +317,6 @@ class CalibrationResult:
         fig.tight_layout()
         path = pathlib.Path(path)
         fig.savefig(path, dpi=120)
-        plt.close(fig)
         return path
 
 

@@ -38,10 +38,7 @@ def _tire(args) -> Tire:
 
 
 def _cmd_demo(args) -> int:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from ._plots import subplots
 
     out = pathlib.Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -66,7 +63,7 @@ def _cmd_demo(args) -> int:
           f"{args.inflation_psi:g} + {args.carcass_psi:g} psi, soil {args.soil}")
     print(frame[cols].iloc[::step].to_string(index=False, float_format=lambda x: f"{x:10.4f}"))
 
-    fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(7, 7), sharex=True)
+    fig, (ax1, ax2) = subplots(2, 1, figsize=(7, 7), sharex=True)
     ax1.plot(frame.speed_kt, frame.drag_lb, color="C0")
     ax1.set_ylabel("soil drag F_x [lb]")
     ax2.plot(frame.speed_kt, frame.sinkage_in, color="C1", label="sinkage (rut depth)")
@@ -84,7 +81,6 @@ def _cmd_demo(args) -> int:
     fig.tight_layout()
     png = out / "model_a_drag_vs_speed.png"
     fig.savefig(png, dpi=120)
-    plt.close(fig)
     print(f"\nwrote {csv}\nwrote {png}")
     return 0
 
@@ -224,19 +220,22 @@ def _compilation_cache() -> str | None:
 
 def _host_devices(count: int | None) -> int | None:
     """Split the CPU into ``count`` JAX devices (default: one per core) so that the sweep's sharded batch
-    uses every core: XLA:CPU runs a vmapped while-loop on one thread per device. Only possible before
-    the backend starts, and only when XLA_FLAGS does not already set it."""
+    uses every core: XLA:CPU runs a vmapped while-loop on one thread per device. Public route:
+    ``jax_num_cpu_devices``, which JAX accepts only before its backend starts (None is returned then,
+    and when XLA_FLAGS already forces a device count)."""
     import os
 
-    from jax._src import xla_bridge
+    import jax
 
-    flags = os.environ.get("XLA_FLAGS", "")
-    if "xla_force_host_platform_device_count" in flags or xla_bridge._backends:
+    if "xla_force_host_platform_device_count" in os.environ.get("XLA_FLAGS", ""):
         return None
     if count is None:
         count = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
     if count and count > 1:
-        os.environ["XLA_FLAGS"] = f"{flags} --xla_force_host_platform_device_count={count}".strip()
+        try:
+            jax.config.update("jax_num_cpu_devices", count)
+        except RuntimeError:  # the backend already started (e.g. main() called in a running session)
+            return None
     return count
 
 

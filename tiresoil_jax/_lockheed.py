@@ -218,12 +218,9 @@ def reproduce_tables(ac: Aircraft | None = None, tables: Tables | None = None):
 
 def plot_tables(frame, path) -> None:
     """Bar chart of the 32 ground rolls with the paper's no-soil values marked."""
-    import matplotlib
+    from ._plots import subplots
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, axes = plt.subplots(1, 2, figsize=(12, 4.5))
+    fig, axes = subplots(1, 2, figsize=(12, 4.5))
     for ax, operation in zip(axes, ("takeoff", "landing")):
         sub = frame[frame.table == operation]
         labels = []
@@ -241,4 +238,3 @@ def plot_tables(frame, path) -> None:
         ax.legend(fontsize=8)
     fig.tight_layout()
     fig.savefig(path, dpi=120)
-    plt.close(fig)

@@ -94,12 +94,9 @@ def cone_index_table(thickness_in=(10.0, 30.0, 100.0, 200.0, 1000.0)):
 
 
 def plot_drag_sinkage(frame: pd.DataFrame, path):
-    import matplotlib
+    from ._plots import subplots
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, axes = plt.subplots(1, 2, figsize=(11, 4.2))
+    fig, axes = subplots(1, 2, figsize=(11, 4.2))
     for name, group in frame.groupby("soil", sort=False):
         ci, cbr = PI_SOIL_STRENGTH[name]
         axes[0].plot(group.speed_ratio, group.drag_ratio, label=f"CI {ci} / CBR {cbr}")
@@ -112,17 +109,13 @@ def plot_drag_sinkage(frame: pd.DataFrame, path):
         ax.legend()
     fig.tight_layout()
     fig.savefig(path, dpi=120)
-    plt.close(fig)
 
 
 def plot_contact(frame: pd.DataFrame, result, profile, path, radius_in: float = 23.0):
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from ._plots import subplots
 
     n = len(frame)
-    fig, axes = plt.subplots(2, n, figsize=(3.1 * n, 5.5), sharex=True)
+    fig, axes = subplots(2, n, figsize=(3.1 * n, 5.5), sharex=True)
     x = np.asarray(result.strip_x_in)
     for i in range(n):
         p = np.asarray(result.pressure_psi)[0, i]
@@ -140,16 +133,12 @@ def plot_contact(frame: pd.DataFrame, result, profile, path, radius_in: float = 
     fig.suptitle("CI 80 soil, 9300 lb: strip pressures and deformed soil (cf. Pi 1988 Fig. 7)")
     fig.tight_layout()
     fig.savefig(path, dpi=110)
-    plt.close(fig)
 
 
 def plot_cone_index(frame: pd.DataFrame, path):
-    import matplotlib
+    from ._plots import subplots
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(figsize=(6, 4))
+    fig, ax = subplots(figsize=(6, 4))
     for name, group in frame.groupby("soil", sort=False):
         line, = ax.semilogx(group.thickness_in, group.cone_index_psi, "o-", label=name)
         ax.plot(group.table_thickness_in.iloc[0], group.table_ci_psi.iloc[0], "x", color=line.get_color(), ms=9)
@@ -159,4 +148,3 @@ def plot_cone_index(frame: pd.DataFrame, path):
     ax.legend()
     fig.tight_layout()
     fig.savefig(path, dpi=120)
-    plt.close(fig)

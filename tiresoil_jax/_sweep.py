@@ -692,10 +692,7 @@ def plot_sweep(frame, out_dir) -> list[pathlib.Path]:
     """
     if not isinstance(frame, pd.DataFrame):
         frame = _lowest_altitude_slice(pathlib.Path(frame))
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from ._plots import subplots
 
     out = pathlib.Path(out_dir)
     written = []
@@ -705,7 +702,7 @@ def plot_sweep(frame, out_dir) -> list[pathlib.Path]:
     alt = frame["altitude_ft"].min()
     p_ref = frame["inflation_psi"].iloc[(frame["inflation_psi"] - 70.0).abs().argmin()]
     ref = frame[(frame["altitude_ft"] == alt) & (frame["inflation_psi"] == p_ref)]
-    fig, axes = plt.subplots(1, 2, figsize=(11, 4.2), sharex=True)
+    fig, axes = subplots(1, 2, figsize=(11, 4.2), sharex=True)
     for ax, op in zip(axes, ("takeoff", "landing")):
         sub = ref[ref["operation"] == op]
         for soil, g in sub.groupby("soil", sort=False):
@@ -719,7 +716,6 @@ def plot_sweep(frame, out_dir) -> list[pathlib.Path]:
     fig.tight_layout()
     path = out / "ground_roll_vs_weight.png"
     fig.savefig(path, dpi=110)
-    plt.close(fig)
     written.append(path)
     take = frame[(frame["operation"] == "takeoff") & (frame["altitude_ft"] == alt)]
     if not take.empty:
@@ -732,7 +728,7 @@ def plot_sweep(frame, out_dir) -> list[pathlib.Path]:
         from matplotlib.colors import BoundaryNorm, ListedColormap
 
         cmap = ListedColormap(["#1a9850", "#fee08b", "#d73027", "#9e9e9e"])
-        fig, ax = plt.subplots(figsize=(8, 3.6))
+        fig, ax = subplots(figsize=(8, 3.6))
         im = ax.imshow(carpet.to_numpy(float), aspect="auto", cmap=cmap, norm=BoundaryNorm([-0.5, 0.5, 1.5, 2.5,
                        3.5], 4), origin="lower",
                        extent=(carpet.columns.min() / 1000, carpet.columns.max() / 1000, -0.5, len(carpet) - 0.5))
@@ -743,6 +739,5 @@ def plot_sweep(frame, out_dir) -> list[pathlib.Path]:
         fig.tight_layout()
         path = out / "takeoff_feasibility.png"
         fig.savefig(path, dpi=110)
-        plt.close(fig)
         written.append(path)
     return written
