@@ -266,6 +266,13 @@ def test_uncollected_sweep_streams_its_summary_and_plots(tmp_path):
     assert [p.name for p in pngs] == ["ground_roll_vs_weight.png", "takeoff_feasibility.png"]
     with pytest.raises(ts.SweepConfigError, match="collect = False needs out_dir"):
         ts.sweep(cfg, None, collect=False)
+    # A part damaged after the run is left out of the summary, and said so.
+    part = out / "cases" / "part-00000.parquet"
+    rows = json.loads((out / "manifest.json").read_text())["parts"]["0"]["rows"]
+    part.write_bytes(part.read_bytes()[:100])
+    with pytest.warns(UserWarning, match="does not match its manifest record"):
+        damaged = ts.summarize_sweep(out)
+    assert damaged["cases"].sum() == 72 - rows
 
 
 def test_cli_streams_a_sweep_above_its_collect_limit(tmp_path, monkeypatch, capsys):

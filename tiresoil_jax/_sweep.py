@@ -649,6 +649,9 @@ def _verified_parts(out: pathlib.Path):
         path = out / "cases" / f"part-{i:05d}.parquet"
         if _part_ok(path, records[str(i)]):
             yield path
+        else:  # a summary that silently lost a part would read as a complete one
+            warnings.warn(f"{path}: does not match its manifest record (size, rows or SHA-256); left out "
+                          "(a re-run of the sweep recomputes it)", stacklevel=3)
 
 
 def _summarize_dir(out: pathlib.Path) -> pd.DataFrame:
