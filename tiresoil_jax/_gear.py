@@ -159,6 +159,18 @@ def _residual(gears, frame, q, wheelbase, h_cg, u, unloaded):
     return jnp.concatenate([r_tires, (r3 / w1)[None]])
 
 
+def _live(frame, q, u0):
+    """False for a lane with nothing to solve: a NaN start (a roll after its first failed
+    solve, see ``_speed_sweep``) or NaN airframe forces."""
+    return jnp.all(jnp.isfinite(u0)) & jnp.isfinite(frame.on_wheels) & jnp.isfinite(frame.moment0) & jnp.isfinite(q)
+
+
+def _tires_converged(gears, frame, vertical_lb, nose_load):
+    """Both tire equations hold at forces ``vertical_lb`` (2,) under nose load N, to the dtype's tolerance."""
+    res = jnp.abs(jnp.log(vertical_lb) - jnp.log(_tire_loads(gears, frame, nose_load)))
+    return jnp.all(res <= _tolerances(res.dtype)[1])
+
+
 def _tolerances(dtype):
     """(step_tol, res_tol) of the gear solve for a dtype.
 
@@ -201,9 +213,8 @@ def _newton(gears, frame, q, wheelbase, h_cg, u0):
     n_hi = jnp.minimum(w_on, capacity[0])
     n_lo = jnp.maximum(0.0, w_on - capacity[1])
     infeasible = n_lo > n_hi  # the gears together cannot carry W - L
-    # A NaN start (a roll after its first failed solve, see _speed_sweep) or NaN forces:
-    # no iterations, so one dead lane does not hold a whole batch for _MAX_STEPS.
-    live = jnp.all(jnp.isfinite(u0)) & jnp.isfinite(w_on) & jnp.isfinite(frame.moment0) & jnp.isfinite(q)
+    # No iterations for a dead lane, so that it does not hold a whole batch for _MAX_STEPS.
+    live = _live(frame, q, u0)
     n_lo = jnp.where(infeasible, n_hi, n_lo)
     zero = jnp.zeros_like(cap_per_tire)
 
@@ -325,13 +336,13 @@ def _nested(gears, frame, q, wheelbase, h_cg, u_newton, f_newton, n_bounds, need
     res_tol = _tolerances(u_newton.dtype)[1]
     tire_tol = 0.1 * res_tol
     w_on = frame.on_wheels
+    n_lo, n_hi = n_bounds
     scale = wheelbase * jnp.maximum(w_on, 1.0)
     x_lo, x_max = jnp.broadcast_to(gears.path.x_min, (2,)), jnp.broadcast_to(gears.path.x_max, (2,))
     eps = jnp.finfo(w_on.dtype).eps
 
     def body(state):
-        x, x_l, x_u, n, phase, a, ga, b, gb, side, n_bounds, flags, i, _f_prev = state
-        n_hi = n_bounds[1]
+        x, x_l, x_u, n, phase, a, ga, b, gb, side, flags, i, _f_prev = state
         f, df = _forces_and_slopes(gears, q, x)
         loads = _tire_loads(gears, frame, n)
         r = jnp.log(f.vertical_lb) - jnp.log(loads)
@@ -351,17 +362,18 @@ def _nested(gears, frame, q, wheelbase, h_cg, u_newton, f_newton, n_bounds, need
         below = at_lo & (g >= 0)
         above = at_hi & (g <= 0)
         # Illinois: the end kept twice in a row has its g halved.
-        a, ga, b, gb, side = (
+        bracket = (
             jnp.where(at_lo, n, jnp.where(falsi & (g < 0), n, a)),
             jnp.where(at_lo, g, jnp.where(falsi & (g < 0), g, jnp.where(falsi & (side > 0), 0.5 * ga, ga))),
             jnp.where(at_hi, n, jnp.where(falsi & (g > 0), n, b)),
             jnp.where(at_hi, g, jnp.where(falsi & (g > 0), g, jnp.where(falsi & (side < 0), 0.5 * gb, gb))),
             jnp.where(falsi, jnp.where(g < 0, -1, 1), 0),
         )
-        rooted = falsi & ((jnp.abs(g) <= res_tol) | (b - a <= 16.0 * eps * jnp.maximum(w_on, 1.0)))
+        a_new, ga_new, b_new, gb_new, _ = bracket
+        rooted = falsi & ((jnp.abs(g) <= res_tol) | (b_new - a_new <= 16.0 * eps * jnp.maximum(w_on, 1.0)))
         finished = below | above | rooted
-        n_falsi = a - ga * (b - a) / jnp.where(gb != ga, gb - ga, 1.0)
-        n_next = jnp.where(at_lo, n_hi, jnp.clip(n_falsi, a, b))
+        n_falsi = a_new - ga_new * (b_new - a_new) / jnp.where(gb_new != ga_new, gb_new - ga_new, 1.0)
+        n_next = jnp.where(at_lo, n_hi, jnp.clip(n_falsi, a_new, b_new))
         move = tires_on & ~finished
         new_flags = (below, above, rooted)
         flags = tuple(jnp.where(tires_on, nf, of) for nf, of in zip(new_flags, flags))
@@ -371,8 +383,8 @@ def _nested(gears, frame, q, wheelbase, h_cg, u_newton, f_newton, n_bounds, need
             jnp.where(move, x_lo, x_l), jnp.where(move, x_max, x_u),
             jnp.where(move, n_next, n),
             keep(jnp.minimum(phase + 1, 2), phase),
-            keep(a, state[5]), keep(ga, state[6]), keep(b, state[7]), keep(gb, state[8]), keep(side, state[9]),
-            n_bounds, flags, i + 1,
+            *(keep(new, old) for new, old in zip(bracket, (a, ga, b, gb, side))),
+            flags, i + 1,
             f,  # the forces at x once it stops moving: at the answer
         )
 
@@ -380,12 +392,11 @@ def _nested(gears, frame, q, wheelbase, h_cg, u_newton, f_newton, n_bounds, need
         flags, i = state[-3], state[-2]
         return need & ~(flags[0] | flags[1] | flags[2]) & (i < _MAX_NESTED)
 
-    n_lo, n_hi = n_bounds
     zero = jnp.zeros_like(w_on)
     no = jnp.asarray(False)
     init = (u_newton[:2], x_lo, x_max, n_lo, jnp.zeros((), jnp.int32), zero, zero, zero, zero,
-            jnp.zeros((), jnp.int32), (n_lo, n_hi), (no, no, no), jnp.zeros((), jnp.int32), f_newton)
-    x, *_, n, _phase, _a, _ga, _b, _gb, _side, _nb, (below, above, rooted), _i, f = jax.lax.while_loop(
+            jnp.zeros((), jnp.int32), (no, no, no), jnp.zeros((), jnp.int32), f_newton)
+    x, *_, n, _phase, _a, _ga, _b, _gb, _side, (below, above, rooted), _i, f = jax.lax.while_loop(
         cond, body, init)
     unloaded = jnp.where(below & (n_lo <= 0), -1, jnp.where(above & (n_hi >= w_on), 1, 0)).astype(jnp.int32)
     overloaded = jnp.stack([above & (n_hi < w_on), below & (n_lo > 0)])
@@ -404,14 +415,10 @@ def _solve(gears, frame, q, wheelbase, h_cg, u0):
     # (``_known_forces``), so the check costs no evaluation.
     g_sg, frame_sg, q_sg = plain[:3]
     f_end = _gear_forces(g_sg, q_sg, u_plain[:2])
-    res_end = jnp.abs(jnp.log(f_end.vertical_lb) - jnp.log(_tire_loads(g_sg, frame_sg, u_plain[2])))
-    converged = converged & jnp.all(res_end <= _tolerances(res_end.dtype)[1])
+    converged = converged & _tires_converged(g_sg, frame_sg, f_end.vertical_lb, u_plain[2])
     # Stragglers (a few lanes in a thousand) are finished by the nested solve. A lane at a
-    # capacity bound is overloaded whatever the split, and a lane whose inputs are already
-    # NaN (a roll after its first failed solve) has nothing to finish.
-    finite = (jnp.isfinite(frame_sg.on_wheels) & jnp.isfinite(frame_sg.moment0) & jnp.isfinite(q_sg)
-              & jnp.all(jnp.isfinite(u0)))
-    need = ~converged & ~jnp.any(overloaded) & finite
+    # capacity bound is overloaded whatever the split, and a dead lane has nothing to finish.
+    need = ~converged & ~jnp.any(overloaded) & _live(frame_sg, q_sg, u0)
     u_n, unloaded_n, overloaded_n, converged_n, f_n = _nested(*plain, u_plain, f_end, n_bounds, need)
     pick = lambda nested, joint: jnp.where(need, nested, joint)
     u_plain, unloaded, overloaded = pick(u_n, u_plain), pick(unloaded_n, unloaded), pick(overloaded_n, overloaded)
@@ -465,9 +472,8 @@ def _state(gears, frame, q, weight_lb, thrust, u, unloaded, overloaded, converge
         theta, dtheta = jax.vmap(_path_state)(u[:2], p)
         drags = gears.drag_tires * f.drag_lb
         sinks = p.r * cos_difference(theta, theta + dtheta)
-        res = jnp.abs(jnp.log(f.vertical_lb) - jnp.log(_tire_loads(gears, frame, u[2])))
         # The tire equations at the returned state, and the solver's own verdict on the moment balance.
-        converged = jnp.all(res <= _tolerances(res.dtype)[1]) & converged
+        converged = _tires_converged(gears, frame, f.vertical_lb, u[2]) & converged
         status = status_code(jnp.all(p.ok), ~jnp.any(overloaded), converged)
     accel = (frame.net_force - jnp.sum(drags)) * G_FT_S2 / weight_lb
     accel = jnp.where(status == Status.OK, accel, jnp.nan)

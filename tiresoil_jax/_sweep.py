@@ -414,6 +414,11 @@ def _input_fingerprint(cfg: dict) -> dict:
     return out
 
 
+def _part_path(out: pathlib.Path, chunk: int) -> pathlib.Path:
+    """Where chunk ``chunk`` of a sweep in folder ``out`` is written."""
+    return out / "cases" / f"part-{chunk:05d}.parquet"
+
+
 def _file_sha256(path: pathlib.Path) -> str:
     h = hashlib.sha256()
     with open(path, "rb") as f:
@@ -509,9 +514,9 @@ def sweep(config=None, out_dir=None, *, quiet: bool = True, max_chunks: int | No
         manifest = {"config": cfg, "inputs": inputs, "config_hash": digest, "tiresoil_jax_version": __version__,
                     "cases": n_cases, "columns": [*case_rows(cfg, 0, 0).columns, *OUTPUT_COLUMNS, "version"],
                     "chunks": [{"chunk": i, "group": list(g), "start": a, "stop": b,
-                                "file": f"cases/part-{i:05d}.parquet"} for i, (g, a, b) in enumerate(plan)],
+                                "file": str(_part_path(out, i).relative_to(out))} for i, (g, a, b) in enumerate(plan)],
                     "parts": {}}
-        files = {i: parts / f"part-{i:05d}.parquet" for i in range(len(plan))}
+        files = {i: _part_path(out, i) for i in range(len(plan))}
         records = {i: r for i, r in records.items() if i in files and _part_ok(files[i], r)}
         manifest["parts"] = {str(i): r for i, r in sorted(records.items())}
 
@@ -581,7 +586,7 @@ def read_sweep(out_dir) -> pd.DataFrame:
 
 def _read_parts(out: pathlib.Path, records: dict, *, verify: bool) -> pd.DataFrame:
     """The parts of ``records`` (chunk -> manifest record) as one frame; ``verify`` re-checks each first."""
-    paths = {i: out / "cases" / f"part-{i:05d}.parquet" for i in sorted(records)}
+    paths = {i: _part_path(out, i) for i in sorted(records)}
     frames = [pd.read_parquet(p, engine="pyarrow") for i, p in paths.items() if not verify or _part_ok(p, records[i])]
     if not frames:
         return pd.DataFrame()
@@ -646,7 +651,7 @@ def _verified_parts(out: pathlib.Path):
     except (OSError, ValueError) as err:
         raise SweepOutputError(f"{out}: no readable manifest.json ({err})") from None
     for i in sorted(int(k) for k in records):
-        path = out / "cases" / f"part-{i:05d}.parquet"
+        path = _part_path(out, i)
         if _part_ok(path, records[str(i)]):
             yield path
         else:  # a summary that silently lost a part would read as a complete one
