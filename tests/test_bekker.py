@@ -138,6 +138,54 @@ def test_general_forces_against_direct_quadrature(rng):
     assert len(regimes) >= 4, regimes  # the sample really covers several regimes
 
 
+def test_forces_on_soft_soils_at_speed_against_quadrature(rng):
+    # Small n at high speed: narrow capped zones next to the surface, where dp/dt is infinite.
+    # The earlier 16-cell sign grid was off by up to 2e-4 relative here (74 of 20,000 random
+    # equilibria off by more than 1e-8, marked OK).
+    rows = []
+    while len(rows) < 150:
+        r, b, p_i, p_c = rng.uniform(15, 30), rng.uniform(8, 22), rng.uniform(30, 120), rng.uniform(0, 12)
+        k_c, k_phi, n = rng.uniform(0, 5), rng.uniform(5, 60), rng.uniform(0.05, 0.6)
+        rho, v = rng.uniform(1.5, 4.0), rng.uniform(60, 160)
+        z0 = ((p_i + p_c) / (k_phi + k_c / b)) ** (1 / n)
+        if z0 < 0.6 * r:
+            rows.append([r, b, p_i, p_c, k_c, k_phi, n, rho, v, 0.0, rng.uniform(0.5, 1.0) * math.acos(1 - z0 / r)])
+    x = np.array(rows).T
+    got = ts.soil_forces(ts.Tire(*x[:4]), ts.BekkerSoil(*x[4:8]), x[8], x[9], x[10])
+    want = np.array([ref.forces(*row)[:2] for row in rows])
+    np.testing.assert_allclose(got.drag_lb, want[:, 0], rtol=1e-10)
+    np.testing.assert_allclose(got.vertical_lb, want[:, 1], rtol=1e-10)
+    assert int(jnp.sum(got.capped_mid_zone)) > 10  # the sample really holds interior capped zones
+
+
+def test_force_tangents_match_central_differences(rng):
+    # The crossings carry no gradient (Leibniz); the arc's ends do, even when a run next to them is empty.
+    r, b, P, k = 16.1, 8.6, 73.75, 27.5
+    from tiresoil_jax._bekker import _soil_forces_scalar
+
+    count = 60
+    n = rng.choice([0.5, 1.0, 2.0, 0.0], count)
+    n = np.where(rng.uniform(size=count) < 0.5, rng.uniform(0, 2, count), n)
+    q = rng.choice([0.0, 1.0], count) * np.where(rng.uniform(size=count) < 0.5, rng.uniform(0, 50, count),
+                                                 rng.uniform(0, 1500, count))
+    theta = rng.choice([0.0, 1.0], count) * rng.uniform(0.01, 0.6, count)
+    x0 = jnp.asarray(np.stack([theta, rng.uniform(0.02, 0.6, count)], axis=1))
+
+    def forces(x, n, q):
+        out = _soil_forces_scalar(r, b, P, k, n, q, x[0], x[1])
+        return jnp.stack([out.vertical_lb, out.drag_lb])
+
+    jac = jax.jit(jax.vmap(jax.jacfwd(forces)))(x0, n, q)
+    f = jax.jit(jax.vmap(forces))
+    for i in range(2):
+        h = 1e-6 * np.maximum(np.asarray(x0[:, i]), 0.01)
+        e = np.zeros((count, 2))
+        e[:, i] = h
+        fd = (f(x0 + e, n, q) - f(x0 - e, n, q)) / (2 * h[:, None])
+        keep = (x0[:, i] > 0) if i == 0 else np.ones(count, bool)  # theta = 0 is the path's edge
+        np.testing.assert_allclose(jac[keep, :, i], fd[keep], rtol=1e-6, atol=1e-6 * P * r * b)
+
+
 def test_middle_capped_zone_unflattened():
     # Unflattened tire at high speed: p rises above P mid-arc, falls below at both ends.
     # (n = 0.5, k = 33, 80 % of the flattening arc, 100 kt: found by scanning p(t).)
