@@ -7,9 +7,10 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
+from . import _fastmath as fm
 from ._bekker import _critical_q_scalar, _soil_forces_scalar, arc_from_flat, cos_difference
 from ._params import BekkerSoil, Tire
-from ._roots import monotone_root
+from ._roots import _newton_step
 from ._status import Status, status_code, status_message
 from ._units import FT_S_PER_KNOT, dynamic_pressure_psi
 from ._validate import NON_NEGATIVE, POSITIVE, Range, check_eager, is_concrete, valid_mask
@@ -57,6 +58,8 @@ _RULES = {
 }
 _FIELDS = tuple(_RULES)
 _MAX_NEWTON_STEPS = 30
+_FIXED_NEWTON_STEPS = 6  # every lane; then the stragglers, 1/_STRAGGLER_SHARE of the batch at a time
+_STRAGGLER_SHARE = 16
 # A valid case substituted for invalid ones so that no NaN enters the solver.
 _SAFE = (28.0, 20.0, 60.0, 6.0, 18.0, 0.0, 33.0, 1.0, 3.0, 1.0e4, 0.0)
 
@@ -92,7 +95,7 @@ def _path_state(x, path):
     flattened = x > 0.0
     c = 2.0 * path.n + 1.0
     sin_theta = path.flat_sin_scale * jnp.expm1(c * jnp.clip(x, 0.0, path.x_max))
-    theta = jnp.where(flattened, jnp.arcsin(jnp.clip(sin_theta, 0.0, 1.0)), 0.0)
+    theta = jnp.where(flattened, fm.arcsin(jnp.clip(sin_theta, 0.0, 1.0)), 0.0)
     dtheta_flat = arc_from_flat(theta, jnp.minimum(path.z0 / path.r, 1.0))
     dtheta = jnp.where(flattened, dtheta_flat, path.s_flat * jnp.exp(jnp.minimum(x, 0.0)))
     return theta, dtheta
@@ -141,15 +144,15 @@ def _tire_path(r, b, p_i, p_c, dmax, k_c, k_phi, n, rho):
     # Floored well above 0: sqrt'(0) is infinite, Z0 underflows to 0 as n -> 0 on a stiff soil, and
     # XLA flushes denormals to 0 (so the floor is sqrt(tiny), not tiny: a 1e-154 in rut, float64).
     z0r_safe = jnp.where(flattens, jnp.maximum(z0_over_r, jnp.sqrt(jnp.finfo(z0_over_r.dtype).tiny)), 0.5)
-    s_flat = jnp.where(flattens, 2.0 * jnp.arcsin(jnp.sqrt(0.5 * z0r_safe)), 0.5 * jnp.pi)
+    s_flat = jnp.where(flattens, 2.0 * fm.arcsin(jnp.sqrt(0.5 * z0r_safe)), 0.5 * jnp.pi)
     # A flattening arc below the dtype's range (n -> 0 on a stiff soil: Z0 = (P/k)^(1/n)
     # underflows) is floored; the path then starts 1e-154 rad (float64) too deep.
     s_flat = jnp.maximum(s_flat, jnp.sqrt(jnp.finfo(s_flat.dtype).tiny))
     flat_sin_scale = 0.5 * _flat_shape(n) * s_flat
     # Flattening stops at the deflection limit, or when the soil reaches axle height (a = pi/2).
-    theta_bottom = 2.0 * jnp.arcsin(jnp.sqrt(0.5 * jnp.minimum(dmax / r, 1.0)))
-    theta_axle = jnp.arccos(jnp.minimum(z0r_safe, 1.0))
-    sin_max = jnp.sin(jnp.minimum(theta_bottom, theta_axle))
+    theta_bottom = 2.0 * fm.arcsin(jnp.sqrt(0.5 * jnp.minimum(dmax / r, 1.0)))
+    theta_axle = fm.arccos(jnp.minimum(z0r_safe, 1.0))
+    sin_max = fm.sin(jnp.minimum(theta_bottom, theta_axle))
     x_max = jnp.where(flattens, jnp.log1p(sin_max / flat_sin_scale) / (2.0 * n + 1.0), 0.0)
     # F_z(x) <= F_flat e^x on the unflattened branch (convexity, see _path_lower_bound) and
     # F_flat ~ B s_flat P r b, so x_min is below any load the gear solve asks of a tire.
@@ -170,22 +173,29 @@ def _path_lower_bound(path: _TirePath, f_flat, load):
     return jnp.maximum(jnp.log(load / f_flat) - 1.0, -700.0)
 
 
-def _load_root(path: _TirePath, q, load, capacity):
-    """Path state x in [x_min, x_max] whose F_z is ``load`` [lb] (> 0), at dynamic pressure q [psi].
+class _Lane(NamedTuple):
+    """One equilibrium's load-independent path and its solve's bracket and first guess."""
 
-    ``capacity`` = F_z(x_max); a load above it returns x_max. Safeguarded Newton on
-    log F_z (``monotone_root``: gradients by the implicit function theorem), from a
-    log-linear first guess on the branch the load falls on.
+    path: _TirePath
+    q: jax.Array  #: dynamic pressure [psi]
+    load: jax.Array  #: the load the solve aims at [lb] (> 0: a zero load is solved as eps P r b)
+    capacity: jax.Array  #: F_z at the end of the path [lb]
+    lo: jax.Array
+    hi: jax.Array
+    x0: jax.Array
+
+
+def _lane(path: _TirePath, q, load):
+    """Bracket and first guess of the root of log F_z(x) = log load, from F_z at x = 0 and x_max.
+
+    Both ends are one vmapped force evaluation (one copy of the force code in the program).
     """
     eps = jnp.finfo(path.scale.dtype).eps
-
-    def residual(x):
-        return jnp.log(_path_forces(path, q, x).vertical_lb) - jnp.log(load)
-
     zero = jnp.zeros_like(path.x_max)
+    ends = jax.vmap(lambda x: _path_forces(path, q, x).vertical_lb)(jnp.stack([zero, path.x_max]))
     # F_flat underflows to 0 when the flattening arc does (n -> 0 on a stiff soil): floor it for the logs.
-    f_flat = jnp.maximum(_path_forces(path, q, zero).vertical_lb,
-                         path.scale * jnp.sqrt(jnp.finfo(path.scale.dtype).tiny))
+    f_flat = jnp.maximum(ends[0], path.scale * jnp.sqrt(jnp.finfo(path.scale.dtype).tiny))
+    capacity = ends[1]
     in_flat = load > f_flat
     log_ratio = jnp.log(load / f_flat)
     # F_z(s_flat e^x) <= F_flat e^x (F_z is convex in dtheta from 0), so x = log(L/F_flat) - 1 brackets.
@@ -194,37 +204,116 @@ def _load_root(path: _TirePath, q, load, capacity):
     # On the flattened branch log F_z is close to linear in x (see _path_state).
     x0_flat = log_ratio / jnp.log(jnp.maximum(capacity / f_flat, 1.0 + eps)) * path.x_max
     x0 = jnp.clip(jnp.where(in_flat, x0_flat, log_ratio / (2.0 * path.n + 1.0)), lo, hi)
-    # Tolerances at the round-off floor of log F_z (a stricter one would only spin
-    # the batched loop to max_steps on the cases that cannot reach it).
-    x = monotone_root(
-        residual, lo, hi, x0, xtol=64 * eps * (1.0 + jnp.abs(x0)), ftol=1024 * eps, max_steps=_MAX_NEWTON_STEPS,
-        sign_lo=-1.0,  # F_z(lo) <= load by construction of the bracket
-    )
-    return jnp.where(load >= capacity, path.x_max, x)
+    return _Lane(path, q, load, capacity, lo, hi, x0)
 
 
-def _equilibrium_scalar(r, b, p_i, p_c, dmax, k_c, k_phi, n, rho, load, speed):
+def _residual(lane: _Lane, x):
+    return jnp.log(_path_forces(lane.path, lane.q, x).vertical_lb) - jnp.log(lane.load)
+
+
+class _Newton(NamedTuple):
+    carry: tuple  #: (x, lo, hi, sign of the residual at lo)
+    step: jax.Array  #: size of the last step
+    fx: jax.Array  #: residual where the last step started
+    fx_prev: jax.Array
+    steps: jax.Array
+
+
+def _newton_start(lane: _Lane):
+    big = jnp.full_like(lane.x0, jnp.inf)
+    # sign -1 at lo: F_z(lo) <= load by construction of the bracket.
+    return _Newton((lane.x0, lane.lo, lane.hi, -jnp.ones_like(lane.x0)), big, big, big, jnp.zeros((), jnp.int32))
+
+
+def _newton_done(lane: _Lane, s: _Newton):
+    """Converged (|residual| at the log F_z round-off floor, a step below it, or stalled there), or out of steps."""
+    eps = jnp.finfo(lane.x0.dtype).eps
+    ftol, xtol = 1024 * eps, 64 * eps * (1.0 + jnp.abs(lane.x0))
+    stalled = (jnp.abs(s.fx) <= jnp.sqrt(ftol)) & (jnp.abs(s.fx) > 0.5 * jnp.abs(s.fx_prev))
+    return (jnp.abs(s.fx) <= ftol) | (s.step <= xtol) | stalled | (s.steps >= _MAX_NEWTON_STEPS)
+
+
+def _newton_iterate(lane: _Lane, s: _Newton):
+    """One safeguarded Newton step on log F_z; a finished lane stays as it is."""
+
+    def f_and_df(x):
+        return jax.jvp(lambda y: _residual(lane, y), (x,), (jnp.ones_like(x),))
+
+    carry, step, fx = _newton_step(f_and_df, s.carry)
+    new = _Newton(carry, step, fx, s.fx, s.steps + 1)
+    done = _newton_done(lane, s)
+    return jax.tree_util.tree_map(lambda old, nxt: jnp.where(done, old, nxt), s, new)
+
+
+def _solve_lanes(lanes: _Lane):
+    """Roots x of a batch of lanes (leading axis): fixed work for all, then the stragglers apart.
+
+    Every lane takes ``_FIXED_NEWTON_STEPS`` steps (most converge in 3). The lanes that have
+    not converged are then gathered, ``_STRAGGLER_BUFFER`` share of the batch at a time, and
+    finished in a while loop of their own, so a slow lane no longer costs a step of the whole
+    batch. No gradient: ``_ift_root`` attaches it.
+    """
+    count = lanes.q.shape[0]
+    buffer = max(1, -(-count // _STRAGGLER_SHARE))
+    iterate = jax.vmap(_newton_iterate)
+    done_fn = jax.vmap(_newton_done)
+    state = jax.vmap(_newton_start)(lanes)
+    state = jax.lax.fori_loop(0, _FIXED_NEWTON_STEPS, lambda _, s: iterate(lanes, s), state)
+    take = jax.tree_util.tree_map
+
+    def group_cond(c):
+        _, pending = c
+        return jnp.any(pending)
+
+    def group_body(c):
+        state, pending = c
+        idx = jnp.nonzero(pending, size=buffer, fill_value=count)[0]
+        real = idx < count
+        safe = jnp.minimum(idx, count - 1)
+        sub_lanes = take(lambda a: a[safe], lanes)
+        sub = take(lambda a: a[safe], state)
+        sub = jax.lax.while_loop(lambda s: jnp.any(real & ~done_fn(sub_lanes, s)),
+                                 lambda s: iterate(sub_lanes, s), sub)
+        state = take(lambda a, b: a.at[idx].set(b, mode="drop"), state, sub)
+        return state, pending.at[idx].set(False, mode="drop")
+
+    state, _ = jax.lax.while_loop(group_cond, group_body, (state, ~done_fn(lanes, state)))
+    return state.carry[0], state.steps
+
+
+def _ift_root(lane: _Lane, x_star):
+    """x_star (a root found without gradient) with the implicit-function-theorem gradient attached."""
+
+    def tangent_solve(g, y):
+        return y / g(jnp.ones_like(y))
+
+    return jax.lax.custom_root(lambda x: _residual(lane, x), x_star, lambda f, x0: x0, tangent_solve)
+
+
+def _setup_scalar(r, b, p_i, p_c, dmax, k_c, k_phi, n, rho, load, speed):
+    """Validated inputs of one case and its solve lane."""
     path = _tire_path(r, b, p_i, p_c, dmax, k_c, k_phi, n, rho)
     ok = path.ok & valid_mask([(load, _RULES["load_lb"]), (speed, _RULES["speed_kt"])])
     load = jnp.where(ok, load, _SAFE[9])
     speed = jnp.where(ok, speed, _SAFE[10])
-    r, b, P, k, n, rho, z0 = path.r, path.b, path.P, path.k, path.n, path.rho, path.z0
-    x_max = path.x_max
-    q = dynamic_pressure_psi(rho, speed)
+    q = dynamic_pressure_psi(path.rho, speed)
     # Zero load is the untouched state; solve with a tiny positive load instead (log residual).
+    eps = jnp.finfo(path.scale.dtype).eps
+    load_pos = jnp.where(load <= 0, eps * path.scale, load)
+    return _lane(path, q, load_pos), load, ok
+
+
+def _finish_scalar(lane: _Lane, load, ok, x):
+    """The equilibrium at the root x of one lane (x = x_max when the load exceeds the capacity)."""
+    path = lane.path
+    r, P, k, n, rho, z0 = path.r, path.P, path.k, path.n, path.rho, path.z0
     scale = path.scale
     eps = jnp.finfo(scale.dtype).eps
     zero_load = load <= 0
-    load_pos = jnp.where(zero_load, eps * scale, load)
-
-    def forces(x):
-        return _path_forces(path, q, x)
-
-    capacity = forces(x_max).vertical_lb
+    capacity = lane.capacity
     fits = load <= capacity
-    x = _load_root(path, q, load_pos, capacity)
-
-    out = forces(x)
+    x = jnp.where(load >= capacity, path.x_max, x)
+    out = _path_forces(path, lane.q, x)
     theta, dtheta = _path_state(x, path)
     theta = jnp.where(zero_load, 0.0, theta)
     dtheta = jnp.where(zero_load, 0.0, dtheta)
@@ -247,7 +336,7 @@ def _equilibrium_scalar(r, b, p_i, p_c, dmax, k_c, k_phi, n, rho, load, speed):
         drag_lb=mask(out.drag_lb),
         vertical_lb=mask(out.vertical_lb),
         sinkage_in=mask(r * cos_difference(theta, theta + dtheta)),
-        deflection_in=mask(r * (1.0 - jnp.cos(theta))),
+        deflection_in=mask(2.0 * r * fm.sin(0.5 * theta) ** 2),  # r (1 - cos theta) without cancellation
         theta_rad=mask(theta),
         dtheta_rad=mask(dtheta),
         dtheta2_rad=mask(out.dtheta2_rad),
@@ -261,11 +350,19 @@ def _equilibrium_scalar(r, b, p_i, p_c, dmax, k_c, k_phi, n, rho, load, speed):
     )
 
 
+def _equilibrium_flat(*flat):
+    """Equilibria of 1-D arrays of the 11 inputs; also returns each lane's Newton step count."""
+    lanes, load, ok = jax.vmap(_setup_scalar)(*flat)
+    x_star, steps = _solve_lanes(jax.lax.stop_gradient(lanes))
+    x = jax.vmap(_ift_root)(lanes, jax.lax.stop_gradient(x_star))
+    return jax.vmap(_finish_scalar)(lanes, load, ok, x), steps
+
+
 @jax.jit
 def _equilibrium_batched(leaves):
     shape = jnp.broadcast_shapes(*(x.shape for x in leaves))
     flat = [jnp.broadcast_to(x, shape).reshape(-1) for x in leaves]
-    out = jax.vmap(_equilibrium_scalar)(*flat)
+    out, _ = _equilibrium_flat(*flat)
     return jax.tree_util.tree_map(lambda x: x.reshape(shape), out)
 
 
