@@ -189,7 +189,9 @@ def test_status_codes_inside_jit_and_bad_cases_do_not_spoil_others(c130_main_tir
     assert out.status.tolist() == [S.OK, S.INVALID_INPUT, S.OVERLOAD, S.OK, S.INVALID_INPUT]
     assert np.isnan(np.asarray(out.drag_lb)[[1, 2, 4]]).all()
     good = ts.tire_equilibrium(c130_main_tire, sand, jnp.array([1e4, 3e4]), 50.0)
-    np.testing.assert_array_equal(np.asarray(out.drag_lb)[[0, 3]], np.asarray(good.drag_lb))
+    # Equal to round-off, not bitwise: a lane that needs more than the fixed Newton steps is finished
+    # in the straggler buffer, a program of another shape (its vector code may round differently).
+    np.testing.assert_allclose(np.asarray(out.drag_lb)[[0, 3]], np.asarray(good.drag_lb), rtol=4 * np.finfo(float).eps)
     assert list(out.status_message()[:3]) == ["ok", ts.status_message(S.INVALID_INPUT), ts.status_message(S.OVERLOAD)]
     # Gradients of the good cases stay finite next to the bad ones.
     g = jax.grad(lambda L: jnp.sum(jnp.where(run(L).status == 0, run(L).drag_lb, 0.0)))(loads)
@@ -197,3 +199,21 @@ def test_status_codes_inside_jit_and_bad_cases_do_not_spoil_others(c130_main_tir
     # on_error='status' eagerly gives the same codes without raising.
     eager = ts.tire_equilibrium(c130_main_tire, sand, loads, 50.0, on_error="status")
     assert eager.status.tolist() == out.status.tolist()
+
+
+def test_stragglers_finished_apart_agree_with_the_fixed_steps(rng, monkeypatch):
+    # With one fixed Newton step nearly every lane is a straggler: they are finished in groups of
+    # 1/16 of the batch, and must land on the same equilibria (and the same step counts per lane
+    # are not needed, only the answer).
+    from tiresoil_jax import _equilibrium as eq
+
+    cases = jnp.asarray(random_cases(rng, 64))
+    load, v, r, b, p_i, p_c, k_c, k_phi, n, rho = (cases[:, i] for i in range(10))
+    leaves = eq._leaves(ts.Tire(r, b, p_i, p_c), ts.BekkerSoil(k_c, k_phi, n, rho), load, v)
+    want, steps_want = jax.jit(eq._equilibrium_flat)(*leaves)
+    monkeypatch.setattr(eq, "_FIXED_NEWTON_STEPS", 1)
+    got, steps = jax.jit(eq._equilibrium_flat)(*leaves)
+    assert int(jnp.sum(steps > 1)) > 32  # most lanes went through the straggler groups (4 lanes each)
+    assert bool(jnp.all(got.status == ts.Status.OK))
+    np.testing.assert_allclose(got.drag_lb, want.drag_lb, rtol=1e-12)
+    np.testing.assert_allclose(got.theta_rad, want.theta_rad, rtol=1e-12, atol=1e-15)
