@@ -5,8 +5,10 @@ per second on the 2-core CI machine, float64) but ``sin``, ``cos``, ``arcsin``
 and ``arccos`` to scalar calls (1.2-1.7e8 per second). Model A's forces are
 mostly trigonometry, so those calls were most of its time. The functions here
 are plain arithmetic (``jnp.round``, multiply-adds, ``sqrt``), which XLA
-fuses and vectorises on every backend, and they are differentiable by ordinary
-autodiff (the derivative of the polynomial is within a few ulp of the true one).
+fuses and vectorises on every backend. Their derivatives are the exact ones
+(d sin = cos dx, ...) by ``custom_jvp``: differentiating the series instead made
+the reverse-mode programs of the calibration several times larger (compile 30 ->
+105 s).
 
 Accuracy (float64, checked against ``numpy`` in ``tests/test_fastmath.py``):
 ``sincos`` within 2 ulp for |x| <= 1e4 (Cody-Waite reduction by pi/2 in three
@@ -21,6 +23,7 @@ from __future__ import annotations
 
 import math
 
+import jax
 import jax.numpy as jnp
 
 # pi/2 in three parts, the first two with trailing zero bits so that k * part is
@@ -45,12 +48,25 @@ def _poly(coefficients, z):
     return acc * z + 1.0
 
 
+@jax.custom_jvp
 def sincos_reduced(r):
     """(sin r, cos r) for |r| <= pi/2, without range reduction (the reduction's selects cost more than the series)."""
     z = r * r
     return r * _poly(_SIN, z), _poly(_COS, z)
 
 
+def _sincos_jvp(fn, primals, tangents):
+    # d sin = cos dx, d cos = -sin dx: the derivative reuses the values instead of differentiating
+    # the series (which made reverse-mode programs several times larger and slower to compile).
+    (x,), (dx,) = primals, tangents
+    s, c = fn(x)
+    return (s, c), (c * dx, -s * dx)
+
+
+sincos_reduced.defjvp(lambda primals, tangents: _sincos_jvp(sincos_reduced.fun, primals, tangents))
+
+
+@jax.custom_jvp
 def sincos(x):
     """(sin x, cos x) of an array, elementwise, for |x| up to about 1e4 (radians)."""
     x = jnp.asarray(x, dtype=float)
@@ -64,6 +80,9 @@ def sincos(x):
     sin_x = jnp.where(quadrant >= 2.0, -sin_x, sin_x)
     cos_x = jnp.where((quadrant == 1.0) | (quadrant == 2.0), -cos_x, cos_x)
     return sin_x, cos_x
+
+
+sincos.defjvp(lambda primals, tangents: _sincos_jvp(sincos.fun, primals, tangents))
 
 
 def sin(x):
@@ -80,6 +99,7 @@ def _arcsin_small(y):
     return y * _poly(_ASIN, y * y)
 
 
+@jax.custom_jvp
 def arcsin(x):
     """arcsin x for x in [-1, 1] (NaN outside, as ``jnp.arcsin``)."""
     x = jnp.asarray(x, dtype=float)
@@ -93,6 +113,13 @@ def arcsin(x):
     return jnp.where(x < 0, -value, value)
 
 
+@arcsin.defjvp
+def _arcsin_jvp(primals, tangents):
+    (x,), (dx,) = primals, tangents
+    return arcsin(x), dx / jnp.sqrt((1.0 - x) * (1.0 + x))
+
+
+@jax.custom_jvp
 def arccos(x):
     """arccos x for x in [-1, 1] (NaN outside), without cancellation near x = +-1."""
     x = jnp.asarray(x, dtype=float)
@@ -103,3 +130,9 @@ def arccos(x):
     # x > 1/2: 2 arcsin(sqrt((1 - x)/2)); x < -1/2: pi - that; else pi/2 - arcsin x.
     value = jnp.where(big, jnp.where(x > 0, 2.0 * small, math.pi - 2.0 * small), 0.5 * math.pi - small)
     return jnp.where(ax > 1.0, jnp.nan, value)
+
+
+@arccos.defjvp
+def _arccos_jvp(primals, tangents):
+    (x,), (dx,) = primals, tangents
+    return arccos(x), -dx / jnp.sqrt((1.0 - x) * (1.0 + x))
