@@ -1,7 +1,7 @@
 """python -m benchmarks [--quick] [--only a,b] [--json FILE] [--check REFERENCE.json]
 
 Runs the suite (benchmarks/suite.py), prints a table, writes JSON with the
-machine's description. --quick is the short CI form (< 3 min on 2 cores);
+machine's description. --quick is the short CI form (4-6 min on 2 cores);
 --check fails (exit 1) when a JAX/baseline ratio fell by more than 30 % from
 the reference file's in two measurements in a row (a row below the floor is
 measured once more). --count-flops (default in full mode) counts the executed

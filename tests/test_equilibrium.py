@@ -203,14 +203,13 @@ def test_status_codes_inside_jit_and_bad_cases_do_not_spoil_others(c130_main_tir
 
 def test_stragglers_finished_apart_agree_with_the_fixed_steps(rng, monkeypatch):
     # With one fixed Newton step nearly every lane is a straggler: they are finished in groups of
-    # 1/16 of the batch, and must land on the same equilibria (and the same step counts per lane
-    # are not needed, only the answer).
+    # 1/16 of the batch and must land on the same equilibria.
     from tiresoil_jax import _equilibrium as eq
 
     cases = jnp.asarray(random_cases(rng, 64))
     load, v, r, b, p_i, p_c, k_c, k_phi, n, rho = (cases[:, i] for i in range(10))
     leaves = eq._leaves(ts.Tire(r, b, p_i, p_c), ts.BekkerSoil(k_c, k_phi, n, rho), load, v)
-    want, steps_want = jax.jit(eq._equilibrium_flat)(*leaves)
+    want, _ = jax.jit(eq._equilibrium_flat)(*leaves)
     monkeypatch.setattr(eq, "_FIXED_NEWTON_STEPS", 1)
     got, steps = jax.jit(eq._equilibrium_flat)(*leaves)
     assert int(jnp.sum(steps > 1)) > 32  # most lanes went through the straggler groups (4 lanes each)

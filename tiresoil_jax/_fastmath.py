@@ -95,21 +95,22 @@ def cos(x):
     return sincos(x)[1]
 
 
-def _arcsin_small(y):
-    return y * _poly(_ASIN, y * y)
+def _arcsin_pieces(x):
+    """(|x| > 1/2, s): s = arcsin sqrt((1 - |x|)/2) when |x| > 1/2 (argument <= 1/2), else arcsin |x|."""
+    ax = jnp.abs(x)
+    big = ax > 0.5
+    y = jnp.where(big, jnp.sqrt(jnp.maximum(0.5 * (1.0 - ax), 0.0)), ax)
+    return big, y * _poly(_ASIN, y * y)
 
 
 @jax.custom_jvp
 def arcsin(x):
     """arcsin x for x in [-1, 1] (NaN outside, as ``jnp.arcsin``)."""
     x = jnp.asarray(x, dtype=float)
-    ax = jnp.abs(x)
-    big = ax > 0.5
-    # arcsin x = pi/2 - 2 arcsin(sqrt((1 - x)/2)): the argument stays <= 1/2.
-    y = jnp.where(big, jnp.sqrt(jnp.maximum(0.5 * (1.0 - ax), 0.0)), ax)
-    small = _arcsin_small(y)
+    big, small = _arcsin_pieces(x)
+    # arcsin |x| = pi/2 - 2 arcsin sqrt((1 - |x|)/2) above 1/2.
     value = jnp.where(big, 0.5 * math.pi - 2.0 * small, small)
-    value = jnp.where(ax > 1.0, jnp.nan, value)
+    value = jnp.where(jnp.abs(x) > 1.0, jnp.nan, value)
     return jnp.where(x < 0, -value, value)
 
 
@@ -123,13 +124,11 @@ def _arcsin_jvp(primals, tangents):
 def arccos(x):
     """arccos x for x in [-1, 1] (NaN outside), without cancellation near x = +-1."""
     x = jnp.asarray(x, dtype=float)
-    ax = jnp.abs(x)
-    big = ax > 0.5
-    y = jnp.where(big, jnp.sqrt(jnp.maximum(0.5 * (1.0 - ax), 0.0)), x)
-    small = _arcsin_small(y)
-    # x > 1/2: 2 arcsin(sqrt((1 - x)/2)); x < -1/2: pi - that; else pi/2 - arcsin x.
-    value = jnp.where(big, jnp.where(x > 0, 2.0 * small, math.pi - 2.0 * small), 0.5 * math.pi - small)
-    return jnp.where(ax > 1.0, jnp.nan, value)
+    big, small = _arcsin_pieces(x)
+    # x > 1/2: 2 arcsin sqrt((1 - x)/2); x < -1/2: pi - that; else pi/2 - arcsin x.
+    signed = jnp.where(x < 0, -small, small)
+    value = jnp.where(big, jnp.where(x > 0, 2.0 * small, math.pi - 2.0 * small), 0.5 * math.pi - signed)
+    return jnp.where(jnp.abs(x) > 1.0, jnp.nan, value)
 
 
 @arccos.defjvp
