@@ -12,7 +12,7 @@ import numpy as np
 from scipy.optimize import root
 from scipy.special import sici
 
-from tiresoil_jax._layer import BETA_CUTOFF_PER_IN, IN_S_PER_KNOT, beta_rule
+from tiresoil_jax.model_b._layer import BETA_CUTOFF_PER_IN, IN_S_PER_KNOT, beta_rule
 
 
 def _compliance(soil, v, beta):

@@ -208,7 +208,7 @@ def bench_tire_equilibrium(quick: bool) -> dict:
     x = jnp.asarray(cases)
     tire = ts.Tire(x[:, 2], x[:, 3], x[:, 4], x[:, 5])
     soil = ts.BekkerSoil(x[:, 6], x[:, 7], x[:, 8], x[:, 9])
-    from tiresoil_jax._equilibrium import _equilibrium_batched, _leaves
+    from tiresoil_jax.model_a._equilibrium import _equilibrium_batched, _leaves
 
     leaves = _leaves(tire, soil, x[:, 0], x[:, 1])
     out, c_s, r_s, costs = _timed(_equilibrium_batched, (leaves,), 5, count_loops=True)
@@ -236,7 +236,7 @@ def _roll_cases(count, seed=0):
 
 
 def _roll(landing: bool, quick: bool) -> dict:
-    from tiresoil_jax._groundroll import LAG_STEPS, SPEED_NODES, _ground_roll_batched
+    from tiresoil_jax.vehicle._groundroll import LAG_STEPS, SPEED_NODES, _ground_roll_batched
 
     n_cases = 1024 if quick else 10_000
     ac = ts.load_aircraft("c130e_reference")
@@ -315,9 +315,9 @@ def bench_calibration_model_b(quick: bool) -> dict:
 
 def bench_model_b_contact(quick: bool) -> dict:
     from benchmarks import reference_contact as refc
-    from tiresoil_jax._contact import _batched_jit, _leaves
-    from tiresoil_jax._layer import VISCOELASTIC_SOILS
-    from tiresoil_jax._springtire import pi_tire
+    from tiresoil_jax.model_b._contact import _batched_jit, _leaves
+    from tiresoil_jax.model_b._layer import VISCOELASTIC_SOILS
+    from tiresoil_jax.model_b._springtire import pi_tire
 
     points = 20 if quick else 60
     tire = pi_tire(15)
@@ -349,9 +349,9 @@ def bench_model_b_contact(quick: bool) -> dict:
 def bench_model_b_kernels(quick: bool) -> dict:
     """The strip kernel matrices (G1, G2, S1, S2) of one speed and soil: the layer's moving-load solution."""
     from benchmarks import reference_contact as refc
-    from tiresoil_jax._contact import contact_kernels
-    from tiresoil_jax._layer import VISCOELASTIC_SOILS
-    from tiresoil_jax._springtire import pi_tire
+    from tiresoil_jax.model_b._contact import contact_kernels
+    from tiresoil_jax.model_b._layer import VISCOELASTIC_SOILS
+    from tiresoil_jax.model_b._springtire import pi_tire
 
     points = 20 if quick else 250
     tire = pi_tire(21)

@@ -7,7 +7,7 @@ import sys
 import pandas as pd
 import pytest
 
-from tiresoil_jax._cli import main
+from tiresoil_jax.cli import main
 
 
 def test_help_lists_subcommands(capsys):
@@ -55,7 +55,7 @@ def test_float32_mode_runs_and_is_close_to_float64():
 def test_reproduce_pi_contact_and_drag_sinkage(tmp_path):
     import pandas as pd
 
-    from tiresoil_jax._cli import main
+    from tiresoil_jax.cli import main
 
     out = tmp_path / "contact.csv"
     assert main(["reproduce", "pi-contact", "--out", str(out)]) == 0
@@ -80,7 +80,7 @@ def test_host_devices_uses_the_public_jax_option():
     code = """
 import os, jax
 os.environ.pop("XLA_FLAGS", None)
-from tiresoil_jax._cli import _host_devices
+from tiresoil_jax.cli import _host_devices
 assert _host_devices(2) == 2
 assert len(jax.devices("cpu")) == 2, jax.devices()
 assert _host_devices(3) is None  # the backend has started: left as it is

@@ -31,58 +31,18 @@ import jax as _jax
 if _os.environ.get("TIRESOIL_JAX_ENABLE_X64", "1") != "0":
     _jax.config.update("jax_enable_x64", True)
 
-from ._aircraft import Aircraft, bundled_aircraft_names, load_aircraft
-from ._atmosphere import Atmosphere, isa
-from ._bekker import (
-    SoilForces,
-    arc_from_flat,
-    bekker_integral,
-    critical_speed_kt,
-    dynamic_forces,
-    flat_depth_in,
-    soil_forces,
-    static_forces,
-)
-from ._calibrate import (
+from ._core.pytree import replace
+from ._core.status import Status, status_message
+from ._core.units import dynamic_pressure_psi
+from ._version import __version__
+from .analysis._calibrate import (
     CalibrationResult,
     MeasurementError,
     calibrate,
     load_measurements,
     synthetic_measurements,
 )
-from ._contact import (
-    RollingContact,
-    rolling_contact,
-    rolling_contact_at_height,
-    rut_depth_in,
-    soil_profile_in,
-)
-from ._equilibrium import TireEquilibrium, tire_equilibrium
-from ._gear import GearState, gear_equilibrium, thrust_lbf
-from ._groundroll import MARGINAL_ACCEL_G, GroundRoll, landing_ground_roll, takeoff_ground_roll
-from ._layer import (
-    VISCOELASTIC_SOILS,
-    ViscoelasticSoil,
-    elastic_soil,
-    element_kernels,
-    point_kernels,
-    surface_compliance,
-    viscoelastic_soil,
-)
-from ._params import BekkerSoil, Tire
-from ._presets import BEKKER_SOIL_DESCRIPTIONS, BEKKER_SOILS, bekker_soil
-from ._pytree import replace
-from ._soiltable import ForceTable, GearTables, aircraft_spring_tires, force_table, gear_tables
-from ._springtire import SpringTire, fit_spring_constants, pi_tire, pressure_area_tire, rigid_load_lb
-from ._status import Status, status_message
-from ._strength import (
-    cbr_from_cone_index,
-    cone_index,
-    cone_index_curve,
-    soil_from_cbr,
-    thickness_from_cone_index,
-)
-from ._sweep import (
+from .analysis._sweep import (
     DEFAULT_SWEEP,
     SweepConfigError,
     SweepOutputError,
@@ -92,8 +52,48 @@ from ._sweep import (
     summarize_sweep,
     sweep,
 )
-from ._units import dynamic_pressure_psi
-from ._version import __version__
+from .model_a._bekker import (
+    SoilForces,
+    arc_from_flat,
+    bekker_integral,
+    critical_speed_kt,
+    dynamic_forces,
+    flat_depth_in,
+    soil_forces,
+    static_forces,
+)
+from .model_a._equilibrium import TireEquilibrium, tire_equilibrium
+from .model_a._params import BekkerSoil, Tire
+from .model_a._presets import BEKKER_SOIL_DESCRIPTIONS, BEKKER_SOILS, bekker_soil
+from .model_b._contact import (
+    RollingContact,
+    rolling_contact,
+    rolling_contact_at_height,
+    rut_depth_in,
+    soil_profile_in,
+)
+from .model_b._layer import (
+    VISCOELASTIC_SOILS,
+    ViscoelasticSoil,
+    elastic_soil,
+    element_kernels,
+    point_kernels,
+    surface_compliance,
+    viscoelastic_soil,
+)
+from .model_b._soiltable import ForceTable, GearTables, aircraft_spring_tires, force_table, gear_tables
+from .model_b._springtire import SpringTire, fit_spring_constants, pi_tire, pressure_area_tire, rigid_load_lb
+from .model_b._strength import (
+    cbr_from_cone_index,
+    cone_index,
+    cone_index_curve,
+    soil_from_cbr,
+    thickness_from_cone_index,
+)
+from .vehicle._aircraft import Aircraft, bundled_aircraft_names, load_aircraft
+from .vehicle._atmosphere import Atmosphere, isa
+from .vehicle._gear import GearState, gear_equilibrium, thrust_lbf
+from .vehicle._groundroll import MARGINAL_ACCEL_G, GroundRoll, landing_ground_roll, takeoff_ground_roll
 
 __all__ = [
     "BEKKER_SOILS",

@@ -1,0 +1,38 @@
+"""The polynomial sin/cos/arcsin used by the Model A kernels, against numpy."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from tiresoil_jax._core import fastmath as fm
+
+
+def _ulp(got, want):
+    got, want = np.asarray(got), np.asarray(want)
+    return np.max(np.abs(got - want) / np.spacing(np.maximum(np.abs(want), 1e-300)))
+
+
+def test_sincos_within_two_ulp():
+    rng = np.random.default_rng(0)
+    x = np.concatenate([np.linspace(-10, 10, 20001), rng.uniform(-1e4, 1e4, 20000), np.geomspace(1e-300, 1, 300),
+                        np.pi / 2 * np.arange(-40, 41)])
+    s, c = jax.jit(fm.sincos)(x)
+    assert np.max(np.abs(np.asarray(s) - np.sin(x))) <= 2.3e-16
+    assert np.max(np.abs(np.asarray(c) - np.cos(x))) <= 2.3e-16
+    small = np.geomspace(1e-300, 0.5, 300)
+    assert _ulp(fm.sin(small), np.sin(small)) <= 2  # relative accuracy near 0
+
+
+def test_arcsin_arccos_within_four_ulp_and_nan_outside():
+    y = np.concatenate([np.linspace(-1, 1, 20001), 1 - np.geomspace(1e-16, 0.5, 300), np.geomspace(1e-300, 1, 300)])
+    assert _ulp(jax.jit(fm.arcsin)(y), np.arcsin(y)) <= 4
+    assert _ulp(jax.jit(fm.arccos)(y), np.arccos(y)) <= 4
+    assert bool(jnp.all(jnp.isnan(fm.arcsin(jnp.array([1.5, -1.0001])))))
+
+
+def test_derivatives_are_the_true_ones():
+    x = jnp.linspace(-3.0, 3.0, 101)
+    np.testing.assert_allclose(jax.vmap(jax.grad(fm.sin))(x), np.cos(x), atol=1e-15)
+    np.testing.assert_allclose(jax.vmap(jax.grad(fm.cos))(x), -np.sin(x), atol=1e-15)
+    y = jnp.linspace(-0.99, 0.99, 101)
+    np.testing.assert_allclose(jax.vmap(jax.grad(fm.arcsin))(y), 1 / np.sqrt(1 - y**2), rtol=1e-13)

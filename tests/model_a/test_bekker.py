@@ -1,0 +1,232 @@
+"""Model A forces: closed forms, the spec's limits and worked values, continuity."""
+
+import math
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import tiresoil_jax as ts
+from benchmarks import reference as ref
+
+
+def closed_form_I(theta, dtheta, n):
+    """Integer-n closed forms of I(theta, dtheta; n)."""
+    a = theta + dtheta
+    ca = math.cos(a)
+    sin_part = math.sin(a) - math.sin(theta)
+    cos2 = 0.5 * dtheta + 0.25 * (math.sin(2 * a) - math.sin(2 * theta))
+    cos3 = sin_part - (math.sin(a) ** 3 - math.sin(theta) ** 3) / 3.0
+    return {0: sin_part, 1: cos2 - ca * sin_part, 2: cos3 - 2 * ca * cos2 + ca * ca * sin_part}[n]
+
+
+@pytest.mark.parametrize("n", [0, 1, 2])
+def test_bekker_integral_integer_closed_forms(n):
+    thetas = np.array([0.0, 0.0, 0.1, 0.4, 0.9, 1e-4])
+    dthetas = np.array([0.05, 0.6, 0.3, 0.5, 0.6, 1e-3])
+    got = np.asarray(ts.bekker_integral(thetas, dthetas, float(n)))
+    want = np.array([closed_form_I(t, d, n) for t, d in zip(thetas, dthetas)])
+    # atol: the closed forms themselves cancel to ~1e-16 absolute at tiny angles.
+    np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-16)
+
+
+def test_bekker_integral_real_n_against_quadpack(rng):
+    theta = rng.uniform(0.0, 1.0, 40)
+    dtheta = rng.uniform(1e-3, 0.55, 40)
+    n = rng.uniform(0.0, 2.0, 40)
+    got = np.asarray(ts.bekker_integral(theta, dtheta, n))
+    want = np.array([ref.bekker_integral(*x) for x in zip(theta, dtheta, n)])
+    np.testing.assert_allclose(got, want, rtol=2e-12)
+
+
+def test_bekker_integral_smooth_in_n():
+    # d I / d n from autodiff matches a central difference, including near n = 0 and 2.
+    for n in [0.05, 0.5, 1.0, 1.5, 1.95]:
+        g = jax.grad(lambda m: ts.bekker_integral(0.2, 0.3, m))(n)
+        h = 1e-6
+        fd = (ts.bekker_integral(0.2, 0.3, n + h) - ts.bekker_integral(0.2, 0.3, n - h)) / (2 * h)
+        assert np.isfinite(g)
+        np.testing.assert_allclose(g, fd, rtol=1e-7)
+
+
+def test_flat_depth_worked_value(c130_main_tire, sand):
+    # 2-in rut at p_i = 60, p_c = 6, n = 1 <=> k = 33.
+    assert float(ts.flat_depth_in(c130_main_tire, sand)) == pytest.approx(2.0, rel=1e-14)
+
+
+def _flattened_state(tire, soil, theta):
+    z0 = ts.flat_depth_in(tire, soil)
+    return theta, ts.arc_from_flat(theta, z0 / tire.radius_in)
+
+
+def test_arc_from_flat_is_eq19(c130_main_tire, sand):
+    for theta in [0.0, 0.1, 0.5]:
+        _, dtheta = _flattened_state(c130_main_tire, sand, theta)
+        want = math.acos(math.cos(theta) - 2.0 / 28.0) - theta
+        assert float(dtheta) == pytest.approx(want, rel=1e-12)
+
+
+@pytest.mark.parametrize("width", [20.0, 13.0])
+def test_static_and_supercritical_drag_worked_values(sand, width):
+    tire = ts.Tire(28.0, width, 60.0, 6.0)
+    theta, dtheta = _flattened_state(tire, sand, 0.3)
+    static = ts.soil_forces(tire, sand, 0.0, theta, dtheta)
+    fast = ts.soil_forces(tire, sand, 300.0, theta, dtheta)
+    # Spec: b k Z0^2 / 2 = 1320 lb at b = 20 in; doubles to P b Z0 above V_cr.
+    assert float(static.drag_lb) == pytest.approx(width * 33.0 * 2.0**2 / 2.0, rel=1e-12)
+    assert float(fast.drag_lb) == pytest.approx(66.0 * width * 2.0, rel=1e-12)
+    assert bool(fast.above_critical) and not bool(static.above_critical)
+    if width == 20.0:
+        assert float(static.drag_lb) == pytest.approx(1320.0, rel=1e-12)
+        assert float(fast.drag_lb) == pytest.approx(2640.0, rel=1e-12)
+    # Eq. 15: F_z = P r b (sin a + sin theta).
+    a = theta + dtheta
+    assert float(fast.vertical_lb) == pytest.approx(66.0 * 28.0 * width * (math.sin(a) + math.sin(theta)), rel=1e-12)
+
+
+def test_static_limit_reduces_to_eqs_8_9(sand, rng):
+    for _ in range(10):
+        tire = ts.Tire(rng.uniform(15, 30), rng.uniform(8, 22), rng.uniform(30, 150), rng.uniform(0, 15))
+        soil = ts.BekkerSoil(rng.uniform(0, 5), rng.uniform(1, 60), rng.uniform(0.3, 1.8), 3.0)
+        z0 = float(ts.flat_depth_in(tire, soil))
+        if z0 > 0.5 * tire.radius_in:
+            continue
+        for theta in [0.0, 0.2]:
+            if theta == 0.0:
+                dtheta = 0.7 * math.acos(1 - z0 / tire.radius_in)
+            else:
+                dtheta = float(ts.arc_from_flat(theta, z0 / tire.radius_in))
+            general = ts.soil_forces(tire, soil, 0.0, theta, dtheta)
+            fx, fz = ts.static_forces(tire, soil, theta, dtheta)
+            np.testing.assert_allclose([general.drag_lb, general.vertical_lb], [fx, fz], rtol=1e-12)
+
+
+def test_uncapped_dynamic_forces_add_eqs_12_13(c130_main_tire, sand):
+    # Unflattened tire, low speed: no pressure reaches P, so the general forces
+    # are the static (8, 9) plus the unlimited dynamic (12, 13) forces.
+    theta, dtheta = 0.0, 0.25
+    for v in [5.0, 15.0, 30.0]:
+        general = ts.soil_forces(c130_main_tire, sand, v, theta, dtheta)
+        sx, sz = ts.static_forces(c130_main_tire, sand, theta, dtheta)
+        dx, dz = ts.dynamic_forces(c130_main_tire, sand, v, theta, dtheta)
+        assert float(general.dtheta1_rad) == 0.0 and float(general.dtheta2_rad) == 0.0
+        np.testing.assert_allclose([general.drag_lb, general.vertical_lb], [sx + dx, sz + dz], rtol=1e-12)
+
+
+def test_general_forces_against_direct_quadrature(rng):
+    # Random tire/soil/state/speed across every regime, vs QUADPACK on min(p, P).
+    regimes = set()
+    for _ in range(60):
+        r, b = rng.uniform(15, 30), rng.uniform(8, 22)
+        p_i, p_c = rng.uniform(30, 120), rng.uniform(0, 12)
+        k_c, k_phi, n = rng.uniform(0, 5), rng.uniform(2, 60), rng.uniform(0.1, 2.0)
+        rho, v = rng.uniform(1.5, 4.0), rng.uniform(0, 160)
+        tire, soil = ts.Tire(r, b, p_i, p_c), ts.BekkerSoil(k_c, k_phi, n, rho)
+        z0 = float(ts.flat_depth_in(tire, soil))
+        if z0 > 0.6 * r:
+            continue
+        if rng.uniform() < 0.3:
+            theta, dtheta = 0.0, rng.uniform(0.05, 1.0) * math.acos(1 - z0 / r)
+        else:
+            theta = rng.uniform(0.01, 0.8)
+            dtheta = float(ts.arc_from_flat(theta, z0 / r))
+        got = ts.soil_forces(tire, soil, v, theta, dtheta)
+        fx, fz, _capped = ref.forces(r, b, p_i, p_c, k_c, k_phi, n, rho, v, theta, dtheta)
+        np.testing.assert_allclose([got.drag_lb, got.vertical_lb], [fx, fz], rtol=1e-10)
+        regimes.add((theta > 0, bool(got.above_critical), float(got.dtheta1_rad) > 0, float(got.dtheta2_rad) > 0))
+    assert len(regimes) >= 4, regimes  # the sample really covers several regimes
+
+
+def test_forces_on_soft_soils_at_speed_against_quadrature(rng):
+    # Small n at high speed: narrow capped zones next to the surface, where dp/dt is infinite.
+    # The earlier 16-cell sign grid was off by up to 2e-4 relative here (74 of 20,000 random
+    # equilibria off by more than 1e-8, marked OK).
+    rows = []
+    while len(rows) < 150:
+        r, b, p_i, p_c = rng.uniform(15, 30), rng.uniform(8, 22), rng.uniform(30, 120), rng.uniform(0, 12)
+        k_c, k_phi, n = rng.uniform(0, 5), rng.uniform(5, 60), rng.uniform(0.05, 0.6)
+        rho, v = rng.uniform(1.5, 4.0), rng.uniform(60, 160)
+        z0 = ((p_i + p_c) / (k_phi + k_c / b)) ** (1 / n)
+        if z0 < 0.6 * r:
+            rows.append([r, b, p_i, p_c, k_c, k_phi, n, rho, v, 0.0, rng.uniform(0.5, 1.0) * math.acos(1 - z0 / r)])
+    x = np.array(rows).T
+    got = ts.soil_forces(ts.Tire(*x[:4]), ts.BekkerSoil(*x[4:8]), x[8], x[9], x[10])
+    want = np.array([ref.forces(*row)[:2] for row in rows])
+    np.testing.assert_allclose(got.drag_lb, want[:, 0], rtol=1e-10)
+    np.testing.assert_allclose(got.vertical_lb, want[:, 1], rtol=1e-10)
+    assert int(jnp.sum(got.capped_mid_zone)) > 10  # the sample really holds interior capped zones
+
+
+def test_force_tangents_match_central_differences(rng):
+    # The crossings carry no gradient (Leibniz); the arc's ends do, even when a run next to them is empty.
+    r, b, P, k = 16.1, 8.6, 73.75, 27.5
+    from tiresoil_jax.model_a._bekker import _soil_forces_scalar
+
+    count = 60
+    n = rng.choice([0.5, 1.0, 2.0, 0.0], count)
+    n = np.where(rng.uniform(size=count) < 0.5, rng.uniform(0, 2, count), n)
+    q = rng.choice([0.0, 1.0], count) * np.where(rng.uniform(size=count) < 0.5, rng.uniform(0, 50, count),
+                                                 rng.uniform(0, 1500, count))
+    theta = rng.choice([0.0, 1.0], count) * rng.uniform(0.01, 0.6, count)
+    x0 = jnp.asarray(np.stack([theta, rng.uniform(0.02, 0.6, count)], axis=1))
+
+    def forces(x, n, q):
+        out = _soil_forces_scalar(r, b, P, k, n, q, x[0], x[1])
+        return jnp.stack([out.vertical_lb, out.drag_lb])
+
+    jac = jax.jit(jax.vmap(jax.jacfwd(forces)))(x0, n, q)
+    f = jax.jit(jax.vmap(forces))
+    for i in range(2):
+        h = 1e-6 * np.maximum(np.asarray(x0[:, i]), 0.01)
+        e = np.zeros((count, 2))
+        e[:, i] = h
+        fd = (f(x0 + e, n, q) - f(x0 - e, n, q)) / (2 * h[:, None])
+        keep = (x0[:, i] > 0) if i == 0 else np.ones(count, bool)  # theta = 0 is the path's edge
+        np.testing.assert_allclose(jac[keep, :, i], fd[keep], rtol=1e-6, atol=1e-6 * P * r * b)
+
+
+def test_middle_capped_zone_unflattened():
+    # Unflattened tire at high speed: p rises above P mid-arc, falls below at both ends.
+    # (n = 0.5, k = 33, 80 % of the flattening arc, 100 kt: found by scanning p(t).)
+    tire = ts.Tire(28.0, 20.0, 60.0, 6.0)
+    soil = ts.BekkerSoil(0.0, 33.0, 0.5, 3.1)
+    z0 = (66.0 / 33.0) ** 2
+    theta, dtheta = 0.0, 0.8 * math.acos(1 - z0 / 28.0)
+    v = 100.0
+    got = ts.soil_forces(tire, soil, v, theta, dtheta)
+    fx, fz, _ = ref.forces(28.0, 20.0, 60.0, 6.0, 0.0, 33.0, 0.5, 3.1, v, theta, dtheta)
+    assert bool(got.capped_mid_zone)
+    assert float(got.dtheta1_rad) == 0.0 and float(got.dtheta2_rad) == 0.0
+    np.testing.assert_allclose([got.drag_lb, got.vertical_lb], [fx, fz], rtol=1e-10)
+
+
+def test_critical_speed_separates_regimes_and_forces_are_continuous(c130_main_tire, sand):
+    theta, dtheta = _flattened_state(c130_main_tire, sand, 0.3)
+    v_cr = float(ts.critical_speed_kt(c130_main_tire, sand, theta, dtheta))
+    assert 30.0 < v_cr < 300.0
+    below = ts.soil_forces(c130_main_tire, sand, v_cr * (1 - 1e-6), theta, dtheta)
+    above = ts.soil_forces(c130_main_tire, sand, v_cr * (1 + 1e-6), theta, dtheta)
+    assert not bool(below.above_critical) and bool(above.above_critical)
+    np.testing.assert_allclose(below.drag_lb, above.drag_lb, rtol=1e-8)
+    np.testing.assert_allclose(below.vertical_lb, above.vertical_lb, rtol=1e-8)
+    # An unflattened tire never becomes fully capped.
+    assert math.isinf(float(ts.critical_speed_kt(c130_main_tire, sand, 0.0, 0.2)))
+
+
+def test_forces_continuous_in_speed_and_state(c130_main_tire, sand):
+    # Dense sweeps: no jump larger than what the local slope explains.
+    speeds = jnp.linspace(0.0, 200.0, 4001)
+    theta, dtheta = _flattened_state(c130_main_tire, sand, 0.25)
+    f = ts.soil_forces(c130_main_tire, sand, speeds, theta, dtheta)
+    for x in (f.drag_lb, f.vertical_lb):
+        d = np.abs(np.diff(np.asarray(x)))
+        assert d.max() < 5 * np.median(d[d > 0]) + 1e-9
+    # Across the flattening point along the equilibrium path.
+    z0 = 2.0
+    s_flat = math.acos(1 - z0 / 28.0)
+    eps = 1e-9
+    before = ts.soil_forces(c130_main_tire, sand, 60.0, 0.0, s_flat - eps)
+    after = ts.soil_forces(c130_main_tire, sand, 60.0, eps, float(ts.arc_from_flat(eps, z0 / 28.0)))
+    np.testing.assert_allclose(before.vertical_lb, after.vertical_lb, rtol=1e-6)
+    np.testing.assert_allclose(before.drag_lb, after.drag_lb, rtol=1e-6)

@@ -1,0 +1,124 @@
+"""Model B force tables for the ground roll (tiresoil_jax.model_b._soiltable) and Model B inside the ground roll."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import tiresoil_jax as ts
+from tiresoil_jax._core.status import Status
+from tiresoil_jax.model_b._soiltable import GearTables, force_table, hermite_weights, table_forces
+from tiresoil_jax.model_b._strength import soil_from_cbr
+
+
+def test_hermite_weights_reproduce_quadratics_and_are_local():
+    nodes = jnp.array([0.0, 0.3, 0.5, 1.1, 1.6, 2.0, 3.2])
+    f = lambda x: 2.0 - 1.5 * x + 0.7 * x**2
+    for x in np.linspace(0.0, 3.2, 37):
+        w = hermite_weights(nodes, jnp.asarray(x))
+        assert float(jnp.sum(w)) == pytest.approx(1.0, abs=1e-13)
+        assert float(w @ f(nodes)) == pytest.approx(f(x), abs=1e-12)
+        assert int(jnp.sum(w != 0)) <= 4
+    # a cubic is not reproduced (the slopes are quadratic-exact): the test can fail
+    g = lambda x: x**3
+    w = hermite_weights(nodes, jnp.asarray(2.6))
+    assert abs(float(w @ g(nodes)) - 2.6**3) > 1e-3
+    # continuity across a node
+    a, b = (hermite_weights(nodes, jnp.asarray(1.1 + s)) @ g(nodes) for s in (-1e-9, 1e-9))
+    assert float(a) == pytest.approx(float(b), abs=1e-7)
+
+
+@pytest.fixture(scope="module")
+def main_tire():
+    return ts.aircraft_spring_tires(ts.load_aircraft("c130e_reference"))[1]
+
+
+def test_pressure_area_tire_fit(main_tire):
+    tire, report = ts.pressure_area_tire(28.0, 20.0, 75.0)
+    # the fit is within 10 % over the working range (deflection >= 25 % of the width)
+    work = report["deflection_in"] >= 5.0
+    assert np.max(np.abs(report["model_lb"][work] / report["target_lb"][work] - 1)) < 0.10
+    # every spring stiffens or stays linear up to the largest deflection fitted
+    assert float(tire.q2_lb_in2) >= -float(tire.q1_lb_in) / (2 * 7.0) - 1e-9
+    # Smiley-Horne scaling with (p + 0.08 p_rated)
+    assert float(tire.at_inflation(40.0).q1_lb_in) == pytest.approx(float(tire.q1_lb_in) * 46 / 81)
+
+
+@pytest.fixture(scope="module")
+def cbr4_table(main_tire):
+    soil = soil_from_cbr(4.0)
+    return soil, force_table(main_tire, soil, load_range_lb=(8000.0, 36000.0), inflation_psi=[70.0], load_nodes=5)
+
+
+def test_table_matches_direct_solves_along_speed(main_tire, cbr4_table):
+    """Between the speed nodes the table is within 1 % of the contact solve (at a load node)."""
+    soil, table = cbr4_table
+    assert float(table.bad.sum()) == 0
+    load = float(np.exp(table.log_load_nodes[2]))
+    vs = float(soil.shear_wave_speed_kt)
+    r = np.linspace(0.06, 2.8, 41)
+    d, s, inside = jax.vmap(table_forces, in_axes=(None, None, 0, None))(table, load, jnp.asarray(r * vs), 70.0)
+    c = ts.rolling_contact(main_tire.at_inflation(70.0), soil, load, jnp.asarray(r * vs))
+    assert bool(jnp.all(inside))
+    np.testing.assert_allclose(np.asarray(d), np.asarray(c.drag_lb), rtol=0.01)
+    np.testing.assert_allclose(np.asarray(s), np.asarray(c.sinkage_in), rtol=0.03, atol=0.01)
+    # out of the table: above the load grid or at another inflation
+    assert not bool(table_forces(table, 40000.0, 50.0, 70.0)[2])
+    assert not bool(table_forces(table, 20000.0, 50.0, 80.0)[2])
+
+
+def _small_tables(ac, soil):
+    nose_t, main_t = ts.aircraft_spring_tires(ac)
+    kw = {"inflation_psi": [70.0], "load_nodes": 3, "speed_ratio_nodes": np.array([0.05, 0.5, 1.0, 1.6, 3.0])}
+    nose = force_table(nose_t, soil, load_range_lb=(1000.0, 12000.0), **kw)
+    main = force_table(main_t, soil, load_range_lb=(10000.0, 36000.0), **kw)
+    return jax.tree_util.tree_map(lambda v: v[None], GearTables(nose, main))
+
+
+def test_model_b_ground_roll_gradient_in_soil_modulus():
+    """d(takeoff distance)/d(log E) through the force tables agrees with central differences."""
+    ac = ts.load_aircraft("c130e_reference")
+    base = soil_from_cbr(5.0)
+
+    def distance(log_e):
+        soil = ts.replace(base, E_psi=jnp.exp(log_e), E2_psi=jnp.exp(log_e))
+        out = ts.takeoff_ground_roll(ac, _small_tables(ac, soil), 120000.0, 0.0, 95.0, 70.0, on_error="status")
+        return out.distance_ft
+
+    distance = jax.jit(distance)
+    x0 = jnp.log(base.E_psi)
+    d0 = distance(x0)
+    assert np.isfinite(float(d0))
+    # forward mode: one tangent through the table's contact solves (IFT) and the ground roll
+    _, g = jax.jvp(distance, (x0,), (jnp.ones_like(x0),))
+    h = 1e-3
+    fd = (distance(x0 + h) - distance(x0 - h)) / (2 * h)
+    assert float(g) < 0  # a stiffer soil sinks less and drags less
+    assert float(g) == pytest.approx(float(fd), rel=2e-3)
+
+
+def test_model_b_ground_roll_statuses_and_monotone_in_weight():
+    ac = ts.load_aircraft("c130e_reference")
+    tables = _small_tables(ac, soil_from_cbr(5.0))
+    w = jnp.array([105000.0, 115000.0, 125000.0])
+    out = ts.takeoff_ground_roll(ac, tables, w, 0.0, 95.0 * jnp.sqrt(w / 120000.0), 70.0, on_error="status")
+    assert np.all(np.asarray(out.status) == 0)
+    assert np.all(np.diff(np.asarray(out.distance_ft)) > 0)
+    hard = ts.takeoff_ground_roll(ac, None, w, 0.0, 95.0 * jnp.sqrt(w / 120000.0), 70.0)
+    assert np.all(np.asarray(out.distance_ft) > np.asarray(hard.distance_ft))  # soil drag lengthens the takeoff
+    # an inflation outside the table's nodes is a status, and an eager error names the table
+    bad = ts.takeoff_ground_roll(ac, tables, 110000.0, 0.0, 90.0, 90.0, on_error="status")
+    assert int(bad.status) == Status.OUT_OF_TABLE and np.isnan(float(bad.distance_ft))
+    with pytest.raises(ValueError, match="force tables"):
+        ts.takeoff_ground_roll(ac, tables, 110000.0, 0.0, 90.0, 90.0)
+
+
+def test_spring_tires_first_made_under_jit_are_cached_without_tracers():
+    """aircraft_spring_tires is cached; a first call inside a trace must not leave a tracer in the cache."""
+    from tiresoil_jax.model_b._soiltable import _spring_tires
+
+    _spring_tires.cache_clear()
+    ac = ts.load_aircraft("c130e_reference")
+    jax.jit(lambda x: ts.aircraft_spring_tires(ac)[1].spring_x_in * x)(1.0)
+    leaves = jax.tree_util.tree_leaves(ts.aircraft_spring_tires(ac))
+    assert not any(isinstance(v, jax.core.Tracer) for v in leaves)

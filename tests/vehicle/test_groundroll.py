@@ -1,0 +1,251 @@
+"""Ground equilibrium and ground rolls: closed forms, moment balance, soil effects, gradients."""
+
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import tiresoil_jax as ts
+from tiresoil_jax._core.units import FT_S_PER_KNOT
+from tiresoil_jax.vehicle._gear import G_FT_S2
+
+WEIGHTS = jnp.array([105e3, 120e3, 135e3])
+
+
+@pytest.fixture(scope="module")
+def ac():
+    return ts.load_aircraft("c130e_reference")
+
+
+@pytest.fixture(scope="module")
+def sand():
+    return ts.bekker_soil("paper_sand")
+
+
+def test_hard_runway_takeoff_closed_form(ac):
+    # Constant thrust, no aerodynamics, no friction: a = g T / W, s = V^2 / (2 a), t = V / a.
+    bare = ts.replace(ac, thrust_per_kt_lbf=0.0, cl_ground=0.0, cd_ground=0.0, mu_rolling=0.0, cm_ground=0.0)
+    out = ts.takeoff_ground_roll(bare, None, WEIGHTS, 0.0, 90.0, 60.0)
+    a = G_FT_S2 * 4 * ac.thrust_static_lbf / WEIGHTS
+    v = 90.0 * FT_S_PER_KNOT
+    np.testing.assert_allclose(out.distance_ft, v**2 / (2 * a), rtol=1e-12)
+    np.testing.assert_allclose(out.time_s, v / a, rtol=1e-12)
+    # Thrust scales with density ratio (exponent 1): s grows by 1/sigma at altitude.
+    high = ts.takeoff_ground_roll(bare, None, WEIGHTS, 4000.0, 90.0, 60.0)
+    np.testing.assert_allclose(high.distance_ft / out.distance_ft, 1 / ts.isa(4000.0).density_ratio, rtol=1e-12)
+
+
+def test_hard_runway_landing_closed_form(ac):
+    # No lags, no reverse, no aerodynamics: a = -g K mu_b, s = V^2 / (2 g K mu_b).
+    bare = ts.replace(ac, cl_ground=0.0, cd_ground=0.0, cm_ground=0.0, reverse_thrust_lbf=0.0,
+                      brake_delay_s=0.0, reverse_delay_s=0.0)
+    out = ts.landing_ground_roll(bare, None, WEIGHTS, 0.0, 100.0, 60.0)
+    decel = G_FT_S2 * ac.brake_effectiveness * ac.mu_braking
+    v = 100.0 * FT_S_PER_KNOT
+    np.testing.assert_allclose(out.distance_ft, v**2 / (2 * decel), rtol=1e-12)
+    # A free-rolling lag first: distance grows by about V * lag.
+    lagged = ts.landing_ground_roll(ts.replace(bare, brake_delay_s=2.0, reverse_delay_s=2.0), None, WEIGHTS,
+                                    0.0, 100.0, 60.0)
+    v1 = v - G_FT_S2 * ac.mu_rolling * 2.0
+    want = (v + v1) / 2 * 2.0 + v1**2 / (2 * decel)
+    np.testing.assert_allclose(lagged.distance_ft, want, rtol=1e-10)
+
+
+def test_gear_moment_and_vertical_balance(ac, sand):
+    speeds = jnp.linspace(0.0, 100.0, 11)
+    sigma = 1.0
+
+    def state(v, aircraft=ac, soil=sand):
+        return ts.gear_equilibrium(aircraft, soil, 120e3, v, sigma, 60.0, ground_friction=aircraft.mu_rolling,
+                                   thrust=ts.thrust_lbf(aircraft, v, sigma))
+
+    st = jax.jit(jax.vmap(state))(speeds)
+    # Eq. 25: gear loads carry W - L.
+    np.testing.assert_allclose(st.nose_load_lb + st.main_load_lb, 120e3 - st.lift_lb, rtol=1e-12)
+    # Eq. 26 about the main-gear contact, with m a recomputed from Eq. 24.
+    m_a = st.accel_ft_s2 * 120e3 / G_FT_S2
+    moment = (ac.wheelbase_ft * st.nose_load_lb - ac.cg_ahead_of_main_ft * (120e3 - st.lift_lb)
+              - ac.thrust_line_height_ft * st.thrust_lb + ac.cg_height_ft * (st.aero_drag_lb + m_a))
+    np.testing.assert_allclose(moment, 0.0, atol=1e-6 * 120e3 * ac.wheelbase_ft)
+    # The nose unloads as lift grows with speed, and with a nose-up aerodynamic moment.
+    assert np.all(np.diff(np.asarray(st.nose_load_lb)) < 0)
+    nose_up = jax.jit(jax.vmap(lambda v: state(v, ts.replace(ac, cm_ground=0.05))))(speeds)
+    assert np.all(np.asarray(nose_up.nose_load_lb)[1:] < np.asarray(st.nose_load_lb)[1:])
+    # Soil drag acts below the c.g.: it pitches the nose down (more nose load than on a hard runway).
+    hard = jax.jit(jax.vmap(lambda v: state(v, soil=None)))(speeds)
+    assert np.all(np.asarray(st.nose_load_lb) > np.asarray(hard.nose_load_lb))
+
+
+def test_soil_lengthens_takeoff_and_soft_soil_stops_it(ac, sand):
+    hard = ts.takeoff_ground_roll(ac, None, WEIGHTS, 0.0, 90.0, 60.0)
+    soft = ts.takeoff_ground_roll(ac, sand, WEIGHTS, 0.0, 90.0, 60.0)
+    assert bool(jnp.all(soft.can_take_off)) and bool(jnp.all(soft.status == 0))
+    assert bool(jnp.all(soft.distance_ft > hard.distance_ft))
+    # Relatively more at heavy weight (smaller excess thrust), as in the paper.
+    ratio = np.asarray(soft.distance_ft / hard.distance_ft)
+    assert np.all(np.diff(ratio) > 0)
+    np.testing.assert_allclose(soft.max_main_sinkage_in, 2.0, rtol=1e-9)  # flattened mains: Z0
+    # Much softer sand: the soil drag exceeds the excess thrust before lift-off.
+    mud = ts.takeoff_ground_roll(ac, ts.replace(sand, k_phi=8.0), WEIGHTS, 0.0, 90.0, 60.0)
+    stuck = ~np.asarray(mud.can_take_off)
+    assert stuck.any()
+    assert np.all(np.isinf(np.asarray(mud.distance_ft)[stuck]))
+    assert np.all((np.asarray(mud.stall_speed_kt)[stuck] > 0) & (np.asarray(mud.stall_speed_kt)[stuck] < 90))
+    assert not np.isnan(np.asarray(mud.distance_ft)).any()
+
+
+def test_quadrature_converges(ac, sand):
+    # Refining the speed nodes (gear solves) and the landing's lag steps changes
+    # the distance by far less than the 0.1 % the issue asks for.
+    w = jnp.array([105e3, 135e3, 155e3])
+    kw = {"on_error": "status"}
+    coarse = ts.takeoff_ground_roll(ac, sand, w, 0.0, 90.0, 60.0, **kw)
+    fine = ts.takeoff_ground_roll(ac, sand, w, 0.0, 90.0, 60.0, speed_nodes=65, **kw)
+    assert np.abs(np.asarray(coarse.distance_ft / fine.distance_ft) - 1).max() < 1e-4
+    coarse = ts.landing_ground_roll(ac, sand, w, 4000.0, 105.0, 60.0, **kw)
+    fine = ts.landing_ground_roll(ac, sand, w, 4000.0, 105.0, 60.0, speed_nodes=65, lag_steps=32, **kw)
+    assert np.abs(np.asarray(coarse.distance_ft / fine.distance_ft) - 1).max() < 1e-4
+    # A coarse rule is visibly worse: the test can fail.
+    rough = ts.takeoff_ground_roll(ac, ts.replace(sand, k_phi=20.0), w, 0.0, 90.0, 60.0, speed_nodes=4, **kw)
+    finer = ts.takeoff_ground_roll(ac, ts.replace(sand, k_phi=20.0), w, 0.0, 90.0, 60.0, speed_nodes=65, **kw)
+    assert np.abs(np.asarray(rough.distance_ft / finer.distance_ft) - 1).max() > 1e-4
+
+
+def test_gear_split_matches_single_tire_equilibria(ac, sand):
+    # The joint gear solve must put each tire exactly where the one-tire solver puts it.
+    speeds = jnp.array([0.0, 40.0, 80.0, 100.0])
+    st = jax.jit(jax.vmap(lambda v: ts.gear_equilibrium(
+        ac, sand, 140e3, v, 0.9, 75.0, ground_friction=ac.mu_rolling, thrust=ts.thrust_lbf(ac, v, 0.9))))(speeds)
+    assert bool(jnp.all(st.status == 0))
+    p_c = ac.carcass_fraction_of_rated * ac.main_rated_psi
+    main = ts.Tire(ac.main_radius_in, ac.main_width_in, 75.0, p_c, 0.9 * ac.main_width_in)
+    nose = ts.Tire(ac.nose_radius_in, ac.nose_width_in, 75.0, p_c, 0.9 * ac.nose_width_in)
+    eq_m = ts.tire_equilibrium(main, sand, st.main_load_lb / ac.main_tires, speeds)
+    eq_n = ts.tire_equilibrium(nose, sand, st.nose_load_lb / ac.nose_tires, speeds)
+    np.testing.assert_allclose(st.main_soil_drag_lb, ac.main_tires * eq_m.drag_lb, rtol=1e-9)
+    np.testing.assert_allclose(st.nose_soil_drag_lb, ac.nose_tires * eq_n.drag_lb, rtol=1e-9)
+    np.testing.assert_allclose(st.main_sinkage_in, eq_m.sinkage_in, rtol=1e-9)
+
+
+def test_batched_equals_scalar_and_gradients(ac, sand):
+    batched = ts.takeoff_ground_roll(ac, sand, WEIGHTS, 0.0, 90.0, 60.0)
+
+    def distance(x):
+        w, k_phi, n, p, h = x
+        soil = ts.replace(sand, k_phi=k_phi, n=n)
+        return ts.takeoff_ground_roll(ac, soil, w, h, 90.0, p).distance_ft
+
+    x0 = np.array([120e3, 33.0, 1.0, 60.0, 2000.0])
+    x_b = x0.copy()
+    x_b[4] = 0.0
+    np.testing.assert_allclose(distance(jnp.asarray(x_b)), batched.distance_ft[1], rtol=1e-12)
+    grad = np.asarray(jax.jacfwd(distance)(jnp.asarray(x0)))
+    for j, name in enumerate(["gross_weight_lb", "k_phi", "n", "inflation_psi", "altitude_ft"]):
+        h = 1e-5 * abs(x0[j])
+        xp, xm = x0.copy(), x0.copy()
+        xp[j] += h
+        xm[j] -= h
+        fd = (float(distance(jnp.asarray(xp))) - float(distance(jnp.asarray(xm)))) / (2 * h)
+        assert abs(grad[j] - fd) <= 1e-5 * abs(fd) + 1e-9, (name, grad[j], fd)
+
+
+def test_landing_on_sand(ac, sand):
+    hard = ts.landing_ground_roll(ac, None, WEIGHTS, 0.0, 100.0, 60.0)
+    soft = ts.landing_ground_roll(ac, sand, WEIGHTS, 0.0, 100.0, 60.0)
+    assert bool(jnp.all(soft.status == 0)) and bool(jnp.all(jnp.isfinite(soft.distance_ft)))
+    # Soil drag adds to braking and reverse thrust: a shorter roll on this soil.
+    assert bool(jnp.all(soft.distance_ft < hard.distance_ft))
+    assert bool(jnp.all(soft.max_soil_drag_lb > 0))
+
+
+def test_bad_operation_inputs_name_the_field(ac, sand, tmp_path):
+    with pytest.raises(ValueError, match=r"gross_weight_lb = -1\.0"):
+        ts.takeoff_ground_roll(ac, None, -1.0, 0.0, 90.0, 60.0)
+    with pytest.raises(ValueError, match=r"liftoff_speed_kt = 0\.0"):
+        ts.takeoff_ground_roll(ac, None, 1e5, 0.0, 0.0, 60.0)
+    with pytest.raises(ValueError, match=r"touchdown_speed_kt = -5\.0"):
+        ts.landing_ground_roll(ac, None, 1e5, 0.0, -5.0, 60.0)
+    with pytest.raises(ValueError, match=r"unknown aircraft 'c17'"):
+        ts.load_aircraft("c17")
+    text = (ts._aircraft._data_dir() / "c130e_reference.toml").read_text()
+    missing = tmp_path / "missing.toml"
+    missing.write_text(text.replace("wheelbase_ft = 32.0", ""))
+    with pytest.raises(ValueError, match=r"\[geometry\] wheelbase_ft is missing"):
+        ts.load_aircraft(missing)
+    negative = tmp_path / "negative.toml"
+    negative.write_text(text.replace("wing_area_ft2 = 1745.0", "wing_area_ft2 = -3.0"))
+    with pytest.raises(ValueError, match=r"\[aero\] wing_area_ft2 = -3\.0 is outside"):
+        ts.load_aircraft(negative)
+
+
+def test_takeoff_on_sand_matches_the_independent_scipy_roll(ac, sand):
+    # benchmarks/reference_groundroll.py: brentq on the moment balance, QUADPACK Model A per tire,
+    # Gauss-Legendre in speed; shares no code with the package.
+    import dataclasses
+
+    from benchmarks import reference_groundroll as ref
+
+    ac_dict = {f.name: float(getattr(ac, f.name)) for f in dataclasses.fields(ac)}
+    soil = {f: float(getattr(sand, f)) for f in ("k_c", "k_phi", "n", "density_slug_ft3")}
+    want = ref.takeoff_distance_ft(ac_dict, soil, 120e3, 2000.0, 90.0, 60.0)
+    got = float(ts.takeoff_ground_roll(ac, sand, 120e3, 2000.0, 90.0, 60.0).distance_ft)
+    assert got == pytest.approx(want, rel=1e-3)
+    hard = float(ts.takeoff_ground_roll(ac, None, 120e3, 2000.0, 90.0, 60.0).distance_ft)
+    assert got > 1.05 * hard  # the comparison is about soil, not only the airframe
+
+
+def test_nested_fallback_agrees_with_joint_newton(ac):
+    """The straggler path (nested solve in N) lands where joint Newton does, from a poor start."""
+    from tiresoil_jax._core.units import dynamic_pressure_psi
+    from tiresoil_jax.vehicle import _gear as g
+
+    rng = np.random.default_rng(7)
+    m = 24
+    soils = ts.BekkerSoil(rng.uniform(0, 50, m), 10 ** rng.uniform(0, 4, m), rng.uniform(0.2, 1.8, m),
+                          rng.uniform(2.5, 4.0, m))
+    weight, speed = rng.uniform(60e3, 155e3, m), rng.uniform(0.0, 90.0, m)
+    braking = rng.uniform(size=m) < 0.5
+    friction = jnp.where(braking, ac.brake_effectiveness * ac.mu_braking, ac.mu_rolling)
+    thrust = jnp.where(braking, 0.0, ts.thrust_lbf(ac, speed, 1.0))
+
+    def both(soil, w, v, mu, t):
+        gears = g._gears(ac, soil, 70.0, True)
+        frame = g._airframe(ac, w, v, 1.0, mu, t, 0.0)
+        q = dynamic_pressure_psi(gears.path.rho[0], v)
+        u0 = g._cold_start(ac, w, v, 1.0, mu, t, 0.0)
+        u_j, unl_j, ovl_j, conv_j, bounds, _ = g._newton(gears, frame, q, ac.wheelbase_ft, ac.cg_height_ft, u0)
+        # A poor start: both tires at the start of their paths, the nose unloaded.
+        bad = jnp.stack([gears.path.x_min[0], gears.path.x_min[1], 0.0])
+        f_bad = g._gear_forces(gears, q, bad[:2])
+        u_n, unl_n, ovl_n, conv_n, f_n = g._nested(gears, frame, q, ac.wheelbase_ft, ac.cg_height_ft, bad, f_bad,
+                                                   bounds, jnp.asarray(True))
+        # The forces it hands back are those at its answer.
+        f_check = g._gear_forces(gears, q, u_n[:2])
+        conv_n = conv_n & jnp.allclose(f_n.drag_lb, f_check.drag_lb, rtol=1e-12)
+        return u_j, conv_j & ~jnp.any(ovl_j), u_n, conv_n & ~jnp.any(ovl_n) & (unl_n == unl_j), frame.on_wheels
+
+    u_j, ok_j, u_n, ok_n, w_on = jax.jit(jax.vmap(both))(soils, weight, speed, friction, thrust)
+    ok_j, ok_n = np.asarray(ok_j), np.asarray(ok_n)
+    assert ok_j.sum() >= m // 2  # most cases are ordinary splits
+    np.testing.assert_array_equal(ok_n[ok_j], True)
+    np.testing.assert_allclose(np.asarray(u_n[:, 2])[ok_j], np.asarray(u_j[:, 2])[ok_j],
+                               rtol=1e-7, atol=1e-7 * float(np.max(w_on)))
+    np.testing.assert_allclose(np.asarray(u_n[:, :2])[ok_j], np.asarray(u_j[:, :2])[ok_j], atol=1e-6)
+
+
+def test_landing_that_needs_the_fallback_is_ok_and_differentiable(ac):
+    """dry_sand, 120,000 lb, 100 psi: joint Newton ran out of steps at touchdown (NOT_CONVERGED before)."""
+    dry = ts.bekker_soil("dry_sand")
+
+    def dist(k_phi):
+        soil = ts.replace(dry, k_phi=k_phi)
+        return ts.landing_ground_roll(ac, soil, 120e3, 0.0, 90.0, 100.0, on_error="status")
+
+    out = dist(dry.k_phi)
+    assert int(out.status) == 0 and np.isfinite(float(out.distance_ft))
+    grad = jax.grad(lambda k: dist(k).distance_ft)(dry.k_phi)
+    h = 1e-4 * dry.k_phi
+    fd = (float(dist(dry.k_phi + h).distance_ft) - float(dist(dry.k_phi - h).distance_ft)) / (2 * h)
+    assert np.isfinite(float(grad))
+    np.testing.assert_allclose(float(grad), fd, rtol=1e-4)

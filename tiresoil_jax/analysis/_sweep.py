@@ -1,0 +1,751 @@
+"""Batch sweeps: a config -> the case table -> chunked, sharded, resumable ground rolls -> Parquet.
+
+Everything here is I/O and bookkeeping at the edge; the physics is one jitted,
+vmapped ``_ground_roll_batched`` call per chunk. A chunk holds cases of one
+(aircraft, operation, soil model) group; its batch axis is sharded over every
+device JAX sees (``jax.sharding``), so one CPU, one GPU, several GPUs or
+several hosts (after ``jax.distributed.initialize()``) run the same code.
+
+Output layout under DIR:
+    manifest.json           config, its hash, toolkit version, the chunk plan
+    cases/part-NNNNN.parquet one file per finished chunk, written atomically
+A re-run with the same config skips the chunks whose file exists, so an
+interrupted sweep resumes; a different config in the same DIR is refused.
+"""
+
+from __future__ import annotations
+
+import copy
+import hashlib
+import itertools
+import json
+import math
+import os
+import pathlib
+import sys
+import time
+import tomllib
+import warnings
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pandas as pd
+
+from .._core.sharding import case_mesh, gather, replicate, split
+from .._version import __version__
+from ..model_a._presets import BEKKER_SOILS, bekker_soil
+from ..model_b._soiltable import gear_tables
+from ..model_b._strength import soil_from_cbr
+from ..vehicle._aircraft import bundled_aircraft_names, load_aircraft
+from ..vehicle._groundroll import LAG_STEPS, SPEED_NODES, _ground_roll_batched
+
+#: The bundled default sweep (``tiresoil sweep`` without a config): 59,892 cases.
+DEFAULT_SWEEP = {
+    "aircraft": ["c130e_reference"],
+    "operation": ["takeoff", "landing"],
+    "gross_weight_lb": {"min": 100000.0, "max": 155000.0, "step": 2500.0},
+    "altitude_ft": {"min": 0.0, "max": 6000.0, "step": 200.0},
+    "inflation_psi": {"min": 40.0, "max": 100.0, "step": 10.0},
+    # lift-off / touchdown equivalent airspeed from the weight at constant lift coefficient
+    "speed": {"rule": "constant_cl", "takeoff_kt_eas": 102.0, "takeoff_weight_lb": 135000.0,
+              "landing_kt_eas": 108.0, "landing_weight_lb": 136000.0},
+    "soil": {"cbr": [2.0, 3.0, 4.0, 5.0, 6.0], "bekker": ["paper_sand"]},
+    "run": {"chunk_size": 1024},  # small batches: fewer vmapped lanes wait on the slowest case
+}
+
+_AXES = {"gross_weight_lb": (1.0, 1e7), "altitude_ft": (-2000.0, 36089.0), "inflation_psi": (1.0, 1000.0)}
+_TOP = {"aircraft", "operation", "speed", "soil", "run", *_AXES}
+_UNITLESS = {"gross_weight": "gross_weight_lb", "weight": "gross_weight_lb", "altitude": "altitude_ft",
+             "inflation": "inflation_psi", "pressure": "inflation_psi", "weight_lb": "gross_weight_lb",
+             "speed_kt": "speed (table: rule, or speed_kt_eas)"}
+_SPEED_KEYS = {"rule", "takeoff_kt_eas", "takeoff_weight_lb", "landing_kt_eas", "landing_weight_lb", "speed_kt_eas"}
+_SOIL_KEYS = {"cbr", "bekker"}
+_RUN_KEYS = {"chunk_size", "max_cases"}
+OUTPUT_COLUMNS = ["distance_ft", "time_s", "can_take_off", "stall_speed_kt", "max_main_sinkage_in",
+                  "max_soil_drag_lb", "min_accel_g", "marginal", "status"]
+#: A sweep with more cases is refused unless its config raises ``run.max_cases`` (a guard against a
+#: mistyped range: the case table is built chunk by chunk, but the returned frame has a row per case;
+#: ``sweep(..., collect=False)`` keeps none and the CLI streams sweeps above ``COLLECT_LIMIT``).
+MAX_CASES = 2_000_000
+#: The CLI keeps a sweep's cases in memory up to this many; above, it streams them from the folder.
+COLLECT_LIMIT = 500_000
+MAX_CHUNK_SIZE = 1 << 20
+
+
+class SweepConfigError(ValueError):
+    """A bad sweep config (the message names the key)."""
+
+
+class SweepOutputError(ValueError):
+    """An output folder that cannot be used (a file, not writable, unverifiable parts)."""
+
+
+def _fail(key, msg):
+    raise SweepConfigError(f"sweep config: {key}: {msg}")
+
+
+def _values(key, spec, lo, hi):
+    """A list or {min, max, step} (or {min, max, num}) -> sorted float array, checked against [lo, hi]."""
+    if isinstance(spec, (int, float)):
+        spec = [spec]
+    if isinstance(spec, dict):
+        extra = set(spec) - {"min", "max", "step", "num"}
+        if extra:
+            _fail(key, f"unknown field(s) {sorted(extra)}; a range has min, max and step (or num)")
+        if "min" not in spec or "max" not in spec:
+            _fail(key, "a range needs both min and max")
+        a, b = float(spec["min"]), float(spec["max"])
+        if a > b:
+            _fail(key, f"min = {a:g} > max = {b:g}")
+        if "step" in spec:
+            step = float(spec["step"])
+            if not step > 0:
+                _fail(key, f"step = {step:g} must be > 0")
+            values = a + step * np.arange(math.floor((b - a) / step + 1e-9) + 1)
+        else:
+            num = spec.get("num", 2)
+            if isinstance(num, bool) or not isinstance(num, int) or num < 1:
+                _fail(key, f"num = {num!r} must be a positive integer")
+            values = np.linspace(a, b, num)
+    elif isinstance(spec, list) and spec:
+        if any(isinstance(v, bool) for v in spec):
+            _fail(key, f"values must be numbers, got {spec!r}")
+        try:
+            values = np.array([float(v) for v in spec])
+        except (TypeError, ValueError):
+            _fail(key, f"values must be numbers, got {spec!r}")
+    else:
+        _fail(key, f"expected a number, a non-empty list or a {{min, max, step}} table, got {spec!r}")
+    if not np.all(np.isfinite(values)) or values.min() < lo or values.max() > hi:
+        _fail(key, f"values {values.min():g}..{values.max():g} outside the allowed range [{lo:g}, {hi:g}]")
+    return np.unique(values)
+
+
+def _check_keys(section, given, allowed):
+    for k in given:
+        if k not in allowed:
+            hint = f" (units are part of the name: did you mean {_UNITLESS[k]}?)" if k in _UNITLESS else ""
+            _fail(f"{section}{k}", f"unknown field{hint}; allowed: {sorted(allowed)}")
+
+
+def load_config(config=None) -> dict:
+    """Validate a sweep config (a dict, a TOML path, or None for ``DEFAULT_SWEEP``) -> normalised dict.
+
+    Raises ``SweepConfigError`` naming the key for an unknown field, a range with
+    min > max, a missing unit suffix, values out of range, or an unknown
+    aircraft / soil / operation. Fields not given take ``DEFAULT_SWEEP``'s values.
+    """
+    if config is None:
+        raw = {}
+    elif isinstance(config, dict):
+        raw = copy.deepcopy(config)
+    else:
+        path = pathlib.Path(config)
+        try:
+            raw = tomllib.loads(path.read_text())
+        except FileNotFoundError:
+            raise SweepConfigError(f"sweep config: file {str(path)!r} not found") from None
+        except tomllib.TOMLDecodeError as e:
+            raise SweepConfigError(f"sweep config: {path}: not valid TOML: {e}") from None
+    _check_keys("", raw, _TOP)
+    cfg = copy.deepcopy(DEFAULT_SWEEP)
+    for k in ("speed", "soil", "run"):
+        if k in raw:
+            if not isinstance(raw[k], dict):
+                _fail(k, "must be a table")
+            _check_keys(f"{k}.", raw[k], {"speed": _SPEED_KEYS, "soil": _SOIL_KEYS, "run": _RUN_KEYS}[k])
+    if "soil" in raw:  # a given soil table replaces the default soils entirely
+        cfg["soil"] = {"cbr": [], "bekker": []}
+    for k, v in raw.items():
+        if isinstance(v, dict) and k in ("speed", "soil", "run"):
+            cfg[k].update(v)
+        else:
+            cfg[k] = v
+    names = cfg["aircraft"] if isinstance(cfg["aircraft"], list) else [cfg["aircraft"]]
+    known = set(bundled_aircraft_names())
+    if not names:
+        _fail("aircraft", "no aircraft: give at least one bundled name or TOML file path")
+    for a in names:
+        if not isinstance(a, str) or (a not in known and not pathlib.Path(a).is_file()):
+            _fail("aircraft", f"unknown aircraft {a!r}; bundled: {sorted(known)} (or a TOML file path)")
+    cfg["aircraft"] = list(dict.fromkeys(str(a) for a in names))  # a name given twice is one aircraft
+    ops = cfg["operation"] if isinstance(cfg["operation"], list) else [cfg["operation"]]
+    if not ops:
+        _fail("operation", "no operation: give 'takeoff' and/or 'landing'")
+    for op in ops:
+        if op not in ("takeoff", "landing"):
+            _fail("operation", f"unknown operation {op!r}; allowed: 'takeoff', 'landing'")
+    cfg["operation"] = list(dict.fromkeys(ops))
+    for k, (lo, hi) in _AXES.items():
+        cfg[k] = [float(v) for v in _values(k, cfg[k], lo, hi)]
+    cbr = cfg["soil"].get("cbr", [])
+    cfg["soil"]["cbr"] = [float(v) for v in _values("soil.cbr", cbr, 2.0, 6.0)] if cbr != [] else []
+    bek = cfg["soil"].get("bekker", [])
+    bek = [bek] if isinstance(bek, str) else list(bek)
+    for name in bek:
+        if not isinstance(name, str) or name not in BEKKER_SOILS:
+            _fail("soil.bekker", f"unknown Bekker soil {name!r}; known: {sorted(BEKKER_SOILS)}")
+    cfg["soil"]["bekker"] = list(dict.fromkeys(bek))
+    if not cfg["soil"]["cbr"] and not bek:
+        _fail("soil", "no soil: give soil.cbr (Model B) and/or soil.bekker (Model A)")
+    sp = cfg["speed"]
+    if "speed_kt_eas" in sp:
+        sp["rule"] = "table"
+        sp["speed_kt_eas"] = [float(v) for v in _values("speed.speed_kt_eas", sp["speed_kt_eas"], 1.0, 400.0)]
+    elif sp.get("rule") != "constant_cl":
+        _fail("speed.rule", f"unknown rule {sp.get('rule')!r}; allowed: 'constant_cl' (or give speed.speed_kt_eas)")
+    else:
+        for k, (lo, hi) in (("takeoff_kt_eas", (1.0, 400.0)), ("takeoff_weight_lb", _AXES["gross_weight_lb"]),
+                            ("landing_kt_eas", (1.0, 400.0)), ("landing_weight_lb", _AXES["gross_weight_lb"])):
+            v = sp[k]
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not (math.isfinite(v) and lo <= v <= hi):
+                _fail(f"speed.{k}", f"must be a finite number in [{lo:g}, {hi:g}], got {v!r}")
+            sp[k] = float(v)
+    size = cfg["run"]["chunk_size"]
+    if isinstance(size, bool) or not isinstance(size, int) or not 1 <= size <= MAX_CHUNK_SIZE:
+        _fail("run.chunk_size", f"must be an integer in [1, {MAX_CHUNK_SIZE}], got {size!r}")
+    limit = cfg["run"].get("max_cases", MAX_CASES)
+    if isinstance(limit, bool) or not isinstance(limit, int) or limit < 1:
+        _fail("run.max_cases", f"must be a positive integer, got {limit!r}")
+    cfg["run"]["max_cases"] = limit
+    n = case_count(cfg)
+    if n > limit:
+        _fail("run.max_cases", f"the sweep has {n:,} cases, more than the limit of {limit:,}; set "
+                               f"run.max_cases = {n} to run it (it is computed chunk by chunk; the result "
+                               "holds one row per case)")
+    return cfg
+
+
+def config_hash(cfg: dict) -> str:
+    """Hash of everything that changes the results (not the chunk size's effect on files: it is included)."""
+    return hashlib.sha256(json.dumps(cfg, sort_keys=True).encode()).hexdigest()[:16]
+
+
+def _sigma(alt_ft):
+    from ..vehicle._atmosphere import isa
+
+    return np.asarray(isa(jnp.asarray(alt_ft)).density_ratio)
+
+
+def _axes(cfg: dict):
+    """The product axes of the case table, in its order (the last varies fastest)."""
+    soils = [("viscoelastic", f"cbr_{c:g}", c) for c in cfg["soil"]["cbr"]]
+    soils += [("bekker", name, np.nan) for name in cfg["soil"]["bekker"]]
+    sp = cfg["speed"]
+    speeds = sp["speed_kt_eas"] if sp["rule"] == "table" else [np.nan]
+    return [cfg["aircraft"], cfg["operation"], soils, cfg["gross_weight_lb"], cfg["altitude_ft"],
+            cfg["inflation_psi"], speeds]
+
+
+def case_count(cfg: dict) -> int:
+    """Number of cases of a (normalised) config, without building them."""
+    return math.prod(len(a) for a in _axes(cfg))
+
+
+def case_rows(cfg: dict, start: int = 0, stop: int | None = None) -> pd.DataFrame:
+    """Cases ``start:stop`` of the config's Cartesian product (fixed order), built from their ids alone.
+
+    A chunk's rows come straight from its case ids (a mixed-radix decode), so a sweep never holds
+    more of its case table than one chunk.
+    """
+    axes = _axes(cfg)
+    stop = case_count(cfg) if stop is None else stop
+    ids = np.arange(start, stop, dtype=np.int64)
+    idx = np.unravel_index(ids, [len(a) for a in axes])
+    models, names, cbrs = zip(*axes[2])
+    frame = pd.DataFrame({
+        "case_id": ids,
+        "aircraft": np.asarray(axes[0], dtype=str)[idx[0]],
+        "operation": np.asarray(axes[1], dtype=str)[idx[1]],
+        "soil_model": np.asarray(models, dtype=str)[idx[2]],
+        "soil": np.asarray(names, dtype=str)[idx[2]],
+        "cbr": np.asarray(cbrs, dtype=float)[idx[2]],
+        "gross_weight_lb": np.asarray(axes[3], float)[idx[3]],
+        "altitude_ft": np.asarray(axes[4], float)[idx[4]],
+        "inflation_psi": np.asarray(axes[5], float)[idx[5]],
+        "speed_kt_eas": np.asarray(axes[6], float)[idx[6]],
+    })
+    sp = cfg["speed"]
+    if sp["rule"] == "constant_cl":
+        take = frame["operation"].to_numpy() == "takeoff"
+        v_ref = np.where(take, sp["takeoff_kt_eas"], sp["landing_kt_eas"])
+        w_ref = np.where(take, sp["takeoff_weight_lb"], sp["landing_weight_lb"])
+        frame["speed_kt_eas"] = v_ref * np.sqrt(frame["gross_weight_lb"].to_numpy() / w_ref)
+    frame["speed_kt"] = frame["speed_kt_eas"] / np.sqrt(_sigma(frame["altitude_ft"].to_numpy()))
+    return frame
+
+
+def case_table(cfg: dict) -> pd.DataFrame:
+    """The Cartesian product of the config's inputs: one row per case, in a fixed order."""
+    return case_rows(cfg)
+
+
+def _plan(cfg: dict, chunk_size: int):
+    """Chunks [(group key, start, stop)]: contiguous case ranges within one (aircraft, operation, model) group.
+
+    The groups follow from the product's shape (the soil axis lists the Model B soils, then the
+    Model A ones). A group of n cases is cut into ceil(n / chunk_size) chunks of (nearly) equal
+    size, so that padding every chunk of a group to one shape (one compile per group) wastes at
+    most a case per chunk.
+    """
+    axes = _axes(cfg)
+    inner = math.prod(len(a) for a in axes[3:])
+    models = [m for m, _, _ in axes[2]]
+    plan, start = [], 0
+    for ac_name in axes[0]:
+        for op in axes[1]:
+            for model in dict.fromkeys(models):
+                n = models.count(model) * inner
+                pieces = -(-n // chunk_size)
+                edges = start + np.round(np.linspace(0, n, pieces + 1)).astype(int)
+                plan += [((ac_name, op, model), int(a), int(b)) for a, b in itertools.pairwise(edges)]
+                start += n
+    return plan
+
+
+def run_chunk(aircraft, operation, model, chunk: pd.DataFrame, *, soil_index=None, tables=None, mesh=None,
+              padded_size=None):
+    """Ground rolls of one chunk (one group) as a dict of numpy output columns; one jitted, sharded call.
+
+    The chunk is padded to ``padded_size`` cases (a multiple of the device count), so that every
+    chunk of a sweep has the same shape and compiles once.
+    """
+    mesh = case_mesh() if mesh is None else mesh
+    n = len(chunk)
+    n_dev = mesh.devices.size
+    padded = -(-max(n, padded_size or 0) // n_dev) * n_dev
+
+    def column(values, fill):
+        v = np.asarray(values, dtype=float)
+        return split(np.concatenate([v, np.full(padded - n, fill)]), mesh)
+
+    inputs = (column(chunk["gross_weight_lb"], 1e5), column(chunk["altitude_ft"], 0.0),
+              column(chunk["speed_kt"], 80.0), column(chunk["inflation_psi"], 60.0), column(np.zeros(n), 0.0))
+    ac_leaves = replicate(tuple(np.asarray(x, dtype=float) for x in jax.tree_util.tree_leaves(aircraft)), mesh)
+    if model == "bekker":
+        names = chunk["soil"]
+        presets = {name: bekker_soil(name) for name in names.unique()}
+        leaves = [names.map({k: float(getattr(v, f)) for k, v in presets.items()}).to_numpy(float)
+                  for f in ("k_c", "k_phi", "n", "density_slug_ft3")]
+        soil_leaves = tuple(column(v, v[0]) for v in leaves)
+        kind, tabs = "bekker", None
+    else:
+        soil_leaves = (column(soil_index, 0.0),)
+        kind, tabs = "table", replicate((tables.nose, tables.main), mesh)
+    out = _ground_roll_batched(ac_leaves, soil_leaves, inputs, tabs, landing=operation == "landing",
+                               soil_kind=kind, all_main=True, speed_nodes=SPEED_NODES, lag_steps=LAG_STEPS)
+    out = gather(out)
+    return {k: getattr(out, k)[:n] for k in OUTPUT_COLUMNS}
+
+
+class _Progress:
+    """A one-line progress bar with cases/s and ETA (stderr, only on a terminal)."""
+
+    def __init__(self, total, done, quiet):
+        self.total, self.done, self.t0, self.ran = total, done, time.perf_counter(), 0
+        self.on = (not quiet) and sys.stderr.isatty()
+
+    def update(self, n):
+        self.done += n
+        self.ran += n
+        if not self.on:
+            return
+        dt = time.perf_counter() - self.t0
+        rate = self.ran / dt if dt > 0 else 0.0
+        eta = (self.total - self.done) / rate if rate > 0 else float("inf")
+        frac = self.done / self.total
+        bar = "#" * int(30 * frac)
+        sys.stderr.write(f"\r[{bar:<30}] {self.done}/{self.total} cases  {rate:,.0f} cases/s  ETA {eta:,.0f} s ")
+        sys.stderr.flush()
+
+    def close(self):
+        if self.on:
+            sys.stderr.write("\n")
+
+
+def _write_atomic(path: pathlib.Path, write):
+    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
+    write(tmp)
+    os.replace(tmp, path)
+
+
+def table_gaps(tables, cbr) -> list[str]:
+    """What part of a sweep's Model B grid cannot be computed, and why: one line per soil, tire and inflation.
+
+    A failed table node is a contact solve with no equilibrium (the tire cannot carry that load
+    on that soil at that speed). Cases whose bracketing cell holds such a node are OUT_OF_TABLE;
+    this says where, before any case runs.
+    """
+    notes = []
+    for k, c in enumerate(cbr):
+        for tire, table in (("nose", tables.nose), ("main", tables.main)):
+            bad = np.asarray(table.bad)[k] > 0  # (speed, load, inflation)
+            if not bad.any():
+                continue
+            loads = np.exp(np.asarray(table.log_load_nodes)[k])
+            ratios = np.asarray(table.speed_ratio_nodes)[k]
+            v_s = float(np.asarray(table.shear_wave_speed_kt)[k])
+            for j, p in enumerate(np.asarray(table.inflation_nodes_psi)[k]):
+                sub = bad[:, :, j]
+                if not sub.any():
+                    continue
+                first_load = loads[np.argmax(sub.any(axis=0))]
+                speeds = ratios[sub.any(axis=1)] * v_s
+                notes.append(f"CBR {c:g}, {tire} tire at {p:g} psi: no contact equilibrium (the contact solve "
+                             f"fails: the tire overloads on this soil) at {int(sub.sum())} of {sub.size} grid "
+                             f"nodes, from {first_load:,.0f} lb per tire, at {speeds.min():.0f}-{speeds.max():.0f} "
+                             "kt; the cases that need those nodes are OUT_OF_TABLE")
+    return notes
+
+
+def _input_fingerprint(cfg: dict) -> dict:
+    """SHA-256 of every input file a sweep reads (each aircraft's TOML), keyed by the config's name for it.
+
+    Part of the sweep's hash: editing an aircraft file and resuming would otherwise mix two aircraft.
+    """
+    from ..vehicle._aircraft import _data_dir
+
+    out = {}
+    for name in cfg["aircraft"]:
+        path = pathlib.Path(name)
+        path = path if path.suffix else _data_dir() / f"{name}.toml"
+        out[name] = hashlib.sha256(path.read_bytes()).hexdigest()
+    return out
+
+
+def _part_path(out: pathlib.Path, chunk: int) -> pathlib.Path:
+    """Where chunk ``chunk`` of a sweep in folder ``out`` is written."""
+    return out / "cases" / f"part-{chunk:05d}.parquet"
+
+
+def _file_sha256(path: pathlib.Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def _part_ok(path: pathlib.Path, record: dict | None) -> bool:
+    """A finished part is trusted only if the manifest recorded it and its size, checksum and rows agree."""
+    if record is None or not path.is_file():
+        return False
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    try:
+        if path.stat().st_size != record["bytes"] or _file_sha256(path) != record["sha256"]:
+            return False
+        return pq.ParquetFile(path).metadata.num_rows == record["rows"]
+    except (OSError, KeyError, ValueError, TypeError, pa.ArrowException):
+        return False
+
+
+def _prepare_out_dir(out: pathlib.Path) -> None:
+    """Create the output folder, or a one-line SweepOutputError saying why it cannot be used."""
+    if out.exists() and not out.is_dir():
+        raise SweepOutputError(f"--out {out}: exists and is not a folder")
+    try:
+        (out / "cases").mkdir(parents=True, exist_ok=True)
+        probe = out / f".write-test-{os.getpid()}"
+        probe.write_text("")
+        probe.unlink()
+    except OSError as err:
+        raise SweepOutputError(f"--out {out}: cannot write there ({err.strerror or err})") from None
+
+
+def sweep(config=None, out_dir=None, *, quiet: bool = True, max_chunks: int | None = None,
+          collect: bool = True) -> pd.DataFrame | None:
+    """Run a sweep; returns one row per case: its inputs, outputs, status and the toolkit version.
+
+    Args:
+        config: dict, TOML path, or None (``DEFAULT_SWEEP``); see ``load_config``.
+        out_dir: with a directory, every finished chunk is written to
+            ``out_dir/cases/part-NNNNN.parquet`` and a re-run resumes; None keeps
+            everything in memory.
+        quiet: no progress bar (it shows only on a terminal anyway).
+        max_chunks: stop after computing this many chunks (testing, staged runs); >= 0.
+        collect: False (with ``out_dir``) returns None instead of the cases as one frame:
+            each chunk is written and dropped, so memory stays flat in the case count
+            (``summarize_sweep`` and ``plot_sweep`` take the folder and stream its parts).
+    Columns carry units: distance_ft, time_s, max_main_sinkage_in, max_soil_drag_lb, min_accel_g, ...
+    Rows whose status is not 0 have NaN outputs and False flags (``status_message`` says why);
+    ``marginal`` marks OK rows whose smallest acceleration is below ``MARGINAL_ACCEL_G`` of g.
+
+    Resume trusts nothing it cannot check: the hash covers the config, the content of every
+    input file and the toolkit version; the manifest records each finished part's rows, size
+    and SHA-256, and a part that disagrees (truncated, edited, missing from the manifest) is
+    recomputed. A folder with parts but no readable manifest is refused.
+    """
+    if max_chunks is not None and (isinstance(max_chunks, bool) or not isinstance(max_chunks, int)
+                                   or max_chunks < 0):
+        raise SweepConfigError(f"max_chunks = {max_chunks!r} must be an integer >= 0")
+    if not collect and out_dir is None:
+        raise SweepConfigError("collect = False needs out_dir: the cases must go somewhere")
+    cfg = load_config(config)
+    inputs = _input_fingerprint(cfg)
+    digest = config_hash({"config": cfg, "inputs": inputs, "version": __version__})
+    n_cases = case_count(cfg)
+    plan = _plan(cfg, cfg["run"]["chunk_size"])
+    writer = jax.process_index() == 0
+    files, records = {}, {}
+    manifest = None
+    if out_dir is not None:
+        out = pathlib.Path(out_dir)
+        parts = out / "cases"
+        manifest_path = out / "manifest.json"
+        if writer:
+            _prepare_out_dir(out)
+        if manifest_path.exists():
+            try:
+                old = json.loads(manifest_path.read_text())
+                old_hash, records = old["config_hash"], {int(k): v for k, v in old.get("parts", {}).items()}
+            except (OSError, ValueError, KeyError, TypeError, AttributeError):
+                raise SweepOutputError(f"--out {out}: manifest.json is unreadable; the folder cannot be "
+                                       "resumed: use another --out folder or delete it") from None
+            if old_hash != digest:
+                raise SweepConfigError(
+                    f"sweep config: {out} holds a different sweep (hash {old_hash} != {digest}: the config, an "
+                    "input file or the toolkit version changed); use another --out directory or delete it")
+        elif list(parts.glob("part-*.parquet")):
+            raise SweepOutputError(f"--out {out}: holds result parts but no manifest.json; they cannot be "
+                                   "verified: use another --out folder or delete it")
+        manifest = {"config": cfg, "inputs": inputs, "config_hash": digest, "tiresoil_jax_version": __version__,
+                    "cases": n_cases, "columns": [*case_rows(cfg, 0, 0).columns, *OUTPUT_COLUMNS, "version"],
+                    "chunks": [{"chunk": i, "group": list(g), "start": a, "stop": b,
+                                "file": str(_part_path(out, i).relative_to(out))} for i, (g, a, b) in enumerate(plan)],
+                    "parts": {}}
+        files = {i: _part_path(out, i) for i in range(len(plan))}
+        records = {i: r for i, r in records.items() if i in files and _part_ok(files[i], r)}
+        manifest["parts"] = {str(i): r for i, r in sorted(records.items())}
+
+        def save_manifest():
+            if writer:
+                _write_atomic(manifest_path, lambda p: p.write_text(json.dumps(manifest, indent=1)))
+
+        save_manifest()
+    todo = [i for i in range(len(plan)) if i not in records]
+    done_cases = sum(plan[i][2] - plan[i][1] for i in range(len(plan)) if i not in todo)
+    progress = _Progress(n_cases, done_cases, quiet)
+    mesh = case_mesh()
+    aircraft = {name: load_aircraft(name) for name in cfg["aircraft"]}
+    cbr = cfg["soil"]["cbr"]
+    padded = {}  # one padded chunk shape per group
+    for g, a, b in plan:
+        padded[g] = max(padded.get(g, 0), b - a)
+    tables = {}
+    results = {}
+    for computed, i in enumerate(todo):
+        if max_chunks is not None and computed >= max_chunks:
+            break
+        (ac_name, op, model), a, b = plan[i]
+        chunk = case_rows(cfg, a, b)
+        index = None
+        if model == "viscoelastic":
+            if ac_name not in tables:
+                tables[ac_name] = gear_tables(aircraft[ac_name], [soil_from_cbr(c) for c in cbr],
+                                              gross_weight_lb=cfg["gross_weight_lb"],
+                                              inflation_psi=cfg["inflation_psi"])
+                for note in table_gaps(tables[ac_name], cbr):
+                    warnings.warn(f"sweep: {ac_name}: {note}", stacklevel=2)
+            index = np.searchsorted(np.asarray(cbr), chunk["cbr"].to_numpy())
+        cols = run_chunk(aircraft[ac_name], op, model, chunk, soil_index=index, tables=tables.get(ac_name),
+                         mesh=mesh, padded_size=padded[plan[i][0]])
+        frame = chunk.assign(**cols, version=__version__)
+        if i in files:
+            if writer:
+                _write_atomic(files[i], lambda p, f=frame: f.to_parquet(p, engine="pyarrow", index=False))
+                manifest["parts"][str(i)] = {"rows": len(frame), "bytes": files[i].stat().st_size,
+                                             "sha256": _file_sha256(files[i])}
+                save_manifest()
+        else:
+            results[i] = frame
+        progress.update(b - a)
+    progress.close()
+    if not collect:
+        return None
+    if out_dir is not None:
+        # Every recorded part was verified at the start of this run or written by it: no second checksum pass.
+        return _read_parts(pathlib.Path(out_dir), {int(i): r for i, r in manifest["parts"].items()}, verify=False)
+    return pd.concat([results[i] for i in sorted(results)], ignore_index=True) if results else case_rows(cfg, 0, 0)
+
+
+def read_sweep(out_dir) -> pd.DataFrame:
+    """The verified, finished chunks of a sweep directory as one DataFrame, ordered by case_id.
+
+    Only parts that the manifest records, with matching size and checksum, are read.
+    """
+    out = pathlib.Path(out_dir)
+    try:
+        records = json.loads((out / "manifest.json").read_text()).get("parts", {})
+    except (OSError, ValueError):
+        return pd.DataFrame()
+    return _read_parts(out, {int(i): r for i, r in records.items()}, verify=True)
+
+
+def _read_parts(out: pathlib.Path, records: dict, *, verify: bool) -> pd.DataFrame:
+    """The parts of ``records`` (chunk -> manifest record) as one frame; ``verify`` re-checks each first."""
+    paths = {i: _part_path(out, i) for i in sorted(records)}
+    frames = [pd.read_parquet(p, engine="pyarrow") for i, p in paths.items() if not verify or _part_ok(p, records[i])]
+    if not frames:
+        return pd.DataFrame()
+    return pd.concat(frames, ignore_index=True).sort_values("case_id", ignore_index=True)
+
+
+_SUMMARY_COLUMNS = ["case_id", "operation", "soil", "status", "can_take_off", "marginal", "distance_ft"]
+# Log-spaced distance bins of a streamed median: 1 ft to 1e7 ft, 2.3e-4 relative width.
+_MEDIAN_BINS = np.linspace(0.0, 7.0, 70_001)
+
+
+def _outcome_counts(frame: pd.DataFrame) -> pd.DataFrame:
+    """Per (operation, soil): case counts by outcome (int64, additive over parts of a sweep)."""
+    from .._core.status import Status
+
+    f = frame.assign(_ok=frame["status"] == 0)
+    take = f["operation"] == "takeoff"
+    f = f.assign(_takes_off=f["_ok"] & take & f["can_take_off"], _grounded=f["_ok"] & take & ~f["can_take_off"],
+                 _marginal=f["_ok"] & f["marginal"].astype(bool))
+    for code in (Status.OVERLOAD, Status.NOT_CONVERGED, Status.OUT_OF_TABLE, Status.INVALID_INPUT):
+        f[f"_{code.name.lower()}"] = f["status"] == int(code)
+    groups = f.groupby(["operation", "soil"], sort=False)
+    return groups.agg(cases=("case_id", "size"), ok=("_ok", "sum"), takes_off=("_takes_off", "sum"),
+                      cannot_take_off=("_grounded", "sum"), marginal=("_marginal", "sum"),
+                      overload=("_overload", "sum"), out_of_table=("_out_of_table", "sum"),
+                      not_converged=("_not_converged", "sum"), invalid=("_invalid_input", "sum"))
+
+
+def _ok_distances(frame: pd.DataFrame) -> pd.DataFrame:
+    return frame[(frame["status"] == 0) & np.isfinite(frame["distance_ft"])]
+
+
+def _finish_summary(counts: pd.DataFrame, medians) -> pd.DataFrame:
+    out = counts.astype("Int64")
+    landing = out.index.get_level_values("operation") == "landing"
+    out.loc[landing, ["takes_off", "cannot_take_off"]] = pd.NA  # not a landing's question
+    out["median_ok_ft"] = medians
+    return out
+
+
+def summarize_sweep(frame) -> pd.DataFrame:
+    """Per (operation, soil): case counts by outcome and the median distance of the OK rows.
+
+    ``frame``: a sweep's cases, or its output folder. A folder is read one verified part
+    at a time (the columns the summary needs only), so memory stays flat in the case
+    count; its medians come from log-spaced histograms, to 2.3e-4 relative (those of a
+    frame are exact).
+
+    Not-OK rows (any status but 0) are their own columns, never counted as "does not take off";
+    ``marginal`` counts OK rows whose smallest acceleration is below ``MARGINAL_ACCEL_G`` of g.
+    """
+    if not isinstance(frame, pd.DataFrame):
+        return _summarize_dir(pathlib.Path(frame))
+    medians = _ok_distances(frame).groupby(["operation", "soil"], sort=False)["distance_ft"].median()
+    return _finish_summary(_outcome_counts(frame), medians)
+
+
+def _verified_parts(out: pathlib.Path):
+    """(path, manifest record) of each finished part that checks out, in chunk order."""
+    try:
+        records = json.loads((out / "manifest.json").read_text()).get("parts", {})
+    except (OSError, ValueError) as err:
+        raise SweepOutputError(f"{out}: no readable manifest.json ({err})") from None
+    for i in sorted(int(k) for k in records):
+        path = _part_path(out, i)
+        if _part_ok(path, records[str(i)]):
+            yield path
+        else:  # a summary that silently lost a part would read as a complete one
+            warnings.warn(f"{path}: does not match its manifest record (size, rows or SHA-256); left out "
+                          "(a re-run of the sweep recomputes it)", stacklevel=3)
+
+
+def _summarize_dir(out: pathlib.Path) -> pd.DataFrame:
+    counts, hists = [], {}
+    for path in _verified_parts(out):
+        part = pd.read_parquet(path, engine="pyarrow", columns=_SUMMARY_COLUMNS)
+        counts.append(_outcome_counts(part))
+        for key, g in _ok_distances(part).groupby(["operation", "soil"], sort=False):
+            h, _ = np.histogram(np.clip(np.log10(np.maximum(g["distance_ft"].to_numpy(), 1.0)), 0.0, 7.0),
+                                _MEDIAN_BINS)
+            hists[key] = hists.get(key, 0) + h
+    if not counts:
+        return _finish_summary(_outcome_counts(pd.DataFrame(columns=_SUMMARY_COLUMNS)), np.nan)
+    total = pd.concat(counts).groupby(level=["operation", "soil"], sort=False).sum()
+    medians = pd.Series(np.nan, index=total.index)
+    for key, h in hists.items():
+        cum = np.cumsum(h)
+        j = int(np.searchsorted(cum, 0.5 * cum[-1]))  # the bin holding the middle case
+        medians[key] = 10.0 ** (0.5 * (_MEDIAN_BINS[j] + _MEDIAN_BINS[j + 1]))
+    return _finish_summary(total, medians)
+
+
+def _lowest_altitude_slice(out: pathlib.Path) -> pd.DataFrame:
+    """The plotted rows of a sweep folder (its lowest altitude), read part by part with a filter."""
+    cols = ["operation", "soil", "gross_weight_lb", "altitude_ft", "inflation_psi", "distance_ft", "status",
+            "can_take_off", "marginal"]
+    try:
+        alt = min(json.loads((out / "manifest.json").read_text())["config"]["altitude_ft"])
+    except (OSError, ValueError, KeyError, TypeError) as err:
+        raise SweepOutputError(f"{out}: no readable manifest.json ({err})") from None
+    frames = [pd.read_parquet(p, engine="pyarrow", columns=cols, filters=[("altitude_ft", "==", alt)])
+              for p in _verified_parts(out)]
+    return pd.concat(frames, ignore_index=True) if frames else pd.DataFrame(columns=cols)
+
+
+def plot_sweep(frame, out_dir) -> list[pathlib.Path]:
+    """PNGs of a sweep next to its data: ground roll vs weight per soil, and the takeoff-feasibility carpet.
+
+    ``frame``: the sweep's cases, or its output folder (then only the plotted slice, the
+    lowest altitude, is read, part by part).
+    """
+    if not isinstance(frame, pd.DataFrame):
+        frame = _lowest_altitude_slice(pathlib.Path(frame))
+    from ..plots import subplots
+
+    out = pathlib.Path(out_dir)
+    written = []
+    if frame.empty:
+        return written
+    # the reference slice: lowest altitude, the inflation nearest 70 psi
+    alt = frame["altitude_ft"].min()
+    p_ref = frame["inflation_psi"].iloc[(frame["inflation_psi"] - 70.0).abs().argmin()]
+    ref = frame[(frame["altitude_ft"] == alt) & (frame["inflation_psi"] == p_ref)]
+    fig, axes = subplots(1, 2, figsize=(11, 4.2), sharex=True)
+    for ax, op in zip(axes, ("takeoff", "landing")):
+        sub = ref[ref["operation"] == op]
+        for soil, g in sub.groupby("soil", sort=False):
+            d = g["distance_ft"].where(np.isfinite(g["distance_ft"]))
+            ax.plot(g["gross_weight_lb"] / 1000, d, marker=".", label=soil)
+        ax.set(title=f"{op}, {alt:g} ft, {p_ref:g} psi", xlabel="gross weight [1000 lb]", ylabel="ground roll [ft]")
+        if op == "takeoff":  # near-marginal takeoffs (a(V) close to 0) run off any linear scale
+            ax.set_yscale("log")
+        ax.grid(alpha=0.3, which="both")
+    axes[0].legend(fontsize=8)
+    fig.tight_layout()
+    path = out / "ground_roll_vs_weight.png"
+    fig.savefig(path, dpi=110)
+    written.append(path)
+    take = frame[(frame["operation"] == "takeoff") & (frame["altitude_ft"] == alt)]
+    if not take.empty:
+        # One colour per outcome, a non-OK row is never "does not take off": the cell shows the
+        # worst outcome over its inflations (not computed > cannot > marginal > takes off).
+        ok = take["status"] == 0
+        outcome = np.select([~ok, ~take["can_take_off"], take["marginal"].astype(bool)], [3, 2, 1], 0)
+        carpet = take.assign(outcome=outcome).groupby(["soil", "gross_weight_lb"], sort=False)["outcome"]
+        carpet = carpet.max().unstack()
+        from matplotlib.colors import BoundaryNorm, ListedColormap
+
+        cmap = ListedColormap(["#1a9850", "#fee08b", "#d73027", "#9e9e9e"])
+        fig, ax = subplots(figsize=(8, 3.6))
+        im = ax.imshow(carpet.to_numpy(float), aspect="auto", cmap=cmap, norm=BoundaryNorm([-0.5, 0.5, 1.5, 2.5,
+                       3.5], 4), origin="lower",
+                       extent=(carpet.columns.min() / 1000, carpet.columns.max() / 1000, -0.5, len(carpet) - 0.5))
+        ax.set_yticks(range(len(carpet)), carpet.index)
+        ax.set(title=f"takeoff outcome (worst over the inflations), {alt:g} ft", xlabel="gross weight [1000 lb]")
+        bar = fig.colorbar(im, ax=ax, ticks=[0, 1, 2, 3])
+        bar.ax.set_yticklabels(["takes off", "marginal", "cannot take off", "not computed"])
+        fig.tight_layout()
+        path = out / "takeoff_feasibility.png"
+        fig.savefig(path, dpi=110)
+        written.append(path)
+    return written

@@ -1,0 +1,365 @@
+"""The ``tiresoil`` command line (I/O lives here, never in the jitted physics)."""
+
+from __future__ import annotations
+
+import argparse
+import pathlib
+import sys
+
+import jax.numpy as jnp
+import numpy as np
+
+from . import __version__
+from .analysis._frames import equilibrium_frame
+from .model_a._equilibrium import tire_equilibrium
+from .model_a._params import Tire
+from .model_a._presets import BEKKER_SOIL_DESCRIPTIONS, BEKKER_SOILS, bekker_soil
+
+# The C-130-class main tire, 56x20.00-20 (spec 04-reference-data.md), at the paper's pressures.
+_MAIN_TIRE = {"radius_in": 28.0, "width_in": 20.0, "inflation_psi": 60.0, "carcass_psi": 6.0}
+# ~135,000 lb gross with about 90 % on the four main tires.
+_MAIN_LOAD_LB = 30000.0
+
+
+def _add_case_options(p: argparse.ArgumentParser) -> None:
+    g = p.add_argument_group("tire (default: C-130-class 56x20.00-20 main tire at the paper's pressures)")
+    g.add_argument("--radius-in", type=float, default=_MAIN_TIRE["radius_in"], help="tire radius r [in] (%(default)s)")
+    g.add_argument("--width-in", type=float, default=_MAIN_TIRE["width_in"], help="footprint width b [in] (%(default)s)")
+    g.add_argument("--inflation-psi", type=float, default=_MAIN_TIRE["inflation_psi"], help="inflation p_i [psi] (%(default)s)")
+    g.add_argument("--carcass-psi", type=float, default=_MAIN_TIRE["carcass_psi"], help="carcass pressure p_c [psi] (%(default)s)")
+    g.add_argument("--max-deflection-in", type=float, default=None, help="bottoming deflection [in] (default 0.9 x width)")
+    s = p.add_argument_group("soil")
+    s.add_argument("--soil", default="paper_sand", choices=sorted(BEKKER_SOILS), help="named Bekker soil (%(default)s)")
+    s.add_argument("--load-lb", type=float, default=_MAIN_LOAD_LB, help="vertical load per tire [lb] (%(default)s)")
+
+
+def _tire(args) -> Tire:
+    return Tire(args.radius_in, args.width_in, args.inflation_psi, args.carcass_psi, args.max_deflection_in)
+
+
+def _cmd_demo(args) -> int:
+    from .plots import subplots
+
+    out = pathlib.Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    tire, soil = _tire(args), bekker_soil(args.soil)
+    speeds = jnp.linspace(0.0, args.max_speed_kt, args.points)
+    result = tire_equilibrium(tire, soil, args.load_lb, speeds)
+    frame = equilibrium_frame(
+        result,
+        soil=args.soil,
+        radius_in=args.radius_in,
+        width_in=args.width_in,
+        inflation_psi=args.inflation_psi,
+        carcass_psi=args.carcass_psi,
+        load_lb=args.load_lb,
+        speed_kt=np.asarray(speeds),
+    )
+    csv = out / "model_a_drag_vs_speed.csv"
+    frame.to_csv(csv, index=False)
+    cols = ["speed_kt", "drag_lb", "sinkage_in", "deflection_in", "theta_rad", "dtheta_rad", "flattened", "above_critical"]
+    step = max(1, len(frame) // 16)
+    print(f"Model A: {args.load_lb:g} lb on a {args.radius_in:g} x {args.width_in:g} in tire at "
+          f"{args.inflation_psi:g} + {args.carcass_psi:g} psi, soil {args.soil}")
+    print(frame[cols].iloc[::step].to_string(index=False, float_format=lambda x: f"{x:10.4f}"))
+
+    fig, (ax1, ax2) = subplots(2, 1, figsize=(7, 7), sharex=True)
+    ax1.plot(frame.speed_kt, frame.drag_lb, color="C0")
+    ax1.set_ylabel("soil drag F_x [lb]")
+    ax2.plot(frame.speed_kt, frame.sinkage_in, color="C1", label="sinkage (rut depth)")
+    ax2.plot(frame.speed_kt, frame.deflection_in, color="C2", label="tire deflection")
+    ax2.set_ylabel("[in]")
+    ax2.set_xlabel("ground speed [kt]")
+    ax2.legend()
+    crit = frame[frame.above_critical]
+    if len(crit):
+        for ax in (ax1, ax2):
+            ax.axvline(crit.speed_kt.iloc[0], color="grey", ls="--", lw=0.8)
+        ax1.annotate("whole arc at the pressure cap (V >= V_cr)", (crit.speed_kt.iloc[0], crit.drag_lb.iloc[0]),
+                     textcoords="offset points", xytext=(-220, -30), fontsize=8)
+    ax1.set_title(f"Model A, {args.soil}: {args.load_lb:g} lb per tire, p_i = {args.inflation_psi:g} psi")
+    fig.tight_layout()
+    png = out / "model_a_drag_vs_speed.png"
+    fig.savefig(png, dpi=120)
+    print(f"\nwrote {csv}\nwrote {png}")
+    return 0
+
+
+def _cmd_soils(args) -> int:
+    print(f"{'name':26s} {'k_c':>10s} {'k_phi':>10s} {'n':>5s} {'rho':>6s}  description")
+    print(f"{'':26s} {'lb/in^n+1':>10s} {'lb/in^n+2':>10s} {'':>5s} {'sl/ft3':>6s}")
+    for name, s in BEKKER_SOILS.items():
+        print(f"{name:26s} {s.k_c:10.4g} {s.k_phi:10.4g} {s.n:5.2f} {s.density_slug_ft3:6.2f}  "
+              f"{BEKKER_SOIL_DESCRIPTIONS[name]}")
+    return 0
+
+
+def _cmd_equilibrium(args) -> int:
+    result = tire_equilibrium(_tire(args), bekker_soil(args.soil), args.load_lb, args.speed_kt)
+    for name, value in result._asdict().items():
+        print(f"{name:20s} {np.asarray(value)}")
+    return 0
+
+
+def _cmd_reproduce_pi(args) -> int:
+    from .reproduce import _pi
+
+    default = {"pi-drag-sinkage": "out/pi_drag_sinkage.csv", "pi-contact": "out/pi_contact.csv",
+               "pi-cone-index": "out/pi_cone_index.csv"}[args.what]
+    out = pathlib.Path(args.out or default)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    png = out.with_suffix(".png")
+    if args.what == "pi-drag-sinkage":
+        frame = _pi.drag_sinkage_sweep(points=args.points, springs=args.springs)
+        _pi.plot_drag_sinkage(frame, png)
+        summary = []
+        for name, g in frame.groupby("soil", sort=False):
+            low = g[(g.speed_ratio >= 0.1) & (g.speed_ratio <= 0.7)]
+            summary.append({"soil": name, "min drag ratio (0.1-0.7)": low.drag_ratio.min(),
+                            "drag peak at V/V_s": g.speed_ratio.iloc[int(np.argmax(g.drag_ratio.values))],
+                            "peak drag ratio": g.drag_ratio.max(),
+                            "sinkage peak at V/V_s": g.speed_ratio.iloc[int(np.argmax(g.sinkage_ratio.values))],
+                            "peak sinkage ratio": g.sinkage_ratio.max(), "failed cases": int((g.status != 0).sum())})
+        import pandas as pd
+
+        print(pd.DataFrame(summary).to_string(index=False, float_format=lambda x: f"{x:.4f}"))
+    elif args.what == "pi-contact":
+        frame, result, profile = _pi.contact_cases(springs=args.springs)
+        _pi.plot_contact(frame, result, profile, png)
+        pd_profile = pathlib.Path(str(out.with_suffix("")) + "_profile.csv")
+        import pandas as pd
+
+        prof = pd.DataFrame(profile[1].T, columns=[f"z_in_at_{r:g}" for r in frame.speed_ratio])
+        prof.insert(0, "x_in", profile[0])
+        prof.to_csv(pd_profile, index=False)
+        print(f"wrote {pd_profile}")
+        print(frame.to_string(index=False, float_format=lambda x: f"{x:.4f}"))
+    else:
+        frame = _pi.cone_index_table()
+        _pi.plot_cone_index(frame, png)
+        print(frame.to_string(index=False, float_format=lambda x: f"{x:.2f}"))
+    frame.to_csv(out, index=False)
+    print(f"\nwrote {out}\nwrote {png}")
+    return 0
+
+
+def _cmd_reproduce(args) -> int:
+    from .reproduce import _lockheed
+
+    if args.what.startswith("pi-"):
+        return _cmd_reproduce_pi(args)
+    if args.what == "lockheed-calibration":
+        out = pathlib.Path(args.out or "out/c130e_reference_calibration.toml")
+        out.parent.mkdir(parents=True, exist_ok=True)
+        path, _fitted, _residuals = _lockheed.run_calibration(out)
+        print(path.read_text())
+        print(f"wrote {path} (copy it to data/{_lockheed.CALIBRATION_FILE} to make it the bundled calibration)")
+        return 0
+    out = pathlib.Path(args.out or "out/lockheed_tables.csv")
+    out.parent.mkdir(parents=True, exist_ok=True)
+    frame = _lockheed.reproduce_tables()
+    frame.to_csv(out, index=False)
+    png = out.with_suffix(".png")
+    _lockheed.plot_tables(frame, png)
+    calibrated = (_lockheed._data_dir() / _lockheed.CALIBRATION_FILE).is_file()
+    if not calibrated:
+        print("NOTE: no stored no-soil calibration yet; the aircraft uses the [estimate] values of "
+              "data/c130e_reference.toml, so the no-soil column is not expected to match the paper.\n")
+    wide = frame.pivot_table(index=["table", "altitude_ft", "weight_condition"], columns="with_soil",
+                             values="ground_roll_ft", sort=False)
+    wide.columns = ["no_soil_ft", "with_soil_ft"]
+    paper = frame[~frame.with_soil].set_index(["table", "altitude_ft", "weight_condition"]).paper_ground_roll_ft
+    wide["paper_no_soil_ft"] = paper
+    wide["no_soil_vs_paper_%"] = 100 * (wide.no_soil_ft / wide.paper_no_soil_ft - 1)
+    print(wide.to_string(float_format=lambda x: f"{x:9.1f}"))
+    print(f"\nwrote {out}\nwrote {png}")
+    return 0
+
+
+def _cmd_calibrate(args) -> int:
+    import warnings
+
+    from .analysis._calibrate import calibrate
+
+    params = None if args.params is None else tuple(p.strip() for p in args.params.split(",") if p.strip())
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        fit = calibrate(args.measurements, soil_model=args.soil_model, params=params, initial=args.initial_soil,
+                        max_iterations=args.max_iterations)
+    out = pathlib.Path(args.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fit.to_json(out)
+    png = fit.plot(out.with_suffix(".png"))
+    print(fit.headline)
+    for name, value in fit.params.items():
+        print(f"{name:18s} {value:12.6g} +- {fit.std_errors[name]:.3g}"
+              + ("" if fit.identifiable[name] else "   NOT IDENTIFIABLE"))
+    res = fit.residuals.relative_residual
+    print(f"{len(res)} runs; rms relative residual {float((res**2).mean() ** 0.5):.3%}; "
+          f"{fit.iterations} iterations ({fit.message})")
+    for w in caught:
+        print(f"WARNING: {w.message}", file=sys.stderr)
+    print(f"wrote {out}\nwrote {png}")
+    # 1: not converged (max_iterations reached, line search failed); 3: converged but not identifiable
+    return 1 if not fit.converged else (3 if not all(fit.identifiable.values()) else 0)
+
+
+def _compilation_cache() -> str | None:
+    """Use JAX's persistent compilation cache for the CLI (TIRESOIL_JAX_CACHE_DIR; empty disables)."""
+    import os
+
+    import jax
+
+    path = os.environ.get("TIRESOIL_JAX_CACHE_DIR", str(pathlib.Path.home() / ".cache" / "tiresoil_jax" / "xla"))
+    if not path:
+        return None
+    jax.config.update("jax_compilation_cache_dir", path)
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", 1.0)
+    return path
+
+
+def _host_devices(count: int | None) -> int | None:
+    """Split the CPU into ``count`` JAX devices (default: one per core) so that the sweep's sharded batch
+    uses every core: XLA:CPU runs a vmapped while-loop on one thread per device. Public route:
+    ``jax_num_cpu_devices``, which JAX accepts only before its backend starts (None is returned then,
+    and when XLA_FLAGS already forces a device count)."""
+    import os
+
+    import jax
+
+    if "xla_force_host_platform_device_count" in os.environ.get("XLA_FLAGS", ""):
+        return None
+    if count is None:
+        count = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+    if count and count > 1:
+        try:
+            jax.config.update("jax_num_cpu_devices", count)
+        except RuntimeError:  # the backend already started (e.g. main() called in a running session)
+            return None
+    return count
+
+
+def _cmd_sweep(args) -> int:
+    import time
+    import warnings
+
+    from .analysis._sweep import COLLECT_LIMIT, case_count, load_config, plot_sweep, summarize_sweep, sweep
+
+    cfg = load_config(args.config)  # fails on a bad config before anything is computed
+    if args.chunk_size is not None:
+        cfg = load_config({**cfg, "run": {**cfg["run"], "chunk_size": args.chunk_size}})
+    _host_devices(args.host_devices)
+    _compilation_cache()  # a second run of a sweep skips its compiles
+    t0 = time.perf_counter()
+    with warnings.catch_warnings():
+        # Notes (e.g. the part of a Model B grid with no contact equilibrium) print as they arise.
+        warnings.simplefilter("always")
+        warnings.showwarning = lambda message, *_a, **_k: print(f"note: {message}", file=sys.stderr)
+        # Above COLLECT_LIMIT cases nothing holds the whole sweep: the summary and the plots stream its parts.
+        big = case_count(cfg) > COLLECT_LIMIT
+        frame = sweep(cfg, args.out, quiet=args.quiet, max_chunks=args.max_chunks, collect=not big)
+    dt = time.perf_counter() - t0
+    out = pathlib.Path(args.out)
+    source = out if big else frame
+    summary = summarize_sweep(source)
+    n, ok = int(summary["cases"].sum()), int(summary["ok"].sum())
+    pngs = plot_sweep(source, out) if n else []
+    print(f"{n} cases in {out / 'cases'} ({ok} ok, {n - ok} not computed) in {dt:.1f} s")
+    if n:
+        print(summary.to_string(float_format=lambda v: f"{v:.3g}"))
+    for p in pngs:
+        print(f"wrote {p}")
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="tiresoil",
+        description="Aircraft tires on unprepared soil: sinkage, soil drag and (soon) ground rolls. "
+        "Units are the field's own: lb, in, psi, kt.",
+        epilog="Start with 'tiresoil demo'; every subcommand has its own --help.",
+    )
+    parser.add_argument("--version", action="version", version=f"tiresoil_jax {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+
+    demo = sub.add_parser("demo", help="Model A drag and sinkage vs speed (table, CSV and PNG)",
+                          description="Drag and sinkage vs ground speed for one tire on a Bekker soil "
+                          "(default: the C-130-class main tire on the paper's sand).")
+    _add_case_options(demo)
+    demo.add_argument("--max-speed-kt", type=float, default=150.0, help="top speed of the sweep [kt] (%(default)s)")
+    demo.add_argument("--points", type=int, default=76, help="number of speeds (%(default)s)")
+    demo.add_argument("--out", default="out", help="output folder (%(default)s)")
+    demo.set_defaults(func=_cmd_demo)
+
+    eq = sub.add_parser("equilibrium", help="one tire equilibrium, all outputs printed")
+    _add_case_options(eq)
+    eq.add_argument("--speed-kt", type=float, default=0.0, help="ground speed [kt] (%(default)s)")
+    eq.set_defaults(func=_cmd_equilibrium)
+
+    rep = sub.add_parser("reproduce", help="recompute the paper's tables (CSV, printed table, PNG)")
+    rep.add_argument("what", choices=["lockheed-tables", "lockheed-calibration", "pi-drag-sinkage", "pi-contact",
+                                      "pi-cone-index"],
+                     help="lockheed-tables: the 32 cases of Tables 1 and 2; lockheed-calibration: re-fit the "
+                     "reference aircraft's unknowns to the paper's no-soil column; pi-drag-sinkage: Model B drag "
+                     "and sinkage ratios vs V/V_s on the four soils (Figs. 5, 6); pi-contact: the six CI 80 "
+                     "contact cases (Fig. 7); pi-cone-index: CI vs layer thickness (Fig. 4)")
+    rep.add_argument("--points", type=int, default=80, help="pi-drag-sinkage: speeds per soil (%(default)s)")
+    rep.add_argument("--springs", type=int, default=21,
+                     help="Model B: springs of the 23-in tire at the paper's 24/14 in spacing; 15 is the paper's "
+                     "arrangement, whose footprint is truncated at 9300 lb (%(default)s)")
+    rep.add_argument("--out", default=None, help="output path (out/lockheed_tables.csv with a PNG beside it, "
+                     "or out/c130e_reference_calibration.toml, or out/pi_*.csv)")
+    rep.set_defaults(func=_cmd_reproduce)
+
+    cal = sub.add_parser("calibrate", help="fit soil parameters to measured ground rolls (JSON + PNG)",
+                         description="Fit soil parameters to flight-test ground rolls. MEASUREMENTS is a CSV or "
+                         "Parquet file with one row per run: operation, aircraft, gross_weight_lb, altitude_ft, "
+                         "speed_kt, inflation_psi, ground_roll_ft [, weight, soil_model].")
+    cal.add_argument("measurements", help="CSV or Parquet file of runs")
+    cal.add_argument("--soil-model", choices=["bekker", "viscoelastic"], default=None,
+                     help="Model A (bekker) or Model B (viscoelastic); default: the file's soil_model column, "
+                     "else bekker")
+    cal.add_argument("--params", default=None, help="comma-separated; bekker: k_phi, k_c, n, density_slug_ft3 "
+                     "(default k_phi); viscoelastic: E_psi, E2_psi, G_psi, eta2_psi_s, density_lb_s2_in4, "
+                     "damping, thickness_in, nu (default E_psi,G_psi)")
+    cal.add_argument("--initial-soil", default=None, help="named soil to start from (bekker: paper_sand; "
+                     "viscoelastic: ci160 by default)")
+    cal.add_argument("--max-iterations", type=int, default=100)
+    cal.add_argument("--out", default="out/fit.json", help="JSON path; the PNG goes beside it (%(default)s)")
+    cal.set_defaults(func=_cmd_calibrate)
+
+    sw = sub.add_parser("sweep", help="batch ground rolls over weight, altitude, inflation and soil (Parquet + PNG)",
+                        description="Run a sweep: the Cartesian product of the config's inputs, chunked, sharded "
+                        "over all JAX devices, written to OUT/cases/*.parquet with OUT/manifest.json; an "
+                        "interrupted run resumes. Without CONFIG: the bundled default (C-130-class aircraft, "
+                        "takeoff and landing, 100,000-155,000 lb, 0-6000 ft, 40-100 psi, CBR 2-6 (Model B) and "
+                        "the paper's sand (Model A): 59,892 cases).")
+    sw.add_argument("config", nargs="?", default=None, help="TOML sweep config (default: the bundled sweep)")
+    sw.add_argument("--out", default="out/sweep", help="output folder (%(default)s)")
+    sw.add_argument("--chunk-size", type=int, default=None, help="cases per chunk (config's run.chunk_size)")
+    sw.add_argument("--max-chunks", type=int, default=None, help="stop after this many chunks (resume later)")
+    sw.add_argument("--quiet", action="store_true", help="no progress bar")
+    sw.add_argument("--host-devices", type=int, default=None,
+                    help="CPU only: split the CPU into this many JAX devices (default: one per core; 1: off)")
+    sw.set_defaults(func=_cmd_sweep)
+
+    soils = sub.add_parser("soils", help="list the named Bekker soils")
+    soils.set_defaults(func=_cmd_soils)
+    return parser
+
+
+def main(argv=None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if not getattr(args, "command", None):
+        parser.print_help()
+        return 0
+    try:
+        return args.func(args)
+    except (ValueError, NotImplementedError) as err:
+        print(f"tiresoil {args.command}: error: {err}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

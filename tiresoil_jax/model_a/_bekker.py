@@ -1,0 +1,413 @@
+"""Model A: Bekker sinkage and dynamic soil pressure on a flattening tire.
+
+Pure functions of scalars (vmap them, or use the batched public entry points).
+Angles in radians, lengths in inches, pressures in psi, forces in lb, speed in
+knots. Spec: ``01-bekker-tire-forces.md``.
+
+Geometry: the flat spans -theta..theta; the front arc theta..a, a = theta + dtheta,
+touches the soil; depth below the undisturbed surface Z(t) = r (cos t - cos a).
+The pressure on the arc is p(t) = k Z^n + q sin^2 t, capped at P = p_i + p_c.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from .._core import fastmath as fm
+from .._core.roots import _newton_step, bracketed_newton
+from .._core.units import FT_S_PER_KNOT, dynamic_pressure_psi
+
+# Quadrature for J(t) = int_t^a (cos u - cos a)^n cos u du. Near u = a the
+# integrand behaves like (a - u)^n, not smooth for non-integer n, so we map
+# s = a - u = S w^5 and use Gauss-Legendre in w: the integrand becomes
+# w^(5n + 4) x smooth, and 20 nodes give < 2e-13 relative error for every
+# n in [0, 2] (checked against scipy's algebraic-weight QUADPACK rule).
+_GRADE = 5
+_GL_X, _GL_W = np.polynomial.legendre.leggauss(20)
+_W01 = 0.5 * (_GL_X + 1.0)
+_NODE_FRACTION = _W01**_GRADE
+_NODE_WEIGHT = 0.5 * _GL_W * _GRADE * _W01 ** (_GRADE - 1)
+
+
+
+def _safe_pow(x, e):
+    """x^e for x >= 0 with 0^e = 0 (e > 0), 0^0 = 1, and finite gradients at x = 0."""
+    positive = x > 0
+    x_safe = jnp.where(positive, x, 1.0)
+    at_zero = jnp.where(e == 0, 1.0, 0.0)
+    return jnp.where(positive, jnp.exp(e * jnp.log(x_safe)), at_zero)
+
+
+def _tire_soil_scalars(tire, soil):
+    """(r, b, P = p_i + p_c, k = k_phi + k_c / b, n) of a tire on a soil."""
+    r, b = tire.radius_in, tire.width_in
+    P = tire.inflation_psi + tire.carcass_psi
+    k = soil.k_phi + soil.k_c / b
+    return r, b, P, k, soil.n
+
+
+def cos_difference(t, a):
+    """cos t - cos a without cancellation: 2 sin((a+t)/2) sin((a-t)/2)."""
+    return 2.0 * fm.sin(0.5 * (a + t)) * fm.sin(0.5 * (a - t))
+
+
+def sin_difference(u, v):
+    """sin v - sin u without cancellation."""
+    return 2.0 * fm.cos(0.5 * (u + v)) * fm.sin(0.5 * (v - u))
+
+
+def sin_cubed_integral(u, v):
+    """int_u^v sin^3 t dt = (cos u - cos v) [sin^2 u + sin^2 v + 1 - cos u cos v] / 3, cancellation-free."""
+    one_minus_cc = fm.sin(0.5 * (v - u)) ** 2 + fm.sin(0.5 * (u + v)) ** 2
+    return cos_difference(u, v) * (fm.sin(u) ** 2 + fm.sin(v) ** 2 + one_minus_cc) / 3.0
+
+
+def flat_depth_in(tire, soil):
+    """Z0 = (P / k)^(1/n): the depth at which static soil pressure reaches P [in].
+
+    This is the rut depth of a flattened tire. For n = 0 it is +inf when k < P
+    (the soil never pushes back hard enough to flatten the tire) and 0 when k > P.
+    """
+    _, _, P, k, n = _tire_soil_scalars(tire, soil)
+    return jnp.exp(jnp.log(P / k) / n)
+
+
+def arc_from_flat(theta, z0_over_r):
+    """Front-arc angle dtheta of a flattened tire (Eq. 19), without cancellation.
+
+    cos a = cos theta - Z0/r, written as a = 2 asin(sqrt(sin^2(theta/2) + Z0/(2r))).
+    """
+    half = fm.sin(0.5 * theta)
+    a = 2.0 * fm.arcsin(jnp.sqrt(jnp.clip(half * half + 0.5 * z0_over_r, 0.0, 1.0)))
+    return a - theta
+
+
+def _arc_integral(t, a, n, sincos_a=None):
+    """J(t) = int_t^a (cos u - cos a)^n cos u du, for t <= a <= t + pi (broadcasting)."""
+    t, a, n = jnp.broadcast_arrays(*(jnp.asarray(x, dtype=float) for x in (t, a, n)))
+    span = a - t
+    nonempty = span > 0
+    span_safe = jnp.where(nonempty, span, 1.0)
+    s = span_safe[..., None] * _NODE_FRACTION
+    # sin/cos of a once, of s/2 per node: sin(a - s/2) and cos(a - s) by angle addition.
+    s_a, c_a = (jnp.broadcast_to(x, a.shape)[..., None] for x in (fm.sincos(a) if sincos_a is None else sincos_a))
+    s_h, c_h = fm.sincos_reduced(0.5 * s)  # s / 2 <= pi/2 for every span up to pi
+    base = 2.0 * s_h * (s_a * c_h - c_a * s_h)  # cos(a - s) - cos a
+    cos_u = c_a * (1.0 - 2.0 * s_h * s_h) + 2.0 * s_a * s_h * c_h
+    integrand = _safe_pow(base, n[..., None]) * cos_u
+    # A product with the weights, not a weighted sum: XLA:CPU sends reductions to its YNN fusions,
+    # which ran this 20x slower (they materialise every intermediate of the batch).
+    value = span_safe * (integrand @ jnp.asarray(_NODE_WEIGHT, integrand.dtype))
+    return jnp.where(nonempty, value, 0.0)
+
+
+def bekker_integral(theta, dtheta, n):
+    """I(theta, dtheta; n) = int_theta^(theta+dtheta) [cos t - cos(theta+dtheta)]^n cos t dt.
+
+    Any real n in [0, 2]; broadcasts over theta, dtheta, n (radians). Smooth in
+    all three arguments, with exact gradients (the paper's Fig. 2 carpet).
+    """
+    theta = jnp.asarray(theta, dtype=float)
+    return _arc_integral(theta, theta + jnp.asarray(dtheta, dtype=float), n)
+
+
+def static_forces(tire, soil, theta, dtheta):
+    """Static soil forces (F_sx, F_sz) [lb] on a tire in state (theta, dtheta), Eqs. 8, 9.
+
+    F_sx = b k Z(theta)^(n+1) / (n+1) (= b k Z0^(n+1)/(n+1) once flattened),
+    F_sz = 2 P r b sin(theta) + k r^(n+1) b I(theta, dtheta; n).
+    """
+    r, b, P, k, n = _tire_soil_scalars(tire, soil)
+    a = theta + dtheta
+    z_max = r * cos_difference(theta, a)
+    fx = b * k * _safe_pow(z_max, n + 1.0) / (n + 1.0)
+    fz = 2.0 * P * r * b * fm.sin(theta) + k * _safe_pow(r, n + 1.0) * b * _arc_integral(theta, a, n)
+    return fx, fz
+
+
+def dynamic_forces(tire, soil, speed_kt, theta, dtheta):
+    """Unlimited dynamic soil forces (F_dx, F_dz) [lb], Eqs. 12, 13.
+
+    Valid to add to the static forces only while no pressure exceeds P; the
+    general, capped forces are ``soil_forces``.
+    """
+    r, b = tire.radius_in, tire.width_in
+    q = dynamic_pressure_psi(soil.density_slug_ft3, speed_kt)
+    a = theta + dtheta
+    # Eq. 12 {[cos^3 a - cos^3 theta]/3 - cos a + cos theta} is int_theta^a sin^3 t dt.
+    fx = q * r * b * sin_cubed_integral(theta, a)
+    fz = q * r * b * (fm.sin(a) ** 3 - fm.sin(theta) ** 3) / 3.0
+    return fx, fz
+
+
+class SoilForces(NamedTuple):
+    """Capped soil forces on one tire state (all leaves share the input's shape)."""
+
+    drag_lb: jax.Array  #: F_x, soil retarding force [lb]
+    vertical_lb: jax.Array  #: F_z, soil vertical reaction [lb]
+    dtheta2_rad: jax.Array  #: capped zone next to the flat, theta..theta+dtheta2
+    dtheta1_rad: jax.Array  #: capped zone at the soil surface, a-dtheta1..a
+    above_critical: jax.Array  #: the whole arc is capped (V_g >= V_cr)
+    capped_mid_zone: jax.Array  #: an interior capped zone that touches neither end (bool)
+
+
+# --- where the pressure cap is active -------------------------------------------------------
+#
+# In the depth coordinate w = cos t - cos a (0 at the soil surface t = a, w_m = cos theta - cos a
+# at the flat) the excess pressure has no trigonometry:
+#     f(w) = p - P = A w^n + q sin^2 t - P,   A = k r^n,   sin^2 t = sin^2 a - w (w + 2 cos a),
+#     df/dw = n A w^(n-1) - 2 q (w + cos a),   d2f/dw2 = n (n-1) A w^(n-2) - 2 q.
+# d2f/dw2 is non-increasing in w for every n in [0, 2] (its w-term has the sign of n (n-1)(n-2)
+# times w^(n-3)), so f is convex on [0, w_i] and concave on [w_i, w_m], with w_i in closed form.
+# df/dw is then increasing, then decreasing, with at most one root on each side of w_i: f has at
+# most three monotone pieces (decreasing, increasing, decreasing) and one cap crossing on each.
+# (The 16-cell sign grid used before missed narrow capped zones and mislocated crossings near the
+# surface, where df/dw = inf for n < 1: forces off by up to 2e-4 relative, marked OK.)
+
+_FIXED_STEPS = 6  # bracketed Newton steps every lane takes; stragglers continue in a while loop
+_MAX_STEPS = 80
+_ROOT_XTOL = 1e-12  # of w_m; the forces depend on a crossing only to second order
+
+
+def _excess_w(w, A, n, q, P, ca, sa2):
+    """f(w) = A w^n + q sin^2 t - P (see above); w >= 0."""
+    return A * _safe_pow(w, n) + q * (sa2 - w * (w + 2.0 * ca)) - P
+
+
+def _excess_w_slopes(w, A, n, q, ca):
+    """(df/dw, d2f/dw2), with the w -> 0 limits of the static terms for every n."""
+    positive = w > 0
+    w_safe = jnp.where(positive, w, 1.0)
+    wn1 = jnp.exp((n - 1.0) * jnp.log(w_safe))  # w^(n-1)
+    inf = jnp.inf
+    d1_at_0 = jnp.where(n == 0, 0.0, jnp.where(n < 1, inf, jnp.where(n == 1, A, 0.0)))
+    d2_at_0 = jnp.where((n == 0) | (n == 1), 0.0, jnp.where(n == 2, 2.0 * A, jnp.where(n < 1, -inf, inf)))
+    d1_static = jnp.where(positive, n * A * wn1, d1_at_0)
+    d2_static = jnp.where(positive, n * (n - 1.0) * A * wn1 / w_safe, d2_at_0)
+    return d1_static - 2.0 * q * (w + ca), d2_static - 2.0 * q
+
+
+def _hybrid_roots(f_and_df, lo, hi, f_lo, f_hi, xtol, finish=True):
+    """Roots of f on brackets [lo, hi] (arrays); where f(lo), f(hi) do not differ in sign, hi.
+
+    Bracketed Newton from the secant point: ``_FIXED_STEPS`` steps in every lane, then (if
+    ``finish``) a while loop for the lanes whose last step was above ``xtol``; it makes no pass
+    when none is. No gradient (callers stop it).
+    """
+    active = (f_lo > 0) != (f_hi > 0)
+    denom = jnp.where(f_hi != f_lo, f_hi - f_lo, 1.0)
+    x0 = lo - f_lo * (hi - lo) / denom
+    x0 = jnp.where(jnp.isfinite(x0), jnp.clip(x0, lo, hi), 0.5 * (lo + hi))
+    carry = (x0, lo, hi, jnp.sign(f_lo))
+    carry = jax.lax.fori_loop(0, _FIXED_STEPS, lambda _, c: _newton_step(f_and_df, c)[0], carry)
+    # One more step measures convergence (its size); it also improves the answer.
+    carry, step, _ = _newton_step(f_and_df, carry)
+
+    def cond(state):
+        _, step, i = state
+        return jnp.any(active & (step > xtol)) & (i < _MAX_STEPS)
+
+    def body(state):
+        c, _, i = state
+        c, step, _ = _newton_step(f_and_df, c)
+        return c, step, i + 1
+
+    if not finish:
+        return jnp.where(active, carry[0], hi)
+    (x, *_), _, _ = jax.lax.while_loop(cond, body, (carry, step, _FIXED_STEPS + 1))
+    return jnp.where(active, x, hi)
+
+
+def _cap_crossings(A, n, q, P, ca, sa2, wm):
+    """Depths w1 <= w2 <= w3 in [0, w_m] that split the arc into four runs of one cap sign each.
+
+    Each w_j is the crossing (f = 0) on the j-th monotone piece of f, or that piece's upper end
+    when f keeps one sign there. All inputs are scalars without gradient. Returns (w, f).
+    """
+    dtype = wm.dtype
+    xtol = _ROOT_XTOL * wm
+    zero = jnp.zeros((), dtype)
+
+    def slopes(w):
+        return _excess_w_slopes(w, A, n, q, ca)
+
+    # Inflection point w_i (n in (1, 2)); 0 when f is concave throughout, w_m when it is convex.
+    between = (n > 1) & (n < 2)
+    ratio = 2.0 * q / jnp.where(between, n * (n - 1.0) * A, 1.0)
+    w_infl = jnp.exp(jnp.log(ratio) / jnp.where(between, n - 2.0, -1.0))
+    w_infl = jnp.where(between, w_infl, jnp.where((n == 2) & (A > q), jnp.inf, 0.0))
+    w_infl = jnp.clip(w_infl, 0.0, wm)
+
+    # Critical points: df/dw is increasing on [0, w_i] and decreasing on [w_i, w_m]. They only split
+    # f into monotone pieces: an error d there can move a crossing only where |f| = O(d^2), next to
+    # an extremum, so they take the fixed steps without a straggler loop (which doubled the cost on
+    # random soils; 50,000 random states came out the same to 9e-16 without it).
+    d_0, d_i, d_m = (slopes(w)[0] for w in (zero, w_infl, wm))
+    crit = _hybrid_roots(lambda w: slopes(w)[0:2], jnp.stack([zero, w_infl]), jnp.stack([w_infl, wm]),
+                         jnp.stack([d_0, d_i]), jnp.stack([d_i, d_m]), xtol, finish=False)
+    cp1 = jnp.where(d_0 >= 0, 0.0, jnp.where(d_i <= 0, w_infl, crit[0]))
+    cp2 = jnp.where(d_i <= 0, w_infl, jnp.where(d_m >= 0, wm, crit[1]))
+    cp1 = jnp.minimum(cp1, cp2)
+
+    def f(w):
+        return _excess_w(w, A, n, q, P, ca, sa2)
+
+    def f_and_df(w):
+        return f(w), slopes(w)[0]
+
+    # Crossings, one per monotone piece [0, cp1], [cp1, cp2], [cp2, w_m].
+    knots = jnp.stack([zero, cp1, cp2, wm])
+    f_knots = f(knots)
+    lo, hi = knots[:-1], knots[1:]
+    return _hybrid_roots(f_and_df, lo, hi, f_knots[:-1], f_knots[1:], xtol), f
+
+
+def _sum4(x):
+    return (x[0] + x[1]) + (x[2] + x[3])
+
+
+def _soil_forces_scalar(r, b, P, k, n, q, theta, dtheta):
+    """Capped forces for scalar inputs; see ``soil_forces``."""
+    dtype = jnp.result_type(float)
+    sg = jax.lax.stop_gradient
+    a = theta + dtheta
+    # The trigonometry in two stacked calls (one copy of the series each in the program: compile
+    # time grows with the program). All angles lie in [0, pi/2] on the path, within sincos_reduced.
+    s1, c1 = fm.sincos_reduced(jnp.stack([theta, a, 0.5 * (a + theta), 0.5 * (a - theta)]))
+    s_th, s_a, c_a = s1[0], s1[1], c1[1]
+    wm_exact = 2.0 * s1[2] * s1[3]  # cos theta - cos a
+    A = k * _safe_pow(r, n)
+
+    # The crossings need no gradient: min(p, P) is continuous there, so d(force)/d(crossing) = 0.
+    th_, a_ = sg(theta), sg(a)
+    wm = sg(wm_exact)
+    w_cross, f = _cap_crossings(sg(A), sg(n), sg(q), sg(P), sg(c_a), sg(s_a) ** 2, wm)
+    # Runs in w order (surface first): [0, w1], [w1, w2], [w2, w3], [w3, w_m]; capped if f > 0 inside.
+    w_knots = jnp.concatenate([jnp.zeros((1,), dtype), w_cross, wm[None]])
+    nonempty = w_knots[1:] > w_knots[:-1]
+    run_capped = f(0.5 * (w_knots[1:] + w_knots[:-1])) > 0
+    # Angles of the crossings (cos t = cos a + w). A knot at an end of the arc is that end itself,
+    # with its gradient: an empty run next to theta must move with theta.
+    t_cross = jnp.clip(sg(fm.arccos(jnp.clip(sg(c_a) + w_cross, -1.0, 1.0))), th_, a_)
+    t_cross = jnp.where(w_cross >= wm, theta, jnp.where(w_cross <= 0, a, t_cross))
+    t_knots = jnp.concatenate([a[None], t_cross, theta[None]])  # descending
+    upper, lower = t_knots[:-1], t_knots[1:]
+    s2, c2 = fm.sincos_reduced(jnp.concatenate([0.5 * (a + t_cross), 0.5 * (a - t_cross), t_cross,
+                                                0.5 * (lower + upper), 0.5 * (upper - lower)]))
+    z_knots = r * jnp.concatenate([jnp.zeros((1,), dtype), 2.0 * s2[0:3] * s2[3:6], wm_exact[None]])
+    s_knots = jnp.concatenate([s_a[None], s2[6:9], s_th[None]])
+    s_up, s_lo = s_knots[:-1], s_knots[1:]
+    s_sum, c_sum, s_half = s2[9:13], c2[9:13], s2[13:17]
+    d_cos = 2.0 * s_sum * s_half  # cos(lower) - cos(upper)
+    d_sin = 2.0 * c_sum * s_half  # sin(upper) - sin(lower)
+    one_minus_cc = s_half * s_half + s_sum * s_sum  # 1 - cos(lower) cos(upper)
+    zp = b * k * _safe_pow(z_knots, n + 1.0) / (n + 1.0)
+    j_knots = jnp.concatenate([jnp.zeros((1,), dtype), _arc_integral(t_knots[1:], a, n, (s_a, c_a))])
+    kr = k * _safe_pow(r, n + 1.0) * b
+    qrb = q * r * b
+
+    open_x = (zp[1:] - zp[:-1]) + qrb * d_cos * (s_lo * s_lo + s_up * s_up + one_minus_cc) / 3.0
+    open_z = kr * (j_knots[1:] - j_knots[:-1]) + qrb * d_sin * (s_up * s_up + s_up * s_lo + s_lo * s_lo) / 3.0
+    fx = _sum4(jnp.where(run_capped, P * r * b * d_cos, open_x))
+    fz = 2.0 * P * r * b * s_th + _sum4(jnp.where(run_capped, P * r * b * d_sin, open_z))
+
+    # Regime flags: the capped run at the surface (dtheta1), next to the flat (dtheta2), between.
+    capped = run_capped & nonempty
+    # (Written out over the four runs: batched reductions are slow on XLA:CPU, see _arc_integral.)
+    is_open = nonempty & ~run_capped
+    o = [is_open[i] for i in range(4)]
+    above = ~(o[0] | o[1] | o[2] | o[3]) & (dtheta > 0)
+    # Upper end of the first open run from the surface; lower end of the last one, nearest the flat.
+    first_upper = jnp.where(o[0], upper[0], jnp.where(o[1], upper[1], jnp.where(o[2], upper[2], upper[3])))
+    last_lower = jnp.where(o[3], lower[3], jnp.where(o[2], lower[2], jnp.where(o[1], lower[1], lower[0])))
+    dtheta1 = jnp.where(above, 0.0, a - first_upper)
+    dtheta2 = jnp.where(above, dtheta, last_lower - theta)
+    # A capped run with open runs on both sides (only runs 1 and 2 can be one).
+    mid = ((capped[1] & o[0] & (o[2] | o[3])) | (capped[2] & (o[0] | o[1]) & o[3])) & ~above
+    return SoilForces(fx, fz, jnp.maximum(dtheta2, 0.0), jnp.maximum(dtheta1, 0.0), above, mid)
+
+
+def soil_forces(tire, soil, speed_kt, theta, dtheta) -> SoilForces:
+    """General (capped) soil forces, Eqs. 20-23, on a tire in state (theta, dtheta).
+
+    F_x = r b int_theta^a min(p, P) sin t dt,
+    F_z = 2 P r b sin(theta) + r b int_theta^a min(p, P) cos t dt,
+    with p(t) = k Z^n + q sin^2 t. The capped zones are located by root-finds;
+    the integrals are exact piecewise closed forms plus the Bekker integral.
+    All arguments broadcast; the result's leaves have the broadcast shape.
+    """
+    r, b, P, k, n = _tire_soil_scalars(tire, soil)
+    q = dynamic_pressure_psi(soil.density_slug_ft3, speed_kt)
+    args = jnp.broadcast_arrays(*(jnp.asarray(x, dtype=float) for x in (r, b, P, k, n, q, theta, dtheta)))
+    shape = args[0].shape
+    out = _soil_forces_flat(*(x.reshape(-1) for x in args))
+    return SoilForces(*(x.reshape(shape) for x in out))
+
+
+_soil_forces_flat = jax.jit(jax.vmap(_soil_forces_scalar))
+
+
+_VCR_CELLS = 32
+_VCR_STEPS = 3
+
+
+def _critical_q_scalar(P, k, n, r, theta, dtheta):
+    """q_cr = max over the arc of (P - k Z^n) / sin^2 t (inf if the tire is not flattened).
+
+    In w = cos t - cos a: h(w) = (P - A w^n) / (sin^2 a - w (w + 2 cos a)), A = k r^n, on
+    [0, w_m) (w_m, the flat, is left out: sin(theta) may be 0). A grid, then Newton on h' in
+    the cell of the grid maximum; the maximiser needs no gradient (envelope theorem).
+    """
+    sg = jax.lax.stop_gradient
+    a = theta + dtheta
+    s_a, c_a = fm.sincos(a)
+    A = k * _safe_pow(r, n)
+    wm = sg(cos_difference(theta, a))
+
+    def h(w, A, n, P, ca, sa):
+        return (P - A * _safe_pow(w, n)) / (sa * sa - w * (w + 2.0 * ca))
+
+    args = tuple(sg(x) for x in (A, n, P, c_a, s_a))
+    step = wm / _VCR_CELLS
+    grid = step * jnp.arange(_VCR_CELLS, dtype=wm.dtype)
+    j = jnp.argmax(h(grid, *args))
+
+    def node(i):  # arithmetic, not a batched gather
+        return step * i.astype(wm.dtype)
+
+    lo = node(jnp.maximum(j - 1, 0))
+    hi = node(jnp.minimum(j + 1, _VCR_CELLS - 1))
+
+    def dh(w):
+        return jax.jvp(lambda x: h(x, *args), (w,), (jnp.ones_like(w),))[1]
+
+    def dh_ddh(w):
+        return jax.jvp(dh, (w,), (jnp.ones_like(w),))
+
+    interior = (j > 0) & (j < _VCR_CELLS - 1)
+    w_star = jnp.where(interior, bracketed_newton(dh_ddh, lo, hi, _VCR_STEPS), node(j))
+    w_star = sg(jnp.where(jnp.isfinite(w_star), w_star, node(j)))
+    q_cr = jnp.maximum(h(w_star, A, n, P, c_a, s_a), h(node(j), A, n, P, c_a, s_a))
+    return jnp.where(theta > 0, q_cr, jnp.inf)
+
+
+def critical_speed_kt(tire, soil, theta, dtheta):
+    """V_cr [kt]: the ground speed at which the whole front arc of state (theta, dtheta) is capped.
+
+    Above it the forces are Eqs. 14, 15 (F_x = P b Z0). A tire that is not
+    flattened (theta = 0) has V_cr = inf: near the bottom point the dynamic
+    pressure q sin^2 t vanishes while the static pressure stays below P.
+    """
+    r, _b, P, k, n = _tire_soil_scalars(tire, soil)
+    args = jnp.broadcast_arrays(*(jnp.asarray(x, dtype=float) for x in (P, k, n, r, theta, dtheta)))
+    shape = args[0].shape
+    q_cr = _critical_q_flat(*(x.reshape(-1) for x in args)).reshape(shape)
+    rho = jnp.asarray(soil.density_slug_ft3, dtype=float)
+    return jnp.sqrt(288.0 * q_cr / rho) / FT_S_PER_KNOT
+
+
+_critical_q_flat = jax.jit(jax.vmap(_critical_q_scalar))

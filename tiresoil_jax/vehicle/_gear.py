@@ -1,0 +1,597 @@
+"""Aircraft ground equilibrium at one speed: nose/main split and acceleration (Eqs. 24-28).
+
+The unknowns u = (x_nose, x_main, N) -- the load-path state of a nose tire and
+of a main tire (see ``_equilibrium._path_state``) and the nose-gear load -- solve
+three equations at once:
+
+    log F_z,nose(x_nose) = log(N / n_nose)
+    log F_z,main(x_main) = log((W - L - N) / n_main)
+    wheelbase N - (c.g. ahead) (W - L) - h_T T + h_cg (T - friction - soil drag - W slope) + M0 = 0
+
+by Newton's method on the 3 x 3 system (eliminated by hand: each tire couples
+only to N), differentiated by the implicit function theorem. One Newton step
+costs one force evaluation (with its tangent) per tire; a solve warm-started
+from the neighbouring speed of a ground roll takes 2-3 steps. The nested
+alternative -- a root-find in N whose every residual runs two tire root-finds --
+costs about twenty times more, and is what finishes the few lanes (about 1 in
+10^3 solves on random soils: a heavy braked touchdown, the nose near its
+capacity) where joint Newton runs out of steps (``_nested``).
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+
+from .._core.roots import monotone_root
+from .._core.status import Status, status_code
+from .._core.units import FT_S_PER_KNOT, dynamic_pressure_psi
+from ..model_a._bekker import cos_difference
+from ..model_a._equilibrium import _path_forces, _path_state, _tire_path, _TirePath
+from ..model_a._params import BekkerSoil
+from ..model_b._soiltable import table_forces
+from ._aircraft import Aircraft
+from ._atmosphere import SEA_LEVEL_DENSITY_SLUG_FT3
+
+G_FT_S2 = 32.174049  # standard gravity [ft/s^2]
+_MAX_STEPS = 40  # force evaluations of one gear solve (accepted steps and halvings)
+_MAX_HALVINGS = 5  # rejected trials before a step is taken regardless
+_MAX_NESTED = 160  # force evaluations of the nested fallback (about 10 values of N, a few tire steps each)
+
+
+class GearState(NamedTuple):
+    """Forces and acceleration of the aircraft at one ground speed (lb, ft/s^2)."""
+
+    accel_ft_s2: jax.Array
+    nose_load_lb: jax.Array
+    main_load_lb: jax.Array
+    nose_soil_drag_lb: jax.Array
+    main_soil_drag_lb: jax.Array
+    main_sinkage_in: jax.Array
+    nose_sinkage_in: jax.Array
+    lift_lb: jax.Array
+    aero_drag_lb: jax.Array
+    thrust_lb: jax.Array
+    nose_unloaded: jax.Array  #: the moment balance wants a negative nose load (bool)
+    status: jax.Array
+
+
+def thrust_lbf(ac: Aircraft, speed_kt, density_ratio, reverse=False):
+    """Total thrust [lbf]: forward sigma^m n (T0 + T1 V + T2 V^2), or reverse -sigma^m n T_rev."""
+    lapse = density_ratio**ac.thrust_density_exponent
+    forward = ac.thrust_static_lbf + ac.thrust_per_kt_lbf * speed_kt + ac.thrust_per_kt2_lbf * speed_kt**2
+    per_engine = jnp.where(reverse, -ac.reverse_thrust_lbf, forward)
+    return ac.n_engines * lapse * per_engine
+
+
+class _Gears(NamedTuple):
+    """Nose and main gear as 2-vectors (index 0 nose, 1 main)."""
+
+    path: _TirePath  #: each leaf shape (2,)
+    tires: jax.Array  #: tires sharing the gear's load
+    drag_tires: jax.Array  #: tires making soil drag (the paper: all; or rut-following only)
+
+
+def _gears(ac: Aircraft, soil: BekkerSoil, inflation_psi, all_main_tires_drag: bool) -> _Gears:
+    r = jnp.stack([ac.nose_radius_in, ac.main_radius_in])
+    b = jnp.stack([ac.nose_width_in, ac.main_width_in])
+    p_c = ac.carcass_fraction_of_rated * jnp.stack([ac.nose_rated_psi, ac.main_rated_psi])
+    p_i = jnp.broadcast_to(inflation_psi, (2,))
+    # A tire bottoms at 90 % of its section width of deflection (assumed; see Tire.max_deflection_in).
+    path = jax.vmap(_tire_path, in_axes=(0, 0, 0, 0, 0, None, None, None, None))(
+        r, b, p_i, p_c, 0.9 * b, soil.k_c, soil.k_phi, soil.n, soil.density_slug_ft3
+    )
+    return _Gears(path, *_tire_counts(ac, all_main_tires_drag))
+
+
+def _tire_counts(ac: Aircraft, all_main_tires_drag: bool):
+    """(tires sharing each gear's load, tires making soil drag), (2,) each: nose, main."""
+    n_main_drag = ac.main_tires if all_main_tires_drag else ac.main_rut_following_tires
+    tires = jnp.stack([ac.nose_tires, ac.main_tires]).astype(float)
+    drag_tires = jnp.stack([ac.nose_tires, n_main_drag]).astype(float)
+    return tires, drag_tires
+
+
+class _Airframe(NamedTuple):
+    """Everything at one speed that does not depend on the gear split."""
+
+    lift: jax.Array
+    drag: jax.Array
+    on_wheels: jax.Array  #: W - L (>= 0)
+    net_force: jax.Array  #: T - D - friction - W slope, before soil drag [lb]
+    moment0: jax.Array  #: Eq. 26 residual at N = 0 without soil drag [ft lb]
+
+
+def _airframe(ac, weight_lb, speed_kt, density_ratio, ground_friction, thrust, slope) -> _Airframe:
+    q_air = 0.5 * SEA_LEVEL_DENSITY_SLUG_FT3 * density_ratio * (speed_kt * FT_S_PER_KNOT) ** 2
+    lift = q_air * ac.wing_area_ft2 * ac.cl_ground
+    drag = q_air * ac.wing_area_ft2 * ac.cd_ground
+    m0 = q_air * ac.wing_area_ft2 * ac.mean_chord_ft * ac.cm_ground
+    on_wheels = jnp.maximum(weight_lb - lift, 0.0)
+    friction = ground_friction * on_wheels
+    # Eq. 26 about the main-gear contact (nose-up positive), D + m a from Eq. 24/28.
+    d_plus_ma = thrust - friction - weight_lb * slope
+    moment0 = -ac.cg_ahead_of_main_ft * on_wheels - ac.thrust_line_height_ft * thrust + ac.cg_height_ft * d_plus_ma + m0
+    return _Airframe(lift, drag, on_wheels, thrust - drag - friction - weight_lb * slope, moment0)
+
+
+def _tire_loads(gears, frame, nose_load):
+    """Load per tire (2,) with a floor far below any force that matters (log residuals)."""
+    floor = 1e-9 * gears.path.scale
+    loads = jnp.stack([nose_load, frame.on_wheels - nose_load]) / gears.tires
+    return jnp.maximum(loads, floor)
+
+
+def _moment(gears, frame, wheelbase, h_cg, nose_load, drag_per_tire):
+    """Eq. 26 residual [ft lb] at nose load N with the soil drag of each tire (2,)."""
+    return wheelbase * nose_load + frame.moment0 - h_cg * jnp.sum(gears.drag_tires * drag_per_tire)
+
+
+def _gear_forces(gears, q, x):
+    """Soil forces of the nose and main tire at path states x (2,)."""
+    return jax.vmap(_path_forces, in_axes=(0, None, 0))(gears.path, q, x)
+
+
+def _forces_and_slopes(gears, q, x):
+    """Soil forces of both tires and their derivatives along the path, (2,) each."""
+    def forces(x):
+        return _gear_forces(gears, q, x)
+
+    f, df = jax.jvp(forces, (x,), (jnp.ones_like(x),))
+    return f, df
+
+
+def _residual(gears, frame, q, wheelbase, h_cg, u, unloaded):
+    """The three normalised equations at u = (x_nose, x_main, N).
+
+    ``unloaded`` (-1 nose off the ground, +1 main off, 0 neither) replaces the
+    moment balance by N = 0 or N = W - L there: the aircraft pivots, the solve
+    stops pretending it balances.
+    """
+    x, nose_load = u[:2], u[2]
+    f = _gear_forces(gears, q, x)
+    r_tires = jnp.log(f.vertical_lb) - jnp.log(_tire_loads(gears, frame, nose_load))
+    w1 = jnp.maximum(frame.on_wheels, 1.0)
+    moment = _moment(gears, frame, wheelbase, h_cg, nose_load, f.drag_lb)
+    r3 = jnp.where(unloaded < 0, nose_load, jnp.where(unloaded > 0, nose_load - frame.on_wheels, moment / wheelbase))
+    return jnp.concatenate([r_tires, (r3 / w1)[None]])
+
+
+def _live(frame, q, u0):
+    """False for a lane with nothing to solve: a NaN start (a roll after its first failed
+    solve, see ``_speed_sweep``) or NaN airframe forces."""
+    return jnp.all(jnp.isfinite(u0)) & jnp.isfinite(frame.on_wheels) & jnp.isfinite(frame.moment0) & jnp.isfinite(q)
+
+
+def _tires_converged(gears, frame, vertical_lb, nose_load):
+    """Both tire equations hold at forces ``vertical_lb`` (2,) under nose load N, to the dtype's tolerance."""
+    res = jnp.abs(jnp.log(vertical_lb) - jnp.log(_tire_loads(gears, frame, nose_load)))
+    return jnp.all(res <= _tolerances(res.dtype)[1])
+
+
+def _tolerances(dtype):
+    """(step_tol, res_tol) of the gear solve for a dtype.
+
+    res_tol is the relative residual of a converged split: 1e-9 in float64 (the
+    forces' regime breakpoints are located to about 1e-9, which bounds how far
+    Newton gets near a regime change), but at least 256 eps (3e-5 in float32,
+    whose log F_z is not reliable below that). Once the residual at the start of
+    a step is below step_tol on a quadratically converging sequence, that step
+    is the last one: from there one Newton step lands at the round-off floor.
+    """
+    eps = float(jnp.finfo(dtype).eps)
+    res_tol = max(1e-9, 256.0 * eps)
+    return max(1e-6, 16.0 * res_tol), res_tol
+
+
+def _newton(gears, frame, q, wheelbase, h_cg, u0):
+    """Damped Newton's method on the 3 x 3 system: (u, unloaded flag, overloaded tires (2,), steps).
+
+    The nose load is kept where both tires can carry their share: N <= n_nose
+    C_nose and W - L - N <= n_main C_main, with C the capacity of each tire at
+    this speed (its force at the end of the path, one evaluation). Inside that
+    range every tire equation has its root on the path, so the solve never
+    chases a load a tire cannot carry. When the moment balance wants N past a
+    capacity bound the tire at that bound is overloaded (past 0 or W - L, a gear
+    lifts off instead).
+
+    Each iteration evaluates the forces (with their slopes) once, at a trial
+    point u + t du. The trial is accepted when it lowers the residual norm; the
+    Newton direction at the accepted point comes from the same evaluation. A
+    rejected trial halves t; after ``_MAX_HALVINGS`` it is taken regardless.
+    Full steps are accepted almost always (log F_z is close to linear along the
+    path); halving is what keeps a lane whose soil drag swings the nose load
+    (heavy, braking, on a soft soil) from cycling between the bounds.
+    """
+    x_lo, x_max = gears.path.x_min, gears.path.x_max
+    step_tol, res_tol = _tolerances(u0.dtype)
+    w_on = frame.on_wheels
+    cap_per_tire = _gear_forces(gears, q, x_max).vertical_lb
+    capacity = cap_per_tire * gears.tires
+    n_hi = jnp.minimum(w_on, capacity[0])
+    n_lo = jnp.maximum(0.0, w_on - capacity[1])
+    infeasible = n_lo > n_hi  # the gears together cannot carry W - L
+    # No iterations for a dead lane, so that it does not hold a whole batch for _MAX_STEPS.
+    live = _live(frame, q, u0)
+    n_lo = jnp.where(infeasible, n_hi, n_lo)
+    zero = jnp.zeros_like(cap_per_tire)
+
+    def evaluate(u, bracket):
+        """(residual norm, max |residual|, Newton target, unloaded, overloaded, bracket) at u.
+
+        ``bracket`` = (x_l, F_l, x_u, F_u) per tire: path points whose forces F_l <= load <= F_u
+        bracket the tire's root. F_z is monotone along the path, so every evaluation tightens
+        it; a Newton step for x that leaves it (at a kink of F_z(x), where Newton cycles) is
+        replaced by the log-secant point of the bracket, kept off its ends.
+        """
+        x, nose_load = u[:2], u[2]
+        f, df = _forces_and_slopes(gears, q, x)
+        loads = _tire_loads(gears, frame, nose_load)
+        r = jnp.log(f.vertical_lb) - jnp.log(loads)
+        a = df.vertical_lb / f.vertical_lb  # d log F_z / dx > 0 along the path
+        a = jnp.where(jnp.isfinite(a) & (a > 0), a, 1.0)
+        # d r / d N: -1/N for the nose tire, +1/(W' - N) for the main tire.
+        dr_dn = jnp.stack([-1.0, 1.0]) / (loads * gears.tires)
+        moment = _moment(gears, frame, wheelbase, h_cg, nose_load, f.drag_lb)
+        c = h_cg * gears.drag_tires * df.drag_lb  # d(moment)/dx = -c
+        # dx = (-r - dr_dn dN) / a, then wheelbase dN + sum(c (r + dr_dn dN) / a) = -moment.
+        # The moment balance wants N below its range (nose lifts, or the main gear is
+        # overloaded) or above it (main gear lifts, or the nose gear is overloaded): N
+        # stays at the bound and the step solves the tire equations alone.
+        below = (nose_load <= n_lo) & (moment > 0)
+        above = (nose_load >= n_hi) & (moment < 0)
+        denom = wheelbase + jnp.sum(c * dr_dn / a)
+        dn = jnp.where(below | above, 0.0, (-moment - jnp.sum(c * r / a)) / denom)
+        n_new = jnp.clip(nose_load + dn, n_lo, n_hi)
+        dn = n_new - nose_load
+        x_new = jnp.clip(x + (-r - dr_dn * dn) / a, x_lo, x_max)
+        # Tighten each tire's bracket with this evaluation, then check it against the loads
+        # at the new N (a side that no longer brackets goes back to the end of the path).
+        x_l, f_l, x_u, f_u = bracket
+        fz = f.vertical_lb
+        low = fz <= loads
+        x_l, f_l = jnp.where(low & (x > x_l), x, x_l), jnp.where(low & (x > x_l), fz, f_l)
+        x_u, f_u = jnp.where(~low & (x < x_u), x, x_u), jnp.where(~low & (x < x_u), fz, f_u)
+        loads_new = _tire_loads(gears, frame, n_new)
+        reset_l, reset_u = loads_new < f_l, loads_new > f_u
+        x_l, f_l = jnp.where(reset_l, x_lo, x_l), jnp.where(reset_l, zero, f_l)
+        x_u, f_u = jnp.where(reset_u, x_max, x_u), jnp.where(reset_u, cap_per_tire, f_u)
+        width = x_u - x_l
+        f_l_safe = jnp.where(f_l > 0, f_l, 1.0)
+        frac = jnp.where(f_l > 0, jnp.log(loads_new / f_l_safe) / jnp.log(jnp.maximum(f_u / f_l_safe, 1.0 + 1e-12)),
+                         0.5)
+        secant = x_l + jnp.clip(jnp.where(jnp.isfinite(frac), frac, 0.5), 0.05, 0.95) * width
+        # Round-off at a converged point can put the step an ulp outside: only a real
+        # overshoot (a Newton step across a kink) falls back to the secant point.
+        slack = 1e-6 * (1.0 + jnp.abs(x))
+        outside = (x_new < x_l - slack) | (x_new > x_u + slack)
+        x_new = jnp.where(outside, secant, x_new)
+        lifts_off = (below & (n_lo <= 0)) | (above & (n_hi >= w_on))
+        unloaded = jnp.where(lifts_off, jnp.where(below, -1, 1), 0).astype(jnp.int32)
+        overloaded = jnp.stack([above & (n_hi < w_on), below & (n_lo > 0)]) | infeasible
+        r3 = jnp.where(below | above, 0.0, moment / (wheelbase * jnp.maximum(w_on, 1.0)))
+        res = jnp.concatenate([r, r3[None]])
+        res = jnp.where(jnp.isfinite(res), res, jnp.inf)
+        target = jnp.concatenate([x_new, n_new[None]])
+        return (jnp.sqrt(jnp.sum(res * res)), jnp.max(jnp.abs(res)), target, unloaded, overloaded,
+                (x_l, f_l, x_u, f_u))
+
+    def done(res_max, res_prev):
+        # res_max is the residual at the last accepted point. The step from there is the last
+        # one once it is at res_tol, or below step_tol on a quadratically converging sequence
+        # (near a regime change of the forces, a kink in F_z(x), convergence is only linear).
+        quadratic = res_max <= 10.0 * res_prev * res_prev
+        return (res_max <= res_tol) | ((res_max <= step_tol) & quadratic)
+
+    def cond(state):
+        *_, res_max, res_prev, _overloaded, _bracket, i = state
+        return (i < _MAX_STEPS) & ~done(res_max, res_prev) & ~infeasible & live
+
+    def body(state):
+        u, du, t, norm_u, halvings, unloaded_u, res_u, res_prev, overloaded_u, bracket, i = state
+        trial = u + t * du
+        norm, res_max, target, unloaded, overloaded, bracket = evaluate(trial, bracket)
+        accept = (norm < (1.0 - 1e-4 * t) * norm_u) | (halvings >= _MAX_HALVINGS)
+        pick = lambda new, old: jnp.where(accept, new, old)
+        return (pick(trial, u), pick(target - trial, du), pick(jnp.ones_like(t), 0.5 * t), pick(norm, norm_u),
+                pick(0, halvings + 1), pick(unloaded, unloaded_u), pick(res_max, res_u), pick(res_u, res_prev),
+                pick(overloaded, overloaded_u), bracket, i + 1)
+
+    u0 = u0.at[2].set(jnp.clip(u0[2], n_lo, n_hi))
+    bracket0 = (jnp.broadcast_to(x_lo, (2,)), zero, jnp.broadcast_to(x_max, (2,)), cap_per_tire)
+    norm0, res0, target0, unloaded0, overloaded0, bracket0 = evaluate(u0, bracket0)
+    one = jnp.ones((), u0.dtype)
+    # No previous residual yet (0 fails the quadratic test): it needs two accepted points.
+    init = (u0, target0 - u0, one, norm0, jnp.zeros((), jnp.int32), unloaded0, res0, 0.0 * one, overloaded0,
+            bracket0, jnp.ones((), jnp.int32))
+    u, du, _t, _norm, _h, unloaded, res, prev, overloaded, _bracket, steps = jax.lax.while_loop(cond, body, init)
+    # The last accepted point's residual is below the tolerance (or the evaluations ran
+    # out): take the full Newton step from it.
+    converged = done(res, prev) | infeasible
+    return u + du, unloaded, overloaded, converged, (n_lo, n_hi), steps
+
+
+def _nested(gears, frame, q, wheelbase, h_cg, u_newton, f_newton, n_bounds, need):
+    """The gear split by a nested solve, for the lanes (``need``) where joint Newton gave up.
+
+    The moment balance g(N) (Eq. 26 over wheelbase (W - L), each tire at its own
+    equilibrium under its share of N) increases with N (the wheelbase is far larger
+    than h_cg times the slope of soil drag with load), so its root is bracketed by
+    the capacity bounds [n_lo, n_hi] of ``_newton``. One ``while_loop``, one force
+    evaluation (with slopes) per iteration: while a tire is off its equilibrium under
+    the current N, a Newton step in that tire's x (bisection of its bracket when the
+    step leaves it); once both are on it, g(N) is read off the same evaluation and N
+    moves: to n_lo, then n_hi (a sign there means a bound: a gear lifts off or a tire
+    is overloaded), then by the Illinois variant of regula falsi inside the bracket.
+
+    About ten values of N at a few tire steps each: some twenty times a joint solve,
+    so it runs only for the lanes that need it -- a batch whose lanes all converged
+    makes no pass at all (a ``lax.cond`` under vmap would run it for every lane).
+    ``f_newton``: the forces at ``u_newton``, returned as they are where no pass is made;
+    ``n_bounds``: (n_lo, n_hi) of ``_newton``.
+    Returns (u, unloaded, overloaded, converged, forces at u).
+    """
+    res_tol = _tolerances(u_newton.dtype)[1]
+    tire_tol = 0.1 * res_tol
+    w_on = frame.on_wheels
+    n_lo, n_hi = n_bounds
+    scale = wheelbase * jnp.maximum(w_on, 1.0)
+    x_lo, x_max = jnp.broadcast_to(gears.path.x_min, (2,)), jnp.broadcast_to(gears.path.x_max, (2,))
+    eps = jnp.finfo(w_on.dtype).eps
+
+    def body(state):
+        x, x_l, x_u, n, phase, a, ga, b, gb, side, flags, i, _f_prev = state
+        f, df = _forces_and_slopes(gears, q, x)
+        loads = _tire_loads(gears, frame, n)
+        r = jnp.log(f.vertical_lb) - jnp.log(loads)
+        # A load past a tire's capacity leaves it at the end of its path (r < 0 at x_max).
+        on = (jnp.abs(r) <= tire_tol) | ((x >= x_max) & (r < 0)) | ((x <= x_lo) & (r > 0))
+        tires_on = jnp.all(on)
+        # Tire step: Newton on log F_z (monotone in x), inside the bracket.
+        x_l = jnp.where(r < 0, jnp.maximum(x_l, x), x_l)
+        x_u = jnp.where(r > 0, jnp.minimum(x_u, x), x_u)
+        slope = df.vertical_lb / f.vertical_lb
+        x_newton = x - r / jnp.where(jnp.isfinite(slope) & (slope > 0), slope, 1.0)
+        inside = jnp.isfinite(x_newton) & (x_newton >= x_l) & (x_newton <= x_u)
+        x_step = jnp.where(on, x, jnp.where(inside, x_newton, 0.5 * (x_l + x_u)))
+        # N step, once both tires carry their share.
+        g = _moment(gears, frame, wheelbase, h_cg, n, f.drag_lb) / scale
+        at_lo, at_hi, falsi = phase == 0, phase == 1, phase == 2
+        below = at_lo & (g >= 0)
+        above = at_hi & (g <= 0)
+        # Illinois: the end kept twice in a row has its g halved.
+        bracket = (
+            jnp.where(at_lo, n, jnp.where(falsi & (g < 0), n, a)),
+            jnp.where(at_lo, g, jnp.where(falsi & (g < 0), g, jnp.where(falsi & (side > 0), 0.5 * ga, ga))),
+            jnp.where(at_hi, n, jnp.where(falsi & (g > 0), n, b)),
+            jnp.where(at_hi, g, jnp.where(falsi & (g > 0), g, jnp.where(falsi & (side < 0), 0.5 * gb, gb))),
+            jnp.where(falsi, jnp.where(g < 0, -1, 1), 0),
+        )
+        a_new, ga_new, b_new, gb_new, _ = bracket
+        rooted = falsi & ((jnp.abs(g) <= res_tol) | (b_new - a_new <= 16.0 * eps * jnp.maximum(w_on, 1.0)))
+        finished = below | above | rooted
+        n_falsi = a_new - ga_new * (b_new - a_new) / jnp.where(gb_new != ga_new, gb_new - ga_new, 1.0)
+        n_next = jnp.where(at_lo, n_hi, jnp.clip(n_falsi, a_new, b_new))
+        move = tires_on & ~finished
+        new_flags = (below, above, rooted)
+        flags = tuple(jnp.where(tires_on, nf, of) for nf, of in zip(new_flags, flags))
+        keep = lambda new, old: jnp.where(tires_on, new, old)
+        return (
+            jnp.where(tires_on, x, x_step),
+            jnp.where(move, x_lo, x_l), jnp.where(move, x_max, x_u),
+            jnp.where(move, n_next, n),
+            keep(jnp.minimum(phase + 1, 2), phase),
+            *(keep(new, old) for new, old in zip(bracket, (a, ga, b, gb, side))),
+            flags, i + 1,
+            f,  # the forces at x once it stops moving: at the answer
+        )
+
+    def cond(state):
+        flags, i = state[-3], state[-2]
+        return need & ~(flags[0] | flags[1] | flags[2]) & (i < _MAX_NESTED)
+
+    zero = jnp.zeros_like(w_on)
+    no = jnp.asarray(False)
+    init = (u_newton[:2], x_lo, x_max, n_lo, jnp.zeros((), jnp.int32), zero, zero, zero, zero,
+            jnp.zeros((), jnp.int32), (no, no, no), jnp.zeros((), jnp.int32), f_newton)
+    x, *_, n, _phase, _a, _ga, _b, _gb, _side, (below, above, rooted), _i, f = jax.lax.while_loop(
+        cond, body, init)
+    unloaded = jnp.where(below & (n_lo <= 0), -1, jnp.where(above & (n_hi >= w_on), 1, 0)).astype(jnp.int32)
+    overloaded = jnp.stack([above & (n_hi < w_on), below & (n_lo > 0)])
+    return jnp.concatenate([x, n[None]]), unloaded, overloaded, below | above | rooted, f
+
+
+def _solve(gears, frame, q, wheelbase, h_cg, u0):
+    """Differentiable solution u of the gear equations (IFT through ``custom_root``)."""
+    sg = jax.lax.stop_gradient
+    u0 = sg(u0)
+    # The solve itself runs on stopped-gradient inputs: custom_root differentiates the residual instead.
+    plain = tuple(jax.tree_util.tree_map(sg, t) for t in (gears, frame, q, wheelbase, h_cg))
+    u_plain, unloaded, overloaded, converged, n_bounds, _ = _newton(*plain, u0)
+    # Newton's last step is taken without evaluating where it lands (at a quadratic rate it
+    # lands at round-off): check the tire equations there. ``_state`` reuses these forces
+    # (``_known_forces``), so the check costs no evaluation.
+    g_sg, frame_sg, q_sg = plain[:3]
+    f_end = _gear_forces(g_sg, q_sg, u_plain[:2])
+    converged = converged & _tires_converged(g_sg, frame_sg, f_end.vertical_lb, u_plain[2])
+    # Stragglers (a few lanes in a thousand) are finished by the nested solve. A lane at a
+    # capacity bound is overloaded whatever the split, and a dead lane has nothing to finish.
+    need = ~converged & ~jnp.any(overloaded) & _live(frame_sg, q_sg, u0)
+    u_n, unloaded_n, overloaded_n, converged_n, f_n = _nested(*plain, u_plain, f_end, n_bounds, need)
+    pick = lambda nested, joint: jnp.where(need, nested, joint)
+    u_plain, unloaded, overloaded = pick(u_n, u_plain), pick(unloaded_n, unloaded), pick(overloaded_n, overloaded)
+    converged = pick(converged_n, converged)
+    forces = jax.tree_util.tree_map(pick, f_n, f_end)
+
+    def residual(u):
+        return _residual(gears, frame, q, wheelbase, h_cg, u, unloaded)
+
+    def solve(_, __):
+        return u_plain
+
+    def tangent_solve(g, y):
+        jac = jax.vmap(g, out_axes=1)(jnp.eye(3, dtype=y.dtype))
+        return jnp.linalg.solve(jac, y)
+
+    u = jax.lax.custom_root(residual, u0, solve, tangent_solve)
+    return u, unloaded, overloaded, converged, forces
+
+
+@jax.custom_jvp
+def _known_forces(gears, q, x, forces):
+    """``_gear_forces(gears, q, x)``, already computed by the solve as ``forces``.
+
+    The value is taken as given (the solve evaluated it at this very x); only a
+    derivative evaluates the forces again, with their tangent. A ground roll
+    that is not differentiated saves one force evaluation per solve.
+    """
+    del gears, q, x
+    return forces
+
+
+@_known_forces.defjvp
+def _known_forces_jvp(primals, tangents):
+    gears, q, x, forces = primals
+    d_gears, d_q, d_x, _ = tangents
+    _, d_forces = jax.jvp(_gear_forces, (gears, q, x), (d_gears, d_q, d_x))
+    return forces, d_forces
+
+
+def _state(gears, frame, q, weight_lb, thrust, u, unloaded, overloaded, converged=True, forces=None) -> GearState:
+    """GearState of a solved (or hard-runway) split; ``forces``: the solve's forces at u, if it has them."""
+    nose_load = jnp.clip(u[2], 0.0, frame.on_wheels)
+    if gears is None:
+        zero = jnp.zeros_like(nose_load)
+        drags = sinks = jnp.stack([zero, zero])
+        status = Status.OK
+    else:
+        f = _gear_forces(gears, q, u[:2]) if forces is None else _known_forces(gears, q, u[:2], forces)
+        p = gears.path
+        theta, dtheta = jax.vmap(_path_state)(u[:2], p)
+        drags = gears.drag_tires * f.drag_lb
+        sinks = p.r * cos_difference(theta, theta + dtheta)
+        # The tire equations at the returned state, and the solver's own verdict on the moment balance.
+        converged = _tires_converged(gears, frame, f.vertical_lb, u[2]) & converged
+        status = status_code(jnp.all(p.ok), ~jnp.any(overloaded), converged)
+    accel = (frame.net_force - jnp.sum(drags)) * G_FT_S2 / weight_lb
+    accel = jnp.where(status == Status.OK, accel, jnp.nan)
+    return GearState(
+        accel_ft_s2=accel,
+        nose_load_lb=nose_load,
+        main_load_lb=frame.on_wheels - nose_load,
+        nose_soil_drag_lb=drags[0],
+        main_soil_drag_lb=drags[1],
+        main_sinkage_in=sinks[1],
+        nose_sinkage_in=sinks[0],
+        lift_lb=frame.lift,
+        aero_drag_lb=frame.drag,
+        thrust_lb=thrust,
+        nose_unloaded=unloaded < 0,
+        status=jnp.asarray(status, jnp.int32),
+    )
+
+
+def _gear_step(ac, gears, weight_lb, speed_kt, density_ratio, *, ground_friction, thrust, slope, u0):
+    """(GearState, u) at one speed; ``u0`` is the warm start (e.g. the previous speed's u)."""
+    frame = _airframe(ac, weight_lb, speed_kt, density_ratio, ground_friction, thrust, slope)
+    if gears is None:
+        # No soil drag: the moment balance is linear in N.
+        nose = -frame.moment0 / ac.wheelbase_ft
+        unloaded = jnp.where(nose < 0, -1, jnp.where(nose > frame.on_wheels, 1, 0)).astype(jnp.int32)
+        u = jnp.stack([jnp.zeros_like(nose), jnp.zeros_like(nose), nose])
+        return _state(None, frame, None, weight_lb, thrust, u, unloaded, None), u
+    if isinstance(gears, _TableGears):
+        return _table_step(ac, gears, weight_lb, speed_kt, frame, thrust)
+    q = dynamic_pressure_psi(gears.path.rho[0], speed_kt)
+    u, unloaded, overloaded, converged, forces = _solve(gears, frame, q, ac.wheelbase_ft, ac.cg_height_ft, u0)
+    return _state(gears, frame, q, weight_lb, thrust, u, unloaded, overloaded, converged, forces), u
+
+
+def _cold_start(ac, weight_lb, speed_kt, density_ratio, ground_friction, thrust, slope):
+    """Initial u: the hard-runway split, both tires at their flattening point."""
+    frame = _airframe(ac, weight_lb, speed_kt, density_ratio, ground_friction, thrust, slope)
+    nose = jnp.clip(-frame.moment0 / ac.wheelbase_ft, 0.0, frame.on_wheels)
+    zero = jnp.zeros_like(nose)
+    return jnp.stack([zero, zero, nose])
+
+
+def gear_equilibrium(
+    ac: Aircraft, soil: BekkerSoil | None, weight_lb, speed_kt, density_ratio, inflation_psi,
+    *, ground_friction, thrust, slope=0.0, all_main_tires_drag=True,
+) -> GearState:
+    """Nose/main split and acceleration at one speed (scalars; vmap for batches).
+
+    ``ground_friction`` multiplies (W - L): mu_r for a free roll, K mu_b when
+    braking (Eq. 28). ``thrust`` [lbf] is the total thrust (negative = reverse).
+    ``all_main_tires_drag``: the paper's rule (every main tire makes soil drag)
+    or only the rut-following count of the data file. Model A forces on every
+    tire; soil=None is a hard runway.
+    """
+    kw = {"ground_friction": ground_friction, "thrust": thrust, "slope": slope}
+    u0 = _cold_start(ac, weight_lb, speed_kt, density_ratio, **kw)
+    gears = None if soil is None else _gears(ac, soil, inflation_psi, all_main_tires_drag)
+    state, _ = _gear_step(ac, gears, weight_lb, speed_kt, density_ratio, u0=u0, **kw)
+    return state
+
+
+class _TableGears(NamedTuple):
+    """Model B soil on both gears: per-tire force tables (index 0 nose, 1 main) and the inflation."""
+
+    nose: object  #: ForceTable
+    main: object  #: ForceTable
+    tires: jax.Array
+    drag_tires: jax.Array
+    inflation_psi: jax.Array
+
+
+def _table_gears(ac: Aircraft, nose_table, main_table, inflation_psi, all_main_tires_drag: bool) -> _TableGears:
+    return _TableGears(nose_table, main_table, *_tire_counts(ac, all_main_tires_drag),
+                       jnp.asarray(inflation_psi, float))
+
+
+def _table_tire_forces(gears: _TableGears, frame, nose_load, speed_kt):
+    """(drag per tire (2,), sinkage (2,), inside (2,)) at nose load N."""
+    loads = jnp.stack([nose_load, frame.on_wheels - nose_load]) / gears.tires
+    loads = jnp.maximum(loads, 0.0)
+    out = [table_forces(t, loads[i], speed_kt, gears.inflation_psi) for i, t in enumerate((gears.nose, gears.main))]
+    return tuple(jnp.stack(v) for v in zip(*out))
+
+
+def _table_step(ac, gears: _TableGears, weight_lb, speed_kt, frame, thrust):
+    """Gear split with Model B tables: the tire loads follow from N, so Eq. 26 is one scalar equation in N."""
+    wheelbase, h_cg = ac.wheelbase_ft, ac.cg_height_ft
+    w_on = frame.on_wheels
+
+    def moment(n):
+        drag, _s, _in = _table_tire_forces(gears, frame, n, speed_kt)
+        return _moment(gears, frame, wheelbase, h_cg, n, drag) / wheelbase
+
+    m_lo, m_hi = moment(jnp.zeros_like(w_on)), moment(w_on)
+    # d(moment)/dN = wheelbase - h_cg d(drag)/dN > 0 while soil drag grows slower than the
+    # moment arm (always, by orders of magnitude here): the root is bracketed by [0, W - L].
+    scale = jnp.maximum(w_on, 1.0)
+    # Relative tolerances at the dtype's reach (float32 cannot resolve 1e-8 of the moment).
+    eps = float(jnp.finfo(w_on.dtype).eps)
+    res_tol = max(1e-8, 256.0 * eps)
+    root = monotone_root(moment, jnp.zeros_like(w_on), w_on, jnp.clip(-frame.moment0 / wheelbase, 0.0, w_on),
+                         xtol=max(1e-10, 16.0 * eps) * scale, ftol=max(1e-12, 16.0 * eps) * scale, max_steps=30,
+                         sign_lo=-1.0)
+    nose = jnp.where(m_lo >= 0, 0.0, jnp.where(m_hi <= 0, w_on, root))
+    unloaded = jnp.where(m_lo > 0, -1, jnp.where(m_hi < 0, 1, 0)).astype(jnp.int32)
+    drag, sink, inside = _table_tire_forces(gears, frame, nose, speed_kt)
+    drags = gears.drag_tires * drag
+    residual = _moment(gears, frame, wheelbase, h_cg, nose, drag) / wheelbase  # moment(nose), forces reused
+    converged = (unloaded != 0) | (jnp.abs(residual) <= res_tol * scale)
+    yes = jnp.asarray(True)
+    status = jnp.where(jnp.all(inside), status_code(yes, yes, converged), Status.OUT_OF_TABLE)
+    accel = (frame.net_force - jnp.sum(drags)) * G_FT_S2 / weight_lb
+    accel = jnp.where(status == Status.OK, accel, jnp.nan)
+    state = GearState(
+        accel_ft_s2=accel, nose_load_lb=nose, main_load_lb=w_on - nose, nose_soil_drag_lb=drags[0],
+        main_soil_drag_lb=drags[1], main_sinkage_in=sink[1], nose_sinkage_in=sink[0], lift_lb=frame.lift,
+        aero_drag_lb=frame.drag, thrust_lb=thrust, nose_unloaded=unloaded < 0,
+        status=jnp.asarray(status, jnp.int32),
+    )
+    return state, jnp.stack([jnp.zeros_like(nose), jnp.zeros_like(nose), nose])

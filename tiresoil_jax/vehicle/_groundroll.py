@@ -1,0 +1,429 @@
+"""Takeoff and landing ground rolls on soil (spec 02-ground-roll.md).
+
+At each ground speed the gear equilibrium (``_gear``) gives the acceleration
+a(V). The ground roll is s = int V / a(V) dV and t = int 1 / a(V) dV. a(V) is
+bounded and smooth between Model A's regime changes (kinks where a tire reaches
+its critical speed or unflattens), 1 / a(V) is not where a gets small, so a(V)
+is solved at Chebyshev-Lobatto speeds and interpolated (barycentric formula), and the
+integrals of the interpolant are taken with a 48-point composite Gauss-Legendre
+rule: the expensive gear solves scale with the node count only. The solves run
+in order of speed in a ``lax.scan``, each warm-started from the previous one.
+The landing's time lags are integrated in time first (RK4, same warm starts).
+"""
+
+from __future__ import annotations
+
+import functools
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from .._core.status import Status
+from .._core.units import FT_S_PER_KNOT
+from .._core.validate import POSITIVE, Range, as_float, check_eager, check_int_option, is_concrete, valid_mask
+from ..model_a._equilibrium import check_bekker_soil
+from ..model_a._params import BekkerSoil
+from ..model_b._layer import ViscoelasticSoil
+from ..model_b._soiltable import GearTables, gear_tables
+from ._aircraft import Aircraft, aircraft_valid_mask, check_aircraft, load_aircraft
+from ._atmosphere import ALTITUDE_RANGE, isa
+from ._gear import G_FT_S2, _cold_start, _gear_step, _gears, _table_gears, thrust_lbf
+
+
+def composite_gauss_legendre(panels: int, order: int):
+    """Nodes and weights of a composite Gauss-Legendre rule on [0, 1] (numpy)."""
+    x, w = np.polynomial.legendre.leggauss(order)
+    edges = np.linspace(0.0, 1.0, panels + 1)
+    half = 0.5 * np.diff(edges)
+    nodes = (edges[:-1, None] + half[:, None] * (x[None, :] + 1.0)).ravel()
+    weights = (half[:, None] * w[None, :]).ravel()
+    return nodes, weights
+
+
+@functools.cache
+def speed_rule(speed_nodes: int):
+    """(Chebyshev-Lobatto nodes on [0, 1], interpolation matrix to the rule's points, points, weights).
+
+    ``matrix @ f(nodes)`` is the polynomial interpolant of f at the 48 points of a
+    composite Gauss-Legendre rule (8 panels x 6), whose weights integrate it.
+    """
+    m = speed_nodes - 1
+    j = np.arange(speed_nodes)
+    nodes = 0.5 * (1.0 - np.cos(np.pi * j / m))
+    bary = (-1.0) ** j
+    bary[[0, -1]] *= 0.5
+    points, weights = composite_gauss_legendre(8, 6)
+    c = bary[None, :] / (points[:, None] - nodes[None, :])
+    matrix = c / c.sum(axis=1, keepdims=True)
+    return nodes, matrix, points, weights
+
+
+#: A roll whose smallest acceleration along the way (takeoff) or deceleration (landing) is below this
+#: fraction of g is flagged ``marginal``: there 1 % of the weight in extra drag changes the local
+#: acceleration by half or more, so the distance is as uncertain as the soil data (documented in the README).
+MARGINAL_ACCEL_G = 0.02
+
+
+class GroundRoll(NamedTuple):
+    """Result of a takeoff or landing ground roll (every leaf has the broadcast shape).
+
+    A case whose ``status`` is not OK has NaN in every float output and False in every flag.
+    """
+
+    distance_ft: jax.Array  #: ground roll [ft]; inf if the aircraft cannot take off
+    time_s: jax.Array  #: ground-roll time [s]; inf if it cannot take off
+    can_take_off: jax.Array  #: takeoff: a(V) > 0 all the way to lift-off; landing: status OK
+    stall_speed_kt: jax.Array  #: takeoff: first speed where a(V) <= 0 (NaN if none)
+    max_main_sinkage_in: jax.Array
+    max_soil_drag_lb: jax.Array  #: largest total soil drag of all tires along the roll
+    min_accel_g: jax.Array  #: smallest |acceleration| along the roll as a fraction of g (takeoff: may be < 0)
+    marginal: jax.Array  #: OK and finite, but min_accel_g < MARGINAL_ACCEL_G (bool)
+    status: jax.Array
+
+
+def _masked(out: GroundRoll) -> GroundRoll:
+    """NaN floats and False flags wherever the status is not OK; the marginal flag from min_accel_g."""
+    good = out.status == Status.OK
+    nan = jnp.asarray(jnp.nan)
+    finite = good & jnp.isfinite(out.distance_ft)
+    return out._replace(
+        distance_ft=jnp.where(good, out.distance_ft, nan),
+        time_s=jnp.where(good, out.time_s, nan),
+        can_take_off=good & out.can_take_off,
+        stall_speed_kt=jnp.where(good, out.stall_speed_kt, nan),
+        max_main_sinkage_in=jnp.where(good, out.max_main_sinkage_in, nan),
+        max_soil_drag_lb=jnp.where(good, out.max_soil_drag_lb, nan),
+        min_accel_g=jnp.where(good, out.min_accel_g, nan),
+        marginal=finite & (out.min_accel_g < MARGINAL_ACCEL_G),
+        status=out.status.astype(jnp.int32),
+    )
+
+
+def _first_failure(statuses):
+    """The status of the roll: that of its first gear solve (in the order the roll meets them) that is not OK.
+
+    A tire overloaded at 10 kt makes the roll OVERLOAD, whatever the solves
+    warm-started from that broken state do further on.
+    """
+    bad = statuses != Status.OK
+    return jnp.where(jnp.any(bad), statuses[jnp.argmax(bad)], Status.OK).astype(jnp.int32)
+
+
+def _roll_integrals(accel_magnitude, v_top_kt, points, weights):
+    """(s [ft], t [s]) = (int V / |a| dV, int dV / |a|) over [0, v_top] from |a| at the rule's points."""
+    v_fts = v_top_kt * FT_S_PER_KNOT
+    distance = jnp.sum(weights * v_fts * (v_fts * jnp.asarray(points)) / accel_magnitude)
+    time = jnp.sum(weights * v_fts / accel_magnitude)
+    return distance, time
+
+
+SPEED_NODES = 25
+LAG_STEPS = 4
+MAX_SPEED_NODES = 129
+MAX_LAG_STEPS = 64
+
+
+def _speed_sweep(ac, gears, weight, sigma, speeds, u0, *, ground_friction, thrust_fn, slope):
+    """Gear states at ``speeds`` (in the order given), each solve warm-started by
+    linear extrapolation from the two before it."""
+    def body(carry, v):
+        u1, u0, v1, v0 = carry
+        ratio = jnp.where(v1 != v0, (v - v1) / jnp.where(v1 != v0, v1 - v0, 1.0), 0.0)
+        state, u = _gear_step(ac, gears, weight, v, sigma, ground_friction=ground_friction, thrust=thrust_fn(v),
+                              slope=slope, u0=u1 + (u1 - u0) * ratio)
+        # After its first failed solve a roll's answer is settled (``_first_failure``): a NaN
+        # warm start makes the later solves of that lane free (no iterations).
+        u = jnp.where(state.status == Status.OK, u, jnp.nan)
+        return (u, u1, v, v1), state
+
+    _, states = jax.lax.scan(body, (u0, u0, speeds[0], speeds[0]), speeds)
+    return states
+
+
+def _takeoff_scalar(ac, gears, weight, altitude, v_lof, slope, speed_nodes, lag_steps):
+    del lag_steps
+    sigma = isa(altitude).density_ratio
+    nodes, matrix, points, w = speed_rule(speed_nodes)
+    speeds = v_lof * jnp.asarray(nodes)
+    def thrust_fn(v):
+        return thrust_lbf(ac, v, sigma)
+
+    u0 = _cold_start(ac, weight, speeds[0], sigma, ac.mu_rolling, thrust_fn(speeds[0]), slope)
+    states = _speed_sweep(ac, gears, weight, sigma, speeds, u0, ground_friction=ac.mu_rolling,
+                          thrust_fn=thrust_fn, slope=slope)
+    a_nodes = states.accel_ft_s2
+    a = jnp.asarray(matrix) @ a_nodes
+    # a(V) on a fine ascending grid from V = 0 (the first Lobatto node) for the stall search.
+    a_grid = jnp.concatenate([a_nodes[:1], a])
+    v_grid = v_lof * jnp.concatenate([jnp.zeros(1), jnp.asarray(points)])
+    positive = a_grid > 0
+    can = jnp.all(positive) & jnp.all(a_nodes > 0)
+    distance, time = _roll_integrals(jnp.where(a > 0, a, 1.0), v_lof, points, w)
+    # First grid speed where a <= 0, refined by linear interpolation with the one before it.
+    first = jnp.argmax(~positive)
+    prev = jnp.maximum(first - 1, 0)
+    a0, v0 = a_grid[prev], v_grid[prev]
+    a1, v1 = a_grid[first], v_grid[first]
+    stall = jnp.where(first > 0, v0 + a0 * (v1 - v0) / jnp.where(a0 != a1, a0 - a1, 1.0), 0.0)
+    status = _first_failure(states.status)
+    return GroundRoll(  # masked by the caller (_masked)
+        distance_ft=jnp.where(can, distance, jnp.inf),
+        time_s=jnp.where(can, time, jnp.inf),
+        can_take_off=can,
+        stall_speed_kt=jnp.where(can, jnp.nan, stall),
+        max_main_sinkage_in=jnp.max(states.main_sinkage_in),
+        max_soil_drag_lb=jnp.max(states.nose_soil_drag_lb + states.main_soil_drag_lb),
+        min_accel_g=jnp.minimum(jnp.min(a_grid), jnp.min(a_nodes)) / G_FT_S2,
+        marginal=jnp.asarray(False),
+        status=status,
+    )
+
+
+def _landing_scalar(ac, gears, weight, altitude, v_td, slope, speed_nodes, lag_steps):
+    sigma = isa(altitude).density_ratio
+    braking = ac.brake_effectiveness * ac.mu_braking
+    t_b, t_r = ac.brake_delay_s, ac.reverse_delay_s
+
+    def accel(v_kt, brakes, reverse, u):
+        return _gear_step(
+            ac, gears, weight, v_kt, sigma, ground_friction=jnp.where(brakes, braking, ac.mu_rolling),
+            thrust=jnp.where(reverse, thrust_lbf(ac, v_kt, sigma, reverse=True), 0.0), slope=slope, u0=u,
+        )
+
+    # Lag phases in time: [0, t1) neither, [t1, t2) whichever comes first, by RK4
+    # on (V [kt], s [ft]); then the final phase (brakes and reverse) from v_end
+    # down to rest at Chebyshev-Lobatto speeds. All of it is ONE scan over
+    # stages, so that the compiled graph holds one copy of the gear solve.
+    t1, t2 = jnp.minimum(t_b, t_r), jnp.maximum(t_b, t_r)
+    n = lag_steps
+    m = speed_nodes
+    nodes, matrix, points, w = speed_rule(speed_nodes)
+    h = jnp.concatenate([jnp.full(n, t1 / n), jnp.full(n, (t2 - t1) / n)])
+    brakes = jnp.concatenate([jnp.zeros(n, bool), jnp.full(n, t_b <= t_r)])
+    reverse = jnp.concatenate([jnp.zeros(n, bool), jnp.full(n, t_r < t_b)])
+    stage_c = jnp.array([0.0, 0.5, 0.5, 1.0])
+    stage_w = jnp.array([1.0, 2.0, 2.0, 1.0]) / 6.0
+
+    def stage(carry, inputs):
+        v0, s0, kv, ks, dv, ds, u, u_prev, v_prev, v_prev2 = carry
+        h_i, brake_i, rev_i, c, wgt, last, final, t_node = inputs
+        v_end = jnp.maximum(v0, 0.0)
+        v_eval = jnp.where(final, v_end * t_node, jnp.maximum(v0 + c * h_i * kv, 0.0))
+        # Final phase: warm start extrapolated linearly from the two previous speeds.
+        dv_prev = v_prev - v_prev2
+        ratio = jnp.where(final & (dv_prev != 0), (v_eval - v_prev) / jnp.where(dv_prev != 0, dv_prev, 1.0), 0.0)
+        guess = u + (u - u_prev) * jnp.clip(ratio, -2.0, 2.0)
+        st, u_new = accel(v_eval, brake_i | final, rev_i | final, guess)
+        u_new = jnp.where(st.status == Status.OK, u_new, jnp.nan)  # settled after a failure (_speed_sweep)
+        kv, ks = st.accel_ft_s2 / FT_S_PER_KNOT, v_eval * FT_S_PER_KNOT
+        dv, ds = dv + wgt * h_i * kv, ds + wgt * h_i * ks
+        # After the 4th stage of an RK4 step, advance the state and reset the increments.
+        v0, s0 = jnp.where(last, v0 + dv, v0), jnp.where(last, s0 + ds, s0)
+        dv, ds = jnp.where(last, 0.0, dv), jnp.where(last, 0.0, ds)
+        out = (st.accel_ft_s2, st.main_sinkage_in, st.nose_soil_drag_lb + st.main_soil_drag_lb, st.status)
+        return (v0, s0, kv, ks, dv, ds, u_new, u, v_eval, v_prev), out
+
+    reps = lambda x: jnp.repeat(x, 4)
+    tiles = lambda x: jnp.tile(x, 2 * n)
+    lag = (reps(h), reps(brakes), reps(reverse), tiles(stage_c), tiles(stage_w), tiles(jnp.arange(4) == 3),
+           jnp.zeros(8 * n, bool), jnp.zeros(8 * n))
+    final = (jnp.zeros(m), jnp.zeros(m, bool), jnp.zeros(m, bool), jnp.zeros(m), jnp.zeros(m), jnp.zeros(m, bool),
+             jnp.ones(m, bool), jnp.asarray(nodes[::-1]))
+    inputs = tuple(jnp.concatenate([x, y]) for x, y in zip(lag, final))
+    zero = jnp.zeros_like(v_td)
+    u0 = _cold_start(ac, weight, v_td, sigma, ac.mu_rolling, zero, slope)
+    init = (v_td, zero, zero, zero, zero, zero, u0, u0, v_td, v_td)
+    (v, s, *_), (accels, sinks, drags, statuses) = jax.lax.scan(stage, init, inputs)
+    stopped_in_lag = v <= 0
+    v_end = jnp.maximum(v, 0.0)
+    a_nodes = accels[8 * n:][::-1]
+    a = jnp.asarray(matrix) @ a_nodes
+    decelerates = jnp.all(a < 0) & jnp.all(a_nodes[1:] < 0)
+    a_safe = jnp.where(a < 0, -a, 1.0)
+    s_final, t_final = _roll_integrals(a_safe, v_end, points, w)
+    status = _first_failure(statuses)
+    distance = jnp.where(stopped_in_lag, s, s + s_final)
+    time = jnp.where(stopped_in_lag, t2, t2 + t_final)
+    finite = decelerates | stopped_in_lag
+    # Deceleration of the final (braked, reversed) phase; the lag phases coast by design.
+    min_decel = jnp.where(stopped_in_lag, jnp.inf, jnp.minimum(jnp.min(-a), jnp.min(-a_nodes[1:])))
+    return GroundRoll(  # masked by the caller (_masked)
+        distance_ft=jnp.where(finite, distance, jnp.inf),
+        time_s=jnp.where(finite, time, jnp.inf),
+        can_take_off=jnp.asarray(True),
+        stall_speed_kt=jnp.asarray(jnp.nan),
+        max_main_sinkage_in=jnp.max(sinks),
+        max_soil_drag_lb=jnp.max(drags),
+        min_accel_g=min_decel / G_FT_S2,
+        marginal=jnp.asarray(False),
+        status=status,
+    )
+
+
+_OPERATION_RULES = {
+    "gross_weight_lb": POSITIVE,
+    "altitude_ft": ALTITUDE_RANGE,
+    "speed_kt": POSITIVE,
+    "inflation_psi": POSITIVE,
+    "slope": Range(-0.2, 0.2),
+}
+
+
+@functools.cache
+def _safe_aircraft_leaves():
+    """The bundled C-130E's fields: a valid case substituted for invalid aircraft under jit."""
+    return tuple(float(x) for x in jax.tree_util.tree_leaves(load_aircraft("c130e_reference")))
+
+
+@functools.partial(jax.jit, static_argnames=("landing", "soil_kind", "all_main", "speed_nodes", "lag_steps"))
+def _ground_roll_batched(ac_leaves, soil_leaves, inputs, tables=None, *, landing, soil_kind, all_main, speed_nodes,
+                         lag_steps):
+    """All cases of one ground-roll batch, vmapped (``soil_kind``: "none", "bekker" or "table").
+
+    For "table", ``tables`` = (nose, main) ``ForceTable``s with a leading soil axis K,
+    and ``soil_leaves`` = (soil index per case,) picks each case's soil.
+    """
+    leaves = (*ac_leaves, *soil_leaves, *inputs)
+    shape = jnp.broadcast_shapes(*(x.shape for x in leaves))
+    flat = [jnp.broadcast_to(x, shape).reshape(-1) for x in leaves]
+    n_ac, n_soil = len(ac_leaves), len(soil_leaves)
+    ac_def = jax.tree_util.tree_structure(Aircraft(*([0.0] * n_ac)))
+    soil_def = jax.tree_util.tree_structure(BekkerSoil(0.0, 0.0, 0.0, 0.0))
+    scalar = _landing_scalar if landing else _takeoff_scalar
+
+    safe_ac = _safe_aircraft_leaves()
+
+    def one(*xs):
+        ac = jax.tree_util.tree_unflatten(ac_def, xs[:n_ac])
+        weight, altitude, speed, inflation, slope = xs[n_ac + n_soil:]
+        ok = valid_mask(zip((weight, altitude, speed, inflation, slope), _OPERATION_RULES.values()))
+        # An invalid aircraft is swapped for the bundled one so its lane costs no more than any other.
+        ac_ok = aircraft_valid_mask(ac)
+        ok = ok & ac_ok
+        ac = jax.tree_util.tree_unflatten(ac_def, [jnp.where(ac_ok, x, s) for x, s in zip(xs[:n_ac], safe_ac)])
+        safe = (jnp.where(ok, weight, 1e5), jnp.where(ok, altitude, 0.0), jnp.where(ok, speed, 80.0),
+                jnp.where(ok, inflation, 60.0), jnp.where(ok, slope, 0.0))
+        if soil_kind == "none":
+            gears = None
+        elif soil_kind == "bekker":
+            soil = jax.tree_util.tree_unflatten(soil_def, xs[n_ac:n_ac + n_soil])
+            gears = _gears(ac, soil, safe[3], all_main)
+        else:
+            k = xs[n_ac].astype(jnp.int32)
+            nose, main = (jax.tree_util.tree_map(lambda v: v[k], t) for t in tables)
+            infl = jnp.where(ok, inflation, main.inflation_nodes_psi[0])
+            gears = _table_gears(ac, nose, main, infl, all_main)
+        out = scalar(ac, gears, safe[0], safe[1], safe[2], safe[4], speed_nodes, lag_steps)
+        return _masked(out._replace(status=jnp.where(ok, out.status, Status.INVALID_INPUT)))
+
+    out = jax.vmap(one)(*flat)
+    return jax.tree_util.tree_map(lambda x: x.reshape(shape), out)
+
+
+def _ground_roll(landing, aircraft, soil, gross_weight_lb, altitude_ft, speed_kt, inflation_psi, slope,
+                 all_main_tires_drag, speed_nodes, lag_steps, on_error):
+    if on_error not in ("raise", "status"):
+        raise ValueError(f"on_error = {on_error!r}; allowed: 'raise', 'status'")
+    if not isinstance(aircraft, Aircraft):
+        raise TypeError(f"aircraft must be an Aircraft (see load_aircraft), got {type(aircraft).__name__}")
+    if soil is not None and not isinstance(soil, (BekkerSoil, ViscoelasticSoil, GearTables)):
+        raise TypeError("soil must be a BekkerSoil (Model A), a ViscoelasticSoil or GearTables (Model B) or "
+                        f"None (hard runway), got {type(soil).__name__}")
+    speed_nodes = check_int_option("speed_nodes", speed_nodes, 3, MAX_SPEED_NODES)
+    lag_steps = check_int_option("lag_steps", lag_steps, 1, MAX_LAG_STEPS)
+    speed_name = "touchdown_speed_kt" if landing else "liftoff_speed_kt"
+    names = ("gross_weight_lb", "altitude_ft", speed_name, "inflation_psi", "slope")
+    ac_leaves = tuple(as_float(f"aircraft.{f}", getattr(aircraft, f)) for f in aircraft._field_names)
+    inputs = tuple(as_float(n, x) for n, x in zip(names, (gross_weight_lb, altitude_ft, speed_kt, inflation_psi,
+                                                          slope)))
+    eager = on_error == "raise" and is_concrete(ac_leaves, inputs)
+    if eager:
+        check_aircraft(aircraft)
+        for name, value, rule in zip(names, inputs, _OPERATION_RULES.values()):
+            check_eager(name, value, rule)
+    tables = None
+    if soil is None:
+        kind, soil_leaves = "none", ()
+    elif isinstance(soil, BekkerSoil):
+        soil_leaves = tuple(as_float(f"soil.{f}", getattr(soil, f)) for f in soil._field_names)
+        if eager and is_concrete(soil_leaves):
+            check_bekker_soil(soil_leaves, (aircraft.nose_width_in, aircraft.main_width_in))
+        kind = "bekker"
+    else:
+        if isinstance(soil, ViscoelasticSoil):
+            if not is_concrete(inputs[0], inputs[3]):
+                raise TypeError("with a ViscoelasticSoil the weights and inflations must be concrete (they size "
+                                "the force tables); build them with gear_tables() and pass those instead")
+            # gear_tables checks the soil (always: the tables are built from it, whatever on_error says).
+            soil = gear_tables(aircraft, soil, gross_weight_lb=inputs[0], inflation_psi=inputs[3])
+        kind, soil_leaves = "table", (jnp.zeros((), float),)
+        tables = (soil.nose, soil.main)
+    out = _ground_roll_batched(
+        ac_leaves, soil_leaves, inputs, tables, landing=landing, soil_kind=kind,
+        all_main=bool(all_main_tires_drag), speed_nodes=speed_nodes, lag_steps=lag_steps,
+    )
+    if eager and is_concrete(out.status):
+        _raise_on_status(out.status)
+    return out
+
+
+def _raise_on_status(status) -> None:
+    """The eager errors of ``on_error="raise"``: the first non-OK case, named by its index."""
+    status = np.asarray(status)
+    bad = status != Status.OK
+    if not bad.any():
+        return
+    idx = tuple(int(i) for i in np.unravel_index(int(np.argmax(bad)), status.shape))
+    where = f"case {idx}" if status.shape else "this case"
+    code = Status(int(status[idx]))
+    hint = f"pass on_error='status' to get Status.{code.name} instead"
+    if code == Status.OUT_OF_TABLE:
+        raise ValueError(f"{where} needs Model B soil forces outside its force tables (a tire load above the "
+                         f"grid, or an overloaded tire at a grid node); {hint}")
+    if code == Status.OVERLOAD:
+        raise ValueError(f"a tire is overloaded on this soil ({where}): its load exceeds what it carries before "
+                         f"its deflection limit; {hint}")
+    if code == Status.INVALID_INPUT:
+        raise ValueError(f"{where}: an input is invalid; {hint}")
+    raise RuntimeError(f"ground roll: the gear solve did not converge ({where}, {int(bad.sum())} case(s) in all); "
+                       f"please report it; {hint}")
+
+
+def takeoff_ground_roll(aircraft: Aircraft, soil: BekkerSoil | None, gross_weight_lb, altitude_ft,
+                        liftoff_speed_kt, inflation_psi, *, slope=0.0, all_main_tires_drag=True,
+                        speed_nodes=SPEED_NODES, lag_steps=LAG_STEPS, on_error="raise") -> GroundRoll:
+    """Takeoff ground roll from rest to lift-off (Eqs. 24-26), on soil or a hard runway.
+
+    Args:
+        aircraft: ``Aircraft`` (e.g. ``load_aircraft("c130e_reference")``).
+        soil: ``BekkerSoil`` for Model A soil forces on every tire, or None (hard runway).
+        gross_weight_lb: [lb]; altitude_ft: pressure altitude, ISA day [ft];
+        liftoff_speed_kt: ground speed at lift-off [kt]; inflation_psi: tire inflation
+            of both gears [psi]; slope: runway slope (rise/run, uphill positive).
+        all_main_tires_drag: the paper's rule (every main tire makes soil drag); False
+            counts only the rut-following tires of the aircraft data.
+        speed_nodes: gear solves along the speed axis (Chebyshev-Lobatto nodes of the
+            interpolant of a(V), >= 3); lag_steps: RK4 steps per landing lag phase.
+
+    All numeric inputs broadcast (aircraft and soil fields too); every output has the
+    broadcast shape. ``can_take_off`` is False (distance inf, ``stall_speed_kt`` set)
+    when a(V) <= 0 before lift-off.
+    """
+    return _ground_roll(False, aircraft, soil, gross_weight_lb, altitude_ft, liftoff_speed_kt, inflation_psi,
+                        slope, all_main_tires_drag, speed_nodes, lag_steps, on_error)
+
+
+def landing_ground_roll(aircraft: Aircraft, soil: BekkerSoil | None, gross_weight_lb, altitude_ft,
+                        touchdown_speed_kt, inflation_psi, *, slope=0.0, all_main_tires_drag=True,
+                        speed_nodes=SPEED_NODES, lag_steps=LAG_STEPS, on_error="raise") -> GroundRoll:
+    """Landing ground roll from touchdown to rest (Eqs. 27/28 with K mu_b braking).
+
+    Brakes come on after ``aircraft.brake_delay_s`` and reverse thrust after
+    ``aircraft.reverse_delay_s`` (idle thrust taken as zero before that); the lag
+    phases are integrated in time (RK4), the rest in speed. Arguments as for
+    ``takeoff_ground_roll``; ``can_take_off`` is always True here.
+    """
+    return _ground_roll(True, aircraft, soil, gross_weight_lb, altitude_ft, touchdown_speed_kt, inflation_psi,
+                        slope, all_main_tires_drag, speed_nodes, lag_steps, on_error)
