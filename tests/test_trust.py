@@ -55,7 +55,7 @@ def test_invalid_aircraft_lane_leaves_the_batch_unchanged():
 
 def test_aircraft_file_values_are_range_checked_and_names_stay_in_the_data_folder(tmp_path):
     """Items 2 and 11: the loader and the ground roll share one table; '../' reached outside data/."""
-    text = (ts._aircraft._data_dir() / "c130e_reference.toml").read_text()
+    text = (ts.vehicle._aircraft._data_dir() / "c130e_reference.toml").read_text()
     path = tmp_path / "bad.toml"
     path.write_text(text.replace("mu_rolling = 0.02", "mu_rolling = 2.0"))
     assert "mu_rolling = 2.0" in path.read_text()
@@ -106,8 +106,12 @@ def test_eager_ground_roll_checks_soil_fields_and_raises_on_not_converged():
         ts.takeoff_ground_roll(AC, ts.BekkerSoil(0.0, 33.0, 3.0, 3.1), 120e3, 0.0, 95.0, 70.0)
     with pytest.raises(ValueError, match=r"soil\.k_phi \+ soil\.k_c / width_in"):
         ts.landing_ground_roll(AC, ts.BekkerSoil(0.0, 0.0, 1.0, 3.1), 120e3, 0.0, 95.0, 70.0)
-    with pytest.raises(RuntimeError, match="did not converge"):
-        ts._groundroll._raise_on_status(np.array([0, Status.NOT_CONVERGED]))
+    from tiresoil_jax._core.status import raise_on_status
+    from tiresoil_jax.vehicle._groundroll import _detail
+
+    with pytest.raises(ts.NotConvergedError, match=r"takeoff_ground_roll: the gear solve did not converge at index \(1,\)") as err:
+        raise_on_status("takeoff_ground_roll", np.array([0, Status.NOT_CONVERGED]), _detail)
+    assert isinstance(err.value, RuntimeError) and err.value.index == (1,) and err.value.status == Status.NOT_CONVERGED
 
 
 def test_small_n_gradient_is_finite():

@@ -32,7 +32,15 @@ if _os.environ.get("TIRESOIL_JAX_ENABLE_X64", "1") != "0":
     _jax.config.update("jax_enable_x64", True)
 
 from ._core.pytree import replace
-from ._core.status import Status, status_message
+from ._core.status import (
+    InvalidInputError,
+    NotConvergedError,
+    OutOfTableError,
+    OverloadError,
+    Status,
+    StatusError,
+    status_message,
+)
 from ._core.units import dynamic_pressure_psi
 from ._version import __version__
 from .analysis._calibrate import (
@@ -109,11 +117,16 @@ __all__ = [
     "GearState",
     "GearTables",
     "GroundRoll",
+    "InvalidInputError",
     "MeasurementError",
+    "NotConvergedError",
+    "OutOfTableError",
+    "OverloadError",
     "RollingContact",
     "SoilForces",
     "SpringTire",
     "Status",
+    "StatusError",
     "SweepConfigError",
     "SweepOutputError",
     "Tire",

@@ -5,6 +5,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
+import tiresoil_jax as ts
 from tiresoil_jax import Status, replace
 from tiresoil_jax.model_b._contact import (
     _contact_kernels_dense,
@@ -164,10 +165,13 @@ def test_bad_input_named_eagerly_and_status_under_jit():
     alone = rolling_contact(tire, soil, LOAD, 30.0)
     np.testing.assert_allclose(float(r.drag_lb[0]), float(alone.drag_lb), rtol=1e-12)
     # a load the tire cannot carry: a named error eagerly, a status code otherwise
-    with pytest.raises(RuntimeError, match="load_lb = 1e"):
+    with pytest.raises(ts.StatusError, match="rolling_contact: no equilibrium for load_lb = 1e") as err:
         rolling_contact(tire, soil, 1e6, 30.0)
     bad = rolling_contact(tire, soil, 1e6, 30.0, on_error="status")
     assert int(bad.status) in (Status.OVERLOAD, Status.NOT_CONVERGED)
+    # the exception class is the status's own (OVERLOAD: a ValueError, as in tire_equilibrium)
+    assert err.value.status == int(bad.status)
+    assert isinstance(err.value, ValueError if err.value.status == Status.OVERLOAD else RuntimeError)
 
 
 def test_rut_recovery():
@@ -198,7 +202,7 @@ def test_quasi_static_ci80_reports_no_equilibrium_instead_of_crashing():
     assert np.all(status[2:] == Status.OK)
     sink = np.asarray(r.sinkage_in)[2:]
     assert np.all(np.diff(sink) < 0) and sink[0] > 3 * sink[-1]
-    with pytest.raises(RuntimeError, match="no equilibrium"):
+    with pytest.raises(ts.StatusError, match="no equilibrium"):
         rolling_contact(tire, soil, LOAD, 0.0)
 
 

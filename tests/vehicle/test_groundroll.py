@@ -168,7 +168,7 @@ def test_bad_operation_inputs_name_the_field(ac, sand, tmp_path):
         ts.landing_ground_roll(ac, None, 1e5, 0.0, -5.0, 60.0)
     with pytest.raises(ValueError, match=r"unknown aircraft 'c17'"):
         ts.load_aircraft("c17")
-    text = (ts._aircraft._data_dir() / "c130e_reference.toml").read_text()
+    text = (ts.vehicle._aircraft._data_dir() / "c130e_reference.toml").read_text()
     missing = tmp_path / "missing.toml"
     missing.write_text(text.replace("wheelbase_ft = 32.0", ""))
     with pytest.raises(ValueError, match=r"\[geometry\] wheelbase_ft is missing"):

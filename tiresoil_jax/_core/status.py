@@ -1,4 +1,5 @@
-"""Per-case status codes returned inside jit/vmap instead of exceptions."""
+"""Per-case status codes returned inside jit/vmap instead of exceptions, and the one path that
+turns them into exceptions at an eager entry point (``on_error="raise"``)."""
 
 from __future__ import annotations
 
@@ -30,6 +31,85 @@ _MESSAGES = {
     Status.NOT_CONVERGED: "root-find did not converge",
     Status.OUT_OF_TABLE: "Model B force table: load/inflation outside its grid, or a failed (overloaded) node",
 }
+
+
+class StatusError(Exception):
+    """A case of an eager call (``on_error="raise"``) did not end OK.
+
+    Attributes: ``status`` (the first bad case's ``Status``), ``index`` (its index in the
+    broadcast batch, ``()`` for a scalar call) and ``count`` (bad cases in all). Each status
+    has its own subclass, which is also a ``ValueError`` (the input is at fault) or a
+    ``RuntimeError`` (the solver is).
+    """
+
+    status: Status
+
+    def __init__(self, message: str, *, index: tuple[int, ...] = (), count: int = 1):
+        super().__init__(message)
+        self.index = index
+        self.count = count
+
+
+class InvalidInputError(StatusError, ValueError):
+    """An input is NaN, inf or outside its allowed range (``Status.INVALID_INPUT``)."""
+
+    status = Status.INVALID_INPUT
+
+
+class OverloadError(StatusError, ValueError):
+    """The load exceeds what the tire carries on this soil (``Status.OVERLOAD``)."""
+
+    status = Status.OVERLOAD
+
+
+class NotConvergedError(StatusError, RuntimeError):
+    """A root-find did not reach its tolerance inside the documented ranges (``Status.NOT_CONVERGED``): report it."""
+
+    status = Status.NOT_CONVERGED
+
+
+class OutOfTableError(StatusError, ValueError):
+    """Model B forces are needed outside the force tables (``Status.OUT_OF_TABLE``)."""
+
+    status = Status.OUT_OF_TABLE
+
+
+_ERRORS = {cls.status: cls for cls in (InvalidInputError, OverloadError, NotConvergedError, OutOfTableError)}
+ON_ERROR = ("raise", "status")
+
+
+def raises_eagerly(on_error: str) -> bool:
+    """Checks the ``on_error`` option; True when it asks for exceptions."""
+    if on_error not in ON_ERROR:
+        raise ValueError(f"on_error = {on_error!r}; allowed: 'raise', 'status'")
+    return on_error == "raise"
+
+
+def raise_on_status(entry: str, status, detail=None) -> None:
+    """Raises the ``StatusError`` subclass of the first case whose status is not OK.
+
+    ``entry`` names the function (the message starts with it); ``detail(code, index)``, if
+    given, returns the entry point's own description of that case (its load, speed, ...),
+    otherwise the status's standard message is used. Every message ends by naming the
+    index, the number of bad cases and the ``on_error="status"`` alternative.
+    """
+    status = np.asarray(status)
+    bad = status != Status.OK
+    if not bad.any():
+        return
+    index = tuple(int(i) for i in np.unravel_index(int(np.argmax(bad)), status.shape)) if status.ndim else ()
+    code = Status(int(status[index]))
+    text = detail(code, index) if detail is not None else None
+    where = f" at index {index}" if status.ndim else ""
+    count = int(bad.sum())
+    also = f" ({count} case(s) in all)" if count > 1 else ""
+    report = "; please report it" if code == Status.NOT_CONVERGED else ""
+    raise _ERRORS[code](
+        f"{entry}: {text or _MESSAGES[code]}{where}{also}{report}; "
+        f"pass on_error='status' to get Status.{code.name} instead",
+        index=index,
+        count=count,
+    )
 
 
 def status_code(valid, feasible, converged):

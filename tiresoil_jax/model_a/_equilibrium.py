@@ -9,7 +9,7 @@ import jax.numpy as jnp
 
 from .._core import fastmath as fm
 from .._core.roots import _newton_step
-from .._core.status import Status, status_code, status_message
+from .._core.status import Status, raise_on_status, raises_eagerly, status_code, status_message
 from .._core.units import FT_S_PER_KNOT, dynamic_pressure_psi
 from .._core.validate import NON_NEGATIVE, POSITIVE, Range, check_eager, is_concrete, valid_mask
 from ._bekker import _critical_q_scalar, _soil_forces_scalar, arc_from_flat, cos_difference
@@ -397,18 +397,18 @@ def tire_equilibrium(
         soil: ``BekkerSoil``; its fields may be arrays.
         load_lb: vertical load on the tire [lb], >= 0.
         speed_kt: ground speed [kt], >= 0.
-        on_error: ``"raise"`` (default) raises ``ValueError`` for invalid input or
-            an overload when called eagerly; ``"status"`` returns status codes
+        on_error: ``"raise"`` (default), when called eagerly, raises ``ValueError`` for
+            an invalid input, ``OverloadError`` (a ``ValueError``) for an overload and
+            ``NotConvergedError`` (a ``RuntimeError``); ``"status"`` returns status codes
             (under jit/vmap/grad only status codes are possible).
 
     All inputs broadcast against each other; every output leaf has the broadcast
     shape. Compiled once per shape. Differentiable in every continuous input
     (implicit-function-theorem gradients through the root-finds).
     """
-    if on_error not in ("raise", "status"):
-        raise ValueError(f"on_error = {on_error!r}; allowed: 'raise', 'status'")
+    raises = raises_eagerly(on_error)
     leaves = _leaves(tire, soil, load_lb, speed_kt)
-    eager = on_error == "raise" and is_concrete(leaves)
+    eager = raises and is_concrete(leaves)
     if eager:
         for name, value in zip(_FIELDS, leaves):
             check_eager(name, value, _RULES[name])
@@ -421,17 +421,13 @@ def tire_equilibrium(
         check_eager("soil.k_phi + soil.k_c / tire.width_in", k, POSITIVE)
     result = _equilibrium_batched(leaves)
     if eager:
-        overload = jnp.broadcast_to(result.status == Status.OVERLOAD, shape)
-        if bool(jnp.any(overload)):
-            idx = tuple(int(i) for i in jnp.unravel_index(jnp.argmax(overload), shape)) if shape else ()
-            load = jnp.broadcast_to(leaves[9], shape)[idx]
-            cap = result.capacity_lb[idx]
-            where = f" at index {idx}" if shape else ""
-            raise ValueError(
-                f"load_lb = {float(load)!r}{where} exceeds the tire's capacity of {float(cap):.6g} lb "
-                "on this soil at this speed (it bottoms at max_deflection_in or sinks to the axle); "
-                "pass on_error='status' to get Status.OVERLOAD instead"
-            )
-        if bool(jnp.any(result.status == Status.NOT_CONVERGED)):
-            raise RuntimeError("tire_equilibrium: root-find did not converge for some cases; please report")
+
+        def detail(code, idx):
+            if code != Status.OVERLOAD:
+                return None
+            load = float(jnp.broadcast_to(leaves[9], shape)[idx])
+            return (f"load_lb = {load!r} exceeds the tire's capacity of {float(result.capacity_lb[idx]):.6g} lb "
+                    "on this soil at this speed (it bottoms at max_deflection_in or sinks to the axle)")
+
+        raise_on_status("tire_equilibrium", result.status, detail)
     return result

@@ -30,7 +30,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._core.pytree import params_pytree
-from .._core.status import Status, status_code
+from .._core.status import Status, raise_on_status, raises_eagerly, status_code
 from .._core.validate import NON_NEGATIVE, POSITIVE, Range, as_float, check_eager, is_concrete, valid_mask
 from ._layer import (
     IN_S_PER_KNOT,
@@ -427,33 +427,30 @@ def rolling_contact(
             ``False`` keeps only mu0 - cot(theta) (see the note on double counting
             in the module docs of ``tiresoil_jax.model_b._contact``).
         order: Gauss-Legendre points per beta panel of the kernel quadrature.
-        on_error: ``"raise"`` raises ``ValueError`` for invalid input and
-            ``RuntimeError`` for cases without equilibrium when called eagerly;
-            ``"status"`` returns status codes (always the case under jit).
+        on_error: ``"raise"``, when called eagerly, raises ``ValueError`` for invalid
+            input, ``OverloadError`` (a ``ValueError``) for a load without equilibrium and
+            ``NotConvergedError`` (a ``RuntimeError``); ``"status"`` returns status codes
+            (always the case under jit).
 
     All scalar inputs broadcast; strip fields get a trailing axis N. Jit-compiled
     once per shape; differentiable in every continuous input (IFT through the
     joint Newton solve).
     """
-    if on_error not in ("raise", "status"):
-        raise ValueError(f"on_error = {on_error!r}; allowed: 'raise', 'status'")
-    spring_x, leaves = _checked_inputs(tire, soil, load_lb, speed_kt, eager=on_error == "raise")
-    eager = on_error == "raise" and is_concrete(leaves, spring_x)
+    eager = raises_eagerly(on_error)
+    spring_x, leaves = _checked_inputs(tire, soil, load_lb, speed_kt, eager=eager)
+    eager = eager and is_concrete(leaves, spring_x)
     result = _batched_jit(spring_x, leaves, slope_drag=slope_drag, order=order)
     if eager:
-        bad = np.asarray(result.status) != Status.OK
-        if bad.any():
-            idx = tuple(int(i) for i in np.unravel_index(int(np.argmax(bad)), bad.shape)) if bad.ndim else ()
-            code = Status(int(np.asarray(result.status)[idx] if idx else np.asarray(result.status)))
-            load = np.broadcast_to(np.asarray(leaves[13]), bad.shape)[idx]
-            speed = np.broadcast_to(np.asarray(leaves[14]), bad.shape)[idx]
-            where = f" at index {idx}" if idx else ""
-            raise RuntimeError(
-                f"rolling_contact: no equilibrium for load_lb = {float(load):g} at speed_kt = {float(speed):g}"
-                f"{where} ({code.name}: the tire cannot carry this load on this soil"
-                f"{', or the quasi-static soil is too soft to converge' if code == Status.NOT_CONVERGED else ''}); "
-                "pass on_error='status' to get status codes instead"
-            )
+        shape = np.shape(result.status)
+
+        def detail(code, idx):
+            load = float(np.broadcast_to(np.asarray(leaves[13]), shape)[idx])
+            speed = float(np.broadcast_to(np.asarray(leaves[14]), shape)[idx])
+            why = ("the quasi-static soil is too soft to converge" if code == Status.NOT_CONVERGED
+                   else "the tire cannot carry this load on this soil")
+            return f"no equilibrium for load_lb = {load:g} at speed_kt = {speed:g} ({why})"
+
+        raise_on_status("rolling_contact", result.status, detail)
     return result
 
 

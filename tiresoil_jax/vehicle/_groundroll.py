@@ -20,7 +20,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .._core.status import Status
+from .._core.status import Status, raise_on_status, raises_eagerly
 from .._core.units import FT_S_PER_KNOT
 from .._core.validate import POSITIVE, Range, as_float, check_eager, check_int_option, is_concrete, valid_mask
 from ..model_a._equilibrium import check_bekker_soil
@@ -324,8 +324,7 @@ def _ground_roll_batched(ac_leaves, soil_leaves, inputs, tables=None, *, landing
 
 def _ground_roll(landing, aircraft, soil, gross_weight_lb, altitude_ft, speed_kt, inflation_psi, slope,
                  all_main_tires_drag, speed_nodes, lag_steps, on_error):
-    if on_error not in ("raise", "status"):
-        raise ValueError(f"on_error = {on_error!r}; allowed: 'raise', 'status'")
+    raises = raises_eagerly(on_error)
     if not isinstance(aircraft, Aircraft):
         raise TypeError(f"aircraft must be an Aircraft (see load_aircraft), got {type(aircraft).__name__}")
     if soil is not None and not isinstance(soil, (BekkerSoil, ViscoelasticSoil, GearTables)):
@@ -338,7 +337,7 @@ def _ground_roll(landing, aircraft, soil, gross_weight_lb, altitude_ft, speed_kt
     ac_leaves = tuple(as_float(f"aircraft.{f}", getattr(aircraft, f)) for f in aircraft._field_names)
     inputs = tuple(as_float(n, x) for n, x in zip(names, (gross_weight_lb, altitude_ft, speed_kt, inflation_psi,
                                                           slope)))
-    eager = on_error == "raise" and is_concrete(ac_leaves, inputs)
+    eager = raises and is_concrete(ac_leaves, inputs)
     if eager:
         check_aircraft(aircraft)
         for name, value, rule in zip(names, inputs, _OPERATION_RULES.values()):
@@ -365,30 +364,19 @@ def _ground_roll(landing, aircraft, soil, gross_weight_lb, altitude_ft, speed_kt
         all_main=bool(all_main_tires_drag), speed_nodes=speed_nodes, lag_steps=lag_steps,
     )
     if eager and is_concrete(out.status):
-        _raise_on_status(out.status)
+        raise_on_status("landing_ground_roll" if landing else "takeoff_ground_roll", out.status, _detail)
     return out
 
 
-def _raise_on_status(status) -> None:
-    """The eager errors of ``on_error="raise"``: the first non-OK case, named by its index."""
-    status = np.asarray(status)
-    bad = status != Status.OK
-    if not bad.any():
-        return
-    idx = tuple(int(i) for i in np.unravel_index(int(np.argmax(bad)), status.shape))
-    where = f"case {idx}" if status.shape else "this case"
-    code = Status(int(status[idx]))
-    hint = f"pass on_error='status' to get Status.{code.name} instead"
-    if code == Status.OUT_OF_TABLE:
-        raise ValueError(f"{where} needs Model B soil forces outside its force tables (a tire load above the "
-                         f"grid, or an overloaded tire at a grid node); {hint}")
-    if code == Status.OVERLOAD:
-        raise ValueError(f"a tire is overloaded on this soil ({where}): its load exceeds what it carries before "
-                         f"its deflection limit; {hint}")
-    if code == Status.INVALID_INPUT:
-        raise ValueError(f"{where}: an input is invalid; {hint}")
-    raise RuntimeError(f"ground roll: the gear solve did not converge ({where}, {int(bad.sum())} case(s) in all); "
-                       f"please report it; {hint}")
+def _detail(code, idx):
+    """What a bad ground-roll case means, for the eager error."""
+    return {
+        Status.OUT_OF_TABLE: "needs Model B soil forces outside its force tables (a tire load above the grid, "
+                             "or an overloaded tire at a grid node)",
+        Status.OVERLOAD: "a tire is overloaded on this soil: its load exceeds what it carries before its "
+                         "deflection limit",
+        Status.NOT_CONVERGED: "the gear solve did not converge",
+    }.get(code)
 
 
 def takeoff_ground_roll(aircraft: Aircraft, soil: BekkerSoil | None, gross_weight_lb, altitude_ft,
