@@ -19,7 +19,7 @@ from scipy.optimize import brentq
 
 from benchmarks import reference as ref
 
-G = 32.174049  # ft/s^2
+G = 9.80665 / 0.3048  # standard gravity [ft/s^2]
 RHO0 = 0.0023769  # slug/ft^3
 
 

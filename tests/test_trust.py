@@ -187,7 +187,7 @@ def test_near_marginal_takeoff_is_flagged():
     assert 0 < min_g[1] < ts.MARGINAL_ACCEL_G and bool(out.marginal[1]) and float(out.distance_ft[1]) > 15000
     # the smallest acceleration of a roll bounds its distance: s <= V_lof^2 / (2 a_min)
     v = 95.0 * 1.6878098571011957
-    assert float(out.distance_ft[1]) <= v * v / (2 * min_g[1] * 32.174049) * (1 + 1e-6)
+    assert float(out.distance_ft[1]) <= v * v / (2 * min_g[1] * 9.80665 / 0.3048) * (1 + 1e-6)
 
 
 def test_float32_ground_rolls_converge_and_match_float64(tmp_path):

@@ -7,8 +7,7 @@ import numpy as np
 import pytest
 
 import tiresoil_jax as ts
-from tiresoil_jax._core.units import FT_S_PER_KNOT
-from tiresoil_jax.vehicle._gear import G_FT_S2
+from tiresoil_jax._core.units import FT_S_PER_KNOT, G_FT_S2
 
 WEIGHTS = jnp.array([105e3, 120e3, 135e3])
 

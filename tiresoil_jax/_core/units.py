@@ -10,6 +10,10 @@ METRE_PER_INCH = 0.0254
 #: 1 slug/ft^3 in kg/m^3.
 KG_M3_PER_SLUG_FT3 = 14.593902937206364 / 0.3048**3
 
+#: Standard gravity (exact by definition) [m/s^2], and in ft/s^2.
+G_M_S2 = 9.80665
+G_FT_S2 = G_M_S2 / 0.3048
+
 
 def dynamic_pressure_psi(density_slug_ft3, speed_kt):
     """Stagnation-free dynamic pressure rho V^2 / 2 in psi (Eq. 10).
@@ -19,6 +23,13 @@ def dynamic_pressure_psi(density_slug_ft3, speed_kt):
     """
     v_ft_s = FT_S_PER_KNOT * speed_kt
     return density_slug_ft3 * v_ft_s * v_ft_s / 288.0
+
+
+def speed_from_dynamic_pressure_kt(q_psi, density_slug_ft3):
+    """The speed [kt] at which ``dynamic_pressure_psi`` equals ``q_psi``: sqrt(288 q / rho) / 1.688."""
+    import jax.numpy as jnp
+
+    return jnp.sqrt(288.0 * q_psi / density_slug_ft3) / FT_S_PER_KNOT
 
 
 def bekker_modulus_from_si(value_kn, n):

@@ -38,6 +38,7 @@ from ..model_a._presets import BEKKER_SOILS, bekker_soil
 from ..model_b._soiltable import gear_tables
 from ..model_b._strength import soil_from_cbr
 from ..vehicle._aircraft import bundled_aircraft_names, load_aircraft
+from ..vehicle._atmosphere import ground_speed_kt
 from ..vehicle._groundroll import LAG_STEPS, SPEED_NODES, _ground_roll_batched
 
 #: The bundled default sweep (``tiresoil sweep`` without a config): 59,892 cases.
@@ -222,10 +223,6 @@ def config_hash(cfg: dict) -> str:
     return hashlib.sha256(json.dumps(cfg, sort_keys=True).encode()).hexdigest()[:16]
 
 
-def _sigma(alt_ft):
-    from ..vehicle._atmosphere import isa
-
-    return np.asarray(isa(jnp.asarray(alt_ft)).density_ratio)
 
 
 def _axes(cfg: dict):
@@ -272,7 +269,8 @@ def case_rows(cfg: dict, start: int = 0, stop: int | None = None) -> pd.DataFram
         v_ref = np.where(take, sp["takeoff_kt_eas"], sp["landing_kt_eas"])
         w_ref = np.where(take, sp["takeoff_weight_lb"], sp["landing_weight_lb"])
         frame["speed_kt_eas"] = v_ref * np.sqrt(frame["gross_weight_lb"].to_numpy() / w_ref)
-    frame["speed_kt"] = frame["speed_kt_eas"] / np.sqrt(_sigma(frame["altitude_ft"].to_numpy()))
+    frame["speed_kt"] = np.asarray(ground_speed_kt(jnp.asarray(frame["speed_kt_eas"].to_numpy()),
+                                                   jnp.asarray(frame["altitude_ft"].to_numpy())))
     return frame
 
 

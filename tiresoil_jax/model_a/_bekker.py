@@ -15,11 +15,11 @@ from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
-import numpy as np
 
 from .._core import fastmath as fm
+from .._core.numerics import gauss_legendre
 from .._core.roots import _newton_step, bracketed_newton
-from .._core.units import FT_S_PER_KNOT, dynamic_pressure_psi
+from .._core.units import dynamic_pressure_psi, speed_from_dynamic_pressure_kt
 
 # Quadrature for J(t) = int_t^a (cos u - cos a)^n cos u du. Near u = a the
 # integrand behaves like (a - u)^n, not smooth for non-integer n, so we map
@@ -27,10 +27,9 @@ from .._core.units import FT_S_PER_KNOT, dynamic_pressure_psi
 # w^(5n + 4) x smooth, and 20 nodes give < 2e-13 relative error for every
 # n in [0, 2] (checked against scipy's algebraic-weight QUADPACK rule).
 _GRADE = 5
-_GL_X, _GL_W = np.polynomial.legendre.leggauss(20)
-_W01 = 0.5 * (_GL_X + 1.0)
+_W01, _GL_W01 = gauss_legendre(20, 0.0, 1.0)
 _NODE_FRACTION = _W01**_GRADE
-_NODE_WEIGHT = 0.5 * _GL_W * _GRADE * _W01 ** (_GRADE - 1)
+_NODE_WEIGHT = _GL_W01 * _GRADE * _W01 ** (_GRADE - 1)
 
 
 
@@ -407,7 +406,7 @@ def critical_speed_kt(tire, soil, theta, dtheta):
     shape = args[0].shape
     q_cr = _critical_q_flat(*(x.reshape(-1) for x in args)).reshape(shape)
     rho = jnp.asarray(soil.density_slug_ft3, dtype=float)
-    return jnp.sqrt(288.0 * q_cr / rho) / FT_S_PER_KNOT
+    return speed_from_dynamic_pressure_kt(q_cr, rho)
 
 
 _critical_q_flat = jax.jit(jax.vmap(_critical_q_scalar))

@@ -10,7 +10,7 @@ import jax.numpy as jnp
 from .._core import fastmath as fm
 from .._core.roots import _newton_step
 from .._core.status import Status, raise_on_status, raises_eagerly, status_code, status_message
-from .._core.units import FT_S_PER_KNOT, dynamic_pressure_psi
+from .._core.units import dynamic_pressure_psi, speed_from_dynamic_pressure_kt
 from .._core.validate import NON_NEGATIVE, POSITIVE, Range, check_eager, is_concrete, valid_mask
 from ._bekker import _critical_q_scalar, _soil_forces_scalar, arc_from_flat, cos_difference
 from ._params import BekkerSoil, Tire
@@ -327,7 +327,7 @@ def _finish_scalar(lane: _Lane, load, ok, x):
     status = status_code(ok, fits, converged)
     good = status == Status.OK
     q_cr = _critical_q_scalar(P, k, n, r, theta, dtheta)
-    v_cr = jnp.sqrt(288.0 * q_cr / rho) / FT_S_PER_KNOT
+    v_cr = speed_from_dynamic_pressure_kt(q_cr, rho)
 
     def mask(x):
         return jnp.where(good, x, jnp.nan)

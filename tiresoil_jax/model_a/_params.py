@@ -9,6 +9,16 @@ from .._core.pytree import params_pytree
 ArrayLike = Any
 
 
+#: A tire bottoms at this fraction of its section width of deflection (assumed): the section
+#: height of an aircraft tire is about 0.9 of its width (56x20.00-20: (56 - 20) / 2 = 18 in).
+BOTTOMING_FRACTION_OF_WIDTH = 0.9
+
+
+def default_max_deflection_in(width_in):
+    """The deflection at which a tire of ``width_in`` bottoms when none is given [in]."""
+    return BOTTOMING_FRACTION_OF_WIDTH * width_in
+
+
 @params_pytree
 class Tire:
     """A pneumatic tire as Model A sees it.
@@ -36,7 +46,7 @@ class Tire:
 
     def __post_init__(self):
         if self.max_deflection_in is None:
-            object.__setattr__(self, "max_deflection_in", 0.9 * self.width_in)
+            object.__setattr__(self, "max_deflection_in", default_max_deflection_in(self.width_in))
 
     @property
     def limit_pressure_psi(self):

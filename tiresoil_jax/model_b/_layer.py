@@ -53,6 +53,7 @@ import jax.numpy as jnp
 import numpy as np
 from jax.scipy.special import sici
 
+from .._core.numerics import barycentric_matrix, chebyshev_gauss, composite_gauss_legendre, gauss_weights
 from .._core.pytree import params_pytree
 from .._core.units import FT_S_PER_KNOT
 
@@ -349,11 +350,7 @@ def beta_rule(order: int = 12):
     for stop, width in ((_FINE_STOP, _FINE_WIDTH), (BETA_CUTOFF_PER_IN, _PANEL_WIDTH)):
         count = int(np.ceil((stop - edges[-1]) / width))
         edges.extend(np.linspace(edges[-1], stop, count + 1)[1:].tolist())
-    edges = np.asarray(edges)
-    x, w = np.polynomial.legendre.leggauss(order)
-    lo, hi = edges[:-1, None], edges[1:, None]
-    nodes = (0.5 * (hi - lo) * x + 0.5 * (hi + lo)).reshape(-1)
-    weights = (0.5 * (hi - lo) * w).reshape(-1)
+    nodes, weights = composite_gauss_legendre(edges, order)
     return nodes, weights, nodes < 1e-5
 
 
@@ -364,16 +361,8 @@ def _chebyshev_map(order: int):
     """First-kind Chebyshev nodes t_j in (0, 1) and the barycentric matrix onto t = 1/beta at the
     rule's nodes with beta >= 1/in (numpy)."""
     nodes, _w, _m = beta_rule(order)
-    k = _CHEB_NODES
-    theta = (2 * np.arange(k) + 1) * np.pi / (2 * k)
-    t_nodes = 0.5 * (1.0 + np.cos(theta))
-    bary = (-1.0) ** np.arange(k) * np.sin(theta)
-    t = 1.0 / nodes[nodes >= _FINE_STOP]
-    diff = t[:, None] - t_nodes[None, :]
-    exact = np.isclose(diff, 0.0, atol=1e-15)
-    diff = np.where(exact, 1.0, diff)
-    mat = bary[None, :] / diff
-    mat = np.where(exact.any(axis=1, keepdims=True), exact.astype(float), mat / mat.sum(axis=1, keepdims=True))
+    t_nodes = chebyshev_gauss(_CHEB_NODES)
+    mat = barycentric_matrix(t_nodes, gauss_weights(_CHEB_NODES), 1.0 / nodes[nodes >= _FINE_STOP])
     return t_nodes, mat
 
 

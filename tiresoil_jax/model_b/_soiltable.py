@@ -35,6 +35,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from .._core.numerics import chebyshev_lobatto
 from .._core.pytree import params_pytree, replace
 from .._core.validate import is_concrete
 from ._contact import _contact_with_kernels, check_viscoelastic_soil, contact_kernels
@@ -185,8 +186,7 @@ def _grid(load_range_lb, inflation_psi, load_nodes: int):
     if not (0 < lo < hi):
         raise ValueError(f"load_range_lb = {load_range_lb!r}: need 0 < min < max")
     # Chebyshev-Lobatto points in log(load): the load dependence is smooth
-    k = np.arange(load_nodes)
-    c = 0.5 * (1.0 - np.cos(np.pi * k / (load_nodes - 1)))
+    c = chebyshev_lobatto(load_nodes)
     log_loads = np.log(lo) + (np.log(hi) - np.log(lo)) * c
     p = np.unique(np.atleast_1d(np.asarray(inflation_psi, dtype=float)))
     return log_loads, p

@@ -31,6 +31,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from .._core.numerics import composite_gauss_legendre, gauss_legendre
 from .._core.pytree import replace
 from .._core.validate import POSITIVE, Range, as_float, check_eager, is_concrete
 from ._contact import check_viscoelastic_soil
@@ -65,10 +66,7 @@ def _disc_rule(order=12):
     while edges[-1] < 0.5:
         edges.append(edges[-1] * 10**0.5)
     edges.extend(np.arange(0.75, 100.0 + 1e-9, 0.25).tolist())
-    edges = np.asarray(edges)
-    x, w = np.polynomial.legendre.leggauss(order)
-    lo, hi = edges[:-1, None], edges[1:, None]
-    return (0.5 * (hi - lo) * x + 0.5 * (hi + lo)).reshape(-1), (0.5 * (hi - lo) * w).reshape(-1), edges[-1]
+    return (*composite_gauss_legendre(edges, order), edges[-1])
 
 
 def disc_compliance_in_per_psi(soil: ViscoelasticSoil, radius_in):
@@ -110,9 +108,8 @@ def cone_index_curve_jit(soil, depth_in):
 def cone_index(soil: ViscoelasticSoil, *, points: int = 16):
     """CI [psi]: C_WES averaged over 0 <= d <= 6 in (Gauss-Legendre, ``points`` nodes)."""
     _check_soil(soil)
-    x, w = np.polynomial.legendre.leggauss(points)
-    d = 0.5 * CI_DEPTH_IN * (x + 1.0)
-    return jnp.sum(jnp.asarray(0.5 * w) * cone_index_curve_jit(soil, jnp.asarray(d)))
+    d, w = gauss_legendre(points, 0.0, CI_DEPTH_IN)
+    return jnp.sum(jnp.asarray(w / CI_DEPTH_IN) * cone_index_curve_jit(soil, jnp.asarray(d)))
 
 
 def thickness_from_cone_index(soil: ViscoelasticSoil, ci_psi, lo_in=1.0, hi_in=1e4):

@@ -16,7 +16,7 @@ import numpy as np
 from .._core.pytree import replace
 from ..model_a._presets import bekker_soil
 from ..vehicle._aircraft import Aircraft, _data_dir, load_aircraft
-from ..vehicle._atmosphere import isa
+from ..vehicle._atmosphere import ground_speed_kt
 from ..vehicle._groundroll import landing_ground_roll, takeoff_ground_roll
 
 #: Parameters the no-soil calibration fits, per operation, with the bounds that keep
@@ -69,11 +69,6 @@ def load_tables(path=None) -> Tables:
         altitudes_ft=tuple(float(h) for h in op["altitudes_ft"]),
         soil=op["soil"],
     )
-
-
-def ground_speed_kt(speed_kt_eas, altitude_ft):
-    """No-wind ground speed of an equivalent airspeed at an ISA altitude."""
-    return speed_kt_eas / jnp.sqrt(isa(altitude_ft).density_ratio)
 
 
 def _case_grid(tables: Tables, operation: str):

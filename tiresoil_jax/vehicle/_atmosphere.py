@@ -11,14 +11,14 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
+from .._core.units import G_M_S2
 from .._core.validate import Range, as_float, check_eager, is_concrete
 
 _T0_K = 288.15  # sea-level temperature
 _LAPSE_K_PER_M = 0.0065
-_G_M_S2 = 9.80665
 _R_J_KG_K = 287.05287  # specific gas constant of dry air (ISA)
 _M_PER_FT = 0.3048
-_EXPONENT = _G_M_S2 / (_R_J_KG_K * _LAPSE_K_PER_M)  # 5.25588
+_EXPONENT = G_M_S2 / (_R_J_KG_K * _LAPSE_K_PER_M)  # 5.25588
 #: ISA sea-level density [slug/ft^3]
 SEA_LEVEL_DENSITY_SLUG_FT3 = 0.0023769
 #: top of the troposphere [ft]
@@ -50,3 +50,8 @@ def isa(altitude_ft) -> Atmosphere:
     delta = theta**_EXPONENT
     sigma = theta ** (_EXPONENT - 1.0)
     return Atmosphere(_T0_K * theta, delta, sigma, SEA_LEVEL_DENSITY_SLUG_FT3 * sigma)
+
+
+def ground_speed_kt(speed_kt_eas, altitude_ft):
+    """No-wind ground speed [kt] of an equivalent airspeed [kt] at an ISA pressure altitude [ft]: V_e / sqrt(sigma)."""
+    return speed_kt_eas / jnp.sqrt(isa(altitude_ft).density_ratio)

@@ -27,15 +27,14 @@ import jax.numpy as jnp
 
 from .._core.roots import monotone_root
 from .._core.status import Status, status_code
-from .._core.units import FT_S_PER_KNOT, dynamic_pressure_psi
+from .._core.units import FT_S_PER_KNOT, G_FT_S2, dynamic_pressure_psi
 from ..model_a._bekker import cos_difference
 from ..model_a._equilibrium import _path_forces, _path_state, _tire_path, _TirePath
-from ..model_a._params import BekkerSoil
+from ..model_a._params import BekkerSoil, default_max_deflection_in
 from ..model_b._soiltable import table_forces
 from ._aircraft import Aircraft
 from ._atmosphere import SEA_LEVEL_DENSITY_SLUG_FT3
 
-G_FT_S2 = 32.174049  # standard gravity [ft/s^2]
 _MAX_STEPS = 40  # force evaluations of one gear solve (accepted steps and halvings)
 _MAX_HALVINGS = 5  # rejected trials before a step is taken regardless
 _MAX_NESTED = 160  # force evaluations of the nested fallback (about 10 values of N, a few tire steps each)
@@ -79,9 +78,8 @@ def _gears(ac: Aircraft, soil: BekkerSoil, inflation_psi, all_main_tires_drag: b
     b = jnp.stack([ac.nose_width_in, ac.main_width_in])
     p_c = ac.carcass_fraction_of_rated * jnp.stack([ac.nose_rated_psi, ac.main_rated_psi])
     p_i = jnp.broadcast_to(inflation_psi, (2,))
-    # A tire bottoms at 90 % of its section width of deflection (assumed; see Tire.max_deflection_in).
     path = jax.vmap(_tire_path, in_axes=(0, 0, 0, 0, 0, None, None, None, None))(
-        r, b, p_i, p_c, 0.9 * b, soil.k_c, soil.k_phi, soil.n, soil.density_slug_ft3
+        r, b, p_i, p_c, default_max_deflection_in(b), soil.k_c, soil.k_phi, soil.n, soil.density_slug_ft3
     )
     return _Gears(path, *_tire_counts(ac, all_main_tires_drag))
 

@@ -20,8 +20,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from .._core.numerics import barycentric_matrix, chebyshev_lobatto, composite_gauss_legendre, lobatto_weights
 from .._core.status import Status, raise_on_status, raises_eagerly
-from .._core.units import FT_S_PER_KNOT
+from .._core.units import FT_S_PER_KNOT, G_FT_S2
 from .._core.validate import POSITIVE, Range, as_float, check_eager, check_int_option, is_concrete, valid_mask
 from ..model_a._equilibrium import check_bekker_soil
 from ..model_a._params import BekkerSoil
@@ -29,17 +30,7 @@ from ..model_b._layer import ViscoelasticSoil
 from ..model_b._soiltable import GearTables, gear_tables
 from ._aircraft import Aircraft, aircraft_valid_mask, check_aircraft, load_aircraft
 from ._atmosphere import ALTITUDE_RANGE, isa
-from ._gear import G_FT_S2, _cold_start, _gear_step, _gears, _table_gears, thrust_lbf
-
-
-def composite_gauss_legendre(panels: int, order: int):
-    """Nodes and weights of a composite Gauss-Legendre rule on [0, 1] (numpy)."""
-    x, w = np.polynomial.legendre.leggauss(order)
-    edges = np.linspace(0.0, 1.0, panels + 1)
-    half = 0.5 * np.diff(edges)
-    nodes = (edges[:-1, None] + half[:, None] * (x[None, :] + 1.0)).ravel()
-    weights = (half[:, None] * w[None, :]).ravel()
-    return nodes, weights
+from ._gear import _cold_start, _gear_step, _gears, _table_gears, thrust_lbf
 
 
 @functools.cache
@@ -49,15 +40,9 @@ def speed_rule(speed_nodes: int):
     ``matrix @ f(nodes)`` is the polynomial interpolant of f at the 48 points of a
     composite Gauss-Legendre rule (8 panels x 6), whose weights integrate it.
     """
-    m = speed_nodes - 1
-    j = np.arange(speed_nodes)
-    nodes = 0.5 * (1.0 - np.cos(np.pi * j / m))
-    bary = (-1.0) ** j
-    bary[[0, -1]] *= 0.5
-    points, weights = composite_gauss_legendre(8, 6)
-    c = bary[None, :] / (points[:, None] - nodes[None, :])
-    matrix = c / c.sum(axis=1, keepdims=True)
-    return nodes, matrix, points, weights
+    nodes = chebyshev_lobatto(speed_nodes)
+    points, weights = composite_gauss_legendre(np.linspace(0.0, 1.0, 9), 6)
+    return nodes, barycentric_matrix(nodes, lobatto_weights(speed_nodes), points), points, weights
 
 
 #: A roll whose smallest acceleration along the way (takeoff) or deceleration (landing) is below this
