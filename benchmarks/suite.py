@@ -244,8 +244,9 @@ def _roll(landing: bool, quick: bool) -> dict:
     w, h, v, p = _roll_cases(n_cases)
     if landing:
         v = v + 5.0
-    as_array = lambda t: tuple(jnp.asarray(x, dtype=float) for x in jax.tree_util.tree_leaves(t))
-    args = (as_array(ac), as_array(sand), tuple(jnp.asarray(x) for x in (w, h, v, p, np.zeros(n_cases))))
+    as_array = lambda t: jax.tree_util.tree_map(lambda x: jnp.asarray(x, dtype=float), t)
+    names = ("gross_weight_lb", "altitude_ft", "speed_kt", "inflation_psi", "slope")
+    args = (as_array(ac), as_array(sand), {k: jnp.asarray(x) for k, x in zip(names, (w, h, v, p, np.zeros(n_cases)))})
     kw = {"landing": landing, "soil_kind": "bekker", "all_main": True, "speed_nodes": SPEED_NODES,
           "lag_steps": LAG_STEPS}
     out, c_s, r_s, costs = _timed(_ground_roll_batched, args, 3, kw, count_loops=True)

@@ -8,6 +8,7 @@ import pytest
 
 import tiresoil_jax as ts
 from benchmarks import reference as ref
+from tests.helpers import assert_case_matches_batch, central_difference
 
 INPUTS = ("load_lb", "speed_kt", "radius_in", "width_in", "inflation_psi", "carcass_psi", "k_c", "k_phi", "n", "rho")
 
@@ -96,8 +97,7 @@ def test_batched_equals_scalar_and_broadcasts(rng):
         single = solve(jnp.asarray(c))
         # Equal to round-off: XLA's vectorised transcendentals may differ from the
         # scalar ones in the last bit.
-        for a, b in zip(single, batched):
-            np.testing.assert_allclose(np.asarray(a), np.asarray(b)[i], rtol=1e-12, atol=1e-12)
+        assert_case_matches_batch(single, batched, i, rtol=1e-12, atol=1e-12)
     # Arrays of tires x loads x speeds broadcast to the product shape.
     tire = ts.Tire(jnp.array([20.0, 28.0])[:, None, None], 20.0, 60.0, 6.0)
     out = ts.tire_equilibrium(tire, ts.bekker_soil("paper_sand"), jnp.array([1e4, 2e4, 3e4])[:, None], jnp.arange(4.0) * 30)
@@ -127,11 +127,7 @@ def _check_gradients(x):
     assert np.all(np.isfinite(jac))
     base = np.asarray(outputs(jnp.asarray(x)))
     for j, name in enumerate(INPUTS):
-        h = 1e-6 * max(abs(x[j]), 1e-2)
-        xp, xm = x.copy(), x.copy()
-        xp[j] += h
-        xm[j] -= h
-        fd = (np.asarray(outputs(jnp.asarray(xp))) - np.asarray(outputs(jnp.asarray(xm)))) / (2 * h)
+        fd = central_difference(lambda v: outputs(jnp.asarray(v)), x, j, 1e-6 * max(abs(x[j]), 1e-2))
         # Round-off of a central difference is ~eps |f| / h = 2e-10 |f| / |x|; exact zeros
         # (d sinkage / d speed once flattened) and tiny slopes show as that noise.
         floor = 1e-8 * np.abs(base) / max(abs(x[j]), 1e-2)

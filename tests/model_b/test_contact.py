@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 import tiresoil_jax as ts
+from tests.helpers import assert_case_matches_batch, central_difference
 from tiresoil_jax import Status, replace
 from tiresoil_jax.model_b._contact import (
     _contact_kernels_dense,
@@ -123,8 +124,8 @@ def test_batched_equals_scalar():
     batch = rolling_contact(tire, soil, loads, speeds)
     for i in range(3):
         one = rolling_contact(tire, soil, loads[i], speeds[i])
-        for field in ("drag_lb", "sinkage_in", "moment_in_lb", "footprint_length_in"):
-            np.testing.assert_allclose(float(getattr(batch, field)[i]), float(getattr(one, field)), rtol=1e-10)
+        assert_case_matches_batch(one, batch, i, rtol=1e-10, atol=1e-12,
+                                  fields=("drag_lb", "sinkage_in", "moment_in_lb", "footprint_length_in", "status"))
 
 
 def test_gradients_match_finite_differences():
@@ -140,11 +141,7 @@ def test_gradients_match_finite_differences():
     jac = jax.jacfwd(outputs, argnums=(0, 1, 2, 3, 4))(*x0)
     steps = (1e-4, 1e-4, 1e-4, 1.0, 1e-3)
     for k, h in enumerate(steps):
-        plus = list(x0)
-        minus = list(x0)
-        plus[k] = x0[k] + h
-        minus[k] = x0[k] - h
-        fd = (outputs(*plus) - outputs(*minus)) / (2 * h)
+        fd = central_difference(lambda x: outputs(*x), np.asarray(x0, dtype=float), k, h)
         np.testing.assert_allclose(np.asarray(jac[k]), np.asarray(fd), rtol=2e-5, atol=1e-7 * float(jnp.max(jnp.abs(fd))))
     assert all(bool(jnp.all(jnp.isfinite(j))) for j in jac)
 

@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 import tiresoil_jax as ts
+from tests.helpers import central_difference
 from tiresoil_jax._core.units import FT_S_PER_KNOT, G_FT_S2
 
 WEIGHTS = jnp.array([105e3, 120e3, 135e3])
@@ -141,11 +142,7 @@ def test_batched_equals_scalar_and_gradients(ac, sand):
     np.testing.assert_allclose(distance(jnp.asarray(x_b)), batched.distance_ft[1], rtol=1e-12)
     grad = np.asarray(jax.jacfwd(distance)(jnp.asarray(x0)))
     for j, name in enumerate(["gross_weight_lb", "k_phi", "n", "inflation_psi", "altitude_ft"]):
-        h = 1e-5 * abs(x0[j])
-        xp, xm = x0.copy(), x0.copy()
-        xp[j] += h
-        xm[j] -= h
-        fd = (float(distance(jnp.asarray(xp))) - float(distance(jnp.asarray(xm)))) / (2 * h)
+        fd = float(central_difference(lambda x: distance(jnp.asarray(x)), x0, j, 1e-5 * abs(x0[j])))
         assert abs(grad[j] - fd) <= 1e-5 * abs(fd) + 1e-9, (name, grad[j], fd)
 
 

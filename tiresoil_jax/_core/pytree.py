@@ -12,6 +12,7 @@ import dataclasses
 from typing import TypeVar
 
 import jax
+import jax.numpy as jnp
 
 T = TypeVar("T")
 
@@ -50,5 +51,24 @@ def replace(obj: T, **changes) -> T:
     unknown = set(changes) - set(names)
     if unknown:
         raise TypeError(f"{type(obj).__name__} has no field(s) {sorted(unknown)}; fields are {list(names)}")
-    leaves = [changes.get(name, getattr(obj, name)) for name in names]
-    return jax.tree_util.tree_unflatten(jax.tree_util.tree_structure(obj), leaves)
+    # Built field by field (like unflattening, without __init__): a field may be None (left out of
+    # the leaves, e.g. a shared array kept outside a vmap) and be set again here.
+    new = object.__new__(type(obj))
+    for name in names:
+        object.__setattr__(new, name, changes.get(name, getattr(obj, name)))
+    return new
+
+
+def broadcast_batch(batch_fn, *trees):
+    """``batch_fn`` on every case of the broadcast of all leaves of ``trees``, shaped like the broadcast.
+
+    The leaves of ``trees`` (arrays, or pytrees of arrays) are broadcast to one shape S and
+    flattened to one batch axis; ``batch_fn`` gets the trees with 1-D leaves of length prod(S)
+    (so ``jax.vmap(scalar_fn)`` is the usual ``batch_fn``) and returns a pytree whose leaves have
+    that leading axis, and maybe trailing ones. Each is reshaped to S + its trailing shape.
+    """
+    leaves, treedef = jax.tree_util.tree_flatten(trees)
+    shape = jnp.broadcast_shapes(*(jnp.shape(x) for x in leaves))
+    flat = [jnp.broadcast_to(x, shape).reshape(-1) for x in leaves]
+    out = batch_fn(*jax.tree_util.tree_unflatten(treedef, flat))
+    return jax.tree_util.tree_map(lambda v: v.reshape(shape + v.shape[1:]), out)

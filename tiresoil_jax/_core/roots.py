@@ -1,12 +1,24 @@
-"""Small scalar root-finders that vmap, jit and differentiate well.
+"""The solver layer: small root-finders that vmap, jit and differentiate well.
 
-* ``bracketed_newton``: a fixed number of Newton steps kept inside a sign-change
-  bracket (bisection when a step leaves it). No gradient: callers either need
-  none (the breakpoints of a continuous integrand) or wrap it in
-  ``monotone_root``.
+Every solve in the package is built from these pieces:
+
+* ``newton_step``: one safeguarded Newton step inside a sign-change bracket
+  (bisection when the step leaves it); the building block of the next three.
+* ``bracketed_newton``: a fixed number of those steps. No gradient: callers either
+  need none (the breakpoints of a continuous integrand) or attach it by the IFT.
+* ``newton_converged``: the one stopping rule of the scalar Newton iterations.
 * ``monotone_root``: the root of a monotone residual on a bracket, iterated to
-  convergence with a bounded ``while_loop`` and differentiated by the implicit
-  function theorem through ``jax.lax.custom_root`` (never through the steps).
+  ``newton_converged`` with a bounded ``while_loop``, differentiated by the IFT.
+* ``bisect``: a fixed number of bisection steps (for residuals without a cheap
+  derivative, or as a certified start for Newton).
+* ``implicit_root``: gradients of a root found without them, by the implicit
+  function theorem through ``jax.lax.custom_root`` (scalar or N-dimensional). The
+  Model A equilibrium, the gear solve and the Model B contact solve all attach
+  their gradients with it; none is differentiated through its iterations.
+
+The N-dimensional Newton iterations themselves stay with their problems (the
+gear's capacity bounds and per-tire brackets, the contact's line search over
+strip pressures): what they share is the IFT and the dense tangent solve here.
 """
 
 from __future__ import annotations
@@ -17,7 +29,8 @@ import jax
 import jax.numpy as jnp
 
 
-def _newton_step(f_and_df, carry):
+def newton_step(f_and_df, carry):
+    """One bracketed Newton step: carry (x, lo, hi, sign of f(lo)) -> (carry, |step|, f(x))."""
     x, lo, hi, sign_lo = carry
     fx, dfx = f_and_df(x)
     same = jnp.sign(fx) == sign_lo
@@ -44,11 +57,55 @@ def bracketed_newton(f_and_df: Callable, lo, hi, num_steps: int, x0=None):
     carry = (x, lo, hi, sign_lo)
 
     def body(_, c):
-        return _newton_step(f_and_df, c)[0]
+        return newton_step(f_and_df, c)[0]
 
     # Unrolled: a handful of steps; XLA then sees (and its cost analysis counts) every one.
     x, *_ = jax.lax.fori_loop(0, num_steps, body, carry, unroll=True)
     return x
+
+
+def newton_converged(fx, fx_prev, step, *, ftol, xtol):
+    """The stopping rule of a scalar Newton iteration, from the residual ``fx`` where the last step
+    started, the one before (``fx_prev``) and the last step's size: |fx| <= ftol, or a step below
+    xtol, or |fx| < sqrt(ftol) that stopped halving (the round-off floor: quadratic convergence
+    would have gone far below)."""
+    stalled = (jnp.abs(fx) <= jnp.sqrt(ftol)) & (jnp.abs(fx) > 0.5 * jnp.abs(fx_prev))
+    return (jnp.abs(fx) <= ftol) | (step <= xtol) | stalled
+
+
+def implicit_root(residual: Callable, x_star, solve: Callable | None = None):
+    """``x_star``, a root of ``residual`` found without gradients, with IFT gradients attached.
+
+    ``residual`` may close over traced parameters p; then dx/dp = -(dr/dx)^-1 dr/dp,
+    with dr/dx a division for a scalar x and a dense Jacobian solve for a vector x
+    (the systems here have 3 to 40 unknowns). With ``solve``, ``x_star`` is only the
+    start and the root is ``solve(x_star)``; either way the solve is never
+    differentiated (``solve`` may iterate with ``while_loop`` on traced parameters).
+    """
+
+    def tangent_solve(g, y):
+        if jnp.ndim(y) == 0:
+            return y / g(jnp.ones_like(y))
+        jac = jax.vmap(g, out_axes=1)(jnp.eye(y.shape[0], dtype=y.dtype))
+        return jnp.linalg.solve(jac, y)
+
+    run = (lambda f, x0: x0) if solve is None else (lambda f, x0: solve(x0))
+    return jax.lax.custom_root(residual, jax.lax.stop_gradient(x_star), run, tangent_solve)
+
+
+def bisect(is_low: Callable, lo, hi, num_steps: int):
+    """The bracket (lo, hi) after ``num_steps`` bisections; ``is_low(x)`` says the root is above x.
+
+    The bracket shrinks by 2^-num_steps; a monotone residual r gives ``is_low = r(x) < 0``.
+    """
+
+    def body(_, bracket):
+        a, b = bracket
+        m = 0.5 * (a + b)
+        low = is_low(m)
+        return jnp.where(low, m, a), jnp.where(low, b, m)
+
+    return jax.lax.fori_loop(0, num_steps, body, (lo, hi))
 
 
 def monotone_root(residual: Callable, lo, hi, x0, *, xtol, ftol, max_steps: int = 60, sign_lo=None):
@@ -56,9 +113,7 @@ def monotone_root(residual: Callable, lo, hi, x0, *, xtol, ftol, max_steps: int 
 
     ``residual`` may close over traced parameters; gradients of the root with
     respect to them come from the implicit function theorem,
-    dx/dp = -(dr/dp) / (dr/dx). Iteration stops when |residual| <= ftol, the
-    Newton step is below xtol, when |residual| < sqrt(ftol) stops halving (the
-    round-off floor: quadratic convergence would have gone far below), or after
+    dx/dp = -(dr/dp) / (dr/dx). Iteration stops by ``newton_converged`` or after
     max_steps. ``sign_lo``, the sign of residual(lo), saves an evaluation when the
     caller knows it. Returns the root x; the caller checks residual(x) to report
     non-convergence.
@@ -67,20 +122,18 @@ def monotone_root(residual: Callable, lo, hi, x0, *, xtol, ftol, max_steps: int 
     def f_and_df(x):
         return jax.jvp(residual, (x,), (jnp.ones_like(x),))
 
-    def solve(res, x_init):
-        del res
+    def solve(x_init):
         s_lo = jnp.sign(residual(lo)) if sign_lo is None else jnp.asarray(sign_lo, x_init.dtype)
 
         def cond(state):
             _, step, fx, fx_prev, i = state
-            stalled = (jnp.abs(fx) <= jnp.sqrt(ftol)) & (jnp.abs(fx) > 0.5 * jnp.abs(fx_prev))
-            return (i < max_steps) & (jnp.abs(fx) > ftol) & (step > xtol) & ~stalled
+            return (i < max_steps) & ~newton_converged(fx, fx_prev, step, ftol=ftol, xtol=xtol)
 
         def body(state):
             carry, _, fx_prev, _, i = state
             # fx is the residual at the point the step started from, so the loop
             # stops one (cheap, improving) Newton step after |fx| <= ftol.
-            carry, step, fx = _newton_step(f_and_df, carry)
+            carry, step, fx = newton_step(f_and_df, carry)
             return carry, step, fx, fx_prev, i + 1
 
         big = jnp.asarray(jnp.inf, x_init.dtype)
@@ -88,8 +141,4 @@ def monotone_root(residual: Callable, lo, hi, x0, *, xtol, ftol, max_steps: int 
         (x, *_), *_ = jax.lax.while_loop(cond, body, init)
         return x
 
-    def tangent_solve(g, y):
-        return y / g(jnp.ones_like(y))
-
-    x = jax.lax.custom_root(residual, x0, solve, tangent_solve)
-    return x
+    return implicit_root(residual, x0, solve)

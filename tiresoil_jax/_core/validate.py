@@ -1,8 +1,11 @@
 """Input validation: eager errors at the boundary, validity masks inside jit.
 
-One table of rules serves both: ``check_eager`` raises a ``ValueError`` naming
-the field, the offending value (and its index in a batch) and the allowed range;
-``valid_mask`` gives the per-case boolean used to set status codes under jit.
+One table of rules serves both. Each model keeps one table, keyed by field path
+(``"tire.radius_in"``, ``"soil.n"``, ``"load_lb"``), of ``Rule``s: the allowed
+range and the harmless value swapped in for an invalid lane under jit.
+``check_fields`` raises a ``ValueError`` naming the field, the offending value (and
+its index in a batch) and the allowed range; ``fields_ok`` gives the per-case
+boolean used to set status codes under jit and ``substitute`` the safe case.
 """
 
 from __future__ import annotations
@@ -37,6 +40,63 @@ class Range:
 
 POSITIVE = Range(0.0, lower_open=True)
 NON_NEGATIVE = Range(0.0)
+
+
+@dataclasses.dataclass(frozen=True)
+class Rule:
+    """A field's allowed range, and the valid value swapped in for it in an invalid lane under jit
+    (so that no NaN or out-of-range value enters a solver and slows or poisons the batch)."""
+
+    allowed: Range
+    safe: float
+
+
+def _items(name: str, tree):
+    """(field path, leaf) pairs of a parameter pytree (``name.field``) or of a plain array (``name``)."""
+    fields = getattr(tree, "_field_names", None)
+    if fields is None:
+        return [(name, tree)]
+    return [(f"{name}.{f}", getattr(tree, f)) for f in fields if getattr(tree, f) is not None]
+
+
+def floats(name: str, tree):
+    """A parameter pytree with every field as a float array (a TypeError naming ``name.field`` otherwise)."""
+    leaves = [as_float(path, value) for path, value in _items(name, tree)]
+    return jax.tree_util.tree_unflatten(jax.tree_util.tree_structure(tree), leaves)
+
+
+def broadcast_shape_or_raise(**trees) -> tuple[int, ...]:
+    """The broadcast shape of all fields of ``trees``, or a ValueError listing each field's shape."""
+    items = [item for name, tree in trees.items() for item in _items(name, tree)]
+    try:
+        return jnp.broadcast_shapes(*(jnp.shape(v) for _, v in items))
+    except ValueError as err:
+        shapes = ", ".join(f"{path}: {jnp.shape(v)}" for path, v in items)
+        raise ValueError(f"inputs do not broadcast together ({shapes})") from err
+
+
+def check_fields(rules, **trees) -> None:
+    """Eager: a ValueError naming the first field of ``trees`` (by path) outside its rule's range."""
+    for name, tree in trees.items():
+        for path, value in _items(name, tree):
+            check_eager(path, value, rules[path].allowed)
+
+
+def fields_ok(rules, **trees) -> jax.Array:
+    """Jit-safe: True where every field of ``trees`` is inside its rule's range (the broadcast shape)."""
+    return valid_mask((value, rules[path].allowed) for name, tree in trees.items() for path, value in _items(name, tree))
+
+
+def substitute(rules, ok, **trees):
+    """``trees`` (a dict by name) with every field replaced by its rule's safe value where ``ok`` is False."""
+    out = {}
+    for name, tree in trees.items():
+        safe = [jnp.where(ok, value, rules[path].safe) for path, value in _items(name, tree)]
+        if getattr(tree, "_field_names", None) is None:
+            out[name] = safe[0]
+        else:
+            out[name] = jax.tree_util.tree_unflatten(jax.tree_util.tree_structure(tree), safe)
+    return out
 
 
 def is_concrete(*trees) -> bool:

@@ -121,7 +121,7 @@ def load_measurements(source):
             row = int(np.flatnonzero(low.to_numpy())[0])
             allowed = "must be >= 0" if column == "weight" else "must be > 0"
             raise bad(row, column, float(frame[column][row]), allowed)
-    altitude_rule = _OPERATION_RULES["altitude_ft"]  # the ground rolls' own bound (ISA troposphere)
+    altitude_rule = _OPERATION_RULES["altitude_ft"].allowed  # the ground rolls' own bound (ISA troposphere)
     outside = ~altitude_rule.ok(frame["altitude_ft"].to_numpy())
     if outside.any():
         row = int(np.flatnonzero(outside)[0])

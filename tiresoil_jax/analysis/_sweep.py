@@ -34,6 +34,7 @@ import pandas as pd
 
 from .._core.sharding import case_mesh, gather, replicate, split
 from .._version import __version__
+from ..model_a._params import BekkerSoil
 from ..model_a._presets import BEKKER_SOILS, bekker_soil
 from ..model_b._soiltable import gear_tables
 from ..model_b._strength import soil_from_cbr
@@ -314,24 +315,25 @@ def run_chunk(aircraft, operation, model, chunk: pd.DataFrame, *, soil_index=Non
     n_dev = mesh.devices.size
     padded = -(-max(n, padded_size or 0) // n_dev) * n_dev
 
-    def column(values, fill):
-        v = np.asarray(values, dtype=float)
-        return split(np.concatenate([v, np.full(padded - n, fill)]), mesh)
+    def column(values, fill, dtype=float):
+        v = np.asarray(values, dtype=dtype)
+        return split(np.concatenate([v, np.full(padded - n, fill, dtype=dtype)]), mesh)
 
-    inputs = (column(chunk["gross_weight_lb"], 1e5), column(chunk["altitude_ft"], 0.0),
-              column(chunk["speed_kt"], 80.0), column(chunk["inflation_psi"], 60.0), column(np.zeros(n), 0.0))
-    ac_leaves = replicate(tuple(np.asarray(x, dtype=float) for x in jax.tree_util.tree_leaves(aircraft)), mesh)
+    inputs = {"gross_weight_lb": column(chunk["gross_weight_lb"], 1e5), "altitude_ft": column(chunk["altitude_ft"], 0.0),
+              "speed_kt": column(chunk["speed_kt"], 80.0), "inflation_psi": column(chunk["inflation_psi"], 60.0),
+              "slope": column(np.zeros(n), 0.0)}
+    ac = replicate(jax.tree_util.tree_map(lambda x: np.asarray(x, dtype=float), aircraft), mesh)
     if model == "bekker":
         names = chunk["soil"]
         presets = {name: bekker_soil(name) for name in names.unique()}
-        leaves = [names.map({k: float(getattr(v, f)) for k, v in presets.items()}).to_numpy(float)
-                  for f in ("k_c", "k_phi", "n", "density_slug_ft3")]
-        soil_leaves = tuple(column(v, v[0]) for v in leaves)
+        fields = [names.map({k: float(getattr(v, f)) for k, v in presets.items()}).to_numpy(float)
+                  for f in BekkerSoil._field_names]
+        soil = BekkerSoil(*(column(v, v[0]) for v in fields))
         kind, tabs = "bekker", None
     else:
-        soil_leaves = (column(soil_index, 0.0),)
+        soil = column(soil_index, 0, np.int32)  # each case's soil: an index into the tables
         kind, tabs = "table", replicate((tables.nose, tables.main), mesh)
-    out = _ground_roll_batched(ac_leaves, soil_leaves, inputs, tabs, landing=operation == "landing",
+    out = _ground_roll_batched(ac, soil, inputs, tabs, landing=operation == "landing",
                                soil_kind=kind, all_main=True, speed_nodes=SPEED_NODES, lag_steps=LAG_STEPS)
     out = gather(out)
     return {k: getattr(out, k)[:n] for k in OUTPUT_COLUMNS}

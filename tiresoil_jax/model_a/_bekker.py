@@ -18,8 +18,11 @@ import jax.numpy as jnp
 
 from .._core import fastmath as fm
 from .._core.numerics import gauss_legendre
-from .._core.roots import _newton_step, bracketed_newton
+from .._core.pytree import broadcast_batch
+from .._core.roots import bracketed_newton, newton_step
+from .._core.shapes import BatchFloat, BatchInput
 from .._core.units import dynamic_pressure_psi, speed_from_dynamic_pressure_kt
+from ._params import BekkerSoil, Tire
 
 # Quadrature for J(t) = int_t^a (cos u - cos a)^n cos u du. Near u = a the
 # integrand behaves like (a - u)^n, not smooth for non-integer n, so we map
@@ -104,7 +107,7 @@ def _arc_integral(t, a, n, sincos_a=None):
     return jnp.where(nonempty, value, 0.0)
 
 
-def bekker_integral(theta, dtheta, n):
+def bekker_integral(theta: BatchInput, dtheta: BatchInput, n: BatchInput) -> BatchFloat:
     """I(theta, dtheta; n) = int_theta^(theta+dtheta) [cos t - cos(theta+dtheta)]^n cos t dt.
 
     Any real n in [0, 2]; broadcasts over theta, dtheta, n (radians). Smooth in
@@ -202,9 +205,9 @@ def _hybrid_roots(f_and_df, lo, hi, f_lo, f_hi, xtol, finish=True):
     x0 = lo - f_lo * (hi - lo) / denom
     x0 = jnp.where(jnp.isfinite(x0), jnp.clip(x0, lo, hi), 0.5 * (lo + hi))
     carry = (x0, lo, hi, jnp.sign(f_lo))
-    carry = jax.lax.fori_loop(0, _FIXED_STEPS, lambda _, c: _newton_step(f_and_df, c)[0], carry)
+    carry = jax.lax.fori_loop(0, _FIXED_STEPS, lambda _, c: newton_step(f_and_df, c)[0], carry)
     # One more step measures convergence (its size); it also improves the answer.
-    carry, step, _ = _newton_step(f_and_df, carry)
+    carry, step, _ = newton_step(f_and_df, carry)
 
     def cond(state):
         _, step, i = state
@@ -212,7 +215,7 @@ def _hybrid_roots(f_and_df, lo, hi, f_lo, f_hi, xtol, finish=True):
 
     def body(state):
         c, _, i = state
-        c, step, _ = _newton_step(f_and_df, c)
+        c, step, _ = newton_step(f_and_df, c)
         return c, step, i + 1
 
     if not finish:
@@ -330,7 +333,8 @@ def _soil_forces_scalar(r, b, P, k, n, q, theta, dtheta):
     return SoilForces(fx, fz, jnp.maximum(dtheta2, 0.0), jnp.maximum(dtheta1, 0.0), above, mid)
 
 
-def soil_forces(tire, soil, speed_kt, theta, dtheta) -> SoilForces:
+def soil_forces(tire: Tire, soil: BekkerSoil, speed_kt: BatchInput, theta: BatchInput,
+                dtheta: BatchInput) -> SoilForces:
     """General (capped) soil forces, Eqs. 20-23, on a tire in state (theta, dtheta).
 
     F_x = r b int_theta^a min(p, P) sin t dt,
@@ -341,10 +345,8 @@ def soil_forces(tire, soil, speed_kt, theta, dtheta) -> SoilForces:
     """
     r, b, P, k, n = _tire_soil_scalars(tire, soil)
     q = dynamic_pressure_psi(soil.density_slug_ft3, speed_kt)
-    args = jnp.broadcast_arrays(*(jnp.asarray(x, dtype=float) for x in (r, b, P, k, n, q, theta, dtheta)))
-    shape = args[0].shape
-    out = _soil_forces_flat(*(x.reshape(-1) for x in args))
-    return SoilForces(*(x.reshape(shape) for x in out))
+    args = (jnp.asarray(x, dtype=float) for x in (r, b, P, k, n, q, theta, dtheta))
+    return SoilForces(*broadcast_batch(_soil_forces_flat, *args))
 
 
 _soil_forces_flat = jax.jit(jax.vmap(_soil_forces_scalar))
@@ -394,7 +396,7 @@ def _critical_q_scalar(P, k, n, r, theta, dtheta):
     return jnp.where(theta > 0, q_cr, jnp.inf)
 
 
-def critical_speed_kt(tire, soil, theta, dtheta):
+def critical_speed_kt(tire: Tire, soil: BekkerSoil, theta: BatchInput, dtheta: BatchInput) -> BatchFloat:
     """V_cr [kt]: the ground speed at which the whole front arc of state (theta, dtheta) is capped.
 
     Above it the forces are Eqs. 14, 15 (F_x = P b Z0). A tire that is not
@@ -402,9 +404,7 @@ def critical_speed_kt(tire, soil, theta, dtheta):
     pressure q sin^2 t vanishes while the static pressure stays below P.
     """
     r, _b, P, k, n = _tire_soil_scalars(tire, soil)
-    args = jnp.broadcast_arrays(*(jnp.asarray(x, dtype=float) for x in (P, k, n, r, theta, dtheta)))
-    shape = args[0].shape
-    q_cr = _critical_q_flat(*(x.reshape(-1) for x in args)).reshape(shape)
+    q_cr = broadcast_batch(_critical_q_flat, *(jnp.asarray(x, dtype=float) for x in (P, k, n, r, theta, dtheta)))
     rho = jnp.asarray(soil.density_slug_ft3, dtype=float)
     return speed_from_dynamic_pressure_kt(q_cr, rho)
 

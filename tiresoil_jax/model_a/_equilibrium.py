@@ -8,12 +8,26 @@ import jax
 import jax.numpy as jnp
 
 from .._core import fastmath as fm
-from .._core.roots import _newton_step
+from .._core.pytree import broadcast_batch
+from .._core.roots import implicit_root, newton_converged, newton_step
+from .._core.shapes import BatchInput
 from .._core.status import Status, raise_on_status, raises_eagerly, status_code, status_message
 from .._core.units import dynamic_pressure_psi, speed_from_dynamic_pressure_kt
-from .._core.validate import NON_NEGATIVE, POSITIVE, Range, check_eager, is_concrete, valid_mask
+from .._core.validate import (
+    NON_NEGATIVE,
+    POSITIVE,
+    Rule,
+    as_float,
+    broadcast_shape_or_raise,
+    check_eager,
+    check_fields,
+    fields_ok,
+    floats,
+    is_concrete,
+    substitute,
+)
 from ._bekker import _critical_q_scalar, _soil_forces_scalar, arc_from_flat, cos_difference
-from ._params import BekkerSoil, Tire
+from ._params import RULES, BekkerSoil, Tire
 
 
 class TireEquilibrium(NamedTuple):
@@ -42,39 +56,22 @@ class TireEquilibrium(NamedTuple):
         return status_message(self.status)
 
 
-# Allowed ranges, shared by the eager errors and the in-jit status codes.
-_RULES = {
-    "tire.radius_in": POSITIVE,
-    "tire.width_in": POSITIVE,
-    "tire.inflation_psi": POSITIVE,
-    "tire.carcass_psi": NON_NEGATIVE,
-    "tire.max_deflection_in": POSITIVE,
-    "soil.k_c": NON_NEGATIVE,
-    "soil.k_phi": NON_NEGATIVE,
-    "soil.n": Range(0.0, 2.0),
-    "soil.density_slug_ft3": POSITIVE,
-    "load_lb": NON_NEGATIVE,
-    "speed_kt": NON_NEGATIVE,
-}
-_FIELDS = tuple(_RULES)
+# The one table of the equilibrium's inputs (Model A's parameters, the load and the speed), shared by
+# the eager errors and the in-jit status codes; a safe case is substituted for invalid lanes.
+_RULES = {**RULES, "load_lb": Rule(NON_NEGATIVE, 1.0e4), "speed_kt": Rule(NON_NEGATIVE, 0.0)}
 _MAX_NEWTON_STEPS = 30
 _FIXED_NEWTON_STEPS = 6  # every lane; then the stragglers, 1/_STRAGGLER_SHARE of the batch at a time
 _STRAGGLER_SHARE = 16
-# A valid case substituted for invalid ones so that no NaN enters the solver.
-_SAFE = (28.0, 20.0, 60.0, 6.0, 18.0, 0.0, 33.0, 1.0, 3.0, 1.0e4, 0.0)
 
 
-def check_bekker_soil(soil_leaves, widths_in=()) -> None:
-    """Eager ValueErrors for a Bekker soil's fields (k_c, k_phi, n, density), named ``soil.<field>``.
+def check_bekker_soil(soil: BekkerSoil, widths_in=()) -> None:
+    """Eager ValueErrors for a Bekker soil's fields, named ``soil.<field>``.
 
     ``widths_in``: footprint widths the soil will meet; k_phi + k_c / b must be > 0 for each.
     """
-    names = tuple(f for f in _FIELDS if f.startswith("soil."))  # k_c, k_phi, n, density: BekkerSoil's order
-    for name, value in zip(names, soil_leaves, strict=True):
-        check_eager(name, value, _RULES[name])
+    check_fields(_RULES, soil=soil)
     for b in widths_in:
-        check_eager("soil.k_phi + soil.k_c / width_in", soil_leaves[1] + soil_leaves[0] / jnp.asarray(b, float),
-                    POSITIVE)
+        check_eager("soil.k_phi + soil.k_c / width_in", soil.k_phi + soil.k_c / jnp.asarray(b, float), POSITIVE)
 
 
 def _path_state(x, path):
@@ -130,12 +127,13 @@ class _TirePath(NamedTuple):
     ok: jax.Array  #: the inputs are valid (invalid ones were replaced by a safe case)
 
 
-def _tire_path(r, b, p_i, p_c, dmax, k_c, k_phi, n, rho):
-    """Validate one tire + soil (scalars) and precompute its load path."""
-    inputs = (r, b, p_i, p_c, dmax, k_c, k_phi, n, rho)
-    ok = valid_mask(zip(inputs, (_RULES[f] for f in _FIELDS)))
-    ok = ok & (k_phi + k_c / b > 0)
-    r, b, p_i, p_c, dmax, k_c, k_phi, n, rho = (jnp.where(ok, x, safe) for x, safe in zip(inputs, _SAFE))
+def _tire_path(tire: Tire, soil: BekkerSoil):
+    """Validate one tire + soil (scalar fields) and precompute its load path."""
+    ok = fields_ok(_RULES, tire=tire, soil=soil) & (soil.k_phi + soil.k_c / tire.width_in > 0)
+    safe = substitute(_RULES, ok, tire=tire, soil=soil)
+    tire, soil = safe["tire"], safe["soil"]
+    r, b, p_i, p_c, dmax = tire.radius_in, tire.width_in, tire.inflation_psi, tire.carcass_psi, tire.max_deflection_in
+    k_c, k_phi, n, rho = soil.k_c, soil.k_phi, soil.n, soil.density_slug_ft3
     P = p_i + p_c
     k = k_phi + k_c / b
     z0 = jnp.exp(jnp.log(P / k) / n)
@@ -229,8 +227,7 @@ def _newton_done(lane: _Lane, s: _Newton):
     """Converged (|residual| at the log F_z round-off floor, a step below it, or stalled there), or out of steps."""
     eps = jnp.finfo(lane.x0.dtype).eps
     ftol, xtol = 1024 * eps, 64 * eps * (1.0 + jnp.abs(lane.x0))
-    stalled = (jnp.abs(s.fx) <= jnp.sqrt(ftol)) & (jnp.abs(s.fx) > 0.5 * jnp.abs(s.fx_prev))
-    return (jnp.abs(s.fx) <= ftol) | (s.step <= xtol) | stalled | (s.steps >= _MAX_NEWTON_STEPS)
+    return newton_converged(s.fx, s.fx_prev, s.step, ftol=ftol, xtol=xtol) | (s.steps >= _MAX_NEWTON_STEPS)
 
 
 def _newton_iterate(lane: _Lane, s: _Newton):
@@ -239,7 +236,7 @@ def _newton_iterate(lane: _Lane, s: _Newton):
     def f_and_df(x):
         return jax.jvp(lambda y: _residual(lane, y), (x,), (jnp.ones_like(x),))
 
-    carry, step, fx = _newton_step(f_and_df, s.carry)
+    carry, step, fx = newton_step(f_and_df, s.carry)
     new = _Newton(carry, step, fx, s.fx, s.steps + 1)
     done = _newton_done(lane, s)
     return jax.tree_util.tree_map(lambda old, nxt: jnp.where(done, old, nxt), s, new)
@@ -283,19 +280,15 @@ def _solve_lanes(lanes: _Lane):
 
 def _ift_root(lane: _Lane, x_star):
     """x_star (a root found without gradient) with the implicit-function-theorem gradient attached."""
-
-    def tangent_solve(g, y):
-        return y / g(jnp.ones_like(y))
-
-    return jax.lax.custom_root(lambda x: _residual(lane, x), x_star, lambda f, x0: x0, tangent_solve)
+    return implicit_root(lambda x: _residual(lane, x), x_star)
 
 
-def _setup_scalar(r, b, p_i, p_c, dmax, k_c, k_phi, n, rho, load, speed):
+def _setup_scalar(tire: Tire, soil: BekkerSoil, load, speed):
     """Validated inputs of one case and its solve lane."""
-    path = _tire_path(r, b, p_i, p_c, dmax, k_c, k_phi, n, rho)
-    ok = path.ok & valid_mask([(load, _RULES["load_lb"]), (speed, _RULES["speed_kt"])])
-    load = jnp.where(ok, load, _SAFE[9])
-    speed = jnp.where(ok, speed, _SAFE[10])
+    path = _tire_path(tire, soil)
+    ok = path.ok & fields_ok(_RULES, load_lb=load, speed_kt=speed)
+    safe = substitute(_RULES, ok, load_lb=load, speed_kt=speed)
+    load, speed = safe["load_lb"], safe["speed_kt"]
     q = dynamic_pressure_psi(path.rho, speed)
     # Zero load is the untouched state; solve with a tiny positive load instead (log residual).
     eps = jnp.finfo(path.scale.dtype).eps
@@ -350,41 +343,31 @@ def _finish_scalar(lane: _Lane, load, ok, x):
     )
 
 
-def _equilibrium_flat(*flat):
-    """Equilibria of 1-D arrays of the 11 inputs; also returns each lane's Newton step count."""
-    lanes, load, ok = jax.vmap(_setup_scalar)(*flat)
+def _equilibrium_flat(tire: Tire, soil: BekkerSoil, load, speed):
+    """Equilibria of a batch (every leaf 1-D, one length); also returns each lane's Newton step count."""
+    lanes, load, ok = jax.vmap(_setup_scalar)(tire, soil, load, speed)
     x_star, steps = _solve_lanes(jax.lax.stop_gradient(lanes))
     x = jax.vmap(_ift_root)(lanes, jax.lax.stop_gradient(x_star))
     return jax.vmap(_finish_scalar)(lanes, load, ok, x), steps
 
 
 @jax.jit
-def _equilibrium_batched(leaves):
-    shape = jnp.broadcast_shapes(*(x.shape for x in leaves))
-    flat = [jnp.broadcast_to(x, shape).reshape(-1) for x in leaves]
-    out, _ = _equilibrium_flat(*flat)
-    return jax.tree_util.tree_map(lambda x: x.reshape(shape), out)
+def _equilibrium_batched(inputs):
+    return broadcast_batch(lambda *flat: _equilibrium_flat(*flat)[0], *inputs)
 
 
 def _leaves(tire: Tire, soil: BekkerSoil, load_lb, speed_kt):
-    values = (
-        tire.radius_in,
-        tire.width_in,
-        tire.inflation_psi,
-        tire.carcass_psi,
-        tire.max_deflection_in,
-        soil.k_c,
-        soil.k_phi,
-        soil.n,
-        soil.density_slug_ft3,
-        load_lb,
-        speed_kt,
-    )
-    return tuple(jnp.asarray(v, dtype=float) for v in values)
+    """The inputs (tire, soil, load, speed) as float arrays, the pytrees kept as pytrees (a TypeError
+    naming the field for a non-number)."""
+    if not isinstance(tire, Tire):
+        raise TypeError(f"tire must be a Tire, got {type(tire).__name__}")
+    if not isinstance(soil, BekkerSoil):
+        raise TypeError(f"soil must be a BekkerSoil, got {type(soil).__name__}")
+    return (floats("tire", tire), floats("soil", soil), as_float("load_lb", load_lb), as_float("speed_kt", speed_kt))
 
 
 def tire_equilibrium(
-    tire: Tire, soil: BekkerSoil, load_lb, speed_kt, *, on_error: str = "raise"
+    tire: Tire, soil: BekkerSoil, load_lb: BatchInput, speed_kt: BatchInput, *, on_error: str = "raise"
 ) -> TireEquilibrium:
     """Equilibrium of a tire rolling on Bekker soil under a vertical load (Model A).
 
@@ -407,25 +390,20 @@ def tire_equilibrium(
     (implicit-function-theorem gradients through the root-finds).
     """
     raises = raises_eagerly(on_error)
-    leaves = _leaves(tire, soil, load_lb, speed_kt)
-    eager = raises and is_concrete(leaves)
+    inputs = _leaves(tire, soil, load_lb, speed_kt)
+    tire, soil, load_lb, speed_kt = inputs
+    eager = raises and is_concrete(inputs)
     if eager:
-        for name, value in zip(_FIELDS, leaves):
-            check_eager(name, value, _RULES[name])
-        try:
-            shape = jnp.broadcast_shapes(*(x.shape for x in leaves))
-        except ValueError as err:
-            shapes = ", ".join(f"{f}: {x.shape}" for f, x in zip(_FIELDS, leaves))
-            raise ValueError(f"inputs do not broadcast together ({shapes})") from err
-        k = leaves[6] + leaves[5] / leaves[1]
-        check_eager("soil.k_phi + soil.k_c / tire.width_in", k, POSITIVE)
-    result = _equilibrium_batched(leaves)
+        check_fields(_RULES, tire=tire, soil=soil, load_lb=load_lb, speed_kt=speed_kt)
+        shape = broadcast_shape_or_raise(tire=tire, soil=soil, load_lb=load_lb, speed_kt=speed_kt)
+        check_eager("soil.k_phi + soil.k_c / tire.width_in", soil.k_phi + soil.k_c / tire.width_in, POSITIVE)
+    result = _equilibrium_batched(inputs)
     if eager:
 
         def detail(code, idx):
             if code != Status.OVERLOAD:
                 return None
-            load = float(jnp.broadcast_to(leaves[9], shape)[idx])
+            load = float(jnp.broadcast_to(load_lb, shape)[idx])
             return (f"load_lb = {load!r} exceeds the tire's capacity of {float(result.capacity_lb[idx]):.6g} lb "
                     "on this soil at this speed (it bottoms at max_deflection_in or sinks to the axle)")
 

@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+from types import MappingProxyType
 from typing import Any
 
 from .._core.pytree import params_pytree
+from .._core.validate import NON_NEGATIVE, POSITIVE, Range, Rule
 
 ArrayLike = Any
 
@@ -73,3 +75,18 @@ class BekkerSoil:
     def modulus(self, width_in):
         """k = k_phi + k_c / b [lb/in^(n+2)] for a footprint width b [in]."""
         return self.k_phi + self.k_c / width_in
+
+
+#: Every Model A parameter's allowed range and safe substitute, by field path. The safe case is the
+#: paper's 56x20.00-20 main tire on its sand, about 10,000 lb at rest.
+RULES = MappingProxyType({
+    "tire.radius_in": Rule(POSITIVE, 28.0),
+    "tire.width_in": Rule(POSITIVE, 20.0),
+    "tire.inflation_psi": Rule(POSITIVE, 60.0),
+    "tire.carcass_psi": Rule(NON_NEGATIVE, 6.0),
+    "tire.max_deflection_in": Rule(POSITIVE, 18.0),
+    "soil.k_c": Rule(NON_NEGATIVE, 0.0),
+    "soil.k_phi": Rule(NON_NEGATIVE, 33.0),
+    "soil.n": Rule(Range(0.0, 2.0), 1.0),
+    "soil.density_slug_ft3": Rule(POSITIVE, 3.0),
+})

@@ -29,9 +29,22 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .._core.pytree import params_pytree
+from .._core.pytree import broadcast_batch, params_pytree, replace
+from .._core.roots import bisect, implicit_root
+from .._core.shapes import BatchInput
 from .._core.status import Status, raise_on_status, raises_eagerly, status_code
-from .._core.validate import NON_NEGATIVE, POSITIVE, Range, as_float, check_eager, is_concrete, valid_mask
+from .._core.validate import (
+    NON_NEGATIVE,
+    POSITIVE,
+    Range,
+    Rule,
+    as_float,
+    check_fields,
+    fields_ok,
+    floats,
+    is_concrete,
+    substitute,
+)
 from ._layer import (
     IN_S_PER_KNOT,
     ViscoelasticSoil,
@@ -167,13 +180,10 @@ def _rigid_deflection(tire, load):
     sin_t, _ = spring_geometry(tire.radius_in, x)
     drop = tire.radius_in * (1.0 - sin_t)
 
-    def body(_, bracket):
-        lo, hi = bracket
-        mid = 0.5 * (lo + hi)
-        f = jnp.sum(spring_vertical_force(tire.q1_lb_in, tire.q2_lb_in2, sin_t, mid - drop))
-        return jnp.where(f < load, mid, lo), jnp.where(f < load, hi, mid)
+    def is_low(d):
+        return jnp.sum(spring_vertical_force(tire.q1_lb_in, tire.q2_lb_in2, sin_t, d - drop)) < load
 
-    lo, hi = jax.lax.fori_loop(0, 60, body, (jnp.zeros_like(load), 0.5 * tire.width_in + jnp.zeros_like(load)))
+    lo, hi = bisect(is_low, jnp.zeros_like(load), 0.5 * tire.width_in + jnp.zeros_like(load), 60)
     return 0.5 * (lo + hi)
 
 
@@ -224,60 +234,43 @@ def _newton(tire, kernels, load, u0, slope_drag, given_height=False, max_steps=_
     return u, r, i
 
 
-_FIELDS = (
-    "tire.radius_in",
-    "tire.width_in",
-    "tire.q1_lb_in",
-    "tire.q2_lb_in2",
-    "tire.friction",
-    "soil.E_psi",
-    "soil.E2_psi",
-    "soil.E_over_eta2_per_s",
-    "soil.G_psi",
-    "soil.nu",
-    "soil.density_lb_s2_in4",
-    "soil.damping",
-    "soil.thickness_in",
-    "load_lb",
-    "speed_kt",
-)
+# The one table of the contact solve's inputs, by field path: allowed range and the safe case swapped
+# in for an invalid lane (the paper's 32x8.8 tire at 9,300 lb and 30 kt on its CI 120 soil). The
+# third input is the load (rolling_contact) or the axle height (rolling_contact_at_height).
 _RULES = {
-    "tire.radius_in": POSITIVE,
-    "tire.width_in": POSITIVE,
-    "tire.q1_lb_in": POSITIVE,
-    "tire.q2_lb_in2": Range(),
-    "tire.friction": NON_NEGATIVE,
-    "soil.E_psi": POSITIVE,
-    "soil.E2_psi": POSITIVE,
-    "soil.E_over_eta2_per_s": NON_NEGATIVE,
-    "soil.G_psi": POSITIVE,
-    "soil.nu": Range(0.0, 0.5, lower_open=True, upper_open=True),
-    "soil.density_lb_s2_in4": POSITIVE,
-    "soil.damping": NON_NEGATIVE,
-    "soil.thickness_in": Range(1.0, 1e5),
-    "soil.recovery_per_s": NON_NEGATIVE,
-    "load_lb": POSITIVE,
-    "speed_kt": NON_NEGATIVE,
+    "tire.radius_in": Rule(POSITIVE, 23.0),
+    "tire.width_in": Rule(POSITIVE, 16.0),
+    "tire.q1_lb_in": Rule(POSITIVE, 369.5),
+    "tire.q2_lb_in2": Rule(Range(), -38.9),
+    "tire.friction": Rule(NON_NEGATIVE, 0.03),
+    "tire.inflation_psi": Rule(POSITIVE, 100.0),
+    "tire.rated_psi": Rule(POSITIVE, 100.0),
+    "soil.E_psi": Rule(POSITIVE, 1600.0),
+    "soil.E2_psi": Rule(POSITIVE, 1600.0),
+    "soil.E_over_eta2_per_s": Rule(NON_NEGATIVE, 0.7),
+    "soil.G_psi": Rule(POSITIVE, 300.0),
+    "soil.nu": Rule(Range(0.0, 0.5, lower_open=True, upper_open=True), 0.1885),
+    "soil.density_lb_s2_in4": Rule(POSITIVE, 0.000114),
+    "soil.damping": Rule(NON_NEGATIVE, 0.3),
+    "soil.thickness_in": Rule(Range(1.0, 1e5), 200.0),
+    "soil.recovery_per_s": Rule(NON_NEGATIVE, 0.7),
+    "load_lb": Rule(POSITIVE, 9300.0),
+    "axle_height_in": Rule(POSITIVE, 18.0),
+    "speed_kt": Rule(NON_NEGATIVE, 30.0),
 }
-# A harmless case swapped in for invalid ones so they cannot poison the batch.
-_SAFE = (23.0, 16.0, 369.5, -38.9, 0.03, 1600.0, 1600.0, 0.7, 300.0, 0.1885, 0.000114, 0.3, 200.0, 9300.0, 30.0)
 
 
-def _split(leaves):
-    tire_v, soil_v = leaves[:5], leaves[5:13]
-    return tire_v, soil_v, leaves[13], leaves[14]
-
-
-def _contact_scalar(spring_x, leaves, slope_drag: bool, order: int, given_height: bool = False):
-    ok = valid_mask(zip(leaves, (_RULES[f] for f in _FIELDS)))
+def _contact_scalar(spring_x, tire: SpringTire, soil: ViscoelasticSoil, value, speed, slope_drag: bool, order: int,
+                    given_height: bool = False):
+    """One case; ``tire`` without its (shared) strip positions, ``value`` the load or the axle height."""
+    third = "axle_height_in" if given_height else "load_lb"
+    ok = fields_ok(_RULES, tire=tire, soil=soil, **{third: value}, speed_kt=speed)
     if given_height:  # the axle must be below the undeflected radius for the tire to touch
-        ok = ok & (leaves[13] < leaves[0])
-    safe = _SAFE[:13] + ((18.0,) if given_height else (_SAFE[13],)) + _SAFE[14:]
-    leaves = tuple(jnp.where(ok, v, s) for v, s in zip(leaves, safe))
-    (r, b, q1, q2, mu0), soil_v, load, speed = _split(leaves)
-    tire = SpringTire(r, b, q1, q2, spring_x, mu0)
-    kernels = contact_kernels(tire, ViscoelasticSoil(*soil_v), speed, order=order)
-    return _contact_with_kernels(tire, kernels, load, ok, slope_drag, given_height)
+        ok = ok & (value < tire.radius_in)
+    safe = substitute(_RULES, ok, tire=tire, soil=soil, **{third: value}, speed_kt=speed)
+    tire = replace(safe["tire"], spring_x_in=spring_x)
+    kernels = contact_kernels(tire, safe["soil"], safe["speed_kt"], order=order)
+    return _contact_with_kernels(tire, kernels, safe[third], ok, slope_drag, given_height)
 
 
 def _contact_with_kernels(tire, kernels, load, ok, slope_drag: bool, given_height: bool = False,
@@ -289,17 +282,7 @@ def _contact_with_kernels(tire, kernels, load, ok, slope_drag: bool, given_heigh
     u_plain, r_plain, steps = _newton(*jax.tree_util.tree_map(sg, (tire, kernels, load)), u0, slope_drag,
                                       given_height, max_steps, stall_limit)
 
-    def residual(u):
-        return _residual(tire, kernels, load, u, slope_drag, given_height)
-
-    def solve(_f, _x0):
-        return u_plain
-
-    def tangent_solve(g, y):
-        jac = jax.vmap(g, out_axes=1)(jnp.eye(y.shape[0], dtype=y.dtype))
-        return jnp.linalg.solve(jac, y)
-
-    u = jax.lax.custom_root(residual, u0, solve, tangent_solve)
+    u = implicit_root(lambda u: _residual(tire, kernels, load, u, slope_drag, given_height), u_plain)
     x, dx, _lo, _hi = _strip_geometry(tire)
     w, h_axle = u[:-1], u[-1]
     sin_t, p, force, c, z = _strip_state(tire, kernels, w, slope_drag)
@@ -350,24 +333,19 @@ def _contact_with_kernels(tire, kernels, load, ok, slope_drag: bool, given_heigh
     )
 
 
-def _leaves(tire: SpringTire, soil: ViscoelasticSoil, load_lb, speed_kt):
-    values = (
-        tire.radius_in, tire.width_in, tire.q1_lb_in, tire.q2_lb_in2, tire.friction,
-        soil.E_psi, soil.E2_psi, soil.E_over_eta2_per_s, soil.G_psi, soil.nu, soil.density_lb_s2_in4,
-        soil.damping, soil.thickness_in, load_lb, speed_kt,
-    )
-    return tuple(jnp.asarray(v, dtype=float) for v in values)
+def _leaves(tire: SpringTire, soil: ViscoelasticSoil, value, speed_kt, third: str = "load_lb"):
+    """(tire without its strip positions, soil, the third input, speed) as float pytrees."""
+    if not isinstance(tire, SpringTire):
+        raise TypeError(f"tire must be a SpringTire, got {type(tire).__name__}")
+    if not isinstance(soil, ViscoelasticSoil):
+        raise TypeError(f"soil must be a ViscoelasticSoil, got {type(soil).__name__}")
+    return (floats("tire", replace(tire, spring_x_in=None)), floats("soil", soil), as_float(third, value),
+            as_float("speed_kt", speed_kt))
 
 
 def _batched(spring_x, leaves, slope_drag, order, given_height=False):
-    shape = jnp.broadcast_shapes(*(x.shape for x in leaves))
-    flat = [jnp.broadcast_to(x, shape).reshape(-1) for x in leaves]
-    out = jax.vmap(lambda *lv: _contact_scalar(spring_x, lv, slope_drag, order, given_height))(*flat)
-
-    def reshape(v):
-        return v.reshape(shape + v.shape[1:])
-
-    out = jax.tree_util.tree_map(reshape, out)
+    out = broadcast_batch(
+        jax.vmap(lambda *case: _contact_scalar(spring_x, *case, slope_drag, order, given_height)), *leaves)
     return RollingContact(**{**{k: getattr(out, k) for k in out._field_names}, "strip_x_in": spring_x})
 
 
@@ -378,9 +356,7 @@ def check_viscoelastic_soil(soil: ViscoelasticSoil) -> None:
     """Eager ValueErrors naming the first ``soil.<field>`` of a Model B soil outside its range."""
     if not isinstance(soil, ViscoelasticSoil):
         raise TypeError(f"soil must be a ViscoelasticSoil, got {type(soil).__name__}")
-    for field in soil._field_names:
-        name = f"soil.{field}"
-        check_eager(name, as_float(name, getattr(soil, field)), _RULES[name])
+    check_fields(_RULES, soil=floats("soil", soil))
 
 
 def _checked_inputs(tire, soil, value, speed_kt, *, eager: bool, third: str = "load_lb"):
@@ -388,14 +364,14 @@ def _checked_inputs(tire, soil, value, speed_kt, *, eager: bool, third: str = "l
     spring_x = jnp.asarray(tire.spring_x_in, dtype=float)
     if spring_x.ndim != 1 or spring_x.shape[0] < 3:
         raise ValueError(f"tire.spring_x_in must be a 1-D array of >= 3 positions, got shape {spring_x.shape}")
-    leaves = _leaves(tire, soil, value, speed_kt)
+    leaves = _leaves(tire, soil, value, speed_kt, third)
     if eager and is_concrete(leaves, spring_x):
-        for name, v in zip(_FIELDS, leaves):
-            check_eager(third if name == "load_lb" else name, v, _RULES[name])
+        tire_v, soil_v, value_v, speed_v = leaves
+        check_fields(_RULES, tire=tire_v, soil=soil_v, **{third: value_v}, speed_kt=speed_v)
         gaps = np.diff(np.asarray(spring_x))
         if np.any(gaps <= 0) or np.ptp(gaps) > 1e-9 * np.abs(gaps).max():
             raise ValueError("tire.spring_x_in must be increasing and evenly spaced")
-        if np.abs(np.asarray(spring_x)).max() >= np.min(np.asarray(leaves[0])):
+        if np.abs(np.asarray(spring_x)).max() >= np.min(np.asarray(leaves[0].radius_in)):
             raise ValueError(f"tire.spring_x_in reaches |x| = {np.abs(spring_x).max():g} in, not inside the radius")
     return spring_x, leaves
 
@@ -403,8 +379,8 @@ def _checked_inputs(tire, soil, value, speed_kt, *, eager: bool, third: str = "l
 def rolling_contact(
     tire: SpringTire,
     soil: ViscoelasticSoil,
-    load_lb,
-    speed_kt,
+    load_lb: BatchInput,
+    speed_kt: BatchInput,
     *,
     slope_drag: bool = True,
     order: int = 12,
@@ -444,8 +420,8 @@ def rolling_contact(
         shape = np.shape(result.status)
 
         def detail(code, idx):
-            load = float(np.broadcast_to(np.asarray(leaves[13]), shape)[idx])
-            speed = float(np.broadcast_to(np.asarray(leaves[14]), shape)[idx])
+            load = float(np.broadcast_to(np.asarray(leaves[2]), shape)[idx])
+            speed = float(np.broadcast_to(np.asarray(leaves[3]), shape)[idx])
             why = ("the quasi-static soil is too soft to converge" if code == Status.NOT_CONVERGED
                    else "the tire cannot carry this load on this soil")
             return f"no equilibrium for load_lb = {load:g} at speed_kt = {speed:g} ({why})"

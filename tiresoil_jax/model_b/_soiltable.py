@@ -200,8 +200,7 @@ def inflation_nodes(p_min: float, p_max: float, spacing_psi: float = 15.0) -> np
     return np.linspace(p_min, p_max, n)
 
 
-def _build(tire, soil_leaves, speed_ratios, log_loads, inflations, order):
-    soil = ViscoelasticSoil(*soil_leaves)
+def _build(tire, soil: ViscoelasticSoil, speed_ratios, log_loads, inflations, order):
     v_s = soil.shear_wave_speed_kt
     s, l_, p = (jnp.asarray(a) for a in (speed_ratios, log_loads, inflations))
     geometry = replace(tire, spring_x_in=jnp.asarray(tire.spring_x_in, dtype=float))
@@ -226,8 +225,8 @@ def _build(tire, soil_leaves, speed_ratios, log_loads, inflations, order):
 
 
 @functools.partial(jax.jit, static_argnames=("order",))
-def _build_jit(tire, soil_leaves, speed_ratios, log_loads, inflations, order):
-    return _build(tire, soil_leaves, speed_ratios, log_loads, inflations, order)
+def _build_jit(tire, soil, speed_ratios, log_loads, inflations, order):
+    return _build(tire, soil, speed_ratios, log_loads, inflations, order)
 
 
 def force_table(tire: SpringTire, soil: ViscoelasticSoil, *, load_range_lb, inflation_psi,
@@ -250,10 +249,9 @@ def force_table(tire: SpringTire, soil: ViscoelasticSoil, *, load_range_lb, infl
 
 def _table(tire, soil, log_loads, inflations, speed_ratio_nodes=SPEED_RATIO_NODES, order: int = 12) -> ForceTable:
     """``force_table`` on a given grid; the grid arrays may be traced (their shapes fix the table's)."""
-    leaves = tuple(jnp.asarray(v, dtype=float) for v in jax.tree_util.tree_leaves(soil))
-    traced = any(isinstance(v, jax.core.Tracer) for v in (*leaves, log_loads, inflations))
-    fn = _build if traced else _build_jit
-    return fn(tire, leaves, np.asarray(speed_ratio_nodes, dtype=float), log_loads, inflations, order=order)
+    soil = jax.tree_util.tree_map(lambda v: jnp.asarray(v, dtype=float), soil)
+    fn = _build_jit if is_concrete(soil, log_loads, inflations) else _build
+    return fn(tire, soil, np.asarray(speed_ratio_nodes, dtype=float), log_loads, inflations, order=order)
 
 
 @params_pytree

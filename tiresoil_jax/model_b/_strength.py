@@ -33,6 +33,7 @@ import numpy as np
 
 from .._core.numerics import composite_gauss_legendre, gauss_legendre
 from .._core.pytree import replace
+from .._core.roots import bisect
 from .._core.validate import POSITIVE, Range, as_float, check_eager, is_concrete
 from ._contact import check_viscoelastic_soil
 from ._layer import PI_SOIL_STRENGTH, VISCOELASTIC_SOILS, ViscoelasticSoil, _vbar_one
@@ -135,14 +136,8 @@ def _thickness_from_cone_index(soil: ViscoelasticSoil, ci_psi, lo_in=1.0, hi_in=
     f_lo, f_hi = ci_of(lo) - ci_psi, ci_of(hi) - ci_psi
     bracketed = jnp.sign(f_lo) != jnp.sign(f_hi)
 
-    def body(_, state):
-        a, b, fa = state
-        m = 0.5 * (a + b)
-        fm = ci_of(m) - ci_psi
-        same = jnp.sign(fm) == jnp.sign(fa)
-        return jnp.where(same, m, a), jnp.where(same, b, m), jnp.where(same, fm, fa)
-
-    a, b, _ = jax.lax.fori_loop(0, 26, body, (lo, hi, f_lo))  # log-h bracket of 9.2 -> 1.4e-7
+    # the root is above log h where CI(h) - ci_psi has the sign it has at lo
+    a, b = bisect(lambda m: jnp.sign(ci_of(m) - ci_psi) == jnp.sign(f_lo), lo, hi, 26)  # log-h bracket 9.2 -> 1.4e-7
     h = jnp.where(bracketed, jnp.exp(0.5 * (a + b)), jnp.where(jnp.abs(f_lo) < jnp.abs(f_hi), lo_in, hi_in))
     return h, bracketed
 

@@ -25,12 +25,12 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
-from .._core.roots import monotone_root
+from .._core.roots import implicit_root, monotone_root
 from .._core.status import Status, status_code
 from .._core.units import FT_S_PER_KNOT, G_FT_S2, dynamic_pressure_psi
 from ..model_a._bekker import cos_difference
 from ..model_a._equilibrium import _path_forces, _path_state, _tire_path, _TirePath
-from ..model_a._params import BekkerSoil, default_max_deflection_in
+from ..model_a._params import BekkerSoil, Tire, default_max_deflection_in
 from ..model_b._soiltable import table_forces
 from ._aircraft import Aircraft
 from ._atmosphere import SEA_LEVEL_DENSITY_SLUG_FT3
@@ -78,9 +78,7 @@ def _gears(ac: Aircraft, soil: BekkerSoil, inflation_psi, all_main_tires_drag: b
     b = jnp.stack([ac.nose_width_in, ac.main_width_in])
     p_c = ac.carcass_fraction_of_rated * jnp.stack([ac.nose_rated_psi, ac.main_rated_psi])
     p_i = jnp.broadcast_to(inflation_psi, (2,))
-    path = jax.vmap(_tire_path, in_axes=(0, 0, 0, 0, 0, None, None, None, None))(
-        r, b, p_i, p_c, default_max_deflection_in(b), soil.k_c, soil.k_phi, soil.n, soil.density_slug_ft3
-    )
+    path = jax.vmap(_tire_path, in_axes=(0, None))(Tire(r, b, p_i, p_c, default_max_deflection_in(b)), soil)
     return _Gears(path, *_tire_counts(ac, all_main_tires_drag))
 
 
@@ -423,17 +421,7 @@ def _solve(gears, frame, q, wheelbase, h_cg, u0):
     converged = pick(converged_n, converged)
     forces = jax.tree_util.tree_map(pick, f_n, f_end)
 
-    def residual(u):
-        return _residual(gears, frame, q, wheelbase, h_cg, u, unloaded)
-
-    def solve(_, __):
-        return u_plain
-
-    def tangent_solve(g, y):
-        jac = jax.vmap(g, out_axes=1)(jnp.eye(3, dtype=y.dtype))
-        return jnp.linalg.solve(jac, y)
-
-    u = jax.lax.custom_root(residual, u0, solve, tangent_solve)
+    u = implicit_root(lambda u: _residual(gears, frame, q, wheelbase, h_cg, u, unloaded), u_plain)
     return u, unloaded, overloaded, converged, forces
 
 

@@ -21,9 +21,23 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._core.numerics import barycentric_matrix, chebyshev_lobatto, composite_gauss_legendre, lobatto_weights
+from .._core.pytree import broadcast_batch
+from .._core.shapes import BatchInput
 from .._core.status import Status, raise_on_status, raises_eagerly
 from .._core.units import FT_S_PER_KNOT, G_FT_S2
-from .._core.validate import POSITIVE, Range, as_float, check_eager, check_int_option, is_concrete, valid_mask
+from .._core.validate import (
+    POSITIVE,
+    Range,
+    Rule,
+    as_float,
+    check_eager,
+    check_fields,
+    check_int_option,
+    fields_ok,
+    floats,
+    is_concrete,
+    substitute,
+)
 from ..model_a._equilibrium import check_bekker_soil
 from ..model_a._params import BekkerSoil
 from ..model_b._layer import ViscoelasticSoil
@@ -247,64 +261,56 @@ def _landing_scalar(ac, gears, weight, altitude, v_td, slope, speed_nodes, lag_s
     )
 
 
+#: The operating inputs of a ground roll: allowed range and the safe case of an invalid lane. The
+#: speed is the lift-off or touchdown speed.
 _OPERATION_RULES = {
-    "gross_weight_lb": POSITIVE,
-    "altitude_ft": ALTITUDE_RANGE,
-    "speed_kt": POSITIVE,
-    "inflation_psi": POSITIVE,
-    "slope": Range(-0.2, 0.2),
+    "gross_weight_lb": Rule(POSITIVE, 1e5),
+    "altitude_ft": Rule(ALTITUDE_RANGE, 0.0),
+    "speed_kt": Rule(POSITIVE, 80.0),
+    "inflation_psi": Rule(POSITIVE, 60.0),
+    "slope": Rule(Range(-0.2, 0.2), 0.0),
 }
 
 
 @functools.cache
-def _safe_aircraft_leaves():
-    """The bundled C-130E's fields: a valid case substituted for invalid aircraft under jit."""
-    return tuple(float(x) for x in jax.tree_util.tree_leaves(load_aircraft("c130e_reference")))
+def _safe_aircraft():
+    """The bundled C-130E: a valid case substituted for an invalid aircraft under jit."""
+    return jax.tree_util.tree_map(float, load_aircraft("c130e_reference"))
 
 
 @functools.partial(jax.jit, static_argnames=("landing", "soil_kind", "all_main", "speed_nodes", "lag_steps"))
-def _ground_roll_batched(ac_leaves, soil_leaves, inputs, tables=None, *, landing, soil_kind, all_main, speed_nodes,
-                         lag_steps):
+def _ground_roll_batched(aircraft: Aircraft, soil, inputs: dict, tables=None, *, landing, soil_kind, all_main,
+                         speed_nodes, lag_steps):
     """All cases of one ground-roll batch, vmapped (``soil_kind``: "none", "bekker" or "table").
 
-    For "table", ``tables`` = (nose, main) ``ForceTable``s with a leading soil axis K,
-    and ``soil_leaves`` = (soil index per case,) picks each case's soil.
+    ``aircraft`` is an ``Aircraft`` of float arrays and ``inputs`` a dict of the
+    ``_OPERATION_RULES`` names; ``soil`` is None ("none"), a ``BekkerSoil`` ("bekker") or, for
+    "table", an int32 index per case into ``tables`` = (nose, main) ``ForceTable``s with a
+    leading soil axis K. Every leaf broadcasts against every other.
     """
-    leaves = (*ac_leaves, *soil_leaves, *inputs)
-    shape = jnp.broadcast_shapes(*(x.shape for x in leaves))
-    flat = [jnp.broadcast_to(x, shape).reshape(-1) for x in leaves]
-    n_ac, n_soil = len(ac_leaves), len(soil_leaves)
-    ac_def = jax.tree_util.tree_structure(Aircraft(*([0.0] * n_ac)))
-    soil_def = jax.tree_util.tree_structure(BekkerSoil(0.0, 0.0, 0.0, 0.0))
     scalar = _landing_scalar if landing else _takeoff_scalar
+    safe_ac = _safe_aircraft()
 
-    safe_ac = _safe_aircraft_leaves()
-
-    def one(*xs):
-        ac = jax.tree_util.tree_unflatten(ac_def, xs[:n_ac])
-        weight, altitude, speed, inflation, slope = xs[n_ac + n_soil:]
-        ok = valid_mask(zip((weight, altitude, speed, inflation, slope), _OPERATION_RULES.values()))
+    def one(ac, soil, inputs):
+        ok = fields_ok(_OPERATION_RULES, **inputs)
         # An invalid aircraft is swapped for the bundled one so its lane costs no more than any other.
         ac_ok = aircraft_valid_mask(ac)
         ok = ok & ac_ok
-        ac = jax.tree_util.tree_unflatten(ac_def, [jnp.where(ac_ok, x, s) for x, s in zip(xs[:n_ac], safe_ac)])
-        safe = (jnp.where(ok, weight, 1e5), jnp.where(ok, altitude, 0.0), jnp.where(ok, speed, 80.0),
-                jnp.where(ok, inflation, 60.0), jnp.where(ok, slope, 0.0))
+        ac = jax.tree_util.tree_map(lambda x, s: jnp.where(ac_ok, x, s), ac, safe_ac)
+        safe = substitute(_OPERATION_RULES, ok, **inputs)
         if soil_kind == "none":
             gears = None
         elif soil_kind == "bekker":
-            soil = jax.tree_util.tree_unflatten(soil_def, xs[n_ac:n_ac + n_soil])
-            gears = _gears(ac, soil, safe[3], all_main)
+            gears = _gears(ac, soil, safe["inflation_psi"], all_main)
         else:
-            k = xs[n_ac].astype(jnp.int32)
-            nose, main = (jax.tree_util.tree_map(lambda v: v[k], t) for t in tables)
-            infl = jnp.where(ok, inflation, main.inflation_nodes_psi[0])
+            nose, main = (jax.tree_util.tree_map(lambda v: v[soil], t) for t in tables)
+            infl = jnp.where(ok, inputs["inflation_psi"], main.inflation_nodes_psi[0])
             gears = _table_gears(ac, nose, main, infl, all_main)
-        out = scalar(ac, gears, safe[0], safe[1], safe[2], safe[4], speed_nodes, lag_steps)
+        out = scalar(ac, gears, safe["gross_weight_lb"], safe["altitude_ft"], safe["speed_kt"], safe["slope"],
+                     speed_nodes, lag_steps)
         return _masked(out._replace(status=jnp.where(ok, out.status, Status.INVALID_INPUT)))
 
-    out = jax.vmap(one)(*flat)
-    return jax.tree_util.tree_map(lambda x: x.reshape(shape), out)
+    return broadcast_batch(jax.vmap(one), aircraft, soil, inputs)
 
 
 def _ground_roll(landing, aircraft, soil, gross_weight_lb, altitude_ft, speed_kt, inflation_psi, slope,
@@ -318,34 +324,36 @@ def _ground_roll(landing, aircraft, soil, gross_weight_lb, altitude_ft, speed_kt
     speed_nodes = check_int_option("speed_nodes", speed_nodes, 3, MAX_SPEED_NODES)
     lag_steps = check_int_option("lag_steps", lag_steps, 1, MAX_LAG_STEPS)
     speed_name = "touchdown_speed_kt" if landing else "liftoff_speed_kt"
-    names = ("gross_weight_lb", "altitude_ft", speed_name, "inflation_psi", "slope")
-    ac_leaves = tuple(as_float(f"aircraft.{f}", getattr(aircraft, f)) for f in aircraft._field_names)
-    inputs = tuple(as_float(n, x) for n, x in zip(names, (gross_weight_lb, altitude_ft, speed_kt, inflation_psi,
-                                                          slope)))
-    eager = raises and is_concrete(ac_leaves, inputs)
+    given = (gross_weight_lb, altitude_ft, speed_kt, inflation_psi, slope)
+    inputs = {rule: as_float(name, x) for rule, name, x in zip(
+        _OPERATION_RULES, ("gross_weight_lb", "altitude_ft", speed_name, "inflation_psi", "slope"), given)}
+    ac = floats("aircraft", aircraft)
+    eager = raises and is_concrete(ac, inputs)
     if eager:
         check_aircraft(aircraft)
-        for name, value, rule in zip(names, inputs, _OPERATION_RULES.values()):
-            check_eager(name, value, rule)
+        for (rule, value), name in zip(inputs.items(), ("gross_weight_lb", "altitude_ft", speed_name)):
+            check_eager(name, value, _OPERATION_RULES[rule].allowed)  # named as the caller named them
+        check_fields(_OPERATION_RULES, inflation_psi=inputs["inflation_psi"], slope=inputs["slope"])
     tables = None
     if soil is None:
-        kind, soil_leaves = "none", ()
+        kind = "none"
     elif isinstance(soil, BekkerSoil):
-        soil_leaves = tuple(as_float(f"soil.{f}", getattr(soil, f)) for f in soil._field_names)
-        if eager and is_concrete(soil_leaves):
-            check_bekker_soil(soil_leaves, (aircraft.nose_width_in, aircraft.main_width_in))
+        soil = floats("soil", soil)
+        if eager and is_concrete(soil):
+            check_bekker_soil(soil, (aircraft.nose_width_in, aircraft.main_width_in))
         kind = "bekker"
     else:
         if isinstance(soil, ViscoelasticSoil):
-            if not is_concrete(inputs[0], inputs[3]):
+            weights, inflations = inputs["gross_weight_lb"], inputs["inflation_psi"]
+            if not is_concrete(weights, inflations):
                 raise TypeError("with a ViscoelasticSoil the weights and inflations must be concrete (they size "
                                 "the force tables); build them with gear_tables() and pass those instead")
             # gear_tables checks the soil (always: the tables are built from it, whatever on_error says).
-            soil = gear_tables(aircraft, soil, gross_weight_lb=inputs[0], inflation_psi=inputs[3])
-        kind, soil_leaves = "table", (jnp.zeros((), float),)
+            soil = gear_tables(aircraft, soil, gross_weight_lb=weights, inflation_psi=inflations)
         tables = (soil.nose, soil.main)
+        kind, soil = "table", jnp.zeros((), jnp.int32)  # one soil: index 0 of the tables
     out = _ground_roll_batched(
-        ac_leaves, soil_leaves, inputs, tables, landing=landing, soil_kind=kind,
+        ac, soil, inputs, tables, landing=landing, soil_kind=kind,
         all_main=bool(all_main_tires_drag), speed_nodes=speed_nodes, lag_steps=lag_steps,
     )
     if eager and is_concrete(out.status):
@@ -364,8 +372,9 @@ def _detail(code, idx):
     }.get(code)
 
 
-def takeoff_ground_roll(aircraft: Aircraft, soil: BekkerSoil | None, gross_weight_lb, altitude_ft,
-                        liftoff_speed_kt, inflation_psi, *, slope=0.0, all_main_tires_drag=True,
+def takeoff_ground_roll(aircraft: Aircraft, soil: BekkerSoil | ViscoelasticSoil | GearTables | None,
+                        gross_weight_lb: BatchInput, altitude_ft: BatchInput, liftoff_speed_kt: BatchInput,
+                        inflation_psi: BatchInput, *, slope: BatchInput = 0.0, all_main_tires_drag=True,
                         speed_nodes=SPEED_NODES, lag_steps=LAG_STEPS, on_error="raise") -> GroundRoll:
     """Takeoff ground roll from rest to lift-off (Eqs. 24-26), on soil or a hard runway.
 
@@ -388,8 +397,9 @@ def takeoff_ground_roll(aircraft: Aircraft, soil: BekkerSoil | None, gross_weigh
                         slope, all_main_tires_drag, speed_nodes, lag_steps, on_error)
 
 
-def landing_ground_roll(aircraft: Aircraft, soil: BekkerSoil | None, gross_weight_lb, altitude_ft,
-                        touchdown_speed_kt, inflation_psi, *, slope=0.0, all_main_tires_drag=True,
+def landing_ground_roll(aircraft: Aircraft, soil: BekkerSoil | ViscoelasticSoil | GearTables | None,
+                        gross_weight_lb: BatchInput, altitude_ft: BatchInput, touchdown_speed_kt: BatchInput,
+                        inflation_psi: BatchInput, *, slope: BatchInput = 0.0, all_main_tires_drag=True,
                         speed_nodes=SPEED_NODES, lag_steps=LAG_STEPS, on_error="raise") -> GroundRoll:
     """Landing ground roll from touchdown to rest (Eqs. 27/28 with K mu_b braking).
 
