@@ -247,7 +247,7 @@ def _roll(landing: bool, quick: bool) -> dict:
     as_array = lambda t: jax.tree_util.tree_map(lambda x: jnp.asarray(x, dtype=float), t)
     names = ("gross_weight_lb", "altitude_ft", "speed_kt", "inflation_psi", "slope")
     args = (as_array(ac), as_array(sand), {k: jnp.asarray(x) for k, x in zip(names, (w, h, v, p, np.zeros(n_cases)))})
-    kw = {"landing": landing, "soil_kind": "bekker", "all_main": True, "speed_nodes": SPEED_NODES,
+    kw = {"landing": landing, "all_main": True, "speed_nodes": SPEED_NODES,
           "lag_steps": LAG_STEPS}
     out, c_s, r_s, costs = _timed(_ground_roll_batched, args, 3, kw, count_loops=True)
     name = "landing_ground_roll" if landing else "takeoff_ground_roll"

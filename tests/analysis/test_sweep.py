@@ -201,10 +201,18 @@ def test_resume_verifies_every_part_and_input(tmp_path):
     (out / "manifest.json").write_text(json.dumps(manifest))
     assert len(ts.read_sweep(out)) == 20
     pd.testing.assert_frame_equal(ts.sweep(SMALL, out), clean)
-    # parts without a (readable) manifest: the folder is refused
+    # reading a recorded part that no longer matches leaves it out, with a warning naming it
+    part = sorted((out / "cases").glob("part-*.parquet"))[5]
+    part.write_bytes(part.read_bytes()[:100])
+    with pytest.warns(UserWarning, match=f"{part.name}: does not match its manifest record"):
+        assert len(ts.read_sweep(out)) == 20
+    pd.testing.assert_frame_equal(ts.sweep(SMALL, out), clean)
+    # parts without a (readable) manifest: the folder is refused, by the sweep and by the readers
     (out / "manifest.json").write_text("{not json")
     with pytest.raises(ts.SweepOutputError, match="manifest.json is unreadable"):
         ts.sweep(SMALL, out)
+    with pytest.raises(ts.SweepOutputError, match="no readable manifest.json"):
+        ts.read_sweep(out)
     (out / "manifest.json").unlink()
     with pytest.raises(ts.SweepOutputError, match="no manifest.json"):
         ts.sweep(SMALL, out)

@@ -21,6 +21,7 @@ import json
 import math
 import pathlib
 import warnings
+from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -459,13 +460,61 @@ def calibrate(measurements, aircraft: Aircraft | None = None, soil_model: str | 
     Returns a ``CalibrationResult``; warns (``UserWarning``) when a parameter is
     not identifiable from the data.
     """
-    import optax
     import pandas as pd
 
     max_iterations = check_int_option("max_iterations", max_iterations, 0, 100_000)
     memory_size = check_int_option("memory_size", memory_size, 1, 1000)
     check_eager("tolerance", as_float("tolerance", tolerance), Range(0.0, 1.0))
     frame = load_measurements(measurements)
+    soil_model = _resolve_soil_model(frame, soil_model)
+    params, kinds = _checked_params(soil_model, params)
+    soil0 = _checked_initial(soil_model, initial, params, kinds)
+    if soil_model == "bekker":
+        groups = _bekker_groups(frame, aircraft, soil0, params, kinds)
+    else:
+        groups = _table_groups(frame, aircraft, soil0, params, kinds, order)
+    measured_np = frame["ground_roll_ft"].to_numpy()
+    w = frame["weight"].to_numpy()
+    weights = w / w.sum()
+
+    def evaluate(u):
+        """(relative residuals, their Jacobian, loss, its gradient, status) at transformed parameters u."""
+        predicted, jac = np.zeros(len(frame)), np.zeros((len(frame), len(params)))
+        status = np.zeros(len(frame), dtype=int)
+        for idx, fn in groups:
+            d, st, dd = fn(u)
+            predicted[idx], status[idx], jac[idx] = np.asarray(d), np.asarray(st), np.asarray(dd)
+        r = predicted / measured_np - 1.0
+        jac = jac / measured_np[:, None]
+        with np.errstate(invalid="ignore", over="ignore"):  # a trial step may leave the feasible soils
+            return r, jac, float(np.sum(weights * r * r)), 2.0 * (weights * r) @ jac, status
+
+    u0 = np.array([_inverse(k, float(_get(soil0, p))) for p, k in zip(params, kinds)])
+    fit = _minimize(evaluate, u0, max_iterations=max_iterations, tolerance=tolerance, memory_size=memory_size)
+    u_np, r, jac, status = np.asarray(fit.u), fit.residuals, fit.jacobian, fit.status
+    values = {p: float(v) for p, v in _physical(u_np, params, kinds).items()}
+    errors = _uncertainty(r, jac, weights, u_np, params, kinds, values)
+    if not all(errors.identifiable.values()):
+        bad = [p for p, ok in errors.identifiable.items() if not ok]
+        warnings.warn(f"calibrate: {bad} not identifiable from these runs ({'; '.join(errors.reasons)}); their "
+                      "values and standard errors are not to be trusted", stacklevel=2)
+    if errors.correlated:
+        # The data pin down a combination better than the parts: say so, although with small
+        # standard errors (noise-free or plentiful runs) each part is still determined.
+        pairs = "; ".join(f"{a} and {b} at {c:+.4f}" for a, b, c in errors.correlated)
+        warnings.warn(f"calibrate: strongly correlated estimates (|r| > {IDENTIFIABILITY_CORRELATION}): {pairs}; "
+                      "the runs determine their combination better than each one", stacklevel=2)
+    table = frame[list(REQUIRED_COLUMNS) + ["weight"]].copy()
+    table["predicted_ft"] = (r + 1.0) * frame["ground_roll_ft"].to_numpy()
+    table["relative_residual"] = r
+    table["status"] = status
+    return CalibrationResult(values, errors.std_errors, errors.correlation, errors.identifiable, errors.condition,
+                             _fitted_soil(soil0, values), pd.DataFrame(table), fit.history, len(fit.history) - 1,
+                             fit.converged, fit.message, errors.correlated)
+
+
+def _resolve_soil_model(frame, soil_model):
+    """The fit's soil model: the argument, else the measurements' one ``soil_model`` value, else "bekker"."""
     if soil_model is None:
         column = frame["soil_model"].dropna().unique() if "soil_model" in frame.columns else []
         if len(column) > 1:
@@ -480,6 +529,11 @@ def calibrate(measurements, aircraft: Aircraft | None = None, soil_model: str | 
             row = int(np.flatnonzero(other.to_numpy())[0])
             raise MeasurementError(f"measurements: row {row}, column 'soil_model': {frame['soil_model'][row]!r} "
                                    f"differs from the fit's soil_model={soil_model!r}")
+    return soil_model
+
+
+def _checked_params(soil_model, params):
+    """(params, their transforms "log" / "logit..."), each a parameter the soil model has, once."""
     allowed = SOIL_MODELS[soil_model]
     params = _DEFAULT_PARAMS[soil_model] if params is None else tuple(params)
     if not params:
@@ -490,34 +544,34 @@ def calibrate(measurements, aircraft: Aircraft | None = None, soil_model: str | 
                              f"{list(allowed)}")
     if len(set(params)) != len(params):
         raise ValueError(f"params lists a parameter twice: {list(params)}")
-    kinds = tuple(allowed[p] for p in params)
+    return params, tuple(allowed[p] for p in params)
+
+
+def _checked_initial(soil_model, initial, params, kinds):
+    """The starting soil (float arrays), each fitted parameter inside its transform's range."""
     soil0 = _initial_soil(soil_model, initial)
     for p, k in zip(params, kinds):
         value = float(np.asarray(_get(soil0, p)))
         if not _in_range(k, value):
             raise ValueError(f"initial soil: {p} = {value!r} must be inside the fit's range "
                              f"({'> 0' if k == 'log' else f'(0, {_UPPER[k]:g})'})")
-    soil0 = jax.tree_util.tree_map(lambda x: jnp.asarray(x, dtype=float), soil0)
-    if soil_model == "bekker":
-        groups = _bekker_groups(frame, aircraft, soil0, params, kinds)
-    else:
-        groups = _table_groups(frame, aircraft, soil0, params, kinds, order)
-    measured_np = frame["ground_roll_ft"].to_numpy()
-    w = frame["weight"].to_numpy()
-    weights = w / w.sum()
+    return jax.tree_util.tree_map(lambda x: jnp.asarray(x, dtype=float), soil0)
 
-    def evaluate(u):
-        predicted, jac = np.zeros(len(frame)), np.zeros((len(frame), len(params)))
-        status = np.zeros(len(frame), dtype=int)
-        for idx, fn in groups:
-            d, st, dd = fn(u)
-            predicted[idx], status[idx], jac[idx] = np.asarray(d), np.asarray(st), np.asarray(dd)
-        r = predicted / measured_np - 1.0
-        jac = jac / measured_np[:, None]
-        with np.errstate(invalid="ignore", over="ignore"):  # a trial step may leave the feasible soils
-            return r, jac, float(np.sum(weights * r * r)), 2.0 * (weights * r) @ jac, status
 
-    u = np.array([_inverse(k, float(_get(soil0, p))) for p, k in zip(params, kinds)])
+class _Fit(NamedTuple):
+    u: np.ndarray  #: transformed parameters at the end
+    residuals: np.ndarray
+    jacobian: np.ndarray
+    status: np.ndarray
+    history: list  #: loss at the start and after each accepted step
+    converged: bool
+    message: str
+
+
+def _minimize(evaluate, u, *, max_iterations, tolerance, memory_size) -> _Fit:
+    """L-BFGS (optax's preconditioner) with an Armijo backtracking line search on the exact loss."""
+    import optax
+
     r, jac, value, grad, status = evaluate(u)
     history = [value]
     converged, message = False, f"stopped after max_iterations = {max_iterations}"
@@ -559,10 +613,21 @@ def calibrate(measurements, aircraft: Aircraft | None = None, soil_model: str | 
             break
         u, r, jac, value, grad, status = u_try, r_try, jac_try, value_try, grad_try, status_try
         history.append(value)
-    u_np = np.asarray(u)
-    values = {p: float(v) for p, v in _physical(u_np, params, kinds).items()}
+    return _Fit(u, r, jac, status, history, converged, message)
 
-    # Gauss-Newton covariance: cov_u = s^2 (J^T W J)^-1, W = run weights, s^2 = weighted residual variance.
+
+class _Errors(NamedTuple):
+    std_errors: dict
+    correlation: np.ndarray
+    identifiable: dict
+    condition: float
+    correlated: list  #: (p, q, r) pairs with |r| above IDENTIFIABILITY_CORRELATION
+    reasons: list  #: why a parameter is not identifiable, for the warning
+
+
+def _uncertainty(r, jac, weights, u, params, kinds, values) -> _Errors:
+    """Gauss-Newton covariance cov_u = s^2 (J^T W J)^-1 (W = run weights, s^2 = weighted residual variance),
+    mapped to the physical parameters, and the identifiability verdicts."""
     W = weights * len(r)
     jtj = jac.T @ (W[:, None] * jac)
     scale = np.sqrt(np.maximum(np.diag(jtj), 1e-300))
@@ -581,7 +646,7 @@ def calibrate(measurements, aircraft: Aircraft | None = None, soil_model: str | 
         reasons.append(f"condition number of J^T W J = {cond:.3g} (> {IDENTIFIABILITY_CONDITION:g})")
     cov_scaled = np.linalg.pinv(scaled)
     cov_u = s2 * cov_scaled / np.outer(scale, scale)
-    dpdu = np.array([_dforward(k, u_np[i]) for i, k in enumerate(kinds)])
+    dpdu = np.array([_dforward(k, u[i]) for i, k in enumerate(kinds)])
     cov_p = cov_u * np.outer(dpdu, dpdu)
     sd = np.sqrt(np.maximum(np.diag(cov_p), 0.0))
     corr = cov_p / np.outer(np.maximum(sd, 1e-300), np.maximum(sd, 1e-300))
@@ -595,23 +660,13 @@ def calibrate(measurements, aircraft: Aircraft | None = None, soil_model: str | 
     for p in singular:
         identifiable[p] = False
     std_errors = {p: (float(sd[i]) if p not in singular else math.nan) for i, p in enumerate(params)}
-    if not all(identifiable.values()):
-        bad = [p for p, ok in identifiable.items() if not ok]
-        warnings.warn(f"calibrate: {bad} not identifiable from these runs ({'; '.join(reasons)}); their values "
-                      "and standard errors are not to be trusted", stacklevel=2)
-    if correlated:
-        # The data pin down a combination better than the parts: say so, although with small
-        # standard errors (noise-free or plentiful runs) each part is still determined.
-        pairs = "; ".join(f"{a} and {b} at {r:+.4f}" for a, b, r in correlated)
-        warnings.warn(f"calibrate: strongly correlated estimates (|r| > {IDENTIFIABILITY_CORRELATION}): {pairs}; "
-                      "the runs determine their combination better than each one", stacklevel=2)
-    table = frame[list(REQUIRED_COLUMNS) + ["weight"]].copy()
-    table["predicted_ft"] = (r + 1.0) * frame["ground_roll_ft"].to_numpy()
-    table["relative_residual"] = r
-    table["status"] = status
+    return _Errors(std_errors, corr, identifiable, cond, correlated, reasons)
+
+
+def _fitted_soil(soil0, values):
+    """The starting soil with the fitted values (a default rut recovery rate E2 / eta2 follows them)."""
     soil = _soil_with(soil0, {p: jnp.asarray(v) for p, v in values.items()})
-    if isinstance(soil, ViscoelasticSoil) and np.isclose(  # keep the default rut recovery rate E2 / eta2
+    if isinstance(soil, ViscoelasticSoil) and np.isclose(
             float(soil0.recovery_per_s), float(soil0.E_over_eta2_per_s * soil0.E2_psi / soil0.E_psi)):
         soil = replace(soil, recovery_per_s=soil.E_over_eta2_per_s * soil.E2_psi / soil.E_psi)
-    return CalibrationResult(values, std_errors, corr, identifiable, cond, soil, pd.DataFrame(table),
-                             history, len(history) - 1, converged, message, correlated)
+    return soil

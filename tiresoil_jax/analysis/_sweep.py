@@ -329,14 +329,85 @@ def run_chunk(aircraft, operation, model, chunk: pd.DataFrame, *, soil_index=Non
         fields = [names.map({k: float(getattr(v, f)) for k, v in presets.items()}).to_numpy(float)
                   for f in BekkerSoil._field_names]
         soil = BekkerSoil(*(column(v, v[0]) for v in fields))
-        kind, tabs = "bekker", None
+        tabs = None
     else:
         soil = column(soil_index, 0, np.int32)  # each case's soil: an index into the tables
-        kind, tabs = "table", replicate((tables.nose, tables.main), mesh)
+        tabs = replicate((tables.nose, tables.main), mesh)
     out = _ground_roll_batched(ac, soil, inputs, tabs, landing=operation == "landing",
-                               soil_kind=kind, all_main=True, speed_nodes=SPEED_NODES, lag_steps=LAG_STEPS)
+                               all_main=True, speed_nodes=SPEED_NODES, lag_steps=LAG_STEPS)
     out = gather(out)
     return {k: getattr(out, k)[:n] for k in OUTPUT_COLUMNS}
+
+
+def _cbr_tables(aircraft, name, cfg):
+    """Model B force tables of one aircraft on the config's CBR soils; a warning names each gap."""
+    cbr = cfg["soil"]["cbr"]
+    tables = gear_tables(aircraft, [soil_from_cbr(c) for c in cbr], gross_weight_lb=cfg["gross_weight_lb"],
+                         inflation_psi=cfg["inflation_psi"])
+    for note in table_gaps(tables, cbr):
+        warnings.warn(f"sweep: {name}: {note}", stacklevel=3)
+    return tables
+
+
+class _Store:
+    """A sweep's output folder: its manifest (config, hash, the plan, each finished part's checksum)
+    and its parts. Only the writer process (process 0) writes."""
+
+    def __init__(self, out, manifest, writer):
+        self.out, self.manifest, self.writer = out, manifest, writer
+
+    @property
+    def parts(self) -> dict[int, dict]:
+        """The verified finished parts: chunk index -> {rows, bytes, sha256}."""
+        return {int(i): r for i, r in self.manifest["parts"].items()}
+
+    @classmethod
+    def open(cls, out, cfg, inputs, digest, n_cases, plan, writer) -> _Store:
+        """Prepare ``out`` for this sweep, or resume it: a manifest of another sweep, an unreadable one,
+        or parts without one are refused; parts that fail their checksum are dropped (recomputed)."""
+        parts = out / "cases"
+        manifest_path = out / "manifest.json"
+        records = {}
+        if writer:
+            _prepare_out_dir(out)
+        if manifest_path.exists():
+            try:
+                old = json.loads(manifest_path.read_text())
+                old_hash, records = old["config_hash"], {int(k): v for k, v in old.get("parts", {}).items()}
+            except (OSError, ValueError, KeyError, TypeError, AttributeError):
+                raise SweepOutputError(f"--out {out}: manifest.json is unreadable; the folder cannot be "
+                                       "resumed: use another --out folder or delete it") from None
+            if old_hash != digest:
+                raise SweepConfigError(
+                    f"sweep config: {out} holds a different sweep (hash {old_hash} != {digest}: the config, an "
+                    "input file or the toolkit version changed); use another --out directory or delete it")
+        elif list(parts.glob("part-*.parquet")):
+            raise SweepOutputError(f"--out {out}: holds result parts but no manifest.json; they cannot be "
+                                   "verified: use another --out folder or delete it")
+        files = {i: _part_path(out, i) for i in range(len(plan))}
+        records = {i: r for i, r in records.items() if i in files and _part_ok(files[i], r)}
+        manifest = {"config": cfg, "inputs": inputs, "config_hash": digest, "tiresoil_jax_version": __version__,
+                    "cases": n_cases, "columns": [*case_rows(cfg, 0, 0).columns, *OUTPUT_COLUMNS, "version"],
+                    "chunks": [{"chunk": i, "group": list(g), "start": a, "stop": b,
+                                "file": str(files[i].relative_to(out))} for i, (g, a, b) in enumerate(plan)],
+                    "parts": {str(i): r for i, r in sorted(records.items())}}
+        store = cls(out, manifest, writer)
+        store.save()
+        return store
+
+    def save(self):
+        if self.writer:
+            _write_atomic(self.out / "manifest.json", lambda p: p.write_text(json.dumps(self.manifest, indent=1)))
+
+    def write_part(self, i: int, frame: pd.DataFrame):
+        """Chunk ``i``'s cases as its Parquet part, then its record in the manifest (both atomic)."""
+        if not self.writer:
+            return
+        path = _part_path(self.out, i)
+        _write_atomic(path, lambda p: frame.to_parquet(p, engine="pyarrow", index=False))
+        self.manifest["parts"][str(i)] = {"rows": len(frame), "bytes": path.stat().st_size,
+                                          "sha256": _file_sha256(path)}
+        self.save()
 
 
 class _Progress:
@@ -489,42 +560,8 @@ def sweep(config=None, out_dir=None, *, quiet: bool = True, max_chunks: int | No
     n_cases = case_count(cfg)
     plan = _plan(cfg, cfg["run"]["chunk_size"])
     writer = jax.process_index() == 0
-    files, records = {}, {}
-    manifest = None
-    if out_dir is not None:
-        out = pathlib.Path(out_dir)
-        parts = out / "cases"
-        manifest_path = out / "manifest.json"
-        if writer:
-            _prepare_out_dir(out)
-        if manifest_path.exists():
-            try:
-                old = json.loads(manifest_path.read_text())
-                old_hash, records = old["config_hash"], {int(k): v for k, v in old.get("parts", {}).items()}
-            except (OSError, ValueError, KeyError, TypeError, AttributeError):
-                raise SweepOutputError(f"--out {out}: manifest.json is unreadable; the folder cannot be "
-                                       "resumed: use another --out folder or delete it") from None
-            if old_hash != digest:
-                raise SweepConfigError(
-                    f"sweep config: {out} holds a different sweep (hash {old_hash} != {digest}: the config, an "
-                    "input file or the toolkit version changed); use another --out directory or delete it")
-        elif list(parts.glob("part-*.parquet")):
-            raise SweepOutputError(f"--out {out}: holds result parts but no manifest.json; they cannot be "
-                                   "verified: use another --out folder or delete it")
-        manifest = {"config": cfg, "inputs": inputs, "config_hash": digest, "tiresoil_jax_version": __version__,
-                    "cases": n_cases, "columns": [*case_rows(cfg, 0, 0).columns, *OUTPUT_COLUMNS, "version"],
-                    "chunks": [{"chunk": i, "group": list(g), "start": a, "stop": b,
-                                "file": str(_part_path(out, i).relative_to(out))} for i, (g, a, b) in enumerate(plan)],
-                    "parts": {}}
-        files = {i: _part_path(out, i) for i in range(len(plan))}
-        records = {i: r for i, r in records.items() if i in files and _part_ok(files[i], r)}
-        manifest["parts"] = {str(i): r for i, r in sorted(records.items())}
-
-        def save_manifest():
-            if writer:
-                _write_atomic(manifest_path, lambda p: p.write_text(json.dumps(manifest, indent=1)))
-
-        save_manifest()
+    store = None if out_dir is None else _Store.open(pathlib.Path(out_dir), cfg, inputs, digest, n_cases, plan, writer)
+    records = {} if store is None else store.parts
     todo = [i for i in range(len(plan)) if i not in records]
     done_cases = sum(plan[i][2] - plan[i][1] for i in range(len(plan)) if i not in todo)
     progress = _Progress(n_cases, done_cases, quiet)
@@ -544,50 +581,41 @@ def sweep(config=None, out_dir=None, *, quiet: bool = True, max_chunks: int | No
         index = None
         if model == "viscoelastic":
             if ac_name not in tables:
-                tables[ac_name] = gear_tables(aircraft[ac_name], [soil_from_cbr(c) for c in cbr],
-                                              gross_weight_lb=cfg["gross_weight_lb"],
-                                              inflation_psi=cfg["inflation_psi"])
-                for note in table_gaps(tables[ac_name], cbr):
-                    warnings.warn(f"sweep: {ac_name}: {note}", stacklevel=2)
+                tables[ac_name] = _cbr_tables(aircraft[ac_name], ac_name, cfg)
             index = np.searchsorted(np.asarray(cbr), chunk["cbr"].to_numpy())
         cols = run_chunk(aircraft[ac_name], op, model, chunk, soil_index=index, tables=tables.get(ac_name),
                          mesh=mesh, padded_size=padded[plan[i][0]])
         frame = chunk.assign(**cols, version=__version__)
-        if i in files:
-            if writer:
-                _write_atomic(files[i], lambda p, f=frame: f.to_parquet(p, engine="pyarrow", index=False))
-                manifest["parts"][str(i)] = {"rows": len(frame), "bytes": files[i].stat().st_size,
-                                             "sha256": _file_sha256(files[i])}
-                save_manifest()
+        if store is not None:
+            store.write_part(i, frame)
         else:
             results[i] = frame
         progress.update(b - a)
     progress.close()
     if not collect:
         return None
-    if out_dir is not None:
+    if store is not None:
         # Every recorded part was verified at the start of this run or written by it: no second checksum pass.
-        return _read_parts(pathlib.Path(out_dir), {int(i): r for i, r in manifest["parts"].items()}, verify=False)
+        return _read_parts(store.out, store.parts)
     return pd.concat([results[i] for i in sorted(results)], ignore_index=True) if results else case_rows(cfg, 0, 0)
 
 
 def read_sweep(out_dir) -> pd.DataFrame:
     """The verified, finished chunks of a sweep directory as one DataFrame, ordered by case_id.
 
-    Only parts that the manifest records, with matching size and checksum, are read.
+    Only parts that the manifest records, with matching size and checksum, are read; a
+    recorded part that does not match is left out with a warning naming it (a re-run of the
+    sweep recomputes it). A folder without a readable manifest raises ``SweepOutputError``.
     """
-    out = pathlib.Path(out_dir)
-    try:
-        records = json.loads((out / "manifest.json").read_text()).get("parts", {})
-    except (OSError, ValueError):
+    frames = [pd.read_parquet(p, engine="pyarrow") for p in _verified_parts(pathlib.Path(out_dir))]
+    if not frames:
         return pd.DataFrame()
-    return _read_parts(out, {int(i): r for i, r in records.items()}, verify=True)
+    return pd.concat(frames, ignore_index=True).sort_values("case_id", ignore_index=True)
 
 
-def _read_parts(out: pathlib.Path, records: dict, *, verify: bool) -> pd.DataFrame:
-    """The parts of ``records`` (chunk -> manifest record) as one frame; ``verify`` re-checks each first."""
-    paths = {i: _part_path(out, i) for i in sorted(records)}
-    frames = [pd.read_parquet(p, engine="pyarrow") for i, p in paths.items() if not verify or _part_ok(p, records[i])]
+def _read_parts(out: pathlib.Path, records: dict) -> pd.DataFrame:
+    """The parts of ``records`` (chunk -> manifest record, already verified) as one frame."""
+    frames = [pd.read_parquet(_part_path(out, i), engine="pyarrow") for i in sorted(records)]
     if not frames:
         return pd.DataFrame()
     return pd.concat(frames, ignore_index=True).sort_values("case_id", ignore_index=True)
@@ -644,12 +672,20 @@ def summarize_sweep(frame) -> pd.DataFrame:
     return _finish_summary(_outcome_counts(frame), medians)
 
 
-def _verified_parts(out: pathlib.Path):
-    """(path, manifest record) of each finished part that checks out, in chunk order."""
+def _read_manifest(out: pathlib.Path) -> dict:
+    """A finished or running sweep's manifest.json (a SweepOutputError naming the folder if unreadable)."""
     try:
-        records = json.loads((out / "manifest.json").read_text()).get("parts", {})
+        manifest = json.loads((out / "manifest.json").read_text())
     except (OSError, ValueError) as err:
         raise SweepOutputError(f"{out}: no readable manifest.json ({err})") from None
+    if not isinstance(manifest, dict) or not isinstance(manifest.get("parts", {}), dict):
+        raise SweepOutputError(f"{out}: manifest.json is not a sweep manifest")
+    return manifest
+
+
+def _verified_parts(out: pathlib.Path):
+    """The path of each finished part that checks out against its manifest record, in chunk order."""
+    records = _read_manifest(out).get("parts", {})
     for i in sorted(int(k) for k in records):
         path = _part_path(out, i)
         if _part_ok(path, records[str(i)]):
@@ -684,9 +720,9 @@ def _lowest_altitude_slice(out: pathlib.Path) -> pd.DataFrame:
     cols = ["operation", "soil", "gross_weight_lb", "altitude_ft", "inflation_psi", "distance_ft", "status",
             "can_take_off", "marginal"]
     try:
-        alt = min(json.loads((out / "manifest.json").read_text())["config"]["altitude_ft"])
-    except (OSError, ValueError, KeyError, TypeError) as err:
-        raise SweepOutputError(f"{out}: no readable manifest.json ({err})") from None
+        alt = min(_read_manifest(out)["config"]["altitude_ft"])
+    except (KeyError, TypeError, ValueError) as err:
+        raise SweepOutputError(f"{out}: manifest.json has no config altitudes ({err})") from None
     frames = [pd.read_parquet(p, engine="pyarrow", columns=cols, filters=[("altitude_ft", "==", alt)])
               for p in _verified_parts(out)]
     return pd.concat(frames, ignore_index=True) if frames else pd.DataFrame(columns=cols)

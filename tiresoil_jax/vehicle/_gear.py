@@ -65,12 +65,36 @@ def thrust_lbf(ac: Aircraft, speed_kt, density_ratio, reverse=False):
     return ac.n_engines * lapse * per_engine
 
 
+# The surface under the gear is one interface with three implementations: HardRunway, _Gears
+# (Model A on every tire) and _TableGears (Model B force tables). Each has
+# ``step(ac, weight_lb, speed_kt, frame, thrust, u0) -> (GearState, u)``: the split at one speed,
+# warm-started from ``u0`` (x_nose, x_main, N); the ground roll never asks which one it has.
+
+
+class HardRunway(NamedTuple):
+    """No soil: no soil drag, so the moment balance (Eq. 26) is linear in the nose load."""
+
+    def step(self, ac, weight_lb, speed_kt, frame, thrust, u0):
+        nose = -frame.moment0 / ac.wheelbase_ft
+        unloaded = jnp.where(nose < 0, -1, jnp.where(nose > frame.on_wheels, 1, 0)).astype(jnp.int32)
+        u = jnp.stack([jnp.zeros_like(nose), jnp.zeros_like(nose), nose])
+        nose_load = jnp.clip(nose, 0.0, frame.on_wheels)
+        zero = jnp.zeros_like(nose_load)
+        return _gear_state(frame, weight_lb, thrust, nose_load, jnp.stack([zero, zero]), jnp.stack([zero, zero]),
+                           unloaded, Status.OK), u
+
+
 class _Gears(NamedTuple):
-    """Nose and main gear as 2-vectors (index 0 nose, 1 main)."""
+    """Model A on both gears, as 2-vectors (index 0 nose, 1 main)."""
 
     path: _TirePath  #: each leaf shape (2,)
     tires: jax.Array  #: tires sharing the gear's load
     drag_tires: jax.Array  #: tires making soil drag (the paper: all; or rut-following only)
+
+    def step(self, ac, weight_lb, speed_kt, frame, thrust, u0):
+        q = dynamic_pressure_psi(self.path.rho[0], speed_kt)
+        u, unloaded, overloaded, converged, forces = _solve(self, frame, q, ac.wheelbase_ft, ac.cg_height_ft, u0)
+        return _state(self, frame, q, weight_lb, thrust, u, unloaded, overloaded, converged, forces), u
 
 
 def _gears(ac: Aircraft, soil: BekkerSoil, inflation_psi, all_main_tires_drag: bool) -> _Gears:
@@ -445,22 +469,8 @@ def _known_forces_jvp(primals, tangents):
     return forces, d_forces
 
 
-def _state(gears, frame, q, weight_lb, thrust, u, unloaded, overloaded, converged=True, forces=None) -> GearState:
-    """GearState of a solved (or hard-runway) split; ``forces``: the solve's forces at u, if it has them."""
-    nose_load = jnp.clip(u[2], 0.0, frame.on_wheels)
-    if gears is None:
-        zero = jnp.zeros_like(nose_load)
-        drags = sinks = jnp.stack([zero, zero])
-        status = Status.OK
-    else:
-        f = _gear_forces(gears, q, u[:2]) if forces is None else _known_forces(gears, q, u[:2], forces)
-        p = gears.path
-        theta, dtheta = jax.vmap(_path_state)(u[:2], p)
-        drags = gears.drag_tires * f.drag_lb
-        sinks = p.r * cos_difference(theta, theta + dtheta)
-        # The tire equations at the returned state, and the solver's own verdict on the moment balance.
-        converged = _tires_converged(gears, frame, f.vertical_lb, u[2]) & converged
-        status = status_code(jnp.all(p.ok), ~jnp.any(overloaded), converged)
+def _gear_state(frame, weight_lb, thrust, nose_load, drags, sinks, unloaded, status) -> GearState:
+    """GearState from a split: per-gear soil drag and sinkage (2,), and its status (NaN accel if not OK)."""
     accel = (frame.net_force - jnp.sum(drags)) * G_FT_S2 / weight_lb
     accel = jnp.where(status == Status.OK, accel, jnp.nan)
     return GearState(
@@ -479,20 +489,24 @@ def _state(gears, frame, q, weight_lb, thrust, u, unloaded, overloaded, converge
     )
 
 
+def _state(gears, frame, q, weight_lb, thrust, u, unloaded, overloaded, converged=True, forces=None) -> GearState:
+    """GearState of a solved Model A split; ``forces``: the solve's forces at u, if it has them."""
+    nose_load = jnp.clip(u[2], 0.0, frame.on_wheels)
+    f = _gear_forces(gears, q, u[:2]) if forces is None else _known_forces(gears, q, u[:2], forces)
+    p = gears.path
+    theta, dtheta = jax.vmap(_path_state)(u[:2], p)
+    drags = gears.drag_tires * f.drag_lb
+    sinks = p.r * cos_difference(theta, theta + dtheta)
+    # The tire equations at the returned state, and the solver's own verdict on the moment balance.
+    converged = _tires_converged(gears, frame, f.vertical_lb, u[2]) & converged
+    status = status_code(jnp.all(p.ok), ~jnp.any(overloaded), converged)
+    return _gear_state(frame, weight_lb, thrust, nose_load, drags, sinks, unloaded, status)
+
+
 def _gear_step(ac, gears, weight_lb, speed_kt, density_ratio, *, ground_friction, thrust, slope, u0):
-    """(GearState, u) at one speed; ``u0`` is the warm start (e.g. the previous speed's u)."""
+    """(GearState, u) at one speed on the surface ``gears``; ``u0`` is the warm start (e.g. the previous speed's u)."""
     frame = _airframe(ac, weight_lb, speed_kt, density_ratio, ground_friction, thrust, slope)
-    if gears is None:
-        # No soil drag: the moment balance is linear in N.
-        nose = -frame.moment0 / ac.wheelbase_ft
-        unloaded = jnp.where(nose < 0, -1, jnp.where(nose > frame.on_wheels, 1, 0)).astype(jnp.int32)
-        u = jnp.stack([jnp.zeros_like(nose), jnp.zeros_like(nose), nose])
-        return _state(None, frame, None, weight_lb, thrust, u, unloaded, None), u
-    if isinstance(gears, _TableGears):
-        return _table_step(ac, gears, weight_lb, speed_kt, frame, thrust)
-    q = dynamic_pressure_psi(gears.path.rho[0], speed_kt)
-    u, unloaded, overloaded, converged, forces = _solve(gears, frame, q, ac.wheelbase_ft, ac.cg_height_ft, u0)
-    return _state(gears, frame, q, weight_lb, thrust, u, unloaded, overloaded, converged, forces), u
+    return gears.step(ac, weight_lb, speed_kt, frame, thrust, u0)
 
 
 def _cold_start(ac, weight_lb, speed_kt, density_ratio, ground_friction, thrust, slope):
@@ -517,7 +531,7 @@ def gear_equilibrium(
     """
     kw = {"ground_friction": ground_friction, "thrust": thrust, "slope": slope}
     u0 = _cold_start(ac, weight_lb, speed_kt, density_ratio, **kw)
-    gears = None if soil is None else _gears(ac, soil, inflation_psi, all_main_tires_drag)
+    gears = HardRunway() if soil is None else _gears(ac, soil, inflation_psi, all_main_tires_drag)
     state, _ = _gear_step(ac, gears, weight_lb, speed_kt, density_ratio, u0=u0, **kw)
     return state
 
@@ -530,6 +544,10 @@ class _TableGears(NamedTuple):
     tires: jax.Array
     drag_tires: jax.Array
     inflation_psi: jax.Array
+
+    def step(self, ac, weight_lb, speed_kt, frame, thrust, u0):
+        del u0  # one scalar equation in N, bracketed: no warm start needed
+        return _table_step(ac, self, weight_lb, speed_kt, frame, thrust)
 
 
 def _table_gears(ac: Aircraft, nose_table, main_table, inflation_psi, all_main_tires_drag: bool) -> _TableGears:
@@ -572,12 +590,5 @@ def _table_step(ac, gears: _TableGears, weight_lb, speed_kt, frame, thrust):
     converged = (unloaded != 0) | (jnp.abs(residual) <= res_tol * scale)
     yes = jnp.asarray(True)
     status = jnp.where(jnp.all(inside), status_code(yes, yes, converged), Status.OUT_OF_TABLE)
-    accel = (frame.net_force - jnp.sum(drags)) * G_FT_S2 / weight_lb
-    accel = jnp.where(status == Status.OK, accel, jnp.nan)
-    state = GearState(
-        accel_ft_s2=accel, nose_load_lb=nose, main_load_lb=w_on - nose, nose_soil_drag_lb=drags[0],
-        main_soil_drag_lb=drags[1], main_sinkage_in=sink[1], nose_sinkage_in=sink[0], lift_lb=frame.lift,
-        aero_drag_lb=frame.drag, thrust_lb=thrust, nose_unloaded=unloaded < 0,
-        status=jnp.asarray(status, jnp.int32),
-    )
+    state = _gear_state(frame, weight_lb, thrust, nose, drags, sink, unloaded, status)
     return state, jnp.stack([jnp.zeros_like(nose), jnp.zeros_like(nose), nose])

@@ -44,7 +44,7 @@ from ..model_b._layer import ViscoelasticSoil
 from ..model_b._soiltable import GearTables, gear_tables
 from ._aircraft import Aircraft, aircraft_valid_mask, check_aircraft, load_aircraft
 from ._atmosphere import ALTITUDE_RANGE, isa
-from ._gear import _cold_start, _gear_step, _gears, _table_gears, thrust_lbf
+from ._gear import HardRunway, _cold_start, _gear_step, _gears, _table_gears, thrust_lbf
 
 
 @functools.cache
@@ -180,10 +180,56 @@ def _takeoff_scalar(ac, gears, weight, altitude, v_lof, slope, speed_nodes, lag_
     )
 
 
+class _Stage(NamedTuple):
+    """One step of the landing scan: an RK4 stage of a lag phase, or a node of the final phase."""
+
+    h: jax.Array  #: RK4 time step [s] (lag phases)
+    brakes: jax.Array
+    reverse: jax.Array
+    c: jax.Array  #: RK4 stage fraction of the step
+    weight: jax.Array  #: RK4 stage weight
+    last: jax.Array  #: the 4th stage: advance the state
+    final: jax.Array  #: a final-phase node (brakes and reverse), at speed t_node x v_end
+    t_node: jax.Array
+
+
+class _Carry(NamedTuple):
+    v: jax.Array  #: speed at the start of the RK4 step [kt]
+    s: jax.Array  #: distance [ft]
+    kv: jax.Array  #: dV/dt of the last stage [kt/s]
+    ks: jax.Array  #: ds/dt of the last stage [ft/s]
+    dv: jax.Array  #: RK4 increments so far
+    ds: jax.Array
+    u: jax.Array  #: gear solution of the last stage (warm start)
+    u_prev: jax.Array
+    v_prev: jax.Array  #: speeds of the last two stages (extrapolated warm starts)
+    v_prev2: jax.Array
+
+
+def _landing_schedule(ac, lag_steps: int, nodes) -> _Stage:
+    """The scan's stages: lag phases in time, [0, t1) neither, [t1, t2) whichever of brakes and reverse
+    comes first, ``lag_steps`` RK4 steps each; then the final phase at the speed nodes, fastest first."""
+    t_b, t_r = ac.brake_delay_s, ac.reverse_delay_s
+    t1, t2 = jnp.minimum(t_b, t_r), jnp.maximum(t_b, t_r)
+    n, m = lag_steps, len(nodes)
+    h = jnp.concatenate([jnp.full(n, t1 / n), jnp.full(n, (t2 - t1) / n)])
+    brakes = jnp.concatenate([jnp.zeros(n, bool), jnp.full(n, t_b <= t_r)])
+    reverse = jnp.concatenate([jnp.zeros(n, bool), jnp.full(n, t_r < t_b)])
+    reps, tiles = (lambda x: jnp.repeat(x, 4)), (lambda x: jnp.tile(x, 2 * n))
+    lag = _Stage(reps(h), reps(brakes), reps(reverse), tiles(jnp.array([0.0, 0.5, 0.5, 1.0])),
+                 tiles(jnp.array([1.0, 2.0, 2.0, 1.0]) / 6.0), tiles(jnp.arange(4) == 3), jnp.zeros(8 * n, bool),
+                 jnp.zeros(8 * n))
+    final = _Stage(jnp.zeros(m), jnp.zeros(m, bool), jnp.zeros(m, bool), jnp.zeros(m), jnp.zeros(m),
+                   jnp.zeros(m, bool), jnp.ones(m, bool), jnp.asarray(nodes[::-1]))
+    return jax.tree_util.tree_map(lambda x, y: jnp.concatenate([x, y]), lag, final)
+
+
 def _landing_scalar(ac, gears, weight, altitude, v_td, slope, speed_nodes, lag_steps):
     sigma = isa(altitude).density_ratio
     braking = ac.brake_effectiveness * ac.mu_braking
-    t_b, t_r = ac.brake_delay_s, ac.reverse_delay_s
+    t2 = jnp.maximum(ac.brake_delay_s, ac.reverse_delay_s)
+    n = lag_steps
+    nodes, matrix, points, w = speed_rule(speed_nodes)
 
     def accel(v_kt, brakes, reverse, u):
         return _gear_step(
@@ -191,50 +237,33 @@ def _landing_scalar(ac, gears, weight, altitude, v_td, slope, speed_nodes, lag_s
             thrust=jnp.where(reverse, thrust_lbf(ac, v_kt, sigma, reverse=True), 0.0), slope=slope, u0=u,
         )
 
-    # Lag phases in time: [0, t1) neither, [t1, t2) whichever comes first, by RK4
-    # on (V [kt], s [ft]); then the final phase (brakes and reverse) from v_end
-    # down to rest at Chebyshev-Lobatto speeds. All of it is ONE scan over
-    # stages, so that the compiled graph holds one copy of the gear solve.
-    t1, t2 = jnp.minimum(t_b, t_r), jnp.maximum(t_b, t_r)
-    n = lag_steps
-    m = speed_nodes
-    nodes, matrix, points, w = speed_rule(speed_nodes)
-    h = jnp.concatenate([jnp.full(n, t1 / n), jnp.full(n, (t2 - t1) / n)])
-    brakes = jnp.concatenate([jnp.zeros(n, bool), jnp.full(n, t_b <= t_r)])
-    reverse = jnp.concatenate([jnp.zeros(n, bool), jnp.full(n, t_r < t_b)])
-    stage_c = jnp.array([0.0, 0.5, 0.5, 1.0])
-    stage_w = jnp.array([1.0, 2.0, 2.0, 1.0]) / 6.0
-
-    def stage(carry, inputs):
-        v0, s0, kv, ks, dv, ds, u, u_prev, v_prev, v_prev2 = carry
-        h_i, brake_i, rev_i, c, wgt, last, final, t_node = inputs
-        v_end = jnp.maximum(v0, 0.0)
-        v_eval = jnp.where(final, v_end * t_node, jnp.maximum(v0 + c * h_i * kv, 0.0))
+    # Lag phases by RK4 on (V [kt], s [ft]), then the final phase (brakes and reverse) from v_end
+    # down to rest at Chebyshev-Lobatto speeds. All of it is ONE scan over stages, so that the
+    # compiled graph holds one copy of the gear solve.
+    def stage(c: _Carry, x: _Stage):
+        v_end = jnp.maximum(c.v, 0.0)
+        v_eval = jnp.where(x.final, v_end * x.t_node, jnp.maximum(c.v + x.c * x.h * c.kv, 0.0))
         # Final phase: warm start extrapolated linearly from the two previous speeds.
-        dv_prev = v_prev - v_prev2
-        ratio = jnp.where(final & (dv_prev != 0), (v_eval - v_prev) / jnp.where(dv_prev != 0, dv_prev, 1.0), 0.0)
-        guess = u + (u - u_prev) * jnp.clip(ratio, -2.0, 2.0)
-        st, u_new = accel(v_eval, brake_i | final, rev_i | final, guess)
+        dv_prev = c.v_prev - c.v_prev2
+        ratio = jnp.where(x.final & (dv_prev != 0), (v_eval - c.v_prev) / jnp.where(dv_prev != 0, dv_prev, 1.0),
+                          0.0)
+        guess = c.u + (c.u - c.u_prev) * jnp.clip(ratio, -2.0, 2.0)
+        st, u_new = accel(v_eval, x.brakes | x.final, x.reverse | x.final, guess)
         u_new = jnp.where(st.status == Status.OK, u_new, jnp.nan)  # settled after a failure (_speed_sweep)
         kv, ks = st.accel_ft_s2 / FT_S_PER_KNOT, v_eval * FT_S_PER_KNOT
-        dv, ds = dv + wgt * h_i * kv, ds + wgt * h_i * ks
+        dv, ds = c.dv + x.weight * x.h * kv, c.ds + x.weight * x.h * ks
         # After the 4th stage of an RK4 step, advance the state and reset the increments.
-        v0, s0 = jnp.where(last, v0 + dv, v0), jnp.where(last, s0 + ds, s0)
-        dv, ds = jnp.where(last, 0.0, dv), jnp.where(last, 0.0, ds)
+        v0, s0 = jnp.where(x.last, c.v + dv, c.v), jnp.where(x.last, c.s + ds, c.s)
+        dv, ds = jnp.where(x.last, 0.0, dv), jnp.where(x.last, 0.0, ds)
         out = (st.accel_ft_s2, st.main_sinkage_in, st.nose_soil_drag_lb + st.main_soil_drag_lb, st.status)
-        return (v0, s0, kv, ks, dv, ds, u_new, u, v_eval, v_prev), out
+        return _Carry(v0, s0, kv, ks, dv, ds, u_new, c.u, v_eval, c.v_prev), out
 
-    reps = lambda x: jnp.repeat(x, 4)
-    tiles = lambda x: jnp.tile(x, 2 * n)
-    lag = (reps(h), reps(brakes), reps(reverse), tiles(stage_c), tiles(stage_w), tiles(jnp.arange(4) == 3),
-           jnp.zeros(8 * n, bool), jnp.zeros(8 * n))
-    final = (jnp.zeros(m), jnp.zeros(m, bool), jnp.zeros(m, bool), jnp.zeros(m), jnp.zeros(m), jnp.zeros(m, bool),
-             jnp.ones(m, bool), jnp.asarray(nodes[::-1]))
-    inputs = tuple(jnp.concatenate([x, y]) for x, y in zip(lag, final))
+    inputs = _landing_schedule(ac, lag_steps, nodes)
     zero = jnp.zeros_like(v_td)
     u0 = _cold_start(ac, weight, v_td, sigma, ac.mu_rolling, zero, slope)
-    init = (v_td, zero, zero, zero, zero, zero, u0, u0, v_td, v_td)
-    (v, s, *_), (accels, sinks, drags, statuses) = jax.lax.scan(stage, init, inputs)
+    init = _Carry(v_td, zero, zero, zero, zero, zero, u0, u0, v_td, v_td)
+    end, (accels, sinks, drags, statuses) = jax.lax.scan(stage, init, inputs)
+    v, s = end.v, end.s
     stopped_in_lag = v <= 0
     v_end = jnp.maximum(v, 0.0)
     a_nodes = accels[8 * n:][::-1]
@@ -278,15 +307,15 @@ def _safe_aircraft():
     return jax.tree_util.tree_map(float, load_aircraft("c130e_reference"))
 
 
-@functools.partial(jax.jit, static_argnames=("landing", "soil_kind", "all_main", "speed_nodes", "lag_steps"))
-def _ground_roll_batched(aircraft: Aircraft, soil, inputs: dict, tables=None, *, landing, soil_kind, all_main,
-                         speed_nodes, lag_steps):
-    """All cases of one ground-roll batch, vmapped (``soil_kind``: "none", "bekker" or "table").
+@functools.partial(jax.jit, static_argnames=("landing", "all_main", "speed_nodes", "lag_steps"))
+def _ground_roll_batched(aircraft: Aircraft, soil, inputs: dict, tables=None, *, landing, all_main, speed_nodes,
+                         lag_steps):
+    """All cases of one ground-roll batch, vmapped.
 
     ``aircraft`` is an ``Aircraft`` of float arrays and ``inputs`` a dict of the
-    ``_OPERATION_RULES`` names; ``soil`` is None ("none"), a ``BekkerSoil`` ("bekker") or, for
-    "table", an int32 index per case into ``tables`` = (nose, main) ``ForceTable``s with a
-    leading soil axis K. Every leaf broadcasts against every other.
+    ``_OPERATION_RULES`` names. The surface: ``soil`` None (hard runway), a ``BekkerSoil``
+    (Model A) or, with ``tables`` = (nose, main) ``ForceTable``s with a leading soil axis K,
+    an int32 index per case into them (Model B). Every leaf broadcasts against every other.
     """
     scalar = _landing_scalar if landing else _takeoff_scalar
     safe_ac = _safe_aircraft()
@@ -298,9 +327,9 @@ def _ground_roll_batched(aircraft: Aircraft, soil, inputs: dict, tables=None, *,
         ok = ok & ac_ok
         ac = jax.tree_util.tree_map(lambda x, s: jnp.where(ac_ok, x, s), ac, safe_ac)
         safe = substitute(_OPERATION_RULES, ok, **inputs)
-        if soil_kind == "none":
-            gears = None
-        elif soil_kind == "bekker":
+        if tables is None and soil is None:
+            gears = HardRunway()
+        elif tables is None:
             gears = _gears(ac, soil, safe["inflation_psi"], all_main)
         else:
             nose, main = (jax.tree_util.tree_map(lambda v: v[soil], t) for t in tables)
@@ -335,14 +364,11 @@ def _ground_roll(landing, aircraft, soil, gross_weight_lb, altitude_ft, speed_kt
             check_eager(name, value, _OPERATION_RULES[rule].allowed)  # named as the caller named them
         check_fields(_OPERATION_RULES, inflation_psi=inputs["inflation_psi"], slope=inputs["slope"])
     tables = None
-    if soil is None:
-        kind = "none"
-    elif isinstance(soil, BekkerSoil):
+    if isinstance(soil, BekkerSoil):
         soil = floats("soil", soil)
         if eager and is_concrete(soil):
             check_bekker_soil(soil, (aircraft.nose_width_in, aircraft.main_width_in))
-        kind = "bekker"
-    else:
+    elif soil is not None:
         if isinstance(soil, ViscoelasticSoil):
             weights, inflations = inputs["gross_weight_lb"], inputs["inflation_psi"]
             if not is_concrete(weights, inflations):
@@ -351,9 +377,9 @@ def _ground_roll(landing, aircraft, soil, gross_weight_lb, altitude_ft, speed_kt
             # gear_tables checks the soil (always: the tables are built from it, whatever on_error says).
             soil = gear_tables(aircraft, soil, gross_weight_lb=weights, inflation_psi=inflations)
         tables = (soil.nose, soil.main)
-        kind, soil = "table", jnp.zeros((), jnp.int32)  # one soil: index 0 of the tables
+        soil = jnp.zeros((), jnp.int32)  # one soil: index 0 of the tables
     out = _ground_roll_batched(
-        ac, soil, inputs, tables, landing=landing, soil_kind=kind,
+        ac, soil, inputs, tables, landing=landing,
         all_main=bool(all_main_tires_drag), speed_nodes=speed_nodes, lag_steps=lag_steps,
     )
     if eager and is_concrete(out.status):
