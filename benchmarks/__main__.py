@@ -23,11 +23,17 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(prog="python -m benchmarks", description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="short form for CI")
     parser.add_argument("--only", default="", help="comma-separated names: " + ", ".join(suite.BENCHMARKS))
-    parser.add_argument("--json", default=None, help="results file (default benchmarks/results/suite[_quick].json)")
+    parser.add_argument(
+        "--json", default=None, help="results file (default benchmarks/results/suite[_quick].json)"
+    )
     parser.add_argument("--check", default=None, help="reference JSON to compare ratios against")
-    parser.add_argument("--count-flops", action=argparse.BooleanOptionalAction, default=None,
-                        help="count executed FLOPs of loop kernels with real trip counts (default: on in full "
-                        "mode, off with --quick: it interprets each kernel for 20-60 s)")
+    parser.add_argument(
+        "--count-flops",
+        action=argparse.BooleanOptionalAction,
+        default=None,
+        help="count executed FLOPs of loop kernels with real trip counts (default: on in full "
+        "mode, off with --quick: it interprets each kernel for 20-60 s)",
+    )
     args = parser.parse_args(argv)
     suite.COUNT_LOOPS[0] = (not args.quick) if args.count_flops is None else args.count_flops
     names = [n for n in args.only.split(",") if n] or list(suite.BENCHMARKS)
@@ -39,12 +45,19 @@ def main(argv=None) -> int:
     for name in names:
         print(f"running {name} ...", flush=True)
         rows.append(suite.BENCHMARKS[name](args.quick))
-    doc = {"date": time.strftime("%Y-%m-%d"), "mode": "quick" if args.quick else "full",
-           "machine": suite.machine(), "wall_s": time.perf_counter() - t0, "results": rows}
+    doc = {
+        "date": time.strftime("%Y-%m-%d"),
+        "mode": "quick" if args.quick else "full",
+        "machine": suite.machine(),
+        "wall_s": time.perf_counter() - t0,
+        "results": rows,
+    }
     print(suite.table(rows))
     m = doc["machine"]
-    print(f"{m['cpu']}, {m['cores']} cores, JAX {m['jax']} ({m['backend']}, {m['dtype']}); "
-          f"estimated peak {m['peak_fp64_flops_estimate'] or 0:.3g} FLOP/s; wall {doc['wall_s']:.0f} s")
+    print(
+        f"{m['cpu']}, {m['cores']} cores, JAX {m['jax']} ({m['backend']}, {m['dtype']}); "
+        f"estimated peak {m['peak_fp64_flops_estimate'] or 0:.3g} FLOP/s; wall {doc['wall_s']:.0f} s"
+    )
     out = pathlib.Path(args.json or f"benchmarks/results/suite{'_quick' if args.quick else ''}.json")
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps(doc, indent=2, default=float))

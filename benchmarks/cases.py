@@ -32,5 +32,3 @@ def run_jax(cases: np.ndarray):
     tire = ts.Tire(x[:, 2], x[:, 3], x[:, 4], x[:, 5])
     soil = ts.BekkerSoil(x[:, 6], x[:, 7], x[:, 8], x[:, 9])
     return ts.tire_equilibrium(tire, soil, x[:, 0], x[:, 1], on_error="status")
-
-

@@ -69,11 +69,15 @@ def roll_report(r64: dict, r32: dict) -> dict:
         s32 = np.concatenate([r32[k.replace("distance", "status")].ravel() for k in keys])
         both = (s64 == 0) & (s32 == 0) & np.isfinite(d64) & np.isfinite(d32)
         rel = np.abs(d32[both] - d64[both]) / d64[both]
-        report[op] = {"cases": int(d64.size), "ok_float64": int((s64 == 0).sum()), "ok_float32": int((s32 == 0).sum()),
-                      "status_differs": int((s64 != s32).sum()),
-                      "float32_not_converged": int((s32 == 3).sum()),
-                      "distance_rel_err_median": float(np.median(rel)) if rel.size else None,
-                      "distance_rel_err_max": float(rel.max()) if rel.size else None}
+        report[op] = {
+            "cases": int(d64.size),
+            "ok_float64": int((s64 == 0).sum()),
+            "ok_float32": int((s32 == 0).sum()),
+            "status_differs": int((s64 != s32).sum()),
+            "float32_not_converged": int((s32 == 3).sum()),
+            "distance_rel_err_median": float(np.median(rel)) if rel.size else None,
+            "distance_rel_err_max": float(rel.max()) if rel.size else None,
+        }
     return report
 
 

@@ -35,23 +35,99 @@ import jax.extend as jex
 import numpy as np
 
 _ELEMENTWISE = {
-    "add", "sub", "mul", "div", "neg", "max", "min", "abs", "sign", "rem", "square", "add_any", "select_n",
-    "eq", "ne", "lt", "le", "gt", "ge", "and", "or", "not", "xor", "is_finite", "clamp", "floor", "ceil", "round",
-    "nextafter", "integer_pow", "real", "imag", "conj", "exp2", "copysign",
+    "add",
+    "sub",
+    "mul",
+    "div",
+    "neg",
+    "max",
+    "min",
+    "abs",
+    "sign",
+    "rem",
+    "square",
+    "add_any",
+    "select_n",
+    "eq",
+    "ne",
+    "lt",
+    "le",
+    "gt",
+    "ge",
+    "and",
+    "or",
+    "not",
+    "xor",
+    "is_finite",
+    "clamp",
+    "floor",
+    "ceil",
+    "round",
+    "nextafter",
+    "integer_pow",
+    "real",
+    "imag",
+    "conj",
+    "exp2",
+    "copysign",
 }
 _TRANSCENDENTAL = {
-    "exp", "log", "log1p", "expm1", "sin", "cos", "tan", "tanh", "asin", "acos", "atan", "atan2", "sinh", "cosh",
-    "asinh", "acosh", "atanh", "logistic", "pow", "sqrt", "rsqrt", "cbrt", "erf", "erfc", "erf_inv", "lgamma",
+    "exp",
+    "log",
+    "log1p",
+    "expm1",
+    "sin",
+    "cos",
+    "tan",
+    "tanh",
+    "asin",
+    "acos",
+    "atan",
+    "atan2",
+    "sinh",
+    "cosh",
+    "asinh",
+    "acosh",
+    "atanh",
+    "logistic",
+    "pow",
+    "sqrt",
+    "rsqrt",
+    "cbrt",
+    "erf",
+    "erfc",
+    "erf_inv",
+    "lgamma",
     "digamma",
 }
 _REDUCTION = {
-    "reduce_sum", "reduce_max", "reduce_min", "reduce_prod", "reduce_and", "reduce_or", "argmax", "argmin",
-    "cumsum", "cumprod", "cummax", "cummin", "cumlogsumexp",
+    "reduce_sum",
+    "reduce_max",
+    "reduce_min",
+    "reduce_prod",
+    "reduce_and",
+    "reduce_or",
+    "argmax",
+    "argmin",
+    "cumsum",
+    "cumprod",
+    "cummax",
+    "cummin",
+    "cumlogsumexp",
 }
 _LOOPS = {"while", "scan", "cond"}
 #: Call-like primitives: their inner jaxpr is the computation.
-_CALLS = {"jit", "pjit", "closed_call", "core_call", "remat", "checkpoint", "custom_jvp_call", "custom_vjp_call",
-          "custom_vjp_call_jaxpr"}
+_CALLS = {
+    "jit",
+    "pjit",
+    "closed_call",
+    "core_call",
+    "remat",
+    "checkpoint",
+    "custom_jvp_call",
+    "custom_vjp_call",
+    "custom_vjp_call_jaxpr",
+}
 _COMPILED = {}
 
 
@@ -72,8 +148,11 @@ class Counts:
         self.while_trips = 0
 
     def as_dict(self) -> dict:
-        return {"executed_flops": self.flops, "executed_transcendentals": self.transcendentals,
-                "while_trips": self.while_trips}
+        return {
+            "executed_flops": self.flops,
+            "executed_transcendentals": self.transcendentals,
+            "while_trips": self.while_trips,
+        }
 
 
 def _size(aval) -> int:
@@ -168,7 +247,7 @@ def _eval_eqn(eqn, invals, counts: Counts):
     p = eqn.params
     if name == "while":
         nc, nb = p["cond_nconsts"], p["body_nconsts"]
-        cconsts, bconsts, carry = invals[:nc], invals[nc:nc + nb], list(invals[nc + nb:])
+        cconsts, bconsts, carry = invals[:nc], invals[nc : nc + nb], list(invals[nc + nb :])
         nested = _has_loops(p["body_jaxpr"].jaxpr)
         body = None if nested else _compiled(p["body_jaxpr"])
         while True:
@@ -191,7 +270,11 @@ def _eval_eqn(eqn, invals, counts: Counts):
         return eqn.primitive.bind(*invals, **p)
     if name == "scan":
         n_consts, n_carry, length = p["num_consts"], p["num_carry"], p["length"]
-        consts, carry, xs = invals[:n_consts], list(invals[n_consts:n_consts + n_carry]), invals[n_consts + n_carry:]
+        consts, carry, xs = (
+            invals[:n_consts],
+            list(invals[n_consts : n_consts + n_carry]),
+            invals[n_consts + n_carry :],
+        )
         ys = []
         steps = range(length - 1, -1, -1) if p["reverse"] else range(length)
         for i in steps:
@@ -216,7 +299,7 @@ def _eval_eqn(eqn, invals, counts: Counts):
     if name == "custom_linear_solve" and _has_loops(p["jaxprs"].solve.jaxpr):
         lengths = p["const_lengths"]  # the primal is the solve jaxpr applied to b
         start = lengths.matvec + lengths.vecmat
-        return _run(p["jaxprs"].solve, invals[start:start + lengths.solve] + invals[sum(lengths):], counts)
+        return _run(p["jaxprs"].solve, invals[start : start + lengths.solve] + invals[sum(lengths) :], counts)
     _count(eqn, counts)
     out = eqn.primitive.bind(*invals, **p)
     return out if eqn.primitive.multiple_results else [out]

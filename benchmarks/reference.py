@@ -27,6 +27,7 @@ def bekker_integral(theta, dtheta, n):
     a = theta + dtheta
     if dtheta <= 0:
         return 0.0
+
     # Substitute s = a - t: (cos t - cos a)^n = s^n * smooth; QUADPACK's algebraic weight handles it.
     def smooth(s):
         if s == 0.0:

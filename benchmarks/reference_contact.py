@@ -33,7 +33,14 @@ def _compliance(soil, v, beta):
     k, r = b + cs, a - nn
 
     def w(lam):
-        return np.stack([1j * k * lam, r - cs * lam**2, 1j * cs * (r + b * lam**2), lam * (a * r - b * k - a * cs * lam**2)])
+        return np.stack(
+            [
+                1j * k * lam,
+                r - cs * lam**2,
+                1j * cs * (r + b * lam**2),
+                lam * (a * r - b * k - a * cs * lam**2),
+            ]
+        )
 
     ls, l3 = l1 + l2, l1 * l1 + l1 * l2 + l2 * l2
     dwp = np.stack([1j * k, -cs * ls, 1j * cs * b * ls, (a * r - b * k) - a * cs * l3])
@@ -72,7 +79,11 @@ def kernels(soil, speed_kt, x):
     tail = _compliance(soil, v, np.array([BETA_CUTOFF_PER_IN]))[0] * BETA_CUTOFF_PER_IN
     n, dx = x.size, x[1] - x[0]
     m = np.arange(-(n - 1), n) * dx
-    ph = np.exp(1j * nodes[:, None] * m[None, :]) * (2 * np.sin(nodes * dx / 2) / nodes)[:, None] * weights[:, None]
+    ph = (
+        np.exp(1j * nodes[:, None] * m[None, :])
+        * (2 * np.sin(nodes * dx / 2) / nodes)[:, None]
+        * weights[:, None]
+    )
     tails = (_tail_j(m + dx / 2) - _tail_j(m - dx / 2)) / 1j
     el = [-np.real(vb[:, i] @ ph + tail[i] * tails) / np.pi for i in range(2)]
     half = np.concatenate([m - dx / 2, [m[-1] + dx / 2]])
@@ -85,7 +96,13 @@ def kernels(soil, speed_kt, x):
 def contact(tire, soil, load, speed_kt):
     """Drag [lb] and axle height [in] of one case (dicts of floats; x is a numpy array)."""
     x = np.asarray(tire["spring_x_in"], dtype=float)
-    rr, b0, q1, q2, mu0 = tire["radius_in"], tire["width_in"], tire["q1_lb_in"], tire["q2_lb_in2"], tire["friction"]
+    rr, b0, q1, q2, mu0 = (
+        tire["radius_in"],
+        tire["width_in"],
+        tire["q1_lb_in"],
+        tire["q2_lb_in2"],
+        tire["friction"],
+    )
     dx = x[1] - x[0]
     sin_t = np.sqrt(1 - (x / rr) ** 2)
     geo = x / (rr * sin_t)

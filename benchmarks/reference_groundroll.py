@@ -36,32 +36,54 @@ def acceleration(ac: dict, soil: dict, weight, v_kt, sigma, p_i, mu=None, thrust
     lift, drag = q * s * ac["cl_ground"], q * s * ac["cd_ground"]
     m0 = q * s * ac["mean_chord_ft"] * ac["cm_ground"]
     if thrust is None:
-        thrust = ac["n_engines"] * sigma ** ac["thrust_density_exponent"] * (
-            ac["thrust_static_lbf"] + ac["thrust_per_kt_lbf"] * v_kt + ac["thrust_per_kt2_lbf"] * v_kt**2)
+        thrust = (
+            ac["n_engines"]
+            * sigma ** ac["thrust_density_exponent"]
+            * (ac["thrust_static_lbf"] + ac["thrust_per_kt_lbf"] * v_kt + ac["thrust_per_kt2_lbf"] * v_kt**2)
+        )
     w_on = max(weight - lift, 0.0)
     friction = (ac["mu_rolling"] if mu is None else mu) * w_on
     p_c = ac["carcass_fraction_of_rated"]
 
     def tire_drag(gear, load):
         r, b = ac[f"{gear}_radius_in"], ac[f"{gear}_width_in"]
-        eq = ref.equilibrium(r, b, p_i, p_c * ac[f"{gear}_rated_psi"], soil["k_c"], soil["k_phi"], soil["n"],
-                             soil["density_slug_ft3"], load, v_kt)
+        eq = ref.equilibrium(
+            r,
+            b,
+            p_i,
+            p_c * ac[f"{gear}_rated_psi"],
+            soil["k_c"],
+            soil["k_phi"],
+            soil["n"],
+            soil["density_slug_ft3"],
+            load,
+            v_kt,
+        )
         if eq is None:
             raise OverflowError("tire overloaded")
         return eq["drag_lb"]
 
     def soil_drag(nose):
-        return (ac["nose_tires"] * tire_drag("nose", nose / ac["nose_tires"])
-                + ac["main_tires"] * tire_drag("main", (w_on - nose) / ac["main_tires"]))
+        return ac["nose_tires"] * tire_drag("nose", nose / ac["nose_tires"]) + ac["main_tires"] * tire_drag(
+            "main", (w_on - nose) / ac["main_tires"]
+        )
 
     def moment(nose):
         d_plus_ma = thrust - friction - soil_drag(nose)
-        return (ac["wheelbase_ft"] * nose - ac["cg_ahead_of_main_ft"] * w_on - ac["thrust_line_height_ft"] * thrust
-                + ac["cg_height_ft"] * d_plus_ma + m0)
+        return (
+            ac["wheelbase_ft"] * nose
+            - ac["cg_ahead_of_main_ft"] * w_on
+            - ac["thrust_line_height_ft"] * thrust
+            + ac["cg_height_ft"] * d_plus_ma
+            + m0
+        )
 
     try:
         # Bracket around the hard-runway split (soil drag only shifts it by h_cg x drag / wheelbase).
-        nose_hard = -(moment(0.0) - ac["wheelbase_ft"] * 0.0 + ac["cg_height_ft"] * soil_drag(0.0)) / ac["wheelbase_ft"]
+        nose_hard = (
+            -(moment(0.0) - ac["wheelbase_ft"] * 0.0 + ac["cg_height_ft"] * soil_drag(0.0))
+            / ac["wheelbase_ft"]
+        )
         lo, hi = 0.5 * nose_hard, min(2.0 * nose_hard, 0.999 * w_on)
         nose = brentq(moment, lo, hi, xtol=1e-9 * weight, rtol=1e-14)
         return (thrust - drag - friction - soil_drag(nose)) * G / weight

@@ -57,8 +57,12 @@ def machine() -> dict:
     lanes = 8 if "avx512f" in flags.split() else 4 if "avx2" in flags.split() else 2
     peak = cores * (mhz or 0.0) * 1e6 * 2 * lanes * 2 if mhz else None
     return {
-        "cpu": model, "cores": cores, "cpu_mhz": mhz, "peak_fp64_flops_estimate": peak,
-        "jax": jax.__version__, "backend": jax.default_backend(),
+        "cpu": model,
+        "cores": cores,
+        "cpu_mhz": mhz,
+        "peak_fp64_flops_estimate": peak,
+        "jax": jax.__version__,
+        "backend": jax.default_backend(),
         "devices": [str(d) for d in jax.devices()],
         "dtype": "float64" if jax.config.jax_enable_x64 else "float32",
     }
@@ -71,8 +75,11 @@ def _costs(compiled) -> dict:
     peak = None
     if mem is not None:
         peak = int(mem.argument_size_in_bytes + mem.output_size_in_bytes + mem.temp_size_in_bytes)
-    return {"xla_flops": float(ca.get("flops", 0.0)), "xla_transcendentals": float(ca.get("transcendentals", 0.0)),
-            "peak_memory_bytes": peak}
+    return {
+        "xla_flops": float(ca.get("flops", 0.0)),
+        "xla_transcendentals": float(ca.get("transcendentals", 0.0)),
+        "peak_memory_bytes": peak,
+    }
 
 
 def _timed(jitted, args, repeats, kwargs=None, count_loops=False):
@@ -115,7 +122,7 @@ def _baseline(fn, items, chunks=3):
     size = max(len(items) // chunks, 1)
     outs, best, best_jax = [], np.inf, np.inf
     for start in range(0, size * chunks, size):
-        part = items[start:start + size]
+        part = items[start : start + size]
         if not part:
             break
         t0 = time.perf_counter()
@@ -127,8 +134,18 @@ def _baseline(fn, items, chunks=3):
     return outs, best, best_jax
 
 
-def _row(name, cases, compile_s, run_s, costs, baseline_cases=None, baseline_s=None, agreement=None,
-         loop_free=False, note=""):
+def _row(
+    name,
+    cases,
+    compile_s,
+    run_s,
+    costs,
+    baseline_cases=None,
+    baseline_s=None,
+    agreement=None,
+    loop_free=False,
+    note="",
+):
     rate = cases / run_s
     row = {"name": name, "cases": cases, "compile_s": compile_s, "run_s": run_s, "cases_per_s": rate, **costs}
     if baseline_s is not None:
@@ -145,7 +162,9 @@ def _row(name, cases, compile_s, run_s, costs, baseline_cases=None, baseline_s=N
     row["achieved_flops_per_s"] = flops / run_s if flops else None
     row["achieved_transcendentals_per_s"] = trans / run_s if trans else None
     peak = machine()["peak_fp64_flops_estimate"] if jax.default_backend() == "cpu" else None
-    row["fraction_of_peak"] = row["achieved_flops_per_s"] / peak if peak and row["achieved_flops_per_s"] else None
+    row["fraction_of_peak"] = (
+        row["achieved_flops_per_s"] / peak if peak and row["achieved_flops_per_s"] else None
+    )
     row["note"] = note
     return row
 
@@ -156,17 +175,33 @@ def _row(name, cases, compile_s, run_s, costs, baseline_cases=None, baseline_s=N
 def bench_bekker_integral(quick: bool) -> dict:
     n_cases = 1_000_000
     rng = np.random.default_rng(0)
-    theta, dtheta, n = rng.uniform(0, 0.6, n_cases), rng.uniform(0.01, 0.8, n_cases), rng.uniform(0.2, 1.9, n_cases)
+    theta, dtheta, n = (
+        rng.uniform(0, 0.6, n_cases),
+        rng.uniform(0.01, 0.8, n_cases),
+        rng.uniform(0.2, 1.9, n_cases),
+    )
     f = jax.jit(ts.bekker_integral)
     out, c_s, r_s, costs = _timed(f, (jnp.asarray(theta), jnp.asarray(dtheta), jnp.asarray(n)), 5)
     # Baseline: vectorised NumPy Gauss-Legendre would be this same algorithm; what a user writes
     # with SciPy is QUADPACK with the algebraic end-point weight, one case at a time.
     m = 3000
-    want, per, r_again = _baseline(lambda i: ref.bekker_integral(theta[i], dtheta[i], n[i]), range(m), chunks=5)
+    want, per, r_again = _baseline(
+        lambda i: ref.bekker_integral(theta[i], dtheta[i], n[i]), range(m), chunks=5
+    )
     b_s, r_s = per * m, min(r_s, r_again)
     agree = float(np.max(np.abs(np.asarray(out[:m]) / np.array(want) - 1)))
-    return _row("bekker_integral", n_cases, c_s, r_s, costs, m, b_s, agree, loop_free=True,
-                note="baseline: scipy.integrate.quad (algebraic weight) per case")
+    return _row(
+        "bekker_integral",
+        n_cases,
+        c_s,
+        r_s,
+        costs,
+        m,
+        b_s,
+        agree,
+        loop_free=True,
+        note="baseline: scipy.integrate.quad (algebraic weight) per case",
+    )
 
 
 def _force_cases(count):
@@ -191,13 +226,30 @@ def bench_soil_forces(quick: bool) -> dict:
     out, c_s, r_s, costs = _timed(jax.jit(forces), args, 5)
     m = 1000
     rho = float(sand.density_slug_ft3)
-    want, per, r_again = _baseline(lambda i: ref.forces(28.0, 20.0, 60.0, 6.0, 0.0, 33.0, 1.0, rho, speed[i], theta[i],
-                                               dtheta[i]), range(m), chunks=5)
+    want, per, r_again = _baseline(
+        lambda i: ref.forces(28.0, 20.0, 60.0, 6.0, 0.0, 33.0, 1.0, rho, speed[i], theta[i], dtheta[i]),
+        range(m),
+        chunks=5,
+    )
     b_s, r_s = per * m, min(r_s, r_again)
-    agree = float(np.max(np.abs(np.asarray(out[0][:m]) - np.array([w[0] for w in want]))
-                         / np.maximum(np.abs([w[0] for w in want]), 1.0)))
-    return _row("soil_forces", n_cases, c_s, r_s, costs, m, b_s, agree, loop_free=True,
-                note="capped Model A forces of given states; baseline: QUADPACK on min(p, P) per case")
+    agree = float(
+        np.max(
+            np.abs(np.asarray(out[0][:m]) - np.array([w[0] for w in want]))
+            / np.maximum(np.abs([w[0] for w in want]), 1.0)
+        )
+    )
+    return _row(
+        "soil_forces",
+        n_cases,
+        c_s,
+        r_s,
+        costs,
+        m,
+        b_s,
+        agree,
+        loop_free=True,
+        note="capped Model A forces of given states; baseline: QUADPACK on min(p, P) per case",
+    )
 
 
 def bench_tire_equilibrium(quick: bool) -> dict:
@@ -222,8 +274,17 @@ def bench_tire_equilibrium(quick: bool) -> dict:
     b_s, r_s = per * m, min(r_s, r_again)
     want = np.array([b_["drag_lb"] if b_ else np.nan for b_ in base])
     agree = float(np.nanmax(np.abs(np.asarray(out.drag_lb[:m]) - want) / np.maximum(np.abs(want), 1e-300)))
-    return _row("tire_equilibrium", n_cases, c_s, r_s, costs, m, b_s, agree,
-                note="random tires/soils/loads/speeds; baseline: brentq on QUADPACK forces per case")
+    return _row(
+        "tire_equilibrium",
+        n_cases,
+        c_s,
+        r_s,
+        costs,
+        m,
+        b_s,
+        agree,
+        note="random tires/soils/loads/speeds; baseline: brentq on QUADPACK forces per case",
+    )
 
 
 # --- ground rolls ---------------------------------------------------------------------------
@@ -231,8 +292,12 @@ def bench_tire_equilibrium(quick: bool) -> dict:
 
 def _roll_cases(count, seed=0):
     rng = np.random.default_rng(seed)
-    return (rng.uniform(100e3, 155e3, count), rng.uniform(0.0, 6000.0, count), rng.uniform(80.0, 105.0, count),
-            rng.uniform(40.0, 100.0, count))
+    return (
+        rng.uniform(100e3, 155e3, count),
+        rng.uniform(0.0, 6000.0, count),
+        rng.uniform(80.0, 105.0, count),
+        rng.uniform(40.0, 100.0, count),
+    )
 
 
 def _roll(landing: bool, quick: bool) -> dict:
@@ -246,25 +311,44 @@ def _roll(landing: bool, quick: bool) -> dict:
         v = v + 5.0
     as_array = lambda t: jax.tree_util.tree_map(lambda x: jnp.asarray(x, dtype=float), t)
     names = ("gross_weight_lb", "altitude_ft", "speed_kt", "inflation_psi", "slope")
-    args = (as_array(ac), as_array(sand), {k: jnp.asarray(x) for k, x in zip(names, (w, h, v, p, np.zeros(n_cases)))})
-    kw = {"landing": landing, "all_main": True, "speed_nodes": SPEED_NODES,
-          "lag_steps": LAG_STEPS}
+    args = (
+        as_array(ac),
+        as_array(sand),
+        {k: jnp.asarray(x) for k, x in zip(names, (w, h, v, p, np.zeros(n_cases)))},
+    )
+    kw = {"landing": landing, "all_main": True, "speed_nodes": SPEED_NODES, "lag_steps": LAG_STEPS}
     out, c_s, r_s, costs = _timed(_ground_roll_batched, args, 3, kw, count_loops=True)
     name = "landing_ground_roll" if landing else "takeoff_ground_roll"
     if landing and quick:  # one SciPy landing takes 30-40 s: full mode only
-        return _row(name, n_cases, c_s, r_s, costs,
-                    note="paper's sand, random weight/altitude/speed/inflation; SciPy baseline in full mode only")
+        return _row(
+            name,
+            n_cases,
+            c_s,
+            r_s,
+            costs,
+            note="paper's sand, random weight/altitude/speed/inflation; SciPy baseline in full mode only",
+        )
     m = 1 if landing else 2 if quick else 3
     ac_dict = {f.name: float(getattr(ac, f.name)) for f in dataclasses.fields(ac)}
     soil = {f: float(getattr(sand, f)) for f in ("k_c", "k_phi", "n", "density_slug_ft3")}
     scipy_roll = refgr.landing_distance_ft if landing else refgr.takeoff_distance_ft
-    want, per, r_again = _baseline(lambda i: scipy_roll(ac_dict, soil, w[i], h[i], v[i], p[i]),
-                                   range(m), chunks=m)
+    want, per, r_again = _baseline(
+        lambda i: scipy_roll(ac_dict, soil, w[i], h[i], v[i], p[i]), range(m), chunks=m
+    )
     want, b_s, r_s = np.array(want), per * m, min(r_s, r_again)
     agree = float(np.max(np.abs(np.asarray(out.distance_ft[:m]) / want - 1)))
-    return _row(name, n_cases, c_s, r_s, costs, m, b_s, agree,
-                note="paper's sand; baseline: brentq moment balance + QUADPACK tires + 16-point Gauss in speed"
-                + (" (lags by solve_ivp)" if landing else ""))
+    return _row(
+        name,
+        n_cases,
+        c_s,
+        r_s,
+        costs,
+        m,
+        b_s,
+        agree,
+        note="paper's sand; baseline: brentq moment balance + QUADPACK tires + 16-point Gauss in speed"
+        + (" (lags by solve_ivp)" if landing else ""),
+    )
 
 
 def bench_takeoff(quick: bool) -> dict:
@@ -288,17 +372,29 @@ def _fit_row(name, runs, truth, params, initial, note):
     again = time.perf_counter() - t0
     err = max(abs(fit.params[k] / float(getattr(truth, k)) - 1) for k in params)
     costs = {"xla_flops": 0.0, "xla_transcendentals": 0.0, "peak_memory_bytes": None}
-    row = _row(name, 1, first - again, again, costs, agreement=err,
-               note=f"{note}, {fit.iterations} iterations; first fit with compile {first:.1f} s")
+    row = _row(
+        name,
+        1,
+        first - again,
+        again,
+        costs,
+        agreement=err,
+        note=f"{note}, {fit.iterations} iterations; first fit with compile {first:.1f} s",
+    )
     row["first_fit_with_compile_s"] = first
     return row
 
 
 def bench_calibration(quick: bool) -> dict:
     truth = ts.replace(ts.bekker_soil("paper_sand"), k_phi=26.0, n=1.15)
-    return _fit_row("calibration_fit", ts.synthetic_measurements(truth, 20), truth, ("k_phi", "n"),
-                    ts.replace(truth, k_phi=40.0, n=0.9),
-                    "k_phi, n from 20 runs (15 takeoffs, 5 landings; target < 30 s with compile)")
+    return _fit_row(
+        "calibration_fit",
+        ts.synthetic_measurements(truth, 20),
+        truth,
+        ("k_phi", "n"),
+        ts.replace(truth, k_phi=40.0, n=0.9),
+        "k_phi, n from 20 runs (15 takeoffs, 5 landings; target < 30 s with compile)",
+    )
 
 
 def bench_calibration_model_b(quick: bool) -> dict:
@@ -307,11 +403,21 @@ def bench_calibration_model_b(quick: bool) -> dict:
         return {"name": "calibration_fit_model_b", "skipped": "full mode only (about 2-3 min)"}
     truth = ts.viscoelastic_soil("ci160")
     runs = ts.synthetic_measurements(truth, 20, seed=1, inflation_psi=(55.0, 70.0, 85.0))
-    start = ts.replace(truth, E_psi=1.5 * truth.E_psi, G_psi=0.8 * truth.G_psi,
-                       E_over_eta2_per_s=1.5 * truth.E_over_eta2_per_s)
-    return _fit_row("calibration_fit_model_b", runs, truth, ("E_psi", "G_psi"), start,
-                    "E, G of CBR 4 (ci160) from 20 runs at 3 inflations; tables of 2 x 27 x 7 x 3 contact "
-                    "solves and their tangents per step")
+    start = ts.replace(
+        truth,
+        E_psi=1.5 * truth.E_psi,
+        G_psi=0.8 * truth.G_psi,
+        E_over_eta2_per_s=1.5 * truth.E_over_eta2_per_s,
+    )
+    return _fit_row(
+        "calibration_fit_model_b",
+        runs,
+        truth,
+        ("E_psi", "G_psi"),
+        start,
+        "E, G of CBR 4 (ci160) from 20 runs at 3 inflations; tables of 2 x 27 x 7 x 3 contact "
+        "solves and their tangents per step",
+    )
 
 
 def bench_model_b_contact(quick: bool) -> dict:
@@ -326,25 +432,42 @@ def bench_model_b_contact(quick: bool) -> dict:
     speeds = jnp.linspace(0.02, 1.6, points)[None, :] * soils.shear_wave_speed_kt
     leaves = _leaves(tire, soils, 9300.0, speeds)
     spring_x = jnp.asarray(tire.spring_x_in)
-    out, c_s, r_s, costs = _timed(_batched_jit, (spring_x, leaves), 3, {"slope_drag": True, "order": 12},
-                                  count_loops=True)
-    t_dict = {k: (np.asarray(getattr(tire, k)) if k == "spring_x_in" else float(getattr(tire, k)))
-              for k in tire._field_names}
+    out, c_s, r_s, costs = _timed(
+        _batched_jit, (spring_x, leaves), 3, {"slope_drag": True, "order": 12}, count_loops=True
+    )
+    t_dict = {
+        k: (np.asarray(getattr(tire, k)) if k == "spring_x_in" else float(getattr(tire, k)))
+        for k in tire._field_names
+    }
     names = list(VISCOELASTIC_SOILS)
     picks = [(i, j) for i in range(4) for j in (0, points // 2, points - 1)]
 
     def scipy_case(ij):
         i, j = ij
-        soil = {k: float(getattr(VISCOELASTIC_SOILS[names[i]], k)) for k in VISCOELASTIC_SOILS[names[i]]._field_names}
+        soil = {
+            k: float(getattr(VISCOELASTIC_SOILS[names[i]], k))
+            for k in VISCOELASTIC_SOILS[names[i]]._field_names
+        }
         return refc.contact(t_dict, soil, 9300.0, float(speeds[i, j]))[0]
 
-    base, per, r_again = _baseline(scipy_case, picks, chunks=4)  # one soil per chunk, as the JAX batch mixes them
+    base, per, r_again = _baseline(
+        scipy_case, picks, chunks=4
+    )  # one soil per chunk, as the JAX batch mixes them
     want = np.array(base)
     got = np.array([float(out.drag_lb[i, j]) for i, j in picks])
     agree = float(np.max(np.abs(got / want - 1)))
-    return _row("model_b_contact", 4 * points, c_s, min(r_s, r_again), costs, len(picks), per * len(picks), agree,
-                note="15 strips, kernels included, 4 soils x speeds 0.02-1.6 V_s in one batch; baseline: numpy "
-                "kernels + scipy.optimize.root per case")
+    return _row(
+        "model_b_contact",
+        4 * points,
+        c_s,
+        min(r_s, r_again),
+        costs,
+        len(picks),
+        per * len(picks),
+        agree,
+        note="15 strips, kernels included, 4 soils x speeds 0.02-1.6 V_s in one batch; baseline: numpy "
+        "kernels + scipy.optimize.root per case",
+    )
 
 
 def bench_model_b_kernels(quick: bool) -> dict:
@@ -372,15 +495,29 @@ def bench_model_b_kernels(quick: bool) -> dict:
 
     def numpy_case(ij):
         i, j = ij
-        soil = {k: float(getattr(VISCOELASTIC_SOILS[names[i]], k)) for k in VISCOELASTIC_SOILS[names[i]]._field_names}
+        soil = {
+            k: float(getattr(VISCOELASTIC_SOILS[names[i]], k))
+            for k in VISCOELASTIC_SOILS[names[i]]._field_names
+        }
         return refc.kernels(soil, float(speeds[i, j]), x)
 
     base, per, r_again = _baseline(numpy_case, picks, chunks=4)
-    agree = max(float(np.max(np.abs(np.asarray(out[0][i, j]) - b[0])) / np.max(np.abs(b[0])))
-                for (i, j), b in zip(picks, base))
-    return _row("model_b_kernels", 4 * points, c_s, min(r_s, r_again), costs, len(picks), per * len(picks), agree,
-                note="21 strips: G1, G2, S1, S2 (Toeplitz) per soil and speed, 2,604-node beta rule + exact tail; "
-                "baseline: the same rule in vectorised numpy per case")
+    agree = max(
+        float(np.max(np.abs(np.asarray(out[0][i, j]) - b[0])) / np.max(np.abs(b[0])))
+        for (i, j), b in zip(picks, base)
+    )
+    return _row(
+        "model_b_kernels",
+        4 * points,
+        c_s,
+        min(r_s, r_again),
+        costs,
+        len(picks),
+        per * len(picks),
+        agree,
+        note="21 strips: G1, G2, S1, S2 (Toeplitz) per soil and speed, 2,604-node beta rule + exact tail; "
+        "baseline: the same rule in vectorised numpy per case",
+    )
 
 
 def bench_not_built(name, issue):
@@ -390,9 +527,13 @@ def bench_not_built(name, issue):
 # --- sweeps ---------------------------------------------------------------------------------
 
 #: The quick-mode sweep: Model B takeoffs on one CBR soil, 768 cases.
-QUICK_SWEEP = {"operation": ["takeoff"], "gross_weight_lb": {"min": 100000.0, "max": 155000.0, "num": 16},
-               "altitude_ft": {"min": 0.0, "max": 6000.0, "num": 12}, "inflation_psi": [70.0, 80.0, 90.0, 100.0],
-               "soil": {"cbr": [5.0]}}
+QUICK_SWEEP = {
+    "operation": ["takeoff"],
+    "gross_weight_lb": {"min": 100000.0, "max": 155000.0, "num": 16},
+    "altitude_ft": {"min": 0.0, "max": 6000.0, "num": 12},
+    "inflation_psi": [70.0, 80.0, 90.0, 100.0],
+    "soil": {"cbr": [5.0]},
+}
 
 
 def bench_default_sweep(quick: bool) -> dict:
@@ -408,10 +549,16 @@ def bench_default_sweep(quick: bool) -> dict:
     ok = int((frame["status"] == 0).sum())
     costs = {"xla_flops": 0.0, "xla_transcendentals": 0.0, "peak_memory_bytes": None}
     what = "quick sweep: 768 Model B takeoffs on CBR 5" if quick else "the bundled default sweep"
-    row = _row("default_sweep", n, cold - warm, warm, costs,
-               note=f"{what}; {ok} of {n} status OK; end to end {cold:.1f} s with compile (target < 60 s for the "
-               "default); warm run includes the force tables (jit-cached); no NumPy baseline of a whole sweep: "
-               "its kernels have theirs (ground rolls, contact)")
+    row = _row(
+        "default_sweep",
+        n,
+        cold - warm,
+        warm,
+        costs,
+        note=f"{what}; {ok} of {n} status OK; end to end {cold:.1f} s with compile (target < 60 s for the "
+        "default); warm run includes the force tables (jit-cached); no NumPy baseline of a whole sweep: "
+        "its kernels have theirs (ground rolls, contact)",
+    )
     row["end_to_end_with_compile_s"] = cold
     return row
 
@@ -431,24 +578,29 @@ BENCHMARKS = {
 
 
 def table(rows) -> str:
-    head = (f"{'benchmark':22s} {'cases':>8s} {'compile s':>9s} {'run s':>8s} {'cases/s':>10s} "
-            f"{'baseline/s':>10s} {'ratio':>9s} {'GFLOP/s':>8s} {'peak MB':>8s} {'agreement':>9s}")
+    head = (
+        f"{'benchmark':22s} {'cases':>8s} {'compile s':>9s} {'run s':>8s} {'cases/s':>10s} "
+        f"{'baseline/s':>10s} {'ratio':>9s} {'GFLOP/s':>8s} {'peak MB':>8s} {'agreement':>9s}"
+    )
     lines = [head, "-" * len(head)]
     for r in rows:
         if "skipped" in r:
             lines.append(f"{r['name']:22s} {r['skipped']}")
             continue
-        fmt = lambda x, f: (f.format(x) if x is not None else "-")
+        fmt = lambda x, f: f.format(x) if x is not None else "-"
         gflops = r["achieved_flops_per_s"] / 1e9 if r.get("achieved_flops_per_s") else None
         mb = r["peak_memory_bytes"] / 2**20 if r.get("peak_memory_bytes") else None
         lines.append(
             f"{r['name']:22s} {r['cases']:8d} {r['compile_s']:9.1f} {r['run_s']:8.3f} {r['cases_per_s']:10.4g} "
             f"{fmt(r.get('baseline_cases_per_s'), '{:10.4g}'):>10s} {fmt(r.get('ratio_vs_baseline'), '{:9.4g}'):>9s} "
             f"{fmt(gflops, '{:8.3g}') + ('' if r['flops_exact'] or gflops is None else '*'):>8s} {fmt(mb, '{:8.1f}'):>8s} "
-            f"{fmt(r.get('agreement'), '{:9.1e}'):>9s}")
-    lines.append("GFLOP/s: executed operations (loop kernels: every while/scan trip counted on the benchmark's "
-                 "own arguments, benchmarks/flops.py); * = XLA's count, which counts a loop body once (a lower "
-                 "bound).")
+            f"{fmt(r.get('agreement'), '{:9.1e}'):>9s}"
+        )
+    lines.append(
+        "GFLOP/s: executed operations (loop kernels: every while/scan trip counted on the benchmark's "
+        "own arguments, benchmarks/flops.py); * = XLA's count, which counts a loop body once (a lower "
+        "bound)."
+    )
     return "\n".join(lines)
 
 
@@ -458,8 +610,13 @@ def check(rows, reference_path) -> dict[str, str]:
     failures = {}
     for r in rows:
         ref_row = reference.get(r["name"], {})
-        if ("ratio_vs_baseline" in r and "ratio_vs_baseline" in ref_row
-                and r["ratio_vs_baseline"] < REGRESSION_FLOOR * ref_row["ratio_vs_baseline"]):
-            failures[r["name"]] = (f"{r['name']}: ratio {r['ratio_vs_baseline']:.4g} < {REGRESSION_FLOOR} x "
-                                   f"reference {ref_row['ratio_vs_baseline']:.4g}")
+        if (
+            "ratio_vs_baseline" in r
+            and "ratio_vs_baseline" in ref_row
+            and r["ratio_vs_baseline"] < REGRESSION_FLOOR * ref_row["ratio_vs_baseline"]
+        ):
+            failures[r["name"]] = (
+                f"{r['name']}: ratio {r['ratio_vs_baseline']:.4g} < {REGRESSION_FLOOR} x "
+                f"reference {ref_row['ratio_vs_baseline']:.4g}"
+            )
     return failures

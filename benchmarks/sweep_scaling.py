@@ -22,9 +22,14 @@ import tiresoil_jax as ts
 def config(cases: int) -> dict:
     # 10 altitudes x 4 inflations x n weights
     n = max(1, round(cases / 40))
-    return {"operation": ["takeoff"], "gross_weight_lb": {"min": 100000.0, "max": 155000.0, "num": n},
-            "altitude_ft": {"min": 0.0, "max": 6000.0, "num": 10}, "inflation_psi": [70.0, 80.0, 90.0, 100.0],
-            "soil": {"cbr": [5.0]}, "run": {"chunk_size": 1000}}  # one chunk shape for every size
+    return {
+        "operation": ["takeoff"],
+        "gross_weight_lb": {"min": 100000.0, "max": 155000.0, "num": n},
+        "altitude_ft": {"min": 0.0, "max": 6000.0, "num": 10},
+        "inflation_psi": [70.0, 80.0, 90.0, 100.0],
+        "soil": {"cbr": [5.0]},
+        "run": {"chunk_size": 1000},
+    }  # one chunk shape for every size
 
 
 def timed(cases: int) -> tuple[int, float]:
@@ -60,8 +65,13 @@ def main(argv=None) -> int:
     if shutil.which("taskset"):
         for cpus in ("0", "0,1"):
             env = {**os.environ, "PYTHONPATH": os.getcwd()}
-            out = subprocess.run(["taskset", "-c", cpus, sys.executable, "-m", "benchmarks.sweep_scaling",
-                                  "--inner", "24000"], capture_output=True, text=True, env=env, check=True)
+            out = subprocess.run(
+                ["taskset", "-c", cpus, sys.executable, "-m", "benchmarks.sweep_scaling", "--inner", "24000"],
+                capture_output=True,
+                text=True,
+                env=env,
+                check=True,
+            )
             r = json.loads(out.stdout.strip().splitlines()[-1]) | {"cpus": cpus}
             rows["by_cores"].append(r)
             print(f"cpus {cpus:>4}: {r['cases']:,d} cases {r['cases_per_s']:,.0f} cases/s", flush=True)

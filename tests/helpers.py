@@ -23,4 +23,3 @@ def assert_case_matches_batch(single, batch, index, *, rtol, atol=0.0, fields=No
             np.testing.assert_allclose(a, b, rtol=rtol, atol=atol, err_msg=name)
         else:
             np.testing.assert_array_equal(a, b, err_msg=name)
-

@@ -43,7 +43,9 @@ def test_float32_mode_runs_and_is_close_to_float64():
         "print(e.drag_lb.dtype, float(e.drag_lb), int(e.status))\n"
     )
     env = dict(os.environ, TIRESOIL_JAX_ENABLE_X64="0")
-    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True).stdout
+    out = subprocess.run(
+        [sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True
+    ).stdout
     dtype, drag, status = out.split()
     import tiresoil_jax as ts
 
@@ -65,8 +67,17 @@ def test_reproduce_pi_contact_and_drag_sinkage(tmp_path):
     out = tmp_path / "ds.csv"
     assert main(["reproduce", "pi-drag-sinkage", "--points", "60", "--out", str(out)]) == 0
     frame = pd.read_csv(out)
-    for col in ("soil", "speed_ratio", "speed_kt", "drag_ratio", "sinkage_ratio", "drag_lb", "moment_in_lb",
-                "sinkage_in", "footprint_length_in"):
+    for col in (
+        "soil",
+        "speed_ratio",
+        "speed_kt",
+        "drag_ratio",
+        "sinkage_ratio",
+        "drag_lb",
+        "moment_in_lb",
+        "sinkage_in",
+        "footprint_length_in",
+    ):
         assert col in frame.columns
     assert len(frame) == 240 and frame.groupby("soil").size().min() == 60
     assert frame.speed_ratio.min() == 0.02 and abs(frame.speed_ratio.max() - 1.6) < 1e-12
@@ -88,6 +99,7 @@ assert len(jax.devices("cpu")) == 2
 """
     env = {k: v for k, v in __import__("os").environ.items() if k != "XLA_FLAGS"}
     env["TIRESOIL_JAX_KEEP_XLA_FLAGS"] = "1"
-    run = subprocess.run([sys.executable, "-c", code], check=False, capture_output=True, text=True, timeout=300,
-                         env=env)
+    run = subprocess.run(
+        [sys.executable, "-c", code], check=False, capture_output=True, text=True, timeout=300, env=env
+    )
     assert run.returncode == 0, run.stderr[-2000:]

@@ -67,5 +67,15 @@ def test_the_check_sees_imports_against_the_flow():
         "from tiresoil_jax.model_b._layer import elastic_soil\n"
         "def f():\n    from ..reproduce import _pi\n"
     )
-    assert _imported_areas(source, ("model_a",)) == {"vehicle", "_core", "model_a", "analysis", "model_b", "reproduce"}
-    assert _imported_areas("from .model_a._params import Tire\nfrom . import plots\n", ()) == {"model_a", "plots"}
+    assert _imported_areas(source, ("model_a",)) == {
+        "vehicle",
+        "_core",
+        "model_a",
+        "analysis",
+        "model_b",
+        "reproduce",
+    }
+    assert _imported_areas("from .model_a._params import Tire\nfrom . import plots\n", ()) == {
+        "model_a",
+        "plots",
+    }

@@ -29,17 +29,22 @@ def test_model_b_ground_roll_validates_its_soil():
         ts.gear_tables(AC, soil, gross_weight_lb=[120e3], inflation_psi=[70.0])
 
 
-@pytest.mark.parametrize("field, value", [("wing_area_ft2", math.nan), ("mu_rolling", -1.0),
-                                          ("brake_effectiveness", 1.5), ("main_tires", 0.0)])
+@pytest.mark.parametrize(
+    "field, value",
+    [("wing_area_ft2", math.nan), ("mu_rolling", -1.0), ("brake_effectiveness", 1.5), ("main_tires", 0.0)],
+)
 def test_aircraft_fields_are_validated_eagerly_and_under_jit(field, value):
     """Item 2: a NaN wing area was an infinite distance with status OK; mu_r = -1 gave 394 ft, OK."""
     bad = ts.replace(AC, **{field: value})
     with pytest.raises(ValueError, match=rf"aircraft\.{field} = "):
         ts.takeoff_ground_roll(bad, None, 120e3, 0.0, 95.0, 70.0)
     out = ts.takeoff_ground_roll(bad, SAND, 120e3, 0.0, 95.0, 70.0, on_error="status")
-    assert int(out.status) == Status.INVALID_INPUT and np.isnan(out.distance_ft) and not bool(out.can_take_off)
-    jitted = jax.jit(lambda v: ts.takeoff_ground_roll(ts.replace(AC, **{field: v}), None, 120e3, 0.0, 95.0,
-                                                      70.0).status)
+    assert (
+        int(out.status) == Status.INVALID_INPUT and np.isnan(out.distance_ft) and not bool(out.can_take_off)
+    )
+    jitted = jax.jit(
+        lambda v: ts.takeoff_ground_roll(ts.replace(AC, **{field: v}), None, 120e3, 0.0, 95.0, 70.0).status
+    )
     assert int(jitted(value)) == Status.INVALID_INPUT
     assert int(jitted(float(getattr(AC, field)))) == Status.OK
 
@@ -47,8 +52,15 @@ def test_aircraft_fields_are_validated_eagerly_and_under_jit(field, value):
 def test_invalid_aircraft_lane_leaves_the_batch_unchanged():
     weights = jnp.array([100e3, 120e3, 140e3])
     good = ts.takeoff_ground_roll(AC, SAND, weights, 0.0, 95.0, 70.0)
-    mixed = ts.takeoff_ground_roll(ts.replace(AC, cd_ground=jnp.array([AC.cd_ground, -1.0, AC.cd_ground])), SAND,
-                                   weights, 0.0, 95.0, 70.0, on_error="status")
+    mixed = ts.takeoff_ground_roll(
+        ts.replace(AC, cd_ground=jnp.array([AC.cd_ground, -1.0, AC.cd_ground])),
+        SAND,
+        weights,
+        0.0,
+        95.0,
+        70.0,
+        on_error="status",
+    )
     assert list(np.asarray(mixed.status)) == [0, Status.INVALID_INPUT, 0]
     np.testing.assert_array_equal(np.asarray(mixed.distance_ft)[[0, 2]], np.asarray(good.distance_ft)[[0, 2]])
 
@@ -59,7 +71,9 @@ def test_aircraft_file_values_are_range_checked_and_names_stay_in_the_data_folde
     path = tmp_path / "bad.toml"
     path.write_text(text.replace("mu_rolling = 0.02", "mu_rolling = 2.0"))
     assert "mu_rolling = 2.0" in path.read_text()
-    with pytest.raises(ValueError, match=r"\[friction\] mu_rolling = 2\.0 is outside the allowed range \[0, 1\]"):
+    with pytest.raises(
+        ValueError, match=r"\[friction\] mu_rolling = 2\.0 is outside the allowed range \[0, 1\]"
+    ):
         ts.load_aircraft(path)
     with pytest.raises(ValueError, match="not a bundled name"):
         ts.load_aircraft("../data/c130e_reference")
@@ -88,8 +102,12 @@ def test_random_valid_bekker_soils_never_report_not_converged(fn, v):
     """Item 3: random soils over k_phi in [1, 1e4], n in [0.2, 1.8], k_c in [0, 50] (fixed seed)."""
     rng = np.random.default_rng(20261216)
     m = 60
-    soil = ts.BekkerSoil(rng.uniform(0, 50, m)[:, None, None], 10 ** rng.uniform(0, 4, m)[:, None, None],
-                         rng.uniform(0.2, 1.8, m)[:, None, None], rng.uniform(2.5, 4.0, m)[:, None, None])
+    soil = ts.BekkerSoil(
+        rng.uniform(0, 50, m)[:, None, None],
+        10 ** rng.uniform(0, 4, m)[:, None, None],
+        rng.uniform(0.2, 1.8, m)[:, None, None],
+        rng.uniform(2.5, 4.0, m)[:, None, None],
+    )
     w = jnp.array([60e3, 155e3])[None, :, None]
     p = jnp.array([40.0, 70.0, 100.0])[None, None, :]
     out = fn(AC, soil, w, 0.0, v, p, on_error="status")
@@ -109,9 +127,15 @@ def test_eager_ground_roll_checks_soil_fields_and_raises_on_not_converged():
     from tiresoil_jax._core.status import raise_on_status
     from tiresoil_jax.vehicle._groundroll import _detail
 
-    with pytest.raises(ts.NotConvergedError, match=r"takeoff_ground_roll: the gear solve did not converge at index \(1,\)") as err:
+    with pytest.raises(
+        ts.NotConvergedError, match=r"takeoff_ground_roll: the gear solve did not converge at index \(1,\)"
+    ) as err:
         raise_on_status("takeoff_ground_roll", np.array([0, Status.NOT_CONVERGED]), _detail)
-    assert isinstance(err.value, RuntimeError) and err.value.index == (1,) and err.value.status == Status.NOT_CONVERGED
+    assert (
+        isinstance(err.value, RuntimeError)
+        and err.value.index == (1,)
+        and err.value.status == Status.NOT_CONVERGED
+    )
 
 
 def test_small_n_gradient_is_finite():
@@ -130,11 +154,14 @@ def test_small_n_gradient_is_finite():
     np.testing.assert_allclose(roll.distance_ft, hard.distance_ft, rtol=1e-9)
 
 
-@pytest.mark.parametrize("kwargs, match", [
-    ({"lag_steps": 0}, r"lag_steps = 0 is outside the allowed range \[1, 64\]"),
-    ({"speed_nodes": 1}, r"speed_nodes = 1 is outside the allowed range \[3, 129\]"),
-    ({"speed_nodes": 25.0}, "speed_nodes = 25.0 must be an integer"),
-])
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        ({"lag_steps": 0}, r"lag_steps = 0 is outside the allowed range \[1, 64\]"),
+        ({"speed_nodes": 1}, r"speed_nodes = 1 is outside the allowed range \[3, 129\]"),
+        ({"speed_nodes": 25.0}, "speed_nodes = 25.0 must be an integer"),
+    ],
+)
 def test_numerical_options_are_validated(kwargs, match):
     """Item 10: lag_steps = 0 silently gave 754 ft instead of 1,020 ft; speed_nodes = 1 crashed."""
     with pytest.raises((ValueError, TypeError), match=match):
@@ -222,13 +249,20 @@ np.savez(sys.argv[1], **out)
 
 # ---- property-based: random valid inputs at the public entry points ----
 
-_SETTINGS = settings(max_examples=25, deadline=None, derandomize=True,
-                     suppress_health_check=[HealthCheck.too_slow])
+_SETTINGS = settings(
+    max_examples=25, deadline=None, derandomize=True, suppress_health_check=[HealthCheck.too_slow]
+)
 
 
 @_SETTINGS
-@given(k_c=st.floats(0.0, 50.0), log_k_phi=st.floats(0.0, 4.0), n=st.floats(0.2, 1.8),
-       load=st.floats(100.0, 60000.0), speed=st.floats(0.0, 120.0), p_i=st.floats(30.0, 150.0))
+@given(
+    k_c=st.floats(0.0, 50.0),
+    log_k_phi=st.floats(0.0, 4.0),
+    n=st.floats(0.2, 1.8),
+    load=st.floats(100.0, 60000.0),
+    speed=st.floats(0.0, 120.0),
+    p_i=st.floats(30.0, 150.0),
+)
 def test_tire_equilibrium_random_valid_inputs(k_c, log_k_phi, n, load, speed, p_i):
     tire = ts.Tire(28.0, 20.0, p_i, 6.0)
     out = ts.tire_equilibrium(tire, ts.BekkerSoil(k_c, 10**log_k_phi, n, 3.1), load, speed, on_error="status")
@@ -249,8 +283,12 @@ _BATCH = 12
 def test_ground_rolls_random_valid_inputs(seed):
     """No NaN with status OK, no OK distance that is not positive, OK cases converge (vmapped batch)."""
     rng = np.random.default_rng(seed)
-    soil = ts.BekkerSoil(rng.uniform(0, 50, _BATCH), 10 ** rng.uniform(0, 4, _BATCH), rng.uniform(0.2, 1.8, _BATCH),
-                         rng.uniform(2.5, 4.0, _BATCH))
+    soil = ts.BekkerSoil(
+        rng.uniform(0, 50, _BATCH),
+        10 ** rng.uniform(0, 4, _BATCH),
+        rng.uniform(0.2, 1.8, _BATCH),
+        rng.uniform(2.5, 4.0, _BATCH),
+    )
     w = rng.uniform(60e3, 155e3, _BATCH)
     h = rng.uniform(0.0, 8000.0, _BATCH)
     p = rng.uniform(40.0, 100.0, _BATCH)
@@ -267,7 +305,7 @@ def test_ground_rolls_random_valid_inputs(seed):
 
 def test_plots_leave_matplotlib_and_pyplot_alone(tmp_path):
     """Issue 15 item 5: plotting called matplotlib.use('Agg') (the user's backend switched) and pyplot."""
-    code = f'''
+    code = f"""
 import sys, matplotlib
 matplotlib.use("pdf")
 import numpy as np, pandas as pd, tiresoil_jax as ts
@@ -278,8 +316,11 @@ paths = ts.plot_sweep(pd.DataFrame(rows), {str(tmp_path)!r})
 assert len(paths) == 2 and all(p.stat().st_size > 0 for p in paths), paths
 assert matplotlib.get_backend() == "pdf", matplotlib.get_backend()
 assert "matplotlib.pyplot" not in sys.modules
-'''
+"""
     import subprocess
     import sys
-    run = subprocess.run([sys.executable, "-c", code], check=False, capture_output=True, text=True, timeout=300)
+
+    run = subprocess.run(
+        [sys.executable, "-c", code], check=False, capture_output=True, text=True, timeout=300
+    )
     assert run.returncode == 0, run.stderr[-2000:]

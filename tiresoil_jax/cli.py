@@ -23,14 +23,37 @@ _MAIN_LOAD_LB = 30000.0
 
 def _add_case_options(p: argparse.ArgumentParser) -> None:
     g = p.add_argument_group("tire (default: C-130-class 56x20.00-20 main tire at the paper's pressures)")
-    g.add_argument("--radius-in", type=float, default=_MAIN_TIRE["radius_in"], help="tire radius r [in] (%(default)s)")
-    g.add_argument("--width-in", type=float, default=_MAIN_TIRE["width_in"], help="footprint width b [in] (%(default)s)")
-    g.add_argument("--inflation-psi", type=float, default=_MAIN_TIRE["inflation_psi"], help="inflation p_i [psi] (%(default)s)")
-    g.add_argument("--carcass-psi", type=float, default=_MAIN_TIRE["carcass_psi"], help="carcass pressure p_c [psi] (%(default)s)")
-    g.add_argument("--max-deflection-in", type=float, default=None, help="bottoming deflection [in] (default 0.9 x width)")
+    g.add_argument(
+        "--radius-in", type=float, default=_MAIN_TIRE["radius_in"], help="tire radius r [in] (%(default)s)"
+    )
+    g.add_argument(
+        "--width-in", type=float, default=_MAIN_TIRE["width_in"], help="footprint width b [in] (%(default)s)"
+    )
+    g.add_argument(
+        "--inflation-psi",
+        type=float,
+        default=_MAIN_TIRE["inflation_psi"],
+        help="inflation p_i [psi] (%(default)s)",
+    )
+    g.add_argument(
+        "--carcass-psi",
+        type=float,
+        default=_MAIN_TIRE["carcass_psi"],
+        help="carcass pressure p_c [psi] (%(default)s)",
+    )
+    g.add_argument(
+        "--max-deflection-in",
+        type=float,
+        default=None,
+        help="bottoming deflection [in] (default 0.9 x width)",
+    )
     s = p.add_argument_group("soil")
-    s.add_argument("--soil", default="paper_sand", choices=sorted(BEKKER_SOILS), help="named Bekker soil (%(default)s)")
-    s.add_argument("--load-lb", type=float, default=_MAIN_LOAD_LB, help="vertical load per tire [lb] (%(default)s)")
+    s.add_argument(
+        "--soil", default="paper_sand", choices=sorted(BEKKER_SOILS), help="named Bekker soil (%(default)s)"
+    )
+    s.add_argument(
+        "--load-lb", type=float, default=_MAIN_LOAD_LB, help="vertical load per tire [lb] (%(default)s)"
+    )
 
 
 def _tire(args) -> Tire:
@@ -57,10 +80,21 @@ def _cmd_demo(args) -> int:
     )
     csv = out / "model_a_drag_vs_speed.csv"
     frame.to_csv(csv, index=False)
-    cols = ["speed_kt", "drag_lb", "sinkage_in", "deflection_in", "theta_rad", "dtheta_rad", "flattened", "above_critical"]
+    cols = [
+        "speed_kt",
+        "drag_lb",
+        "sinkage_in",
+        "deflection_in",
+        "theta_rad",
+        "dtheta_rad",
+        "flattened",
+        "above_critical",
+    ]
     step = max(1, len(frame) // 16)
-    print(f"Model A: {args.load_lb:g} lb on a {args.radius_in:g} x {args.width_in:g} in tire at "
-          f"{args.inflation_psi:g} + {args.carcass_psi:g} psi, soil {args.soil}")
+    print(
+        f"Model A: {args.load_lb:g} lb on a {args.radius_in:g} x {args.width_in:g} in tire at "
+        f"{args.inflation_psi:g} + {args.carcass_psi:g} psi, soil {args.soil}"
+    )
     print(frame[cols].iloc[::step].to_string(index=False, float_format=lambda x: f"{x:10.4f}"))
 
     fig, (ax1, ax2) = subplots(2, 1, figsize=(7, 7), sharex=True)
@@ -75,8 +109,13 @@ def _cmd_demo(args) -> int:
     if len(crit):
         for ax in (ax1, ax2):
             ax.axvline(crit.speed_kt.iloc[0], color="grey", ls="--", lw=0.8)
-        ax1.annotate("whole arc at the pressure cap (V >= V_cr)", (crit.speed_kt.iloc[0], crit.drag_lb.iloc[0]),
-                     textcoords="offset points", xytext=(-220, -30), fontsize=8)
+        ax1.annotate(
+            "whole arc at the pressure cap (V >= V_cr)",
+            (crit.speed_kt.iloc[0], crit.drag_lb.iloc[0]),
+            textcoords="offset points",
+            xytext=(-220, -30),
+            fontsize=8,
+        )
     ax1.set_title(f"Model A, {args.soil}: {args.load_lb:g} lb per tire, p_i = {args.inflation_psi:g} psi")
     fig.tight_layout()
     png = out / "model_a_drag_vs_speed.png"
@@ -89,8 +128,10 @@ def _cmd_soils(args) -> int:
     print(f"{'name':26s} {'k_c':>10s} {'k_phi':>10s} {'n':>5s} {'rho':>6s}  description")
     print(f"{'':26s} {'lb/in^n+1':>10s} {'lb/in^n+2':>10s} {'':>5s} {'sl/ft3':>6s}")
     for name, s in BEKKER_SOILS.items():
-        print(f"{name:26s} {s.k_c:10.4g} {s.k_phi:10.4g} {s.n:5.2f} {s.density_slug_ft3:6.2f}  "
-              f"{BEKKER_SOIL_DESCRIPTIONS[name]}")
+        print(
+            f"{name:26s} {s.k_c:10.4g} {s.k_phi:10.4g} {s.n:5.2f} {s.density_slug_ft3:6.2f}  "
+            f"{BEKKER_SOIL_DESCRIPTIONS[name]}"
+        )
     return 0
 
 
@@ -104,8 +145,11 @@ def _cmd_equilibrium(args) -> int:
 def _cmd_reproduce_pi(args) -> int:
     from .reproduce import _pi
 
-    default = {"pi-drag-sinkage": "out/pi_drag_sinkage.csv", "pi-contact": "out/pi_contact.csv",
-               "pi-cone-index": "out/pi_cone_index.csv"}[args.what]
+    default = {
+        "pi-drag-sinkage": "out/pi_drag_sinkage.csv",
+        "pi-contact": "out/pi_contact.csv",
+        "pi-cone-index": "out/pi_cone_index.csv",
+    }[args.what]
     out = pathlib.Path(args.out or default)
     out.parent.mkdir(parents=True, exist_ok=True)
     png = out.with_suffix(".png")
@@ -115,11 +159,17 @@ def _cmd_reproduce_pi(args) -> int:
         summary = []
         for name, g in frame.groupby("soil", sort=False):
             low = g[(g.speed_ratio >= 0.1) & (g.speed_ratio <= 0.7)]
-            summary.append({"soil": name, "min drag ratio (0.1-0.7)": low.drag_ratio.min(),
-                            "drag peak at V/V_s": g.speed_ratio.iloc[int(np.argmax(g.drag_ratio.values))],
-                            "peak drag ratio": g.drag_ratio.max(),
-                            "sinkage peak at V/V_s": g.speed_ratio.iloc[int(np.argmax(g.sinkage_ratio.values))],
-                            "peak sinkage ratio": g.sinkage_ratio.max(), "failed cases": int((g.status != 0).sum())})
+            summary.append(
+                {
+                    "soil": name,
+                    "min drag ratio (0.1-0.7)": low.drag_ratio.min(),
+                    "drag peak at V/V_s": g.speed_ratio.iloc[int(np.argmax(g.drag_ratio.values))],
+                    "peak drag ratio": g.drag_ratio.max(),
+                    "sinkage peak at V/V_s": g.speed_ratio.iloc[int(np.argmax(g.sinkage_ratio.values))],
+                    "peak sinkage ratio": g.sinkage_ratio.max(),
+                    "failed cases": int((g.status != 0).sum()),
+                }
+            )
         import pandas as pd
 
         print(pd.DataFrame(summary).to_string(index=False, float_format=lambda x: f"{x:.4f}"))
@@ -153,7 +203,9 @@ def _cmd_reproduce(args) -> int:
         out.parent.mkdir(parents=True, exist_ok=True)
         path, _fitted, _residuals = _lockheed.run_calibration(out)
         print(path.read_text())
-        print(f"wrote {path} (copy it to data/{_lockheed.CALIBRATION_FILE} to make it the bundled calibration)")
+        print(
+            f"wrote {path} (copy it to data/{_lockheed.CALIBRATION_FILE} to make it the bundled calibration)"
+        )
         return 0
     out = pathlib.Path(args.out or "out/lockheed_tables.csv")
     out.parent.mkdir(parents=True, exist_ok=True)
@@ -163,12 +215,20 @@ def _cmd_reproduce(args) -> int:
     _lockheed.plot_tables(frame, png)
     calibrated = (_lockheed._data_dir() / _lockheed.CALIBRATION_FILE).is_file()
     if not calibrated:
-        print("NOTE: no stored no-soil calibration yet; the aircraft uses the [estimate] values of "
-              "data/c130e_reference.toml, so the no-soil column is not expected to match the paper.\n")
-    wide = frame.pivot_table(index=["table", "altitude_ft", "weight_condition"], columns="with_soil",
-                             values="ground_roll_ft", sort=False)
+        print(
+            "NOTE: no stored no-soil calibration yet; the aircraft uses the [estimate] values of "
+            "data/c130e_reference.toml, so the no-soil column is not expected to match the paper.\n"
+        )
+    wide = frame.pivot_table(
+        index=["table", "altitude_ft", "weight_condition"],
+        columns="with_soil",
+        values="ground_roll_ft",
+        sort=False,
+    )
     wide.columns = ["no_soil_ft", "with_soil_ft"]
-    paper = frame[~frame.with_soil].set_index(["table", "altitude_ft", "weight_condition"]).paper_ground_roll_ft
+    paper = (
+        frame[~frame.with_soil].set_index(["table", "altitude_ft", "weight_condition"]).paper_ground_roll_ft
+    )
     wide["paper_no_soil_ft"] = paper
     wide["no_soil_vs_paper_%"] = 100 * (wide.no_soil_ft / wide.paper_no_soil_ft - 1)
     print(wide.to_string(float_format=lambda x: f"{x:9.1f}"))
@@ -184,19 +244,28 @@ def _cmd_calibrate(args) -> int:
     params = None if args.params is None else tuple(p.strip() for p in args.params.split(",") if p.strip())
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        fit = calibrate(args.measurements, soil_model=args.soil_model, params=params, initial=args.initial_soil,
-                        max_iterations=args.max_iterations)
+        fit = calibrate(
+            args.measurements,
+            soil_model=args.soil_model,
+            params=params,
+            initial=args.initial_soil,
+            max_iterations=args.max_iterations,
+        )
     out = pathlib.Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     fit.to_json(out)
     png = fit.plot(out.with_suffix(".png"))
     print(fit.headline)
     for name, value in fit.params.items():
-        print(f"{name:18s} {value:12.6g} +- {fit.std_errors[name]:.3g}"
-              + ("" if fit.identifiable[name] else "   NOT IDENTIFIABLE"))
+        print(
+            f"{name:18s} {value:12.6g} +- {fit.std_errors[name]:.3g}"
+            + ("" if fit.identifiable[name] else "   NOT IDENTIFIABLE")
+        )
     res = fit.residuals.relative_residual
-    print(f"{len(res)} runs; rms relative residual {float((res**2).mean() ** 0.5):.3%}; "
-          f"{fit.iterations} iterations ({fit.message})")
+    print(
+        f"{len(res)} runs; rms relative residual {float((res**2).mean() ** 0.5):.3%}; "
+        f"{fit.iterations} iterations ({fit.message})"
+    )
     for w in caught:
         print(f"WARNING: {w.message}", file=sys.stderr)
     print(f"wrote {out}\nwrote {png}")
@@ -210,7 +279,9 @@ def _compilation_cache() -> str | None:
 
     import jax
 
-    path = os.environ.get("TIRESOIL_JAX_CACHE_DIR", str(pathlib.Path.home() / ".cache" / "tiresoil_jax" / "xla"))
+    path = os.environ.get(
+        "TIRESOIL_JAX_CACHE_DIR", str(pathlib.Path.home() / ".cache" / "tiresoil_jax" / "xla")
+    )
     if not path:
         return None
     jax.config.update("jax_compilation_cache_dir", path)
@@ -282,11 +353,16 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"tiresoil_jax {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
 
-    demo = sub.add_parser("demo", help="Model A drag and sinkage vs speed (table, CSV and PNG)",
-                          description="Drag and sinkage vs ground speed for one tire on a Bekker soil "
-                          "(default: the C-130-class main tire on the paper's sand).")
+    demo = sub.add_parser(
+        "demo",
+        help="Model A drag and sinkage vs speed (table, CSV and PNG)",
+        description="Drag and sinkage vs ground speed for one tire on a Bekker soil "
+        "(default: the C-130-class main tire on the paper's sand).",
+    )
     _add_case_options(demo)
-    demo.add_argument("--max-speed-kt", type=float, default=150.0, help="top speed of the sweep [kt] (%(default)s)")
+    demo.add_argument(
+        "--max-speed-kt", type=float, default=150.0, help="top speed of the sweep [kt] (%(default)s)"
+    )
     demo.add_argument("--points", type=int, default=76, help="number of speeds (%(default)s)")
     demo.add_argument("--out", default="out", help="output folder (%(default)s)")
     demo.set_defaults(func=_cmd_demo)
@@ -297,50 +373,80 @@ def build_parser() -> argparse.ArgumentParser:
     eq.set_defaults(func=_cmd_equilibrium)
 
     rep = sub.add_parser("reproduce", help="recompute the paper's tables (CSV, printed table, PNG)")
-    rep.add_argument("what", choices=["lockheed-tables", "lockheed-calibration", "pi-drag-sinkage", "pi-contact",
-                                      "pi-cone-index"],
-                     help="lockheed-tables: the 32 cases of Tables 1 and 2; lockheed-calibration: re-fit the "
-                     "reference aircraft's unknowns to the paper's no-soil column; pi-drag-sinkage: Model B drag "
-                     "and sinkage ratios vs V/V_s on the four soils (Figs. 5, 6); pi-contact: the six CI 80 "
-                     "contact cases (Fig. 7); pi-cone-index: CI vs layer thickness (Fig. 4)")
+    rep.add_argument(
+        "what",
+        choices=["lockheed-tables", "lockheed-calibration", "pi-drag-sinkage", "pi-contact", "pi-cone-index"],
+        help="lockheed-tables: the 32 cases of Tables 1 and 2; lockheed-calibration: re-fit the "
+        "reference aircraft's unknowns to the paper's no-soil column; pi-drag-sinkage: Model B drag "
+        "and sinkage ratios vs V/V_s on the four soils (Figs. 5, 6); pi-contact: the six CI 80 "
+        "contact cases (Fig. 7); pi-cone-index: CI vs layer thickness (Fig. 4)",
+    )
     rep.add_argument("--points", type=int, default=80, help="pi-drag-sinkage: speeds per soil (%(default)s)")
-    rep.add_argument("--springs", type=int, default=21,
-                     help="Model B: springs of the 23-in tire at the paper's 24/14 in spacing; 15 is the paper's "
-                     "arrangement, whose footprint is truncated at 9300 lb (%(default)s)")
-    rep.add_argument("--out", default=None, help="output path (out/lockheed_tables.csv with a PNG beside it, "
-                     "or out/c130e_reference_calibration.toml, or out/pi_*.csv)")
+    rep.add_argument(
+        "--springs",
+        type=int,
+        default=21,
+        help="Model B: springs of the 23-in tire at the paper's 24/14 in spacing; 15 is the paper's "
+        "arrangement, whose footprint is truncated at 9300 lb (%(default)s)",
+    )
+    rep.add_argument(
+        "--out",
+        default=None,
+        help="output path (out/lockheed_tables.csv with a PNG beside it, "
+        "or out/c130e_reference_calibration.toml, or out/pi_*.csv)",
+    )
     rep.set_defaults(func=_cmd_reproduce)
 
-    cal = sub.add_parser("calibrate", help="fit soil parameters to measured ground rolls (JSON + PNG)",
-                         description="Fit soil parameters to flight-test ground rolls. MEASUREMENTS is a CSV or "
-                         "Parquet file with one row per run: operation, aircraft, gross_weight_lb, altitude_ft, "
-                         "speed_kt, inflation_psi, ground_roll_ft [, weight, soil_model].")
+    cal = sub.add_parser(
+        "calibrate",
+        help="fit soil parameters to measured ground rolls (JSON + PNG)",
+        description="Fit soil parameters to flight-test ground rolls. MEASUREMENTS is a CSV or "
+        "Parquet file with one row per run: operation, aircraft, gross_weight_lb, altitude_ft, "
+        "speed_kt, inflation_psi, ground_roll_ft [, weight, soil_model].",
+    )
     cal.add_argument("measurements", help="CSV or Parquet file of runs")
-    cal.add_argument("--soil-model", choices=["bekker", "viscoelastic"], default=None,
-                     help="Model A (bekker) or Model B (viscoelastic); default: the file's soil_model column, "
-                     "else bekker")
-    cal.add_argument("--params", default=None, help="comma-separated; bekker: k_phi, k_c, n, density_slug_ft3 "
-                     "(default k_phi); viscoelastic: E_psi, E2_psi, G_psi, eta2_psi_s, density_lb_s2_in4, "
-                     "damping, thickness_in, nu (default E_psi,G_psi)")
-    cal.add_argument("--initial-soil", default=None, help="named soil to start from (bekker: paper_sand; "
-                     "viscoelastic: ci160 by default)")
+    cal.add_argument(
+        "--soil-model",
+        choices=["bekker", "viscoelastic"],
+        default=None,
+        help="Model A (bekker) or Model B (viscoelastic); default: the file's soil_model column, else bekker",
+    )
+    cal.add_argument(
+        "--params",
+        default=None,
+        help="comma-separated; bekker: k_phi, k_c, n, density_slug_ft3 "
+        "(default k_phi); viscoelastic: E_psi, E2_psi, G_psi, eta2_psi_s, density_lb_s2_in4, "
+        "damping, thickness_in, nu (default E_psi,G_psi)",
+    )
+    cal.add_argument(
+        "--initial-soil",
+        default=None,
+        help="named soil to start from (bekker: paper_sand; viscoelastic: ci160 by default)",
+    )
     cal.add_argument("--max-iterations", type=int, default=100)
     cal.add_argument("--out", default="out/fit.json", help="JSON path; the PNG goes beside it (%(default)s)")
     cal.set_defaults(func=_cmd_calibrate)
 
-    sw = sub.add_parser("sweep", help="batch ground rolls over weight, altitude, inflation and soil (Parquet + PNG)",
-                        description="Run a sweep: the Cartesian product of the config's inputs, chunked, sharded "
-                        "over all JAX devices, written to OUT/cases/*.parquet with OUT/manifest.json; an "
-                        "interrupted run resumes. Without CONFIG: the bundled default (C-130-class aircraft, "
-                        "takeoff and landing, 100,000-155,000 lb, 0-6000 ft, 40-100 psi, CBR 2-6 (Model B) and "
-                        "the paper's sand (Model A): 59,892 cases).")
+    sw = sub.add_parser(
+        "sweep",
+        help="batch ground rolls over weight, altitude, inflation and soil (Parquet + PNG)",
+        description="Run a sweep: the Cartesian product of the config's inputs, chunked, sharded "
+        "over all JAX devices, written to OUT/cases/*.parquet with OUT/manifest.json; an "
+        "interrupted run resumes. Without CONFIG: the bundled default (C-130-class aircraft, "
+        "takeoff and landing, 100,000-155,000 lb, 0-6000 ft, 40-100 psi, CBR 2-6 (Model B) and "
+        "the paper's sand (Model A): 59,892 cases).",
+    )
     sw.add_argument("config", nargs="?", default=None, help="TOML sweep config (default: the bundled sweep)")
     sw.add_argument("--out", default="out/sweep", help="output folder (%(default)s)")
     sw.add_argument("--chunk-size", type=int, default=None, help="cases per chunk (config's run.chunk_size)")
     sw.add_argument("--max-chunks", type=int, default=None, help="stop after this many chunks (resume later)")
     sw.add_argument("--quiet", action="store_true", help="no progress bar")
-    sw.add_argument("--host-devices", type=int, default=None,
-                    help="CPU only: split the CPU into this many JAX devices (default: one per core; 1: off)")
+    sw.add_argument(
+        "--host-devices",
+        type=int,
+        default=None,
+        help="CPU only: split the CPU into this many JAX devices (default: one per core; 1: off)",
+    )
     sw.set_defaults(func=_cmd_sweep)
 
     soils = sub.add_parser("soils", help="list the named Bekker soils")

@@ -53,8 +53,13 @@ def test_unidentifiable_parameter_is_flagged(runs, truth):
     # width no data can separate them, and the fit must say so instead of reporting numbers.
     same_width = ts.replace(ts.load_aircraft("c130e_reference"), nose_width_in=20.0)
     with pytest.warns(UserWarning, match="not identifiable"):
-        fit = C.calibrate(runs, aircraft=same_width, params=("k_phi", "k_c"),
-                          initial=ts.replace(truth, k_c=1.0), max_iterations=5)
+        fit = C.calibrate(
+            runs,
+            aircraft=same_width,
+            params=("k_phi", "k_c"),
+            initial=ts.replace(truth, k_c=1.0),
+            max_iterations=5,
+        )
     assert not all(fit.identifiable.values())
     assert any(np.isnan(v) for v in fit.std_errors.values())
 
@@ -81,7 +86,9 @@ def test_bad_measurements_are_rejected_with_row_and_column(runs, tmp_path):
     with pytest.raises(ValueError, match=r"unknown parameter 'k_phi'; allowed for soil_model='viscoelastic'"):
         C.calibrate(runs.drop(columns="soil_model"), soil_model="viscoelastic", params=("k_phi",))
     with pytest.raises(TypeError, match="initial must be a ViscoelasticSoil"):
-        C.calibrate(runs.drop(columns="soil_model"), soil_model="viscoelastic", initial=ts.bekker_soil("paper_sand"))
+        C.calibrate(
+            runs.drop(columns="soil_model"), soil_model="viscoelastic", initial=ts.bekker_soil("paper_sand")
+        )
 
 
 def test_cli_writes_fit_json_and_plot(runs, tmp_path):
@@ -90,7 +97,10 @@ def test_cli_writes_fit_json_and_plot(runs, tmp_path):
     path = tmp_path / "runs.csv"
     runs.to_csv(path, index=False)
     out = tmp_path / "fit.json"
-    assert main(["calibrate", str(path), "--soil-model", "bekker", "--params", "k_phi,n", "--out", str(out)]) == 0
+    assert (
+        main(["calibrate", str(path), "--soil-model", "bekker", "--params", "k_phi,n", "--out", str(out)])
+        == 0
+    )
     import json
 
     doc = json.loads(out.read_text())
@@ -109,8 +119,12 @@ def model_b():
     truth = ts.viscoelastic_soil("ci160")
     runs = C.synthetic_measurements(truth, 20, seed=1, inflation_psi=(55.0, 70.0, 85.0))
     # eta2 = E / m is held at the truth: only E and G are fitted
-    start = ts.replace(truth, E_psi=1.5 * truth.E_psi, G_psi=0.8 * truth.G_psi,
-                       E_over_eta2_per_s=1.5 * truth.E_over_eta2_per_s)
+    start = ts.replace(
+        truth,
+        E_psi=1.5 * truth.E_psi,
+        G_psi=0.8 * truth.G_psi,
+        E_over_eta2_per_s=1.5 * truth.E_over_eta2_per_s,
+    )
     return truth, runs, start
 
 
@@ -125,18 +139,22 @@ def test_model_b_noise_free_recovery(model_b):
     assert fit.params["G_psi"] == pytest.approx(float(truth.G_psi), rel=1e-4)
     assert isinstance(fit.soil, ts.ViscoelasticSoil)
     assert float(fit.soil.E_psi / fit.soil.E_over_eta2_per_s) == pytest.approx(
-        float(truth.E_psi / truth.E_over_eta2_per_s), rel=1e-12)  # eta2 held
+        float(truth.E_psi / truth.E_over_eta2_per_s), rel=1e-12
+    )  # eta2 held
     assert np.abs(fit.residuals.relative_residual).max() < 1e-5
     assert np.all(fit.residuals.status == 0)
     assert all(fit.identifiable.values()) and fit.condition_number < 1e4
-    print(f"2-parameter Model B fit to 20 runs: {elapsed:.1f} s, {fit.iterations} iterations, "
-          f"condition {fit.condition_number:.3g}")
+    print(
+        f"2-parameter Model B fit to 20 runs: {elapsed:.1f} s, {fit.iterations} iterations, "
+        f"condition {fit.condition_number:.3g}"
+    )
 
 
 def test_model_b_noisy_recovery_within_the_reported_uncertainty(model_b):
     truth, runs, start = model_b
-    noisy = runs.assign(ground_roll_ft=runs.ground_roll_ft * (1 + 0.03 * np.random.default_rng(7).standard_normal(
-        len(runs))))
+    noisy = runs.assign(
+        ground_roll_ft=runs.ground_roll_ft * (1 + 0.03 * np.random.default_rng(7).standard_normal(len(runs)))
+    )
     fit = C.calibrate(noisy, params=("E_psi", "G_psi"), initial=start)
     assert fit.converged, fit.message
     for name in ("E_psi", "G_psi"):
@@ -154,8 +172,12 @@ def test_model_b_cli_takes_the_soil_model_from_the_file(model_b, tmp_path, capsy
     runs.to_csv(path, index=False)
     out = tmp_path / "fit_b.json"
     # no --soil-model: the file's soil_model column says viscoelastic; started at the truth
-    assert main(["calibrate", str(path), "--params", "E_psi,G_psi", "--initial-soil", "ci160", "--out",
-                 str(out)]) == 0
+    assert (
+        main(
+            ["calibrate", str(path), "--params", "E_psi,G_psi", "--initial-soil", "ci160", "--out", str(out)]
+        )
+        == 0
+    )
     import json
 
     doc = json.loads(out.read_text())
@@ -181,5 +203,7 @@ def test_max_iterations_stop_is_not_converged_and_bad_options_are_rejected(runs,
         C.calibrate(runs, params=("k_phi",), max_iterations=-1)
     with pytest.raises(TypeError, match="max_iterations"):
         C.calibrate(runs, params=("k_phi",), max_iterations=2.5)
-    fit = C.calibrate(runs, params=("k_phi", "n"), initial=ts.replace(truth, k_phi=40.0, n=0.9), max_iterations=1)
+    fit = C.calibrate(
+        runs, params=("k_phi", "n"), initial=ts.replace(truth, k_phi=40.0, n=0.9), max_iterations=1
+    )
     assert not fit.converged and fit.headline.startswith("FIT DID NOT CONVERGE")

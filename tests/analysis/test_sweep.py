@@ -49,16 +49,19 @@ def test_default_sweep_is_large_and_complete():
     np.testing.assert_allclose(take["speed_kt_eas"], 102.0 * np.sqrt(take["gross_weight_lb"] / 135000.0))
 
 
-@pytest.mark.parametrize("config, key", [
-    ({"gross_weight": [1e5]}, "gross_weight_lb"),  # units missing
-    ({"altitude_ft": {"min": 5000.0, "max": 0.0, "step": 100.0}}, "altitude_ft: min = 5000 > max = 0"),
-    ({"aircraft": "boeing_747"}, "unknown aircraft 'boeing_747'"),
-    ({"soil": {"bekker": ["moon_dust"]}}, "soil.bekker: unknown Bekker soil 'moon_dust'"),
-    ({"soil": {"cbr": [1.0]}}, "soil.cbr: values 1..1 outside the allowed range"),
-    ({"operation": ["hover"]}, "operation: unknown operation 'hover'"),
-    ({"run": {"chunks": 3}}, "run.chunks: unknown field"),
-    ({"inflation_psi": {"min": 40.0}}, "inflation_psi: a range needs both min and max"),
-])
+@pytest.mark.parametrize(
+    "config, key",
+    [
+        ({"gross_weight": [1e5]}, "gross_weight_lb"),  # units missing
+        ({"altitude_ft": {"min": 5000.0, "max": 0.0, "step": 100.0}}, "altitude_ft: min = 5000 > max = 0"),
+        ({"aircraft": "boeing_747"}, "unknown aircraft 'boeing_747'"),
+        ({"soil": {"bekker": ["moon_dust"]}}, "soil.bekker: unknown Bekker soil 'moon_dust'"),
+        ({"soil": {"cbr": [1.0]}}, "soil.cbr: values 1..1 outside the allowed range"),
+        ({"operation": ["hover"]}, "operation: unknown operation 'hover'"),
+        ({"run": {"chunks": 3}}, "run.chunks: unknown field"),
+        ({"inflation_psi": {"min": 40.0}}, "inflation_psi: a range needs both min and max"),
+    ],
+)
 def test_bad_config_fails_before_computing_naming_the_key(config, key):
     with pytest.raises(ts.SweepConfigError, match=key.replace("(", r"\(").replace(".", r"\.")):
         ts.load_config(config)
@@ -75,8 +78,12 @@ def test_killed_sweep_resumes_sharded_over_4_devices_and_matches_in_memory(tmp_p
     config.write_text(SMALL_TOML)
     out = tmp_path / "out"
     env = {"XLA_FLAGS": "--xla_force_host_platform_device_count=4"}
-    proc = _cli([str(config), "--out", str(out), "--quiet"], env=env, stdout=subprocess.DEVNULL,
-                stderr=subprocess.PIPE)
+    proc = _cli(
+        [str(config), "--out", str(out), "--quiet"],
+        env=env,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+    )
     parts = out / "cases"
     deadline = time.time() + 300
     while time.time() < deadline and len(list(parts.glob("part-*.parquet"))) < 2 and proc.poll() is None:
@@ -93,8 +100,9 @@ def test_killed_sweep_resumes_sharded_over_4_devices_and_matches_in_memory(tmp_p
     recorded = [f"part-{int(i):05d}.parquet" for i in manifest["parts"]]
     assert len(recorded) >= 1 and set(recorded) <= set(first)
     mtimes = {p: (parts / p).stat().st_mtime_ns for p in recorded}
-    proc = _cli([str(config), "--out", str(out), "--quiet"], env=env, stdout=subprocess.PIPE,
-                stderr=subprocess.PIPE)
+    proc = _cli(
+        [str(config), "--out", str(out), "--quiet"], env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE
+    )
     _, stderr = proc.communicate(timeout=600)
     assert proc.returncode == 0, stderr.decode()
     # the chunks finished before the kill were not recomputed
@@ -105,39 +113,75 @@ def test_killed_sweep_resumes_sharded_over_4_devices_and_matches_in_memory(tmp_p
     assert (out / "ground_roll_vs_weight.png").exists() and (out / "takeoff_feasibility.png").exists()
     single = ts.sweep(SMALL)  # this process: one CPU device
     assert (single["status"] == 0).all()
-    pd.testing.assert_frame_equal(resumed.reset_index(drop=True), single.reset_index(drop=True),
-                                  check_exact=False, rtol=1e-10)
-    assert {"distance_ft", "time_s", "can_take_off", "max_main_sinkage_in", "max_soil_drag_lb", "status",
-            "version", "speed_kt", "inflation_psi"} <= set(resumed.columns)
+    pd.testing.assert_frame_equal(
+        resumed.reset_index(drop=True), single.reset_index(drop=True), check_exact=False, rtol=1e-10
+    )
+    assert {
+        "distance_ft",
+        "time_s",
+        "can_take_off",
+        "max_main_sinkage_in",
+        "max_soil_drag_lb",
+        "status",
+        "version",
+        "speed_kt",
+        "inflation_psi",
+    } <= set(resumed.columns)
     # a different config in the same folder is refused
     with pytest.raises(ts.SweepConfigError, match="different sweep"):
         ts.sweep({**SMALL, "inflation_psi": [80.0]}, out)
 
 
 def test_sweep_with_model_b_soil_matches_the_ground_roll_api():
-    cfg = {"gross_weight_lb": [110000.0, 120000.0, 130000.0], "altitude_ft": [0.0, 3000.0], "inflation_psi": [70.0],
-           "operation": ["landing"], "soil": {"cbr": [5.0]}, "run": {"chunk_size": 8}}
+    cfg = {
+        "gross_weight_lb": [110000.0, 120000.0, 130000.0],
+        "altitude_ft": [0.0, 3000.0],
+        "inflation_psi": [70.0],
+        "operation": ["landing"],
+        "soil": {"cbr": [5.0]},
+        "run": {"chunk_size": 8},
+    }
     frame = ts.sweep(cfg)
     assert len(frame) == 6 and (frame["soil_model"] == "viscoelastic").all() and (frame["status"] == 0).all()
     ac = ts.load_aircraft("c130e_reference")
-    tables = ts.gear_tables(ac, ts.soil_from_cbr(5.0), gross_weight_lb=[110000.0, 130000.0], inflation_psi=[70.0])
-    direct = ts.landing_ground_roll(ac, tables, frame["gross_weight_lb"].to_numpy(), frame["altitude_ft"].to_numpy(),
-                                    frame["speed_kt"].to_numpy(), frame["inflation_psi"].to_numpy())
+    tables = ts.gear_tables(
+        ac, ts.soil_from_cbr(5.0), gross_weight_lb=[110000.0, 130000.0], inflation_psi=[70.0]
+    )
+    direct = ts.landing_ground_roll(
+        ac,
+        tables,
+        frame["gross_weight_lb"].to_numpy(),
+        frame["altitude_ft"].to_numpy(),
+        frame["speed_kt"].to_numpy(),
+        frame["inflation_psi"].to_numpy(),
+    )
     np.testing.assert_allclose(frame["distance_ft"], np.asarray(direct.distance_ft), rtol=1e-10)
     assert (frame["max_main_sinkage_in"] > 0).all()
 
 
-@pytest.mark.parametrize("config, key", [
-    ({"gross_weight_lb": {"min": 1e5, "max": 1.2e5, "num": 0}}, "gross_weight_lb: num = 0 must be a positive"),
-    ({"operation": []}, "operation: no operation"),
-    ({"aircraft": []}, "aircraft: no aircraft"),
-    ({"speed": {"takeoff_kt_eas": float("inf")}}, "speed.takeoff_kt_eas: must be a finite number"),
-    ({"run": {"chunk_size": True}}, "run.chunk_size: must be an integer"),
-    ({"run": {"chunk_size": 0}}, "run.chunk_size: must be an integer"),
-    ({"inflation_psi": [True]}, "inflation_psi: values must be numbers"),
-    ({"gross_weight_lb": {"min": 1e5, "max": 1.5e5, "num": 1000}, "altitude_ft": {"min": 0, "max": 9000, "num": 1000},
-      "inflation_psi": {"min": 40, "max": 100, "num": 1000}}, "run.max_cases: the sweep has"),
-])
+@pytest.mark.parametrize(
+    "config, key",
+    [
+        (
+            {"gross_weight_lb": {"min": 1e5, "max": 1.2e5, "num": 0}},
+            "gross_weight_lb: num = 0 must be a positive",
+        ),
+        ({"operation": []}, "operation: no operation"),
+        ({"aircraft": []}, "aircraft: no aircraft"),
+        ({"speed": {"takeoff_kt_eas": float("inf")}}, "speed.takeoff_kt_eas: must be a finite number"),
+        ({"run": {"chunk_size": True}}, "run.chunk_size: must be an integer"),
+        ({"run": {"chunk_size": 0}}, "run.chunk_size: must be an integer"),
+        ({"inflation_psi": [True]}, "inflation_psi: values must be numbers"),
+        (
+            {
+                "gross_weight_lb": {"min": 1e5, "max": 1.5e5, "num": 1000},
+                "altitude_ft": {"min": 0, "max": 9000, "num": 1000},
+                "inflation_psi": {"min": 40, "max": 100, "num": 1000},
+            },
+            "run.max_cases: the sweep has",
+        ),
+    ],
+)
 def test_config_gaps_are_rejected(config, key):
     """Trustworthy-numbers item 9 (and 7: a 1000 x 1000 x 1000 sweep ran out of memory building its table)."""
     with pytest.raises(ts.SweepConfigError, match=key.replace(".", r"\.")):
@@ -145,8 +189,13 @@ def test_config_gaps_are_rejected(config, key):
 
 
 def test_duplicated_names_give_one_row_each():
-    cfg = ts.load_config({**SMALL, "soil": {"bekker": ["paper_sand", "paper_sand"]},
-                          "aircraft": ["c130e_reference", "c130e_reference"]})
+    cfg = ts.load_config(
+        {
+            **SMALL,
+            "soil": {"bekker": ["paper_sand", "paper_sand"]},
+            "aircraft": ["c130e_reference", "c130e_reference"],
+        }
+    )
     cases = case_table(cfg)
     # 2 operations x 1 soil x 3 weights x 2 altitudes, each once
     assert len(cases) == 12
@@ -161,11 +210,17 @@ def test_case_rows_are_lazy_and_agree_with_the_full_table():
     full = case_table(cfg)
     assert case_count(cfg) == len(full) == 59_892
     piece = case_rows(cfg, 30_000, 30_010)
-    pd.testing.assert_frame_equal(piece.reset_index(drop=True), full.iloc[30_000:30_010].reset_index(drop=True))
-    big = ts.load_config({"gross_weight_lb": {"min": 1e5, "max": 1.5e5, "num": 1000},
-                          "altitude_ft": {"min": 0, "max": 9000, "num": 1000},
-                          "inflation_psi": {"min": 40, "max": 100, "num": 10},
-                          "run": {"max_cases": 10**9}})
+    pd.testing.assert_frame_equal(
+        piece.reset_index(drop=True), full.iloc[30_000:30_010].reset_index(drop=True)
+    )
+    big = ts.load_config(
+        {
+            "gross_weight_lb": {"min": 1e5, "max": 1.5e5, "num": 1000},
+            "altitude_ft": {"min": 0, "max": 9000, "num": 1000},
+            "inflation_psi": {"min": 40, "max": 100, "num": 10},
+            "run": {"max_cases": 10**9},
+        }
+    )
     assert case_count(big) == 2 * 6 * 10**7
     tail = case_rows(big, case_count(big) - 3)
     assert len(tail) == 3 and tail["case_id"].iloc[-1] == case_count(big) - 1
@@ -235,8 +290,11 @@ def test_cli_output_folder_errors_are_one_line_with_status_2(tmp_path):
     config.write_text(SMALL_TOML)
     a_file = tmp_path / "file"
     a_file.write_text("x")
-    for args in ([str(config), "--out", str(a_file)], [str(config), "--out", str(tmp_path / "o"), "--chunk-size",
-                 "0"], [str(config), "--out", str(tmp_path / "o"), "--max-chunks", "-1"]):
+    for args in (
+        [str(config), "--out", str(a_file)],
+        [str(config), "--out", str(tmp_path / "o"), "--chunk-size", "0"],
+        [str(config), "--out", str(tmp_path / "o"), "--max-chunks", "-1"],
+    ):
         assert main(["sweep", *args, "--quiet"]) == 2
 
 
@@ -245,7 +303,9 @@ def test_summary_counts_non_ok_rows_as_their_own_category():
     frame = ts.sweep({**SMALL, "soil": {"bekker": ["paper_sand", "snow_us"]}, "operation": ["takeoff"]})
     summary = ts.summarize_sweep(frame)
     snow = summary.loc[("takeoff", "snow_us")]
-    assert snow["ok"] == 0 and snow["overload"] == 6 and snow["takes_off"] == 0 and snow["cannot_take_off"] == 0
+    assert (
+        snow["ok"] == 0 and snow["overload"] == 6 and snow["takes_off"] == 0 and snow["cannot_take_off"] == 0
+    )
     sand = summary.loc[("takeoff", "paper_sand")]
     assert sand["ok"] == 6 and sand["takes_off"] == 6
     assert frame.loc[frame["status"] != 0, ["distance_ft", "max_main_sinkage_in"]].isna().all().all()

@@ -14,8 +14,14 @@ def _ulp(got, want):
 
 def test_sincos_within_two_ulp():
     rng = np.random.default_rng(0)
-    x = np.concatenate([np.linspace(-10, 10, 20001), rng.uniform(-1e4, 1e4, 20000), np.geomspace(1e-300, 1, 300),
-                        np.pi / 2 * np.arange(-40, 41)])
+    x = np.concatenate(
+        [
+            np.linspace(-10, 10, 20001),
+            rng.uniform(-1e4, 1e4, 20000),
+            np.geomspace(1e-300, 1, 300),
+            np.pi / 2 * np.arange(-40, 41),
+        ]
+    )
     s, c = jax.jit(fm.sincos)(x)
     assert np.max(np.abs(np.asarray(s) - np.sin(x))) <= 2.3e-16
     assert np.max(np.abs(np.asarray(c) - np.cos(x))) <= 2.3e-16
@@ -24,7 +30,9 @@ def test_sincos_within_two_ulp():
 
 
 def test_arcsin_arccos_within_four_ulp_and_nan_outside():
-    y = np.concatenate([np.linspace(-1, 1, 20001), 1 - np.geomspace(1e-16, 0.5, 300), np.geomspace(1e-300, 1, 300)])
+    y = np.concatenate(
+        [np.linspace(-1, 1, 20001), 1 - np.geomspace(1e-16, 0.5, 300), np.geomspace(1e-300, 1, 300)]
+    )
     assert _ulp(jax.jit(fm.arcsin)(y), np.arcsin(y)) <= 4
     assert _ulp(jax.jit(fm.arccos)(y), np.arccos(y)) <= 4
     assert bool(jnp.all(jnp.isnan(fm.arcsin(jnp.array([1.5, -1.0001])))))

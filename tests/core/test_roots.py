@@ -17,8 +17,14 @@ from tiresoil_jax._core.roots import (
 def test_monotone_root_and_its_gradient_are_the_closed_form():
     # x^3 + p x - c = 0 (monotone for p > 0); dx/dc = 1 / (3 x^2 + p), dx/dp = -x / (3 x^2 + p)
     def root(p, c):
-        return monotone_root(lambda x: x**3 + p * x - c, jnp.asarray(0.0), jnp.asarray(10.0), jnp.asarray(1.0),
-                             xtol=1e-15, ftol=1e-14)
+        return monotone_root(
+            lambda x: x**3 + p * x - c,
+            jnp.asarray(0.0),
+            jnp.asarray(10.0),
+            jnp.asarray(1.0),
+            xtol=1e-15,
+            ftol=1e-14,
+        )
 
     p, c = 2.0, 5.0
     x = float(root(p, c))

@@ -82,7 +82,9 @@ def test_static_and_supercritical_drag_worked_values(sand, width):
         assert float(fast.drag_lb) == pytest.approx(2640.0, rel=1e-12)
     # Eq. 15: F_z = P r b (sin a + sin theta).
     a = theta + dtheta
-    assert float(fast.vertical_lb) == pytest.approx(66.0 * 28.0 * width * (math.sin(a) + math.sin(theta)), rel=1e-12)
+    assert float(fast.vertical_lb) == pytest.approx(
+        66.0 * 28.0 * width * (math.sin(a) + math.sin(theta)), rel=1e-12
+    )
 
 
 def test_static_limit_reduces_to_eqs_8_9(sand, rng):
@@ -134,7 +136,9 @@ def test_general_forces_against_direct_quadrature(rng):
         got = ts.soil_forces(tire, soil, v, theta, dtheta)
         fx, fz, _capped = ref.forces(r, b, p_i, p_c, k_c, k_phi, n, rho, v, theta, dtheta)
         np.testing.assert_allclose([got.drag_lb, got.vertical_lb], [fx, fz], rtol=1e-10)
-        regimes.add((theta > 0, bool(got.above_critical), float(got.dtheta1_rad) > 0, float(got.dtheta2_rad) > 0))
+        regimes.add(
+            (theta > 0, bool(got.above_critical), float(got.dtheta1_rad) > 0, float(got.dtheta2_rad) > 0)
+        )
     assert len(regimes) >= 4, regimes  # the sample really covers several regimes
 
 
@@ -149,7 +153,9 @@ def test_forces_on_soft_soils_at_speed_against_quadrature(rng):
         rho, v = rng.uniform(1.5, 4.0), rng.uniform(60, 160)
         z0 = ((p_i + p_c) / (k_phi + k_c / b)) ** (1 / n)
         if z0 < 0.6 * r:
-            rows.append([r, b, p_i, p_c, k_c, k_phi, n, rho, v, 0.0, rng.uniform(0.5, 1.0) * math.acos(1 - z0 / r)])
+            rows.append(
+                [r, b, p_i, p_c, k_c, k_phi, n, rho, v, 0.0, rng.uniform(0.5, 1.0) * math.acos(1 - z0 / r)]
+            )
     x = np.array(rows).T
     got = ts.soil_forces(ts.Tire(*x[:4]), ts.BekkerSoil(*x[4:8]), x[8], x[9], x[10])
     want = np.array([ref.forces(*row)[:2] for row in rows])
@@ -166,8 +172,9 @@ def test_force_tangents_match_central_differences(rng):
     count = 60
     n = rng.choice([0.5, 1.0, 2.0, 0.0], count)
     n = np.where(rng.uniform(size=count) < 0.5, rng.uniform(0, 2, count), n)
-    q = rng.choice([0.0, 1.0], count) * np.where(rng.uniform(size=count) < 0.5, rng.uniform(0, 50, count),
-                                                 rng.uniform(0, 1500, count))
+    q = rng.choice([0.0, 1.0], count) * np.where(
+        rng.uniform(size=count) < 0.5, rng.uniform(0, 50, count), rng.uniform(0, 1500, count)
+    )
     theta = rng.choice([0.0, 1.0], count) * rng.uniform(0.01, 0.6, count)
     x0 = jnp.asarray(np.stack([theta, rng.uniform(0.02, 0.6, count)], axis=1))
 

@@ -1,6 +1,5 @@
 """One-tire equilibrium: reference agreement, monotonicity, batching, gradients, bad input."""
 
-
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -10,13 +9,26 @@ import tiresoil_jax as ts
 from benchmarks import reference as ref
 from tests.helpers import assert_case_matches_batch, central_difference
 
-INPUTS = ("load_lb", "speed_kt", "radius_in", "width_in", "inflation_psi", "carcass_psi", "k_c", "k_phi", "n", "rho")
+INPUTS = (
+    "load_lb",
+    "speed_kt",
+    "radius_in",
+    "width_in",
+    "inflation_psi",
+    "carcass_psi",
+    "k_c",
+    "k_phi",
+    "n",
+    "rho",
+)
 
 
 def solve(x, on_error="status"):
     """tire_equilibrium of a vector of the 10 continuous inputs (last axis)."""
     load, v, r, b, p_i, p_c, k_c, k_phi, n, rho = (x[..., i] for i in range(10))
-    return ts.tire_equilibrium(ts.Tire(r, b, p_i, p_c), ts.BekkerSoil(k_c, k_phi, n, rho), load, v, on_error=on_error)
+    return ts.tire_equilibrium(
+        ts.Tire(r, b, p_i, p_c), ts.BekkerSoil(k_c, k_phi, n, rho), load, v, on_error=on_error
+    )
 
 
 def random_cases(rng, count):
@@ -62,7 +74,9 @@ def test_agrees_with_independent_scipy_implementation(rng):
         load, v, r, b, p_i, p_c, k_c, k_phi, n, rho = c
         want = ref.equilibrium(r, b, p_i, p_c, k_c, k_phi, n, rho, load, v)
         for key in ("drag_lb", "sinkage_in", "theta_rad", "dtheta_rad"):
-            np.testing.assert_allclose(getattr(got, key)[i], want[key], rtol=1e-8, atol=1e-12, err_msg=f"case {i} {key}")
+            np.testing.assert_allclose(
+                getattr(got, key)[i], want[key], rtol=1e-8, atol=1e-12, err_msg=f"case {i} {key}"
+            )
         assert bool(got.above_critical[i]) == want["above_critical"]
         flags.add((bool(got.flattened[i]), bool(got.above_critical[i])))
     assert {(False, False), (True, False), (True, True)} <= flags
@@ -100,7 +114,9 @@ def test_batched_equals_scalar_and_broadcasts(rng):
         assert_case_matches_batch(single, batched, i, rtol=1e-12, atol=1e-12)
     # Arrays of tires x loads x speeds broadcast to the product shape.
     tire = ts.Tire(jnp.array([20.0, 28.0])[:, None, None], 20.0, 60.0, 6.0)
-    out = ts.tire_equilibrium(tire, ts.bekker_soil("paper_sand"), jnp.array([1e4, 2e4, 3e4])[:, None], jnp.arange(4.0) * 30)
+    out = ts.tire_equilibrium(
+        tire, ts.bekker_soil("paper_sand"), jnp.array([1e4, 2e4, 3e4])[:, None], jnp.arange(4.0) * 30
+    )
     assert out.drag_lb.shape == (2, 3, 4) and out.status.shape == (2, 3, 4)
     direct = ts.tire_equilibrium(ts.Tire(20.0, 20.0, 60.0, 6.0), ts.bekker_soil("paper_sand"), 2e4, 60.0)
     np.testing.assert_allclose(out.drag_lb[0, 1, 2], direct.drag_lb, rtol=1e-14)
@@ -187,8 +203,14 @@ def test_status_codes_inside_jit_and_bad_cases_do_not_spoil_others(c130_main_tir
     good = ts.tire_equilibrium(c130_main_tire, sand, jnp.array([1e4, 3e4]), 50.0)
     # Equal to round-off, not bitwise: a lane that needs more than the fixed Newton steps is finished
     # in the straggler buffer, a program of another shape (its vector code may round differently).
-    np.testing.assert_allclose(np.asarray(out.drag_lb)[[0, 3]], np.asarray(good.drag_lb), rtol=4 * np.finfo(float).eps)
-    assert list(out.status_message()[:3]) == ["ok", ts.status_message(S.INVALID_INPUT), ts.status_message(S.OVERLOAD)]
+    np.testing.assert_allclose(
+        np.asarray(out.drag_lb)[[0, 3]], np.asarray(good.drag_lb), rtol=4 * np.finfo(float).eps
+    )
+    assert list(out.status_message()[:3]) == [
+        "ok",
+        ts.status_message(S.INVALID_INPUT),
+        ts.status_message(S.OVERLOAD),
+    ]
     # Gradients of the good cases stay finite next to the bad ones.
     g = jax.grad(lambda L: jnp.sum(jnp.where(run(L).status == 0, run(L).drag_lb, 0.0)))(loads)
     assert np.isfinite(np.asarray(g)).all()

@@ -49,13 +49,17 @@ def test_inflation_scaling_is_smiley_horne():
     tire = pi_tire()
     softer = tire.at_inflation(50.0)
     ratio = (50.0 + 8.0) / (100.0 + 8.0)
-    np.testing.assert_allclose(float(rigid_load_lb(softer, 2.0)), ratio * float(rigid_load_lb(tire, 2.0)), rtol=1e-12)
+    np.testing.assert_allclose(
+        float(rigid_load_lb(softer, 2.0)), ratio * float(rigid_load_lb(tire, 2.0)), rtol=1e-12
+    )
 
 
 def test_toeplitz_kernels_equal_dense_kernels():
     tire, soil = pi_tire(15), VISCOELASTIC_SOILS["ci120"]
     for fast, dense in zip(contact_kernels(tire, soil, 55.0), _contact_kernels_dense(tire, soil, 55.0)):
-        np.testing.assert_allclose(np.asarray(fast), np.asarray(dense), rtol=1e-10, atol=1e-12 * float(jnp.max(jnp.abs(dense))))
+        np.testing.assert_allclose(
+            np.asarray(fast), np.asarray(dense), rtol=1e-10, atol=1e-12 * float(jnp.max(jnp.abs(dense)))
+        )
 
 
 def test_equilibrium_carries_the_load_and_satisfies_compatibility(sweep):
@@ -124,16 +128,27 @@ def test_batched_equals_scalar():
     batch = rolling_contact(tire, soil, loads, speeds)
     for i in range(3):
         one = rolling_contact(tire, soil, loads[i], speeds[i])
-        assert_case_matches_batch(one, batch, i, rtol=1e-10, atol=1e-12,
-                                  fields=("drag_lb", "sinkage_in", "moment_in_lb", "footprint_length_in", "status"))
+        assert_case_matches_batch(
+            one,
+            batch,
+            i,
+            rtol=1e-10,
+            atol=1e-12,
+            fields=("drag_lb", "sinkage_in", "moment_in_lb", "footprint_length_in", "status"),
+        )
 
 
 def test_gradients_match_finite_differences():
     tire, soil = pi_tire(21), VISCOELASTIC_SOILS["ci120"]
 
     def outputs(log_e, log_g, log_m, load, speed):
-        s = replace(soil, E_psi=jnp.exp(log_e), E2_psi=jnp.exp(log_e), G_psi=jnp.exp(log_g),
-                    E_over_eta2_per_s=jnp.exp(log_m))
+        s = replace(
+            soil,
+            E_psi=jnp.exp(log_e),
+            E2_psi=jnp.exp(log_e),
+            G_psi=jnp.exp(log_g),
+            E_over_eta2_per_s=jnp.exp(log_m),
+        )
         r = rolling_contact(tire, s, load, speed, on_error="status")
         return jnp.stack([r.drag_lb, r.axle_height_in, r.moment_in_lb])
 
@@ -142,7 +157,9 @@ def test_gradients_match_finite_differences():
     steps = (1e-4, 1e-4, 1e-4, 1.0, 1e-3)
     for k, h in enumerate(steps):
         fd = central_difference(lambda x: outputs(*x), np.asarray(x0, dtype=float), k, h)
-        np.testing.assert_allclose(np.asarray(jac[k]), np.asarray(fd), rtol=2e-5, atol=1e-7 * float(jnp.max(jnp.abs(fd))))
+        np.testing.assert_allclose(
+            np.asarray(jac[k]), np.asarray(fd), rtol=2e-5, atol=1e-7 * float(jnp.max(jnp.abs(fd)))
+        )
     assert all(bool(jnp.all(jnp.isfinite(j))) for j in jac)
 
 
@@ -244,7 +261,9 @@ def test_solve_at_given_axle_height_is_the_inverse_of_the_load_search():
     np.testing.assert_allclose(np.asarray(by_height.vertical_lb), LOAD, rtol=1e-8)
     np.testing.assert_allclose(np.asarray(by_height.drag_lb), np.asarray(by_load.drag_lb), rtol=1e-8)
     # lower axle, more load; gradient of the load w.r.t. the height is finite and negative
-    dload = jax.jacfwd(lambda h: rolling_contact_at_height(tire, soil, h, 60.0).vertical_lb)(by_load.axle_height_in[1])
+    dload = jax.jacfwd(lambda h: rolling_contact_at_height(tire, soil, h, 60.0).vertical_lb)(
+        by_load.axle_height_in[1]
+    )
     assert np.isfinite(float(dload)) and float(dload) < 0
     above = rolling_contact_at_height(tire, soil, 30.0, 60.0)  # axle above the tire's radius: no contact
     assert int(above.status) == Status.INVALID_INPUT

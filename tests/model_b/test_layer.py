@@ -65,8 +65,10 @@ def test_bonded_isotropic_elastic_layer_closed_form(nu):
     beta = np.array([1e-4, 1e-2, 0.05, 0.1, 0.3, 1.0, 3.0, 30.0])
     normal, _ = surface_compliance(soil, 0.0, beta)
     k, hh = 3 - 4 * nu, beta * h
-    closed = -(2 * (1 - nu**2) / (e * beta)) * (k * np.sinh(2 * hh) - 2 * hh) / (
-        k * np.cosh(2 * hh) + 2 * hh**2 + (1 + k**2) / 2
+    closed = (
+        -(2 * (1 - nu**2) / (e * beta))
+        * (k * np.sinh(2 * hh) - 2 * hh)
+        / (k * np.cosh(2 * hh) + 2 * hh**2 + (1 + k**2) / 2)
     )
     np.testing.assert_allclose(np.asarray(normal).real, closed, rtol=1e-11)
     np.testing.assert_allclose(np.asarray(normal).imag, 0.0, atol=1e-15)
@@ -97,6 +99,7 @@ def _bvp_reference(soil, speed_in_s, beta):
     kk[3, 1] = (cs - n_) * b**2 / a_
     kk[3, 2] = -1j * b * (b_ + cs) / a_
     phi = mpmath.expm(kk * mpmath.mpf(float(soil.thickness_in)))
+
     # base: U = W = 0, (U', W') = (p, q) free; surface rows: tau/E = C/2 (U' + i b W), sigma_y/E = i b B U + A W'
     def surface(p, q):
         x = phi * mpmath.matrix([0, 0, p, q])
@@ -182,5 +185,5 @@ def test_chebyshev_interpolation_above_one_per_inch_matches_direct_solves(name):
         v = ratio * float(soil.shear_wave_speed_kt) * L.IN_S_PER_KNOT
         vb, _tail = L._compliance_on_rule(soil, v, 12)
         direct = jax.vmap(lambda b, v=v: L._vbar_one(soil, v, b, False))(high)
-        err = jnp.max(jnp.abs(vb[-high.shape[0]:] - direct) / jnp.abs(direct))
+        err = jnp.max(jnp.abs(vb[-high.shape[0] :] - direct) / jnp.abs(direct))
         assert float(err) < 1e-8, (ratio, float(err))

@@ -47,7 +47,9 @@ def test_pressure_area_tire_fit(main_tire):
 @pytest.fixture(scope="module")
 def cbr4_table(main_tire):
     soil = soil_from_cbr(4.0)
-    return soil, force_table(main_tire, soil, load_range_lb=(8000.0, 36000.0), inflation_psi=[70.0], load_nodes=5)
+    return soil, force_table(
+        main_tire, soil, load_range_lb=(8000.0, 36000.0), inflation_psi=[70.0], load_nodes=5
+    )
 
 
 def test_table_matches_direct_solves_along_speed(main_tire, cbr4_table):
@@ -57,7 +59,9 @@ def test_table_matches_direct_solves_along_speed(main_tire, cbr4_table):
     load = float(np.exp(table.log_load_nodes[2]))
     vs = float(soil.shear_wave_speed_kt)
     r = np.linspace(0.06, 2.8, 41)
-    d, s, inside = jax.vmap(table_forces, in_axes=(None, None, 0, None))(table, load, jnp.asarray(r * vs), 70.0)
+    d, s, inside = jax.vmap(table_forces, in_axes=(None, None, 0, None))(
+        table, load, jnp.asarray(r * vs), 70.0
+    )
     c = ts.rolling_contact(main_tire.at_inflation(70.0), soil, load, jnp.asarray(r * vs))
     assert bool(jnp.all(inside))
     np.testing.assert_allclose(np.asarray(d), np.asarray(c.drag_lb), rtol=0.01)
@@ -82,7 +86,9 @@ def test_model_b_ground_roll_gradient_in_soil_modulus():
 
     def distance(log_e):
         soil = ts.replace(base, E_psi=jnp.exp(log_e), E2_psi=jnp.exp(log_e))
-        out = ts.takeoff_ground_roll(ac, _small_tables(ac, soil), 120000.0, 0.0, 95.0, 70.0, on_error="status")
+        out = ts.takeoff_ground_roll(
+            ac, _small_tables(ac, soil), 120000.0, 0.0, 95.0, 70.0, on_error="status"
+        )
         return out.distance_ft
 
     distance = jax.jit(distance)
@@ -105,7 +111,9 @@ def test_model_b_ground_roll_statuses_and_monotone_in_weight():
     assert np.all(np.asarray(out.status) == 0)
     assert np.all(np.diff(np.asarray(out.distance_ft)) > 0)
     hard = ts.takeoff_ground_roll(ac, None, w, 0.0, 95.0 * jnp.sqrt(w / 120000.0), 70.0)
-    assert np.all(np.asarray(out.distance_ft) > np.asarray(hard.distance_ft))  # soil drag lengthens the takeoff
+    assert np.all(
+        np.asarray(out.distance_ft) > np.asarray(hard.distance_ft)
+    )  # soil drag lengthens the takeoff
     # an inflation outside the table's nodes is a status, and an eager error names the table
     bad = ts.takeoff_ground_roll(ac, tables, 110000.0, 0.0, 90.0, 90.0, on_error="status")
     assert int(bad.status) == Status.OUT_OF_TABLE and np.isnan(float(bad.distance_ft))

@@ -24,8 +24,9 @@ def test_bessel_j1():
 def test_disc_compliance_is_boussinesq_on_a_half_space():
     e, nu, a = 1000.0, 0.3, 0.4
     soil = elastic_soil(e, nu, thickness_in=1e5)
-    np.testing.assert_allclose(float(disc_compliance_in_per_psi(soil, a)), 16 * (1 - nu**2) * a / (3 * np.pi * e),
-                               rtol=1e-4)
+    np.testing.assert_allclose(
+        float(disc_compliance_in_per_psi(soil, a)), 16 * (1 - nu**2) * a / (3 * np.pi * e), rtol=1e-4
+    )
 
 
 def test_cone_index_scales_with_an_elastic_modulus_and_inverse_recovers_h():

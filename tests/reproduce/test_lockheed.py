@@ -49,12 +49,17 @@ def test_reproduce_lockheed_tables_writes_32_cases(tmp_path, capsys):
     assert set(frame.table) == {"takeoff", "landing"} and set(frame.altitude_ft) == {0.0, 4000.0}
     no_soil = frame[~frame.with_soil]
     # The paper's value sits beside every no-soil case, and only there (with-soil values are held back).
-    assert no_soil.paper_ground_roll_ft.notna().all() and frame[frame.with_soil].paper_ground_roll_ft.isna().all()
-    assert sorted(no_soil[(no_soil.table == "takeoff") & (no_soil.altitude_ft == 0)].paper_ground_roll_ft) == [
-        435, 690, 1070, 1550]
+    assert (
+        no_soil.paper_ground_roll_ft.notna().all()
+        and frame[frame.with_soil].paper_ground_roll_ft.isna().all()
+    )
+    assert sorted(
+        no_soil[(no_soil.table == "takeoff") & (no_soil.altitude_ft == 0)].paper_ground_roll_ft
+    ) == [435, 690, 1070, 1550]
     assert (frame.ground_roll_ft > 0).all() and np.isfinite(frame.ground_roll_ft).all()
-    take = frame[frame.table == "takeoff"].pivot_table(index=["altitude_ft", "weight_condition"],
-                                                       columns="with_soil", values="ground_roll_ft")
+    take = frame[frame.table == "takeoff"].pivot_table(
+        index=["altitude_ft", "weight_condition"], columns="with_soil", values="ground_roll_ft"
+    )
     assert (take[True] > take[False]).all()  # soil lengthens every takeoff
     assert (tmp_path / "tables.png").stat().st_size > 10_000
     assert "paper_no_soil_ft" in capsys.readouterr().out

@@ -1,6 +1,5 @@
 """Ground equilibrium and ground rolls: closed forms, moment balance, soil effects, gradients."""
 
-
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -33,20 +32,30 @@ def test_hard_runway_takeoff_closed_form(ac):
     np.testing.assert_allclose(out.time_s, v / a, rtol=1e-12)
     # Thrust scales with density ratio (exponent 1): s grows by 1/sigma at altitude.
     high = ts.takeoff_ground_roll(bare, None, WEIGHTS, 4000.0, 90.0, 60.0)
-    np.testing.assert_allclose(high.distance_ft / out.distance_ft, 1 / ts.isa(4000.0).density_ratio, rtol=1e-12)
+    np.testing.assert_allclose(
+        high.distance_ft / out.distance_ft, 1 / ts.isa(4000.0).density_ratio, rtol=1e-12
+    )
 
 
 def test_hard_runway_landing_closed_form(ac):
     # No lags, no reverse, no aerodynamics: a = -g K mu_b, s = V^2 / (2 g K mu_b).
-    bare = ts.replace(ac, cl_ground=0.0, cd_ground=0.0, cm_ground=0.0, reverse_thrust_lbf=0.0,
-                      brake_delay_s=0.0, reverse_delay_s=0.0)
+    bare = ts.replace(
+        ac,
+        cl_ground=0.0,
+        cd_ground=0.0,
+        cm_ground=0.0,
+        reverse_thrust_lbf=0.0,
+        brake_delay_s=0.0,
+        reverse_delay_s=0.0,
+    )
     out = ts.landing_ground_roll(bare, None, WEIGHTS, 0.0, 100.0, 60.0)
     decel = G_FT_S2 * ac.brake_effectiveness * ac.mu_braking
     v = 100.0 * FT_S_PER_KNOT
     np.testing.assert_allclose(out.distance_ft, v**2 / (2 * decel), rtol=1e-12)
     # A free-rolling lag first: distance grows by about V * lag.
-    lagged = ts.landing_ground_roll(ts.replace(bare, brake_delay_s=2.0, reverse_delay_s=2.0), None, WEIGHTS,
-                                    0.0, 100.0, 60.0)
+    lagged = ts.landing_ground_roll(
+        ts.replace(bare, brake_delay_s=2.0, reverse_delay_s=2.0), None, WEIGHTS, 0.0, 100.0, 60.0
+    )
     v1 = v - G_FT_S2 * ac.mu_rolling * 2.0
     want = (v + v1) / 2 * 2.0 + v1**2 / (2 * decel)
     np.testing.assert_allclose(lagged.distance_ft, want, rtol=1e-10)
@@ -57,16 +66,28 @@ def test_gear_moment_and_vertical_balance(ac, sand):
     sigma = 1.0
 
     def state(v, aircraft=ac, soil=sand):
-        return ts.gear_equilibrium(aircraft, soil, 120e3, v, sigma, 60.0, ground_friction=aircraft.mu_rolling,
-                                   thrust=ts.thrust_lbf(aircraft, v, sigma))
+        return ts.gear_equilibrium(
+            aircraft,
+            soil,
+            120e3,
+            v,
+            sigma,
+            60.0,
+            ground_friction=aircraft.mu_rolling,
+            thrust=ts.thrust_lbf(aircraft, v, sigma),
+        )
 
     st = jax.jit(jax.vmap(state))(speeds)
     # Eq. 25: gear loads carry W - L.
     np.testing.assert_allclose(st.nose_load_lb + st.main_load_lb, 120e3 - st.lift_lb, rtol=1e-12)
     # Eq. 26 about the main-gear contact, with m a recomputed from Eq. 24.
     m_a = st.accel_ft_s2 * 120e3 / G_FT_S2
-    moment = (ac.wheelbase_ft * st.nose_load_lb - ac.cg_ahead_of_main_ft * (120e3 - st.lift_lb)
-              - ac.thrust_line_height_ft * st.thrust_lb + ac.cg_height_ft * (st.aero_drag_lb + m_a))
+    moment = (
+        ac.wheelbase_ft * st.nose_load_lb
+        - ac.cg_ahead_of_main_ft * (120e3 - st.lift_lb)
+        - ac.thrust_line_height_ft * st.thrust_lb
+        + ac.cg_height_ft * (st.aero_drag_lb + m_a)
+    )
     np.testing.assert_allclose(moment, 0.0, atol=1e-6 * 120e3 * ac.wheelbase_ft)
     # The nose unloads as lift grows with speed, and with a nose-up aerodynamic moment.
     assert np.all(np.diff(np.asarray(st.nose_load_lb)) < 0)
@@ -115,8 +136,13 @@ def test_quadrature_converges(ac, sand):
 def test_gear_split_matches_single_tire_equilibria(ac, sand):
     # The joint gear solve must put each tire exactly where the one-tire solver puts it.
     speeds = jnp.array([0.0, 40.0, 80.0, 100.0])
-    st = jax.jit(jax.vmap(lambda v: ts.gear_equilibrium(
-        ac, sand, 140e3, v, 0.9, 75.0, ground_friction=ac.mu_rolling, thrust=ts.thrust_lbf(ac, v, 0.9))))(speeds)
+    st = jax.jit(
+        jax.vmap(
+            lambda v: ts.gear_equilibrium(
+                ac, sand, 140e3, v, 0.9, 75.0, ground_friction=ac.mu_rolling, thrust=ts.thrust_lbf(ac, v, 0.9)
+            )
+        )
+    )(speeds)
     assert bool(jnp.all(st.status == 0))
     p_c = ac.carcass_fraction_of_rated * ac.main_rated_psi
     main = ts.Tire(ac.main_radius_in, ac.main_width_in, 75.0, p_c, 0.9 * ac.main_width_in)
@@ -198,8 +224,9 @@ def test_nested_fallback_agrees_with_joint_newton(ac):
 
     rng = np.random.default_rng(7)
     m = 24
-    soils = ts.BekkerSoil(rng.uniform(0, 50, m), 10 ** rng.uniform(0, 4, m), rng.uniform(0.2, 1.8, m),
-                          rng.uniform(2.5, 4.0, m))
+    soils = ts.BekkerSoil(
+        rng.uniform(0, 50, m), 10 ** rng.uniform(0, 4, m), rng.uniform(0.2, 1.8, m), rng.uniform(2.5, 4.0, m)
+    )
     weight, speed = rng.uniform(60e3, 155e3, m), rng.uniform(0.0, 90.0, m)
     braking = rng.uniform(size=m) < 0.5
     friction = jnp.where(braking, ac.brake_effectiveness * ac.mu_braking, ac.mu_rolling)
@@ -210,23 +237,33 @@ def test_nested_fallback_agrees_with_joint_newton(ac):
         frame = g._airframe(ac, w, v, 1.0, mu, t, 0.0)
         q = dynamic_pressure_psi(gears.path.rho[0], v)
         u0 = g._cold_start(ac, w, v, 1.0, mu, t, 0.0)
-        u_j, unl_j, ovl_j, conv_j, bounds, _ = g._newton(gears, frame, q, ac.wheelbase_ft, ac.cg_height_ft, u0)
+        u_j, unl_j, ovl_j, conv_j, bounds, _ = g._newton(
+            gears, frame, q, ac.wheelbase_ft, ac.cg_height_ft, u0
+        )
         # A poor start: both tires at the start of their paths, the nose unloaded.
         bad = jnp.stack([gears.path.x_min[0], gears.path.x_min[1], 0.0])
         f_bad = g._gear_forces(gears, q, bad[:2])
-        u_n, unl_n, ovl_n, conv_n, f_n = g._nested(gears, frame, q, ac.wheelbase_ft, ac.cg_height_ft, bad, f_bad,
-                                                   bounds, jnp.asarray(True))
+        u_n, unl_n, ovl_n, conv_n, f_n = g._nested(
+            gears, frame, q, ac.wheelbase_ft, ac.cg_height_ft, bad, f_bad, bounds, jnp.asarray(True)
+        )
         # The forces it hands back are those at its answer.
         f_check = g._gear_forces(gears, q, u_n[:2])
         conv_n = conv_n & jnp.allclose(f_n.drag_lb, f_check.drag_lb, rtol=1e-12)
-        return u_j, conv_j & ~jnp.any(ovl_j), u_n, conv_n & ~jnp.any(ovl_n) & (unl_n == unl_j), frame.on_wheels
+        return (
+            u_j,
+            conv_j & ~jnp.any(ovl_j),
+            u_n,
+            conv_n & ~jnp.any(ovl_n) & (unl_n == unl_j),
+            frame.on_wheels,
+        )
 
     u_j, ok_j, u_n, ok_n, w_on = jax.jit(jax.vmap(both))(soils, weight, speed, friction, thrust)
     ok_j, ok_n = np.asarray(ok_j), np.asarray(ok_n)
     assert ok_j.sum() >= m // 2  # most cases are ordinary splits
     np.testing.assert_array_equal(ok_n[ok_j], True)
-    np.testing.assert_allclose(np.asarray(u_n[:, 2])[ok_j], np.asarray(u_j[:, 2])[ok_j],
-                               rtol=1e-7, atol=1e-7 * float(np.max(w_on)))
+    np.testing.assert_allclose(
+        np.asarray(u_n[:, 2])[ok_j], np.asarray(u_j[:, 2])[ok_j], rtol=1e-7, atol=1e-7 * float(np.max(w_on))
+    )
     np.testing.assert_allclose(np.asarray(u_n[:, :2])[ok_j], np.asarray(u_j[:, :2])[ok_j], atol=1e-6)
 
 

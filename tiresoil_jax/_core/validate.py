@@ -84,7 +84,9 @@ def check_fields(rules, **trees) -> None:
 
 def fields_ok(rules, **trees) -> jax.Array:
     """Jit-safe: True where every field of ``trees`` is inside its rule's range (the broadcast shape)."""
-    return valid_mask((value, rules[path].allowed) for name, tree in trees.items() for path, value in _items(name, tree))
+    return valid_mask(
+        (value, rules[path].allowed) for name, tree in trees.items() for path, value in _items(name, tree)
+    )
 
 
 def substitute(rules, ok, **trees):

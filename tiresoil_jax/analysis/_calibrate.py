@@ -37,8 +37,15 @@ from ..model_b._soiltable import aircraft_spring_tires, gear_grid, gear_tables, 
 from ..vehicle._aircraft import Aircraft, bundled_aircraft_names, load_aircraft
 from ..vehicle._groundroll import _OPERATION_RULES, landing_ground_roll, takeoff_ground_roll
 
-REQUIRED_COLUMNS = ("operation", "aircraft", "gross_weight_lb", "altitude_ft", "speed_kt", "inflation_psi",
-                    "ground_roll_ft")
+REQUIRED_COLUMNS = (
+    "operation",
+    "aircraft",
+    "gross_weight_lb",
+    "altitude_ft",
+    "speed_kt",
+    "inflation_psi",
+    "ground_roll_ft",
+)
 OPTIONAL_COLUMNS = ("weight", "soil_model")
 _POSITIVE_COLUMNS = ("gross_weight_lb", "speed_kt", "inflation_psi", "ground_roll_ft")
 
@@ -101,8 +108,9 @@ def load_measurements(source):
         raise MeasurementError(f"{name}: missing column(s) {missing}; required: {list(REQUIRED_COLUMNS)}")
     unknown = [c for c in frame.columns if c not in REQUIRED_COLUMNS + OPTIONAL_COLUMNS]
     if unknown:
-        raise MeasurementError(f"{name}: unknown column(s) {unknown}; allowed: "
-                               f"{list(REQUIRED_COLUMNS + OPTIONAL_COLUMNS)}")
+        raise MeasurementError(
+            f"{name}: unknown column(s) {unknown}; allowed: {list(REQUIRED_COLUMNS + OPTIONAL_COLUMNS)}"
+        )
     if len(frame) == 0:
         raise MeasurementError(f"{name}: no rows")
     if "weight" not in frame.columns:
@@ -110,14 +118,22 @@ def load_measurements(source):
     frame = frame.reset_index(drop=True)
 
     def bad(row, column, value, allowed):
-        return MeasurementError(f"{name}: row {row} (data line {row + 2}), column {column!r}: {value!r} {allowed}")
+        return MeasurementError(
+            f"{name}: row {row} (data line {row + 2}), column {column!r}: {value!r} {allowed}"
+        )
 
     for column in ("gross_weight_lb", "altitude_ft", "speed_kt", "inflation_psi", "ground_roll_ft", "weight"):
         values = pd.to_numeric(frame[column], errors="coerce")
         for row in np.flatnonzero(~np.isfinite(values.to_numpy(dtype=float))):
             raise bad(int(row), column, frame[column][row], "is not a finite number")
         frame[column] = values.astype(float)
-        low = frame[column] <= 0 if column in _POSITIVE_COLUMNS else frame[column] < 0 if column == "weight" else None
+        low = (
+            frame[column] <= 0
+            if column in _POSITIVE_COLUMNS
+            else frame[column] < 0
+            if column == "weight"
+            else None
+        )
         if low is not None and low.any():
             row = int(np.flatnonzero(low.to_numpy())[0])
             allowed = "must be >= 0" if column == "weight" else "must be > 0"
@@ -133,7 +149,9 @@ def load_measurements(source):
     names = set(bundled_aircraft_names())
     for row, ac in enumerate(frame["aircraft"]):
         if not isinstance(ac, str) or (ac not in names and not pathlib.Path(ac).is_file()):
-            raise bad(row, "aircraft", ac, f"is neither a bundled aircraft {sorted(names)} nor an existing file")
+            raise bad(
+                row, "aircraft", ac, f"is neither a bundled aircraft {sorted(names)} nor an existing file"
+            )
     if "soil_model" in frame.columns:
         for row, model in enumerate(frame["soil_model"]):
             if isinstance(model, str) and model not in ("bekker", "viscoelastic"):
@@ -143,8 +161,15 @@ def load_measurements(source):
     return frame
 
 
-def synthetic_measurements(soil: BekkerSoil | ViscoelasticSoil, count: int = 20, *, seed: int = 0,
-                           noise: float = 0.0, aircraft: str = "c130e_reference", inflation_psi=None):
+def synthetic_measurements(
+    soil: BekkerSoil | ViscoelasticSoil,
+    count: int = 20,
+    *,
+    seed: int = 0,
+    noise: float = 0.0,
+    aircraft: str = "c130e_reference",
+    inflation_psi=None,
+):
     """Synthetic flight tests on ``soil``: a measurements DataFrame computed with the toolkit.
 
     Every 4th run is a landing (touchdown 95-108 kt), the rest takeoffs
@@ -164,17 +189,32 @@ def synthetic_measurements(soil: BekkerSoil | ViscoelasticSoil, count: int = 20,
     w = rng.uniform(105e3, 140e3, count)
     h = rng.uniform(0.0, 5000.0, count)
     v = np.where(op == "takeoff", rng.uniform(80.0, 100.0, count), rng.uniform(95.0, 108.0, count))
-    p = rng.uniform(45.0, 90.0, count) if inflation_psi is None else rng.choice(
-        np.asarray(inflation_psi, dtype=float), count)
-    forces = gear_tables(ac, soil, gross_weight_lb=w, inflation_psi=p) if isinstance(soil, ViscoelasticSoil) \
+    p = (
+        rng.uniform(45.0, 90.0, count)
+        if inflation_psi is None
+        else rng.choice(np.asarray(inflation_psi, dtype=float), count)
+    )
+    forces = (
+        gear_tables(ac, soil, gross_weight_lb=w, inflation_psi=p)
+        if isinstance(soil, ViscoelasticSoil)
         else soil
+    )
     d = np.empty(count)
     for name, roll in _ROLLS.items():
         i = op == name
         d[i] = np.asarray(roll(ac, forces, w[i], h[i], v[i], p[i]).distance_ft)
     d = d * (1.0 + noise * rng.standard_normal(count))
-    frame = pd.DataFrame({"operation": op, "aircraft": aircraft, "gross_weight_lb": w, "altitude_ft": h,
-                          "speed_kt": v, "inflation_psi": p, "ground_roll_ft": d})
+    frame = pd.DataFrame(
+        {
+            "operation": op,
+            "aircraft": aircraft,
+            "gross_weight_lb": w,
+            "altitude_ft": h,
+            "speed_kt": v,
+            "inflation_psi": p,
+            "ground_roll_ft": d,
+        }
+    )
     frame["soil_model"] = "viscoelastic" if isinstance(soil, ViscoelasticSoil) else "bekker"
     return frame
 
@@ -236,8 +276,10 @@ def _initial_soil(soil_model: str, initial):
         return bekker_soil(initial) if soil_model == "bekker" else viscoelastic_soil(initial)
     if not isinstance(initial, kind):
         names = "a bekker_soil name" if soil_model == "bekker" else f"one of {list(VISCOELASTIC_SOILS)}"
-        raise TypeError(f"initial must be a {kind.__name__} or {names} for soil_model={soil_model!r}, "
-                        f"got {type(initial).__name__}")
+        raise TypeError(
+            f"initial must be a {kind.__name__} or {names} for soil_model={soil_model!r}, "
+            f"got {type(initial).__name__}"
+        )
     return initial
 
 
@@ -306,14 +348,19 @@ class CalibrationResult:
         for op, marker in (("takeoff", "o"), ("landing", "s")):
             sub = r[r.operation == op]
             ax.plot(sub.ground_roll_ft, sub.predicted_ft, marker, label=op, alpha=0.8)
-        lo, hi = float(r[["ground_roll_ft", "predicted_ft"]].min().min()), float(
-            r[["ground_roll_ft", "predicted_ft"]].max().max())
+        lo, hi = (
+            float(r[["ground_roll_ft", "predicted_ft"]].min().min()),
+            float(r[["ground_roll_ft", "predicted_ft"]].max().max()),
+        )
         ax.plot([lo, hi], [lo, hi], "k-", lw=1, label="predicted = measured")
         ax.set_xlabel("measured ground roll [ft]")
         ax.set_ylabel("predicted ground roll [ft]")
         fitted = ", ".join(f"{k} = {v:.4g} +- {self.std_errors[k]:.2g}" for k, v in self.params.items())
-        ax.set_title(f"{self.headline}\n{fitted}", fontsize=8,
-                     color="black" if self.converged and all(self.identifiable.values()) else "red")
+        ax.set_title(
+            f"{self.headline}\n{fitted}",
+            fontsize=8,
+            color="black" if self.converged and all(self.identifiable.values()) else "red",
+        )
         ax.legend(fontsize=8)
         fig.tight_layout()
         path = pathlib.Path(path)
@@ -335,6 +382,7 @@ _ROLLS = {"takeoff": takeoff_ground_roll, "landing": landing_ground_roll}
 
 def _with_jacobian(rolls, u):
     """(distance, status, d distance / du) of ``rolls(u) -> (distance, status)``, forward mode."""
+
     def with_aux(u):
         d, status = rolls(u)
         return d, (d, status)
@@ -351,6 +399,7 @@ def _rolls_and_jacobian(u, soil0, ac, cols, *, op, params, kinds):
     fits; takeoff and landing compile separately (one large program compiles
     slower than two). Forward mode: a handful of parameters.
     """
+
     def rolls(u):
         soil = _soil_with(soil0, _physical(u, params, kinds))
         out = _ROLLS[op](ac, soil, *cols, on_error="status")
@@ -367,6 +416,7 @@ def _table_rolls_and_jacobian(u, soil0, tires, grid, ac, cols_by_op, *, ops, par
     the compiled function, once for both operations, so the Jacobian carries the
     IFT tangents of every table node's contact solve.
     """
+
     def rolls(u):
         soil = _soil_with(soil0, _physical(u, params, kinds))
         tables = jax.tree_util.tree_map(lambda v: v[None], gear_tables_on_grid(tires, soil, grid, order))
@@ -391,8 +441,20 @@ def _bekker_groups(frame, aircraft, soil0, params, kinds):
         idx = np.flatnonzero(frame["operation"].to_numpy() == op)
         if len(idx):
             ac = jax.tree_util.tree_map(lambda x, idx=idx: x[idx], ac_rows)
-            groups.append((idx, functools.partial(_rolls_and_jacobian, soil0=soil0, ac=ac, cols=_columns(frame, idx),
-                                                  op=op, params=params, kinds=kinds)))
+            groups.append(
+                (
+                    idx,
+                    functools.partial(
+                        _rolls_and_jacobian,
+                        soil0=soil0,
+                        ac=ac,
+                        cols=_columns(frame, idx),
+                        op=op,
+                        params=params,
+                        kinds=kinds,
+                    ),
+                )
+            )
     return groups
 
 
@@ -404,8 +466,11 @@ def _table_groups(frame, aircraft, soil0, params, kinds, order):
     for key in keys:
         ac = aircraft if key is None else load_aircraft(key)
         rows = np.arange(len(frame)) if key is None else np.flatnonzero(names == key)
-        grid = gear_grid(ac, gross_weight_lb=frame["gross_weight_lb"].to_numpy()[rows],
-                         inflation_psi=frame["inflation_psi"].to_numpy()[rows])
+        grid = gear_grid(
+            ac,
+            gross_weight_lb=frame["gross_weight_lb"].to_numpy()[rows],
+            inflation_psi=frame["inflation_psi"].to_numpy()[rows],
+        )
         ops, idx, cols = [], [], []
         for op in ("takeoff", "landing"):
             i = rows[frame["operation"].to_numpy()[rows] == op]
@@ -415,16 +480,38 @@ def _table_groups(frame, aircraft, soil0, params, kinds, order):
                 cols.append(_columns(frame, i))
         grid = jax.tree_util.tree_map(jnp.asarray, grid)
         ac = jax.tree_util.tree_map(lambda x: jnp.asarray(x, dtype=float), ac)
-        groups.append((np.concatenate(idx), functools.partial(
-            _table_rolls_and_jacobian, soil0=soil0, tires=aircraft_spring_tires(ac), grid=grid, ac=ac,
-            cols_by_op=tuple(cols), ops=tuple(ops), params=params, kinds=kinds, order=order)))
+        groups.append(
+            (
+                np.concatenate(idx),
+                functools.partial(
+                    _table_rolls_and_jacobian,
+                    soil0=soil0,
+                    tires=aircraft_spring_tires(ac),
+                    grid=grid,
+                    ac=ac,
+                    cols_by_op=tuple(cols),
+                    ops=tuple(ops),
+                    params=params,
+                    kinds=kinds,
+                    order=order,
+                ),
+            )
+        )
     return groups
 
 
-def calibrate(measurements, aircraft: Aircraft | None = None, soil_model: str | None = None,
-              params=None, *, initial: BekkerSoil | ViscoelasticSoil | str | None = None,
-              max_iterations: int = 100, tolerance: float = 1e-10, memory_size: int = 10,
-              order: int = 12) -> CalibrationResult:
+def calibrate(
+    measurements,
+    aircraft: Aircraft | None = None,
+    soil_model: str | None = None,
+    params=None,
+    *,
+    initial: BekkerSoil | ViscoelasticSoil | str | None = None,
+    max_iterations: int = 100,
+    tolerance: float = 1e-10,
+    memory_size: int = 10,
+    order: int = 12,
+) -> CalibrationResult:
     """Fit soil parameters to measured ground rolls.
 
     Args:
@@ -496,21 +583,38 @@ def calibrate(measurements, aircraft: Aircraft | None = None, soil_model: str | 
     errors = _uncertainty(r, jac, weights, u_np, params, kinds, values)
     if not all(errors.identifiable.values()):
         bad = [p for p, ok in errors.identifiable.items() if not ok]
-        warnings.warn(f"calibrate: {bad} not identifiable from these runs ({'; '.join(errors.reasons)}); their "
-                      "values and standard errors are not to be trusted", stacklevel=2)
+        warnings.warn(
+            f"calibrate: {bad} not identifiable from these runs ({'; '.join(errors.reasons)}); their "
+            "values and standard errors are not to be trusted",
+            stacklevel=2,
+        )
     if errors.correlated:
         # The data pin down a combination better than the parts: say so, although with small
         # standard errors (noise-free or plentiful runs) each part is still determined.
         pairs = "; ".join(f"{a} and {b} at {c:+.4f}" for a, b, c in errors.correlated)
-        warnings.warn(f"calibrate: strongly correlated estimates (|r| > {IDENTIFIABILITY_CORRELATION}): {pairs}; "
-                      "the runs determine their combination better than each one", stacklevel=2)
+        warnings.warn(
+            f"calibrate: strongly correlated estimates (|r| > {IDENTIFIABILITY_CORRELATION}): {pairs}; "
+            "the runs determine their combination better than each one",
+            stacklevel=2,
+        )
     table = frame[list(REQUIRED_COLUMNS) + ["weight"]].copy()
     table["predicted_ft"] = (r + 1.0) * frame["ground_roll_ft"].to_numpy()
     table["relative_residual"] = r
     table["status"] = status
-    return CalibrationResult(values, errors.std_errors, errors.correlation, errors.identifiable, errors.condition,
-                             _fitted_soil(soil0, values), pd.DataFrame(table), fit.history, len(fit.history) - 1,
-                             fit.converged, fit.message, errors.correlated)
+    return CalibrationResult(
+        values,
+        errors.std_errors,
+        errors.correlation,
+        errors.identifiable,
+        errors.condition,
+        _fitted_soil(soil0, values),
+        pd.DataFrame(table),
+        fit.history,
+        len(fit.history) - 1,
+        fit.converged,
+        fit.message,
+        errors.correlated,
+    )
 
 
 def _resolve_soil_model(frame, soil_model):
@@ -518,8 +622,10 @@ def _resolve_soil_model(frame, soil_model):
     if soil_model is None:
         column = frame["soil_model"].dropna().unique() if "soil_model" in frame.columns else []
         if len(column) > 1:
-            raise ValueError(f"measurements: column 'soil_model' mixes {sorted(column)}; fit one model at a time "
-                             "or pass soil_model=")
+            raise ValueError(
+                f"measurements: column 'soil_model' mixes {sorted(column)}; fit one model at a time "
+                "or pass soil_model="
+            )
         soil_model = str(column[0]) if len(column) else "bekker"
     if soil_model not in SOIL_MODELS:
         raise ValueError(f"soil_model = {soil_model!r}; allowed: {list(SOIL_MODELS)}")
@@ -527,8 +633,10 @@ def _resolve_soil_model(frame, soil_model):
         other = frame["soil_model"].notna() & (frame["soil_model"] != soil_model)
         if other.any():
             row = int(np.flatnonzero(other.to_numpy())[0])
-            raise MeasurementError(f"measurements: row {row}, column 'soil_model': {frame['soil_model'][row]!r} "
-                                   f"differs from the fit's soil_model={soil_model!r}")
+            raise MeasurementError(
+                f"measurements: row {row}, column 'soil_model': {frame['soil_model'][row]!r} "
+                f"differs from the fit's soil_model={soil_model!r}"
+            )
     return soil_model
 
 
@@ -540,8 +648,9 @@ def _checked_params(soil_model, params):
         raise ValueError("params is empty: name at least one of " + ", ".join(allowed))
     for p in params:
         if p not in allowed:
-            raise ValueError(f"params: unknown parameter {p!r}; allowed for soil_model={soil_model!r}: "
-                             f"{list(allowed)}")
+            raise ValueError(
+                f"params: unknown parameter {p!r}; allowed for soil_model={soil_model!r}: {list(allowed)}"
+            )
     if len(set(params)) != len(params):
         raise ValueError(f"params lists a parameter twice: {list(params)}")
     return params, tuple(allowed[p] for p in params)
@@ -553,8 +662,10 @@ def _checked_initial(soil_model, initial, params, kinds):
     for p, k in zip(params, kinds):
         value = float(np.asarray(_get(soil0, p)))
         if not _in_range(k, value):
-            raise ValueError(f"initial soil: {p} = {value!r} must be inside the fit's range "
-                             f"({'> 0' if k == 'log' else f'(0, {_UPPER[k]:g})'})")
+            raise ValueError(
+                f"initial soil: {p} = {value!r} must be inside the fit's range "
+                f"({'> 0' if k == 'log' else f'(0, {_UPPER[k]:g})'})"
+            )
     return jax.tree_util.tree_map(lambda x: jnp.asarray(x, dtype=float), soil0)
 
 
@@ -578,9 +689,13 @@ def _minimize(evaluate, u, *, max_iterations, tolerance, memory_size) -> _Fit:
     if not np.isfinite(value):
         failed = np.flatnonzero(~np.isfinite(r))
         code = int(status[failed[0]])
-        why = status_message(code) if code != 0 else "the aircraft cannot take off (a(V) <= 0 before lift-off)"
-        message = (f"loss is not finite at the start: {len(failed)} run(s) have no ground roll on the initial "
-                   f"soil, first row {int(failed[0])} ({why})")
+        why = (
+            status_message(code) if code != 0 else "the aircraft cannot take off (a(V) <= 0 before lift-off)"
+        )
+        message = (
+            f"loss is not finite at the start: {len(failed)} run(s) have no ground roll on the initial "
+            f"soil, first row {int(failed[0])} ({why})"
+        )
     solver = optax.scale_by_lbfgs(memory_size=memory_size)
     precondition = jax.jit(solver.update)
     state = solver.init(jnp.asarray(u))
@@ -608,8 +723,11 @@ def _minimize(evaluate, u, *, max_iterations, tolerance, memory_size) -> _Fit:
                 break
         if not (np.isfinite(value_try) and value_try <= value):
             converged = gnorm < 1e-6
-            message = "line search found no decrease (at the round-off floor)" if converged else \
-                "line search failed: the loss is not finite or does not decrease along the L-BFGS direction"
+            message = (
+                "line search found no decrease (at the round-off floor)"
+                if converged
+                else "line search failed: the loss is not finite or does not decrease along the L-BFGS direction"
+            )
             break
         u, r, jac, value, grad, status = u_try, r_try, jac_try, value_try, grad_try, status_try
         history.append(value)
@@ -654,9 +772,15 @@ def _uncertainty(r, jac, weights, u, params, kinds, values) -> _Errors:
         rel = sd[i] / abs(values[p]) if values[p] != 0 else math.inf
         if rel > IDENTIFIABILITY_RELATIVE_ERROR:
             identifiable[p] = False
-            reasons.append(f"{p}: standard error {rel:.0%} of its value (> {IDENTIFIABILITY_RELATIVE_ERROR:.0%})")
-    correlated = [(p, params[j], float(corr[i, j])) for i, p in enumerate(params) for j in range(i + 1, len(params))
-                  if abs(corr[i, j]) > IDENTIFIABILITY_CORRELATION]
+            reasons.append(
+                f"{p}: standard error {rel:.0%} of its value (> {IDENTIFIABILITY_RELATIVE_ERROR:.0%})"
+            )
+    correlated = [
+        (p, params[j], float(corr[i, j]))
+        for i, p in enumerate(params)
+        for j in range(i + 1, len(params))
+        if abs(corr[i, j]) > IDENTIFIABILITY_CORRELATION
+    ]
     for p in singular:
         identifiable[p] = False
     std_errors = {p: (float(sd[i]) if p not in singular else math.nan) for i, p in enumerate(params)}
@@ -667,6 +791,7 @@ def _fitted_soil(soil0, values):
     """The starting soil with the fitted values (a default rut recovery rate E2 / eta2 follows them)."""
     soil = _soil_with(soil0, {p: jnp.asarray(v) for p, v in values.items()})
     if isinstance(soil, ViscoelasticSoil) and np.isclose(
-            float(soil0.recovery_per_s), float(soil0.E_over_eta2_per_s * soil0.E2_psi / soil0.E_psi)):
+        float(soil0.recovery_per_s), float(soil0.E_over_eta2_per_s * soil0.E2_psi / soil0.E_psi)
+    ):
         soil = replace(soil, recovery_per_s=soil.E_over_eta2_per_s * soil.E2_psi / soil.E_psi)
     return soil

@@ -15,5 +15,7 @@ def equilibrium_frame(result, **inputs) -> pd.DataFrame:
     columns = {name: np.broadcast_to(np.asarray(v), shape).reshape(-1) for name, v in inputs.items()}
     for name, v in fields.items():
         columns[name] = np.asarray(v).reshape(-1)
-    columns["status_message"] = np.asarray(status_message(np.asarray(fields["status"]).reshape(-1)), dtype=object)
+    columns["status_message"] = np.asarray(
+        status_message(np.asarray(fields["status"]).reshape(-1)), dtype=object
+    )
     return pd.DataFrame(columns)

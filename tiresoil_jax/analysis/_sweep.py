@@ -50,22 +50,49 @@ DEFAULT_SWEEP = {
     "altitude_ft": {"min": 0.0, "max": 6000.0, "step": 200.0},
     "inflation_psi": {"min": 40.0, "max": 100.0, "step": 10.0},
     # lift-off / touchdown equivalent airspeed from the weight at constant lift coefficient
-    "speed": {"rule": "constant_cl", "takeoff_kt_eas": 102.0, "takeoff_weight_lb": 135000.0,
-              "landing_kt_eas": 108.0, "landing_weight_lb": 136000.0},
+    "speed": {
+        "rule": "constant_cl",
+        "takeoff_kt_eas": 102.0,
+        "takeoff_weight_lb": 135000.0,
+        "landing_kt_eas": 108.0,
+        "landing_weight_lb": 136000.0,
+    },
     "soil": {"cbr": [2.0, 3.0, 4.0, 5.0, 6.0], "bekker": ["paper_sand"]},
     "run": {"chunk_size": 1024},  # small batches: fewer vmapped lanes wait on the slowest case
 }
 
 _AXES = {"gross_weight_lb": (1.0, 1e7), "altitude_ft": (-2000.0, 36089.0), "inflation_psi": (1.0, 1000.0)}
 _TOP = {"aircraft", "operation", "speed", "soil", "run", *_AXES}
-_UNITLESS = {"gross_weight": "gross_weight_lb", "weight": "gross_weight_lb", "altitude": "altitude_ft",
-             "inflation": "inflation_psi", "pressure": "inflation_psi", "weight_lb": "gross_weight_lb",
-             "speed_kt": "speed (table: rule, or speed_kt_eas)"}
-_SPEED_KEYS = {"rule", "takeoff_kt_eas", "takeoff_weight_lb", "landing_kt_eas", "landing_weight_lb", "speed_kt_eas"}
+_UNITLESS = {
+    "gross_weight": "gross_weight_lb",
+    "weight": "gross_weight_lb",
+    "altitude": "altitude_ft",
+    "inflation": "inflation_psi",
+    "pressure": "inflation_psi",
+    "weight_lb": "gross_weight_lb",
+    "speed_kt": "speed (table: rule, or speed_kt_eas)",
+}
+_SPEED_KEYS = {
+    "rule",
+    "takeoff_kt_eas",
+    "takeoff_weight_lb",
+    "landing_kt_eas",
+    "landing_weight_lb",
+    "speed_kt_eas",
+}
 _SOIL_KEYS = {"cbr", "bekker"}
 _RUN_KEYS = {"chunk_size", "max_cases"}
-OUTPUT_COLUMNS = ["distance_ft", "time_s", "can_take_off", "stall_speed_kt", "max_main_sinkage_in",
-                  "max_soil_drag_lb", "min_accel_g", "marginal", "status"]
+OUTPUT_COLUMNS = [
+    "distance_ft",
+    "time_s",
+    "can_take_off",
+    "stall_speed_kt",
+    "max_main_sinkage_in",
+    "max_soil_drag_lb",
+    "min_accel_g",
+    "marginal",
+    "status",
+]
 #: A sweep with more cases is refused unless its config raises ``run.max_cases`` (a guard against a
 #: mistyped range: the case table is built chunk by chunk, but the returned frame has a row per case;
 #: ``sweep(..., collect=False)`` keeps none and the CLI streams sweeps above ``COLLECT_LIMIT``).
@@ -196,12 +223,23 @@ def load_config(config=None) -> dict:
         sp["rule"] = "table"
         sp["speed_kt_eas"] = [float(v) for v in _values("speed.speed_kt_eas", sp["speed_kt_eas"], 1.0, 400.0)]
     elif sp.get("rule") != "constant_cl":
-        _fail("speed.rule", f"unknown rule {sp.get('rule')!r}; allowed: 'constant_cl' (or give speed.speed_kt_eas)")
+        _fail(
+            "speed.rule",
+            f"unknown rule {sp.get('rule')!r}; allowed: 'constant_cl' (or give speed.speed_kt_eas)",
+        )
     else:
-        for k, (lo, hi) in (("takeoff_kt_eas", (1.0, 400.0)), ("takeoff_weight_lb", _AXES["gross_weight_lb"]),
-                            ("landing_kt_eas", (1.0, 400.0)), ("landing_weight_lb", _AXES["gross_weight_lb"])):
+        for k, (lo, hi) in (
+            ("takeoff_kt_eas", (1.0, 400.0)),
+            ("takeoff_weight_lb", _AXES["gross_weight_lb"]),
+            ("landing_kt_eas", (1.0, 400.0)),
+            ("landing_weight_lb", _AXES["gross_weight_lb"]),
+        ):
             v = sp[k]
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not (math.isfinite(v) and lo <= v <= hi):
+            if (
+                isinstance(v, bool)
+                or not isinstance(v, (int, float))
+                or not (math.isfinite(v) and lo <= v <= hi)
+            ):
                 _fail(f"speed.{k}", f"must be a finite number in [{lo:g}, {hi:g}], got {v!r}")
             sp[k] = float(v)
     size = cfg["run"]["chunk_size"]
@@ -213,9 +251,12 @@ def load_config(config=None) -> dict:
     cfg["run"]["max_cases"] = limit
     n = case_count(cfg)
     if n > limit:
-        _fail("run.max_cases", f"the sweep has {n:,} cases, more than the limit of {limit:,}; set "
-                               f"run.max_cases = {n} to run it (it is computed chunk by chunk; the result "
-                               "holds one row per case)")
+        _fail(
+            "run.max_cases",
+            f"the sweep has {n:,} cases, more than the limit of {limit:,}; set "
+            f"run.max_cases = {n} to run it (it is computed chunk by chunk; the result "
+            "holds one row per case)",
+        )
     return cfg
 
 
@@ -224,16 +265,21 @@ def config_hash(cfg: dict) -> str:
     return hashlib.sha256(json.dumps(cfg, sort_keys=True).encode()).hexdigest()[:16]
 
 
-
-
 def _axes(cfg: dict):
     """The product axes of the case table, in its order (the last varies fastest)."""
     soils = [("viscoelastic", f"cbr_{c:g}", c) for c in cfg["soil"]["cbr"]]
     soils += [("bekker", name, np.nan) for name in cfg["soil"]["bekker"]]
     sp = cfg["speed"]
     speeds = sp["speed_kt_eas"] if sp["rule"] == "table" else [np.nan]
-    return [cfg["aircraft"], cfg["operation"], soils, cfg["gross_weight_lb"], cfg["altitude_ft"],
-            cfg["inflation_psi"], speeds]
+    return [
+        cfg["aircraft"],
+        cfg["operation"],
+        soils,
+        cfg["gross_weight_lb"],
+        cfg["altitude_ft"],
+        cfg["inflation_psi"],
+        speeds,
+    ]
 
 
 def case_count(cfg: dict) -> int:
@@ -252,26 +298,31 @@ def case_rows(cfg: dict, start: int = 0, stop: int | None = None) -> pd.DataFram
     ids = np.arange(start, stop, dtype=np.int64)
     idx = np.unravel_index(ids, [len(a) for a in axes])
     models, names, cbrs = zip(*axes[2])
-    frame = pd.DataFrame({
-        "case_id": ids,
-        "aircraft": np.asarray(axes[0], dtype=str)[idx[0]],
-        "operation": np.asarray(axes[1], dtype=str)[idx[1]],
-        "soil_model": np.asarray(models, dtype=str)[idx[2]],
-        "soil": np.asarray(names, dtype=str)[idx[2]],
-        "cbr": np.asarray(cbrs, dtype=float)[idx[2]],
-        "gross_weight_lb": np.asarray(axes[3], float)[idx[3]],
-        "altitude_ft": np.asarray(axes[4], float)[idx[4]],
-        "inflation_psi": np.asarray(axes[5], float)[idx[5]],
-        "speed_kt_eas": np.asarray(axes[6], float)[idx[6]],
-    })
+    frame = pd.DataFrame(
+        {
+            "case_id": ids,
+            "aircraft": np.asarray(axes[0], dtype=str)[idx[0]],
+            "operation": np.asarray(axes[1], dtype=str)[idx[1]],
+            "soil_model": np.asarray(models, dtype=str)[idx[2]],
+            "soil": np.asarray(names, dtype=str)[idx[2]],
+            "cbr": np.asarray(cbrs, dtype=float)[idx[2]],
+            "gross_weight_lb": np.asarray(axes[3], float)[idx[3]],
+            "altitude_ft": np.asarray(axes[4], float)[idx[4]],
+            "inflation_psi": np.asarray(axes[5], float)[idx[5]],
+            "speed_kt_eas": np.asarray(axes[6], float)[idx[6]],
+        }
+    )
     sp = cfg["speed"]
     if sp["rule"] == "constant_cl":
         take = frame["operation"].to_numpy() == "takeoff"
         v_ref = np.where(take, sp["takeoff_kt_eas"], sp["landing_kt_eas"])
         w_ref = np.where(take, sp["takeoff_weight_lb"], sp["landing_weight_lb"])
         frame["speed_kt_eas"] = v_ref * np.sqrt(frame["gross_weight_lb"].to_numpy() / w_ref)
-    frame["speed_kt"] = np.asarray(ground_speed_kt(jnp.asarray(frame["speed_kt_eas"].to_numpy()),
-                                                   jnp.asarray(frame["altitude_ft"].to_numpy())))
+    frame["speed_kt"] = np.asarray(
+        ground_speed_kt(
+            jnp.asarray(frame["speed_kt_eas"].to_numpy()), jnp.asarray(frame["altitude_ft"].to_numpy())
+        )
+    )
     return frame
 
 
@@ -303,8 +354,17 @@ def _plan(cfg: dict, chunk_size: int):
     return plan
 
 
-def run_chunk(aircraft, operation, model, chunk: pd.DataFrame, *, soil_index=None, tables=None, mesh=None,
-              padded_size=None):
+def run_chunk(
+    aircraft,
+    operation,
+    model,
+    chunk: pd.DataFrame,
+    *,
+    soil_index=None,
+    tables=None,
+    mesh=None,
+    padded_size=None,
+):
     """Ground rolls of one chunk (one group) as a dict of numpy output columns; one jitted, sharded call.
 
     The chunk is padded to ``padded_size`` cases (a multiple of the device count), so that every
@@ -319,22 +379,36 @@ def run_chunk(aircraft, operation, model, chunk: pd.DataFrame, *, soil_index=Non
         v = np.asarray(values, dtype=dtype)
         return split(np.concatenate([v, np.full(padded - n, fill, dtype=dtype)]), mesh)
 
-    inputs = {"gross_weight_lb": column(chunk["gross_weight_lb"], 1e5), "altitude_ft": column(chunk["altitude_ft"], 0.0),
-              "speed_kt": column(chunk["speed_kt"], 80.0), "inflation_psi": column(chunk["inflation_psi"], 60.0),
-              "slope": column(np.zeros(n), 0.0)}
+    inputs = {
+        "gross_weight_lb": column(chunk["gross_weight_lb"], 1e5),
+        "altitude_ft": column(chunk["altitude_ft"], 0.0),
+        "speed_kt": column(chunk["speed_kt"], 80.0),
+        "inflation_psi": column(chunk["inflation_psi"], 60.0),
+        "slope": column(np.zeros(n), 0.0),
+    }
     ac = replicate(jax.tree_util.tree_map(lambda x: np.asarray(x, dtype=float), aircraft), mesh)
     if model == "bekker":
         names = chunk["soil"]
         presets = {name: bekker_soil(name) for name in names.unique()}
-        fields = [names.map({k: float(getattr(v, f)) for k, v in presets.items()}).to_numpy(float)
-                  for f in BekkerSoil._field_names]
+        fields = [
+            names.map({k: float(getattr(v, f)) for k, v in presets.items()}).to_numpy(float)
+            for f in BekkerSoil._field_names
+        ]
         soil = BekkerSoil(*(column(v, v[0]) for v in fields))
         tabs = None
     else:
         soil = column(soil_index, 0, np.int32)  # each case's soil: an index into the tables
         tabs = replicate((tables.nose, tables.main), mesh)
-    out = _ground_roll_batched(ac, soil, inputs, tabs, landing=operation == "landing",
-                               all_main=True, speed_nodes=SPEED_NODES, lag_steps=LAG_STEPS)
+    out = _ground_roll_batched(
+        ac,
+        soil,
+        inputs,
+        tabs,
+        landing=operation == "landing",
+        all_main=True,
+        speed_nodes=SPEED_NODES,
+        lag_steps=LAG_STEPS,
+    )
     out = gather(out)
     return {k: getattr(out, k)[:n] for k in OUTPUT_COLUMNS}
 
@@ -342,8 +416,12 @@ def run_chunk(aircraft, operation, model, chunk: pd.DataFrame, *, soil_index=Non
 def _cbr_tables(aircraft, name, cfg):
     """Model B force tables of one aircraft on the config's CBR soils; a warning names each gap."""
     cbr = cfg["soil"]["cbr"]
-    tables = gear_tables(aircraft, [soil_from_cbr(c) for c in cbr], gross_weight_lb=cfg["gross_weight_lb"],
-                         inflation_psi=cfg["inflation_psi"])
+    tables = gear_tables(
+        aircraft,
+        [soil_from_cbr(c) for c in cbr],
+        gross_weight_lb=cfg["gross_weight_lb"],
+        inflation_psi=cfg["inflation_psi"],
+    )
     for note in table_gaps(tables, cbr):
         warnings.warn(f"sweep: {name}: {note}", stacklevel=3)
     return tables
@@ -375,29 +453,44 @@ class _Store:
                 old = json.loads(manifest_path.read_text())
                 old_hash, records = old["config_hash"], {int(k): v for k, v in old.get("parts", {}).items()}
             except (OSError, ValueError, KeyError, TypeError, AttributeError):
-                raise SweepOutputError(f"--out {out}: manifest.json is unreadable; the folder cannot be "
-                                       "resumed: use another --out folder or delete it") from None
+                raise SweepOutputError(
+                    f"--out {out}: manifest.json is unreadable; the folder cannot be "
+                    "resumed: use another --out folder or delete it"
+                ) from None
             if old_hash != digest:
                 raise SweepConfigError(
                     f"sweep config: {out} holds a different sweep (hash {old_hash} != {digest}: the config, an "
-                    "input file or the toolkit version changed); use another --out directory or delete it")
+                    "input file or the toolkit version changed); use another --out directory or delete it"
+                )
         elif list(parts.glob("part-*.parquet")):
-            raise SweepOutputError(f"--out {out}: holds result parts but no manifest.json; they cannot be "
-                                   "verified: use another --out folder or delete it")
+            raise SweepOutputError(
+                f"--out {out}: holds result parts but no manifest.json; they cannot be "
+                "verified: use another --out folder or delete it"
+            )
         files = {i: _part_path(out, i) for i in range(len(plan))}
         records = {i: r for i, r in records.items() if i in files and _part_ok(files[i], r)}
-        manifest = {"config": cfg, "inputs": inputs, "config_hash": digest, "tiresoil_jax_version": __version__,
-                    "cases": n_cases, "columns": [*case_rows(cfg, 0, 0).columns, *OUTPUT_COLUMNS, "version"],
-                    "chunks": [{"chunk": i, "group": list(g), "start": a, "stop": b,
-                                "file": str(files[i].relative_to(out))} for i, (g, a, b) in enumerate(plan)],
-                    "parts": {str(i): r for i, r in sorted(records.items())}}
+        manifest = {
+            "config": cfg,
+            "inputs": inputs,
+            "config_hash": digest,
+            "tiresoil_jax_version": __version__,
+            "cases": n_cases,
+            "columns": [*case_rows(cfg, 0, 0).columns, *OUTPUT_COLUMNS, "version"],
+            "chunks": [
+                {"chunk": i, "group": list(g), "start": a, "stop": b, "file": str(files[i].relative_to(out))}
+                for i, (g, a, b) in enumerate(plan)
+            ],
+            "parts": {str(i): r for i, r in sorted(records.items())},
+        }
         store = cls(out, manifest, writer)
         store.save()
         return store
 
     def save(self):
         if self.writer:
-            _write_atomic(self.out / "manifest.json", lambda p: p.write_text(json.dumps(self.manifest, indent=1)))
+            _write_atomic(
+                self.out / "manifest.json", lambda p: p.write_text(json.dumps(self.manifest, indent=1))
+            )
 
     def write_part(self, i: int, frame: pd.DataFrame):
         """Chunk ``i``'s cases as its Parquet part, then its record in the manifest (both atomic)."""
@@ -405,8 +498,11 @@ class _Store:
             return
         path = _part_path(self.out, i)
         _write_atomic(path, lambda p: frame.to_parquet(p, engine="pyarrow", index=False))
-        self.manifest["parts"][str(i)] = {"rows": len(frame), "bytes": path.stat().st_size,
-                                          "sha256": _file_sha256(path)}
+        self.manifest["parts"][str(i)] = {
+            "rows": len(frame),
+            "bytes": path.stat().st_size,
+            "sha256": _file_sha256(path),
+        }
         self.save()
 
 
@@ -427,7 +523,9 @@ class _Progress:
         eta = (self.total - self.done) / rate if rate > 0 else float("inf")
         frac = self.done / self.total
         bar = "#" * int(30 * frac)
-        sys.stderr.write(f"\r[{bar:<30}] {self.done}/{self.total} cases  {rate:,.0f} cases/s  ETA {eta:,.0f} s ")
+        sys.stderr.write(
+            f"\r[{bar:<30}] {self.done}/{self.total} cases  {rate:,.0f} cases/s  ETA {eta:,.0f} s "
+        )
         sys.stderr.flush()
 
     def close(self):
@@ -463,10 +561,12 @@ def table_gaps(tables, cbr) -> list[str]:
                     continue
                 first_load = loads[np.argmax(sub.any(axis=0))]
                 speeds = ratios[sub.any(axis=1)] * v_s
-                notes.append(f"CBR {c:g}, {tire} tire at {p:g} psi: no contact equilibrium (the contact solve "
-                             f"fails: the tire overloads on this soil) at {int(sub.sum())} of {sub.size} grid "
-                             f"nodes, from {first_load:,.0f} lb per tire, at {speeds.min():.0f}-{speeds.max():.0f} "
-                             "kt; the cases that need those nodes are OUT_OF_TABLE")
+                notes.append(
+                    f"CBR {c:g}, {tire} tire at {p:g} psi: no contact equilibrium (the contact solve "
+                    f"fails: the tire overloads on this soil) at {int(sub.sum())} of {sub.size} grid "
+                    f"nodes, from {first_load:,.0f} lb per tire, at {speeds.min():.0f}-{speeds.max():.0f} "
+                    "kt; the cases that need those nodes are OUT_OF_TABLE"
+                )
     return notes
 
 
@@ -526,8 +626,9 @@ def _prepare_out_dir(out: pathlib.Path) -> None:
         raise SweepOutputError(f"--out {out}: cannot write there ({err.strerror or err})") from None
 
 
-def sweep(config=None, out_dir=None, *, quiet: bool = True, max_chunks: int | None = None,
-          collect: bool = True) -> pd.DataFrame | None:
+def sweep(
+    config=None, out_dir=None, *, quiet: bool = True, max_chunks: int | None = None, collect: bool = True
+) -> pd.DataFrame | None:
     """Run a sweep; returns one row per case: its inputs, outputs, status and the toolkit version.
 
     Args:
@@ -549,8 +650,9 @@ def sweep(config=None, out_dir=None, *, quiet: bool = True, max_chunks: int | No
     and SHA-256, and a part that disagrees (truncated, edited, missing from the manifest) is
     recomputed. A folder with parts but no readable manifest is refused.
     """
-    if max_chunks is not None and (isinstance(max_chunks, bool) or not isinstance(max_chunks, int)
-                                   or max_chunks < 0):
+    if max_chunks is not None and (
+        isinstance(max_chunks, bool) or not isinstance(max_chunks, int) or max_chunks < 0
+    ):
         raise SweepConfigError(f"max_chunks = {max_chunks!r} must be an integer >= 0")
     if not collect and out_dir is None:
         raise SweepConfigError("collect = False needs out_dir: the cases must go somewhere")
@@ -560,7 +662,11 @@ def sweep(config=None, out_dir=None, *, quiet: bool = True, max_chunks: int | No
     n_cases = case_count(cfg)
     plan = _plan(cfg, cfg["run"]["chunk_size"])
     writer = jax.process_index() == 0
-    store = None if out_dir is None else _Store.open(pathlib.Path(out_dir), cfg, inputs, digest, n_cases, plan, writer)
+    store = (
+        None
+        if out_dir is None
+        else _Store.open(pathlib.Path(out_dir), cfg, inputs, digest, n_cases, plan, writer)
+    )
     records = {} if store is None else store.parts
     todo = [i for i in range(len(plan)) if i not in records]
     done_cases = sum(plan[i][2] - plan[i][1] for i in range(len(plan)) if i not in todo)
@@ -583,8 +689,16 @@ def sweep(config=None, out_dir=None, *, quiet: bool = True, max_chunks: int | No
             if ac_name not in tables:
                 tables[ac_name] = _cbr_tables(aircraft[ac_name], ac_name, cfg)
             index = np.searchsorted(np.asarray(cbr), chunk["cbr"].to_numpy())
-        cols = run_chunk(aircraft[ac_name], op, model, chunk, soil_index=index, tables=tables.get(ac_name),
-                         mesh=mesh, padded_size=padded[plan[i][0]])
+        cols = run_chunk(
+            aircraft[ac_name],
+            op,
+            model,
+            chunk,
+            soil_index=index,
+            tables=tables.get(ac_name),
+            mesh=mesh,
+            padded_size=padded[plan[i][0]],
+        )
         frame = chunk.assign(**cols, version=__version__)
         if store is not None:
             store.write_part(i, frame)
@@ -597,7 +711,11 @@ def sweep(config=None, out_dir=None, *, quiet: bool = True, max_chunks: int | No
     if store is not None:
         # Every recorded part was verified at the start of this run or written by it: no second checksum pass.
         return _read_parts(store.out, store.parts)
-    return pd.concat([results[i] for i in sorted(results)], ignore_index=True) if results else case_rows(cfg, 0, 0)
+    return (
+        pd.concat([results[i] for i in sorted(results)], ignore_index=True)
+        if results
+        else case_rows(cfg, 0, 0)
+    )
 
 
 def read_sweep(out_dir) -> pd.DataFrame:
@@ -632,15 +750,25 @@ def _outcome_counts(frame: pd.DataFrame) -> pd.DataFrame:
 
     f = frame.assign(_ok=frame["status"] == 0)
     take = f["operation"] == "takeoff"
-    f = f.assign(_takes_off=f["_ok"] & take & f["can_take_off"], _grounded=f["_ok"] & take & ~f["can_take_off"],
-                 _marginal=f["_ok"] & f["marginal"].astype(bool))
+    f = f.assign(
+        _takes_off=f["_ok"] & take & f["can_take_off"],
+        _grounded=f["_ok"] & take & ~f["can_take_off"],
+        _marginal=f["_ok"] & f["marginal"].astype(bool),
+    )
     for code in (Status.OVERLOAD, Status.NOT_CONVERGED, Status.OUT_OF_TABLE, Status.INVALID_INPUT):
         f[f"_{code.name.lower()}"] = f["status"] == int(code)
     groups = f.groupby(["operation", "soil"], sort=False)
-    return groups.agg(cases=("case_id", "size"), ok=("_ok", "sum"), takes_off=("_takes_off", "sum"),
-                      cannot_take_off=("_grounded", "sum"), marginal=("_marginal", "sum"),
-                      overload=("_overload", "sum"), out_of_table=("_out_of_table", "sum"),
-                      not_converged=("_not_converged", "sum"), invalid=("_invalid_input", "sum"))
+    return groups.agg(
+        cases=("case_id", "size"),
+        ok=("_ok", "sum"),
+        takes_off=("_takes_off", "sum"),
+        cannot_take_off=("_grounded", "sum"),
+        marginal=("_marginal", "sum"),
+        overload=("_overload", "sum"),
+        out_of_table=("_out_of_table", "sum"),
+        not_converged=("_not_converged", "sum"),
+        invalid=("_invalid_input", "sum"),
+    )
 
 
 def _ok_distances(frame: pd.DataFrame) -> pd.DataFrame:
@@ -691,8 +819,11 @@ def _verified_parts(out: pathlib.Path):
         if _part_ok(path, records[str(i)]):
             yield path
         else:  # a summary that silently lost a part would read as a complete one
-            warnings.warn(f"{path}: does not match its manifest record (size, rows or SHA-256); left out "
-                          "(a re-run of the sweep recomputes it)", stacklevel=3)
+            warnings.warn(
+                f"{path}: does not match its manifest record (size, rows or SHA-256); left out "
+                "(a re-run of the sweep recomputes it)",
+                stacklevel=3,
+            )
 
 
 def _summarize_dir(out: pathlib.Path) -> pd.DataFrame:
@@ -701,8 +832,9 @@ def _summarize_dir(out: pathlib.Path) -> pd.DataFrame:
         part = pd.read_parquet(path, engine="pyarrow", columns=_SUMMARY_COLUMNS)
         counts.append(_outcome_counts(part))
         for key, g in _ok_distances(part).groupby(["operation", "soil"], sort=False):
-            h, _ = np.histogram(np.clip(np.log10(np.maximum(g["distance_ft"].to_numpy(), 1.0)), 0.0, 7.0),
-                                _MEDIAN_BINS)
+            h, _ = np.histogram(
+                np.clip(np.log10(np.maximum(g["distance_ft"].to_numpy(), 1.0)), 0.0, 7.0), _MEDIAN_BINS
+            )
             hists[key] = hists.get(key, 0) + h
     if not counts:
         return _finish_summary(_outcome_counts(pd.DataFrame(columns=_SUMMARY_COLUMNS)), np.nan)
@@ -717,14 +849,25 @@ def _summarize_dir(out: pathlib.Path) -> pd.DataFrame:
 
 def _lowest_altitude_slice(out: pathlib.Path) -> pd.DataFrame:
     """The plotted rows of a sweep folder (its lowest altitude), read part by part with a filter."""
-    cols = ["operation", "soil", "gross_weight_lb", "altitude_ft", "inflation_psi", "distance_ft", "status",
-            "can_take_off", "marginal"]
+    cols = [
+        "operation",
+        "soil",
+        "gross_weight_lb",
+        "altitude_ft",
+        "inflation_psi",
+        "distance_ft",
+        "status",
+        "can_take_off",
+        "marginal",
+    ]
     try:
         alt = min(_read_manifest(out)["config"]["altitude_ft"])
     except (KeyError, TypeError, ValueError) as err:
         raise SweepOutputError(f"{out}: manifest.json has no config altitudes ({err})") from None
-    frames = [pd.read_parquet(p, engine="pyarrow", columns=cols, filters=[("altitude_ft", "==", alt)])
-              for p in _verified_parts(out)]
+    frames = [
+        pd.read_parquet(p, engine="pyarrow", columns=cols, filters=[("altitude_ft", "==", alt)])
+        for p in _verified_parts(out)
+    ]
     return pd.concat(frames, ignore_index=True) if frames else pd.DataFrame(columns=cols)
 
 
@@ -752,7 +895,11 @@ def plot_sweep(frame, out_dir) -> list[pathlib.Path]:
         for soil, g in sub.groupby("soil", sort=False):
             d = g["distance_ft"].where(np.isfinite(g["distance_ft"]))
             ax.plot(g["gross_weight_lb"] / 1000, d, marker=".", label=soil)
-        ax.set(title=f"{op}, {alt:g} ft, {p_ref:g} psi", xlabel="gross weight [1000 lb]", ylabel="ground roll [ft]")
+        ax.set(
+            title=f"{op}, {alt:g} ft, {p_ref:g} psi",
+            xlabel="gross weight [1000 lb]",
+            ylabel="ground roll [ft]",
+        )
         if op == "takeoff":  # near-marginal takeoffs (a(V) close to 0) run off any linear scale
             ax.set_yscale("log")
         ax.grid(alpha=0.3, which="both")
@@ -773,11 +920,18 @@ def plot_sweep(frame, out_dir) -> list[pathlib.Path]:
 
         cmap = ListedColormap(["#1a9850", "#fee08b", "#d73027", "#9e9e9e"])
         fig, ax = subplots(figsize=(8, 3.6))
-        im = ax.imshow(carpet.to_numpy(float), aspect="auto", cmap=cmap, norm=BoundaryNorm([-0.5, 0.5, 1.5, 2.5,
-                       3.5], 4), origin="lower",
-                       extent=(carpet.columns.min() / 1000, carpet.columns.max() / 1000, -0.5, len(carpet) - 0.5))
+        im = ax.imshow(
+            carpet.to_numpy(float),
+            aspect="auto",
+            cmap=cmap,
+            norm=BoundaryNorm([-0.5, 0.5, 1.5, 2.5, 3.5], 4),
+            origin="lower",
+            extent=(carpet.columns.min() / 1000, carpet.columns.max() / 1000, -0.5, len(carpet) - 0.5),
+        )
         ax.set_yticks(range(len(carpet)), carpet.index)
-        ax.set(title=f"takeoff outcome (worst over the inflations), {alt:g} ft", xlabel="gross weight [1000 lb]")
+        ax.set(
+            title=f"takeoff outcome (worst over the inflations), {alt:g} ft", xlabel="gross weight [1000 lb]"
+        )
         bar = fig.colorbar(im, ax=ax, ticks=[0, 1, 2, 3])
         bar.ax.set_yticklabels(["takes off", "marginal", "cannot take off", "not computed"])
         fig.tight_layout()

@@ -35,7 +35,6 @@ _NODE_FRACTION = _W01**_GRADE
 _NODE_WEIGHT = _GL_W01 * _GRADE * _W01 ** (_GRADE - 1)
 
 
-
 def _safe_pow(x, e):
     """x^e for x >= 0 with 0^e = 0 (e > 0), 0^0 = 1, and finite gradients at x = 0."""
     positive = x > 0
@@ -96,7 +95,9 @@ def _arc_integral(t, a, n, sincos_a=None):
     span_safe = jnp.where(nonempty, span, 1.0)
     s = span_safe[..., None] * _NODE_FRACTION
     # sin/cos of a once, of s/2 per node: sin(a - s/2) and cos(a - s) by angle addition.
-    s_a, c_a = (jnp.broadcast_to(x, a.shape)[..., None] for x in (fm.sincos(a) if sincos_a is None else sincos_a))
+    s_a, c_a = (
+        jnp.broadcast_to(x, a.shape)[..., None] for x in (fm.sincos(a) if sincos_a is None else sincos_a)
+    )
     s_h, c_h = fm.sincos_reduced(0.5 * s)  # s / 2 <= pi/2 for every span up to pi
     base = 2.0 * s_h * (s_a * c_h - c_a * s_h)  # cos(a - s) - cos a
     cos_u = c_a * (1.0 - 2.0 * s_h * s_h) + 2.0 * s_a * s_h * c_h
@@ -249,8 +250,15 @@ def _cap_crossings(A, n, q, P, ca, sa2, wm):
     # an extremum, so they take the fixed steps without a straggler loop (which doubled the cost on
     # random soils; 50,000 random states came out the same to 9e-16 without it).
     d_0, d_i, d_m = (slopes(w)[0] for w in (zero, w_infl, wm))
-    crit = _hybrid_roots(lambda w: slopes(w)[0:2], jnp.stack([zero, w_infl]), jnp.stack([w_infl, wm]),
-                         jnp.stack([d_0, d_i]), jnp.stack([d_i, d_m]), xtol, finish=False)
+    crit = _hybrid_roots(
+        lambda w: slopes(w)[0:2],
+        jnp.stack([zero, w_infl]),
+        jnp.stack([w_infl, wm]),
+        jnp.stack([d_0, d_i]),
+        jnp.stack([d_i, d_m]),
+        xtol,
+        finish=False,
+    )
     cp1 = jnp.where(d_0 >= 0, 0.0, jnp.where(d_i <= 0, w_infl, crit[0]))
     cp2 = jnp.where(d_i <= 0, w_infl, jnp.where(d_m >= 0, wm, crit[1]))
     cp1 = jnp.minimum(cp1, cp2)
@@ -298,8 +306,11 @@ def _soil_forces_scalar(r, b, P, k, n, q, theta, dtheta):
     t_cross = jnp.where(w_cross >= wm, theta, jnp.where(w_cross <= 0, a, t_cross))
     t_knots = jnp.concatenate([a[None], t_cross, theta[None]])  # descending
     upper, lower = t_knots[:-1], t_knots[1:]
-    s2, c2 = fm.sincos_reduced(jnp.concatenate([0.5 * (a + t_cross), 0.5 * (a - t_cross), t_cross,
-                                                0.5 * (lower + upper), 0.5 * (upper - lower)]))
+    s2, c2 = fm.sincos_reduced(
+        jnp.concatenate(
+            [0.5 * (a + t_cross), 0.5 * (a - t_cross), t_cross, 0.5 * (lower + upper), 0.5 * (upper - lower)]
+        )
+    )
     z_knots = r * jnp.concatenate([jnp.zeros((1,), dtype), 2.0 * s2[0:3] * s2[3:6], wm_exact[None]])
     s_knots = jnp.concatenate([s_a[None], s2[6:9], s_th[None]])
     s_up, s_lo = s_knots[:-1], s_knots[1:]
@@ -333,8 +344,9 @@ def _soil_forces_scalar(r, b, P, k, n, q, theta, dtheta):
     return SoilForces(fx, fz, jnp.maximum(dtheta2, 0.0), jnp.maximum(dtheta1, 0.0), above, mid)
 
 
-def soil_forces(tire: Tire, soil: BekkerSoil, speed_kt: BatchInput, theta: BatchInput,
-                dtheta: BatchInput) -> SoilForces:
+def soil_forces(
+    tire: Tire, soil: BekkerSoil, speed_kt: BatchInput, theta: BatchInput, dtheta: BatchInput
+) -> SoilForces:
     """General (capped) soil forces, Eqs. 20-23, on a tire in state (theta, dtheta).
 
     F_x = r b int_theta^a min(p, P) sin t dt,
@@ -404,7 +416,9 @@ def critical_speed_kt(tire: Tire, soil: BekkerSoil, theta: BatchInput, dtheta: B
     pressure q sin^2 t vanishes while the static pressure stays below P.
     """
     r, _b, P, k, n = _tire_soil_scalars(tire, soil)
-    q_cr = broadcast_batch(_critical_q_flat, *(jnp.asarray(x, dtype=float) for x in (P, k, n, r, theta, dtheta)))
+    q_cr = broadcast_batch(
+        _critical_q_flat, *(jnp.asarray(x, dtype=float) for x in (P, k, n, r, theta, dtheta))
+    )
     rho = jnp.asarray(soil.density_slug_ft3, dtype=float)
     return speed_from_dynamic_pressure_kt(q_cr, rho)
 

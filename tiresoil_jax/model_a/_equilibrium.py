@@ -71,7 +71,9 @@ def check_bekker_soil(soil: BekkerSoil, widths_in=()) -> None:
     """
     check_fields(_RULES, soil=soil)
     for b in widths_in:
-        check_eager("soil.k_phi + soil.k_c / width_in", soil.k_phi + soil.k_c / jnp.asarray(b, float), POSITIVE)
+        check_eager(
+            "soil.k_phi + soil.k_c / width_in", soil.k_phi + soil.k_c / jnp.asarray(b, float), POSITIVE
+        )
 
 
 def _path_state(x, path):
@@ -132,7 +134,13 @@ def _tire_path(tire: Tire, soil: BekkerSoil):
     ok = fields_ok(_RULES, tire=tire, soil=soil) & (soil.k_phi + soil.k_c / tire.width_in > 0)
     safe = substitute(_RULES, ok, tire=tire, soil=soil)
     tire, soil = safe["tire"], safe["soil"]
-    r, b, p_i, p_c, dmax = tire.radius_in, tire.width_in, tire.inflation_psi, tire.carcass_psi, tire.max_deflection_in
+    r, b, p_i, p_c, dmax = (
+        tire.radius_in,
+        tire.width_in,
+        tire.inflation_psi,
+        tire.carcass_psi,
+        tire.max_deflection_in,
+    )
     k_c, k_phi, n, rho = soil.k_c, soil.k_phi, soil.n, soil.density_slug_ft3
     P = p_i + p_c
     k = k_phi + k_c / b
@@ -220,7 +228,9 @@ class _Newton(NamedTuple):
 def _newton_start(lane: _Lane):
     big = jnp.full_like(lane.x0, jnp.inf)
     # sign -1 at lo: F_z(lo) <= load by construction of the bracket.
-    return _Newton((lane.x0, lane.lo, lane.hi, -jnp.ones_like(lane.x0)), big, big, big, jnp.zeros((), jnp.int32))
+    return _Newton(
+        (lane.x0, lane.lo, lane.hi, -jnp.ones_like(lane.x0)), big, big, big, jnp.zeros((), jnp.int32)
+    )
 
 
 def _newton_done(lane: _Lane, s: _Newton):
@@ -269,8 +279,9 @@ def _solve_lanes(lanes: _Lane):
         safe = jnp.minimum(idx, count - 1)
         sub_lanes = take(lambda a: a[safe], lanes)
         sub = take(lambda a: a[safe], state)
-        sub = jax.lax.while_loop(lambda s: jnp.any(real & ~done_fn(sub_lanes, s)),
-                                 lambda s: iterate(sub_lanes, s), sub)
+        sub = jax.lax.while_loop(
+            lambda s: jnp.any(real & ~done_fn(sub_lanes, s)), lambda s: iterate(sub_lanes, s), sub
+        )
         state = take(lambda a, b: a.at[idx].set(b, mode="drop"), state, sub)
         return state, pending.at[idx].set(False, mode="drop")
 
@@ -363,7 +374,12 @@ def _leaves(tire: Tire, soil: BekkerSoil, load_lb, speed_kt):
         raise TypeError(f"tire must be a Tire, got {type(tire).__name__}")
     if not isinstance(soil, BekkerSoil):
         raise TypeError(f"soil must be a BekkerSoil, got {type(soil).__name__}")
-    return (floats("tire", tire), floats("soil", soil), as_float("load_lb", load_lb), as_float("speed_kt", speed_kt))
+    return (
+        floats("tire", tire),
+        floats("soil", soil),
+        as_float("load_lb", load_lb),
+        as_float("speed_kt", speed_kt),
+    )
 
 
 def tire_equilibrium(
@@ -404,8 +420,10 @@ def tire_equilibrium(
             if code != Status.OVERLOAD:
                 return None
             load = float(jnp.broadcast_to(load_lb, shape)[idx])
-            return (f"load_lb = {load!r} exceeds the tire's capacity of {float(result.capacity_lb[idx]):.6g} lb "
-                    "on this soil at this speed (it bottoms at max_deflection_in or sinks to the axle)")
+            return (
+                f"load_lb = {load!r} exceeds the tire's capacity of {float(result.capacity_lb[idx]):.6g} lb "
+                "on this soil at this speed (it bottoms at max_deflection_in or sinks to the axle)"
+            )
 
         raise_on_status("tire_equilibrium", result.status, detail)
     return result

@@ -79,14 +79,16 @@ class BekkerSoil:
 
 #: Every Model A parameter's allowed range and safe substitute, by field path. The safe case is the
 #: paper's 56x20.00-20 main tire on its sand, about 10,000 lb at rest.
-RULES = MappingProxyType({
-    "tire.radius_in": Rule(POSITIVE, 28.0),
-    "tire.width_in": Rule(POSITIVE, 20.0),
-    "tire.inflation_psi": Rule(POSITIVE, 60.0),
-    "tire.carcass_psi": Rule(NON_NEGATIVE, 6.0),
-    "tire.max_deflection_in": Rule(POSITIVE, 18.0),
-    "soil.k_c": Rule(NON_NEGATIVE, 0.0),
-    "soil.k_phi": Rule(NON_NEGATIVE, 33.0),
-    "soil.n": Rule(Range(0.0, 2.0), 1.0),
-    "soil.density_slug_ft3": Rule(POSITIVE, 3.0),
-})
+RULES = MappingProxyType(
+    {
+        "tire.radius_in": Rule(POSITIVE, 28.0),
+        "tire.width_in": Rule(POSITIVE, 20.0),
+        "tire.inflation_psi": Rule(POSITIVE, 60.0),
+        "tire.carcass_psi": Rule(NON_NEGATIVE, 6.0),
+        "tire.max_deflection_in": Rule(POSITIVE, 18.0),
+        "soil.k_c": Rule(NON_NEGATIVE, 0.0),
+        "soil.k_phi": Rule(NON_NEGATIVE, 33.0),
+        "soil.n": Rule(Range(0.0, 2.0), 1.0),
+        "soil.density_slug_ft3": Rule(POSITIVE, 3.0),
+    }
+)

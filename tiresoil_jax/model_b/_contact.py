@@ -62,6 +62,8 @@ _MAX_STEPS = 60
 def _tol(dtype):
     # 1.8e-11 in float64, 6e-5 in float32: about eps^(3/4), where Newton has converged quadratically
     return 10.0 * float(jnp.finfo(dtype).eps) ** 0.75
+
+
 _HALVINGS = 5
 
 
@@ -86,7 +88,9 @@ class RollingContact:
     soil_deflection_in: jax.Array  #: (N,) downward soil deflection z at the strip centres [in]
     tire_deflection_in: jax.Array  #: (N,) vertical tire deflection eps_v (negative: a gap) [in]
     slope: jax.Array  #: (N,) tan alpha = -dz/dx of the deformed surface at the strips [-]
-    tangential_ratio: jax.Array  #: (N,) c_j = mu0 + tan alpha_j - cot theta_j, shear/normal load of each strip
+    tangential_ratio: (
+        jax.Array
+    )  #: (N,) c_j = mu0 + tan alpha_j - cot theta_j, shear/normal load of each strip
     footprint_truncated: jax.Array  #: the first or last spring is in contact (extend the springs)
     steps: jax.Array  #: Newton steps taken
     status: jax.Array  #: ``Status`` code (int32)
@@ -205,6 +209,7 @@ def _start(tire, kernels, load, slope_drag, given_height=False):
 
 def _newton(tire, kernels, load, u0, slope_drag, given_height=False, max_steps=_MAX_STEPS, stall_limit=None):
     """Damped Newton; ``stall_limit``: stop after that many steps in a row without an acceptable descent."""
+
     def res(u):
         return _residual(tire, kernels, load, u, slope_drag, given_height)
 
@@ -260,8 +265,16 @@ _RULES = {
 }
 
 
-def _contact_scalar(spring_x, tire: SpringTire, soil: ViscoelasticSoil, value, speed, slope_drag: bool, order: int,
-                    given_height: bool = False):
+def _contact_scalar(
+    spring_x,
+    tire: SpringTire,
+    soil: ViscoelasticSoil,
+    value,
+    speed,
+    slope_drag: bool,
+    order: int,
+    given_height: bool = False,
+):
     """One case; ``tire`` without its (shared) strip positions, ``value`` the load or the axle height."""
     third = "axle_height_in" if given_height else "load_lb"
     ok = fields_ok(_RULES, tire=tire, soil=soil, **{third: value}, speed_kt=speed)
@@ -273,14 +286,28 @@ def _contact_scalar(spring_x, tire: SpringTire, soil: ViscoelasticSoil, value, s
     return _contact_with_kernels(tire, kernels, safe[third], ok, slope_drag, given_height)
 
 
-def _contact_with_kernels(tire, kernels, load, ok, slope_drag: bool, given_height: bool = False,
-                          max_steps: int = _MAX_STEPS, stall_limit: int | None = None):
+def _contact_with_kernels(
+    tire,
+    kernels,
+    load,
+    ok,
+    slope_drag: bool,
+    given_height: bool = False,
+    max_steps: int = _MAX_STEPS,
+    stall_limit: int | None = None,
+):
     """The contact solve and its result for given strip kernels (which depend on speed and soil only)."""
     r = tire.radius_in
     sg = jax.lax.stop_gradient
     u0 = sg(_start(tire, kernels, load, slope_drag, given_height))
-    u_plain, r_plain, steps = _newton(*jax.tree_util.tree_map(sg, (tire, kernels, load)), u0, slope_drag,
-                                      given_height, max_steps, stall_limit)
+    u_plain, r_plain, steps = _newton(
+        *jax.tree_util.tree_map(sg, (tire, kernels, load)),
+        u0,
+        slope_drag,
+        given_height,
+        max_steps,
+        stall_limit,
+    )
 
     u = implicit_root(lambda u: _residual(tire, kernels, load, u, slope_drag, given_height), u_plain)
     x, dx, _lo, _hi = _strip_geometry(tire)
@@ -339,13 +366,18 @@ def _leaves(tire: SpringTire, soil: ViscoelasticSoil, value, speed_kt, third: st
         raise TypeError(f"tire must be a SpringTire, got {type(tire).__name__}")
     if not isinstance(soil, ViscoelasticSoil):
         raise TypeError(f"soil must be a ViscoelasticSoil, got {type(soil).__name__}")
-    return (floats("tire", replace(tire, spring_x_in=None)), floats("soil", soil), as_float(third, value),
-            as_float("speed_kt", speed_kt))
+    return (
+        floats("tire", replace(tire, spring_x_in=None)),
+        floats("soil", soil),
+        as_float(third, value),
+        as_float("speed_kt", speed_kt),
+    )
 
 
 def _batched(spring_x, leaves, slope_drag, order, given_height=False):
     out = broadcast_batch(
-        jax.vmap(lambda *case: _contact_scalar(spring_x, *case, slope_drag, order, given_height)), *leaves)
+        jax.vmap(lambda *case: _contact_scalar(spring_x, *case, slope_drag, order, given_height)), *leaves
+    )
     return RollingContact(**{**{k: getattr(out, k) for k in out._field_names}, "strip_x_in": spring_x})
 
 
@@ -363,7 +395,9 @@ def _checked_inputs(tire, soil, value, speed_kt, *, eager: bool, third: str = "l
     """(spring_x, leaves); when called eagerly, ValueErrors naming the field for bad input."""
     spring_x = jnp.asarray(tire.spring_x_in, dtype=float)
     if spring_x.ndim != 1 or spring_x.shape[0] < 3:
-        raise ValueError(f"tire.spring_x_in must be a 1-D array of >= 3 positions, got shape {spring_x.shape}")
+        raise ValueError(
+            f"tire.spring_x_in must be a 1-D array of >= 3 positions, got shape {spring_x.shape}"
+        )
     leaves = _leaves(tire, soil, value, speed_kt, third)
     if eager and is_concrete(leaves, spring_x):
         tire_v, soil_v, value_v, speed_v = leaves
@@ -372,7 +406,9 @@ def _checked_inputs(tire, soil, value, speed_kt, *, eager: bool, third: str = "l
         if np.any(gaps <= 0) or np.ptp(gaps) > 1e-9 * np.abs(gaps).max():
             raise ValueError("tire.spring_x_in must be increasing and evenly spaced")
         if np.abs(np.asarray(spring_x)).max() >= np.min(np.asarray(leaves[0].radius_in)):
-            raise ValueError(f"tire.spring_x_in reaches |x| = {np.abs(spring_x).max():g} in, not inside the radius")
+            raise ValueError(
+                f"tire.spring_x_in reaches |x| = {np.abs(spring_x).max():g} in, not inside the radius"
+            )
     return spring_x, leaves
 
 
@@ -422,8 +458,11 @@ def rolling_contact(
         def detail(code, idx):
             load = float(np.broadcast_to(np.asarray(leaves[2]), shape)[idx])
             speed = float(np.broadcast_to(np.asarray(leaves[3]), shape)[idx])
-            why = ("the quasi-static soil is too soft to converge" if code == Status.NOT_CONVERGED
-                   else "the tire cannot carry this load on this soil")
+            why = (
+                "the quasi-static soil is too soft to converge"
+                if code == Status.NOT_CONVERGED
+                else "the tire cannot carry this load on this soil"
+            )
             return f"no equilibrium for load_lb = {load:g} at speed_kt = {speed:g} ({why})"
 
         raise_on_status("rolling_contact", result.status, detail)
@@ -447,12 +486,15 @@ def rolling_contact_at_height(
     Batched, jit-compiled once per shape, differentiable (IFT) like
     ``rolling_contact``; status codes only (no eager errors besides field checks).
     """
-    spring_x, leaves = _checked_inputs(tire, soil, axle_height_in, speed_kt, eager=True, third="axle_height_in")
+    spring_x, leaves = _checked_inputs(
+        tire, soil, axle_height_in, speed_kt, eager=True, third="axle_height_in"
+    )
     return _batched_jit(spring_x, leaves, slope_drag=slope_drag, order=order, given_height=True)
 
 
-def soil_profile_in(tire: SpringTire, soil: ViscoelasticSoil, speed_kt, contact: RollingContact, x_in, *,
-                    order: int = 12):
+def soil_profile_in(
+    tire: SpringTire, soil: ViscoelasticSoil, speed_kt, contact: RollingContact, x_in, *, order: int = 12
+):
     """Downward soil deflection z(x) [in] at positions ``x_in`` (1-D, travel direction +x) for one solved case.
 
     Superposes the element kernels of every strip with the solved pressures and

@@ -133,7 +133,9 @@ def viscoelastic_soil(name: str) -> ViscoelasticSoil:
         ) from None
 
 
-def elastic_soil(E_psi, nu, *, thickness_in, density_lb_s2_in4=1e-4, G_psi=None, damping=0.0) -> ViscoelasticSoil:
+def elastic_soil(
+    E_psi, nu, *, thickness_in, density_lb_s2_in4=1e-4, G_psi=None, damping=0.0
+) -> ViscoelasticSoil:
     """A purely elastic layer (no dashpot): G defaults to the isotropic E/(2(1+nu))."""
     g_mod = E_psi / (2.0 * (1.0 + nu)) if G_psi is None else G_psi
     # E/eta2 = 0 switches the hereditary term off (Rbar = 0); E2 only enters through n.
@@ -176,7 +178,17 @@ def _phi(z):
     """(e^z - 1)/z for complex z, accurate at z -> 0."""
     small = jnp.abs(z) < 0.1
     zs = jnp.where(small, z, 0.0)
-    series = 1.0 + zs / 2 * (1 + zs / 3 * (1 + zs / 4 * (1 + zs / 5 * (1 + zs / 6 * (1 + zs / 7 * (1 + zs / 8 * (1 + zs / 9 * (1 + zs / 10))))))))
+    series = 1.0 + zs / 2 * (
+        1
+        + zs
+        / 3
+        * (
+            1
+            + zs
+            / 4
+            * (1 + zs / 5 * (1 + zs / 6 * (1 + zs / 7 * (1 + zs / 8 * (1 + zs / 9 * (1 + zs / 10))))))
+        )
+    )
     zb = jnp.where(small, 1.0, z)
     return jnp.where(small, series, (jnp.exp(zb) - 1.0) / zb)
 
@@ -195,7 +207,14 @@ def _surface_modal(a, b, cs, nn, l1, l2, big_h):
     r = a - nn
 
     def w(lam):
-        return jnp.stack([1j * k * lam, r - cs * lam**2, 1j * cs * (r + b * lam**2), lam * (a * r - b * k - a * cs * lam**2)])
+        return jnp.stack(
+            [
+                1j * k * lam,
+                r - cs * lam**2,
+                1j * cs * (r + b * lam**2),
+                lam * (a * r - b * k - a * cs * lam**2),
+            ]
+        )
 
     lsum = l1 + l2
     l3 = l1 * l1 + l1 * l2 + l2 * l2
@@ -385,7 +404,9 @@ def _compliance_on_rule(soil, speed_in_s, order: int):
     # branch is kept for ``surface_compliance`` only.
     low = solve(jnp.asarray(nodes[mask]))
     middle = solve(jnp.asarray(nodes[mid]))
-    f_cheb = solve(jnp.asarray(1.0 / t_nodes)) / jnp.asarray(t_nodes)[:, None]  # beta vbar at the Chebyshev nodes
+    f_cheb = (
+        solve(jnp.asarray(1.0 / t_nodes)) / jnp.asarray(t_nodes)[:, None]
+    )  # beta vbar at the Chebyshev nodes
     upper = (jnp.asarray(mat) @ f_cheb) / jnp.asarray(nodes[high])[:, None]
     tail = _vbar_one(soil, speed_in_s, jnp.asarray(BETA_CUTOFF_PER_IN), False) * BETA_CUTOFF_PER_IN
     return jnp.concatenate([low, middle, upper], axis=0), tail
@@ -442,7 +463,10 @@ def _element_from(compliance, order, points_in, left_in, right_in):
     # [e^{i b (x - lo)} - e^{i b (x - hi)}] / (i b), in a form without cancellation at small b
     phase = jnp.exp(1j * bq * mid) * (2.0 * jnp.sin(bq * half) / bq)
     wq = jnp.asarray(weights_sorted)[:, None, None]
-    body = jnp.einsum("q,qkj->kj", vb[:, 0], wq[:, :, :] * phase), jnp.einsum("q,qkj->kj", vb[:, 1], wq * phase)
+    body = (
+        jnp.einsum("q,qkj->kj", vb[:, 0], wq[:, :, :] * phase),
+        jnp.einsum("q,qkj->kj", vb[:, 1], wq * phase),
+    )
     tails = (_tail_j(x - lo) - _tail_j(x - hi)) / 1j
     g1 = -jnp.real(body[0] + tail[0] * tails) / jnp.pi
     g2 = -jnp.real(body[1] + tail[1] * tails) / jnp.pi
@@ -459,7 +483,10 @@ def _point_from(compliance, order, offsets_in):
     vb, tail = compliance
     nodes_sorted, weights_sorted = _sorted_rule(order)
     d = jnp.asarray(offsets_in, dtype=float)
-    phase = jnp.exp(1j * jnp.asarray(nodes_sorted)[:, None] * d.reshape(1, -1)) * jnp.asarray(weights_sorted)[:, None]
+    phase = (
+        jnp.exp(1j * jnp.asarray(nodes_sorted)[:, None] * d.reshape(1, -1))
+        * jnp.asarray(weights_sorted)[:, None]
+    )
     e = _tail_e(d.reshape(-1))
     g1 = -jnp.real(vb[:, 0] @ phase + tail[0] * e) / jnp.pi
     g2 = -jnp.real(vb[:, 1] @ phase + tail[1] * e) / jnp.pi

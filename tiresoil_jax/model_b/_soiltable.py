@@ -43,10 +43,37 @@ from ._layer import ViscoelasticSoil
 from ._springtire import SpringTire, pressure_area_tire
 
 #: Speed-ratio nodes V / V_s: dense at low speed (creep drag) and around 1 (the wave-speed peak).
-SPEED_RATIO_NODES = np.array([
-    0.05, 0.08, 0.12, 0.18, 0.26, 0.36, 0.48, 0.6, 0.7, 0.78, 0.85, 0.9, 0.94, 0.97, 1.0, 1.03,
-    1.06, 1.1, 1.15, 1.22, 1.3, 1.4, 1.55, 1.75, 2.0, 2.4, 3.0,
-])
+SPEED_RATIO_NODES = np.array(
+    [
+        0.05,
+        0.08,
+        0.12,
+        0.18,
+        0.26,
+        0.36,
+        0.48,
+        0.6,
+        0.7,
+        0.78,
+        0.85,
+        0.9,
+        0.94,
+        0.97,
+        1.0,
+        1.03,
+        1.06,
+        1.1,
+        1.15,
+        1.22,
+        1.3,
+        1.4,
+        1.55,
+        1.75,
+        2.0,
+        2.4,
+        3.0,
+    ]
+)
 
 
 # Converged table solves take 3-9 Newton steps; a failing node (an overloaded tire) would hold
@@ -161,8 +188,11 @@ def table_forces(table: ForceTable, load_lb, speed_kt, inflation_psi):
     loads = table.log_load_nodes
     log_load = jnp.log(jnp.maximum(load_lb, 1e-300))
     floor = jnp.exp(loads[0])
-    axes = ((table.speed_ratio_nodes, speed_kt / table.shear_wave_speed_kt), (loads, log_load),
-            (table.inflation_nodes_psi, inflation_psi))
+    axes = (
+        (table.speed_ratio_nodes, speed_kt / table.shear_wave_speed_kt),
+        (loads, log_load),
+        (table.inflation_nodes_psi, inflation_psi),
+    )
     ws, wl, wp = (hermite_weights(n, x) for n, x in axes)
 
     def contract(values):
@@ -177,7 +207,9 @@ def table_forces(table: ForceTable, load_lb, speed_kt, inflation_psi):
     scale = jnp.minimum(load_lb / floor, 1.0)  # below the lowest load node: drag ~ load
     p = table.inflation_nodes_psi
     tol = 1e-9 * jnp.maximum(jnp.abs(p[-1]), 1.0)
-    in_range = (log_load <= loads[-1] + 1e-12) & (inflation_psi >= p[0] - tol) & (inflation_psi <= p[-1] + tol)
+    in_range = (
+        (log_load <= loads[-1] + 1e-12) & (inflation_psi >= p[0] - tol) & (inflation_psi <= p[-1] + tol)
+    )
     return ratio * load_lb, sink * scale, in_range & ~used_bad
 
 
@@ -211,8 +243,15 @@ def _build(tire, soil: ViscoelasticSoil, speed_ratios, log_loads, inflations, or
         kernels = contact_kernels(geometry, soil, speed_kt, order=order)
 
         def one(load, inflation):
-            c = _contact_with_kernels(geometry.at_inflation(inflation), kernels, load, jnp.asarray(True), True, max_steps=_TABLE_STEPS,
-                                      stall_limit=3)
+            c = _contact_with_kernels(
+                geometry.at_inflation(inflation),
+                kernels,
+                load,
+                jnp.asarray(True),
+                True,
+                max_steps=_TABLE_STEPS,
+                stall_limit=3,
+            )
             return c.drag_lb / load, c.sinkage_in, (c.status != 0) | c.footprint_truncated
 
         over_p = jax.vmap(one, in_axes=(None, 0))
@@ -229,8 +268,16 @@ def _build_jit(tire, soil, speed_ratios, log_loads, inflations, order):
     return _build(tire, soil, speed_ratios, log_loads, inflations, order)
 
 
-def force_table(tire: SpringTire, soil: ViscoelasticSoil, *, load_range_lb, inflation_psi,
-                load_nodes: int = 7, speed_ratio_nodes=SPEED_RATIO_NODES, order: int = 12) -> ForceTable:
+def force_table(
+    tire: SpringTire,
+    soil: ViscoelasticSoil,
+    *,
+    load_range_lb,
+    inflation_psi,
+    load_nodes: int = 7,
+    speed_ratio_nodes=SPEED_RATIO_NODES,
+    order: int = 12,
+) -> ForceTable:
     """Model B drag/sinkage table of ``tire`` on ``soil`` (one soil: scalar fields).
 
     Args:
@@ -247,7 +294,9 @@ def force_table(tire: SpringTire, soil: ViscoelasticSoil, *, load_range_lb, infl
     return _table(tire, soil, log_loads, p, speed_ratio_nodes, order)
 
 
-def _table(tire, soil, log_loads, inflations, speed_ratio_nodes=SPEED_RATIO_NODES, order: int = 12) -> ForceTable:
+def _table(
+    tire, soil, log_loads, inflations, speed_ratio_nodes=SPEED_RATIO_NODES, order: int = 12
+) -> ForceTable:
     """``force_table`` on a given grid; the grid arrays may be traced (their shapes fix the table's)."""
     soil = jax.tree_util.tree_map(lambda v: jnp.asarray(v, dtype=float), soil)
     fn = _build_jit if is_concrete(soil, log_loads, inflations) else _build
@@ -264,17 +313,24 @@ class GearTables:
 
 @functools.cache
 def _spring_tires(nose_geometry, main_geometry, carcass_fraction):
-    return tuple(pressure_area_tire(r, b, p, carcass_fraction=carcass_fraction)[0]
-                 for r, b, p in (nose_geometry, main_geometry))
+    return tuple(
+        pressure_area_tire(r, b, p, carcass_fraction=carcass_fraction)[0]
+        for r, b, p in (nose_geometry, main_geometry)
+    )
 
 
 def aircraft_spring_tires(aircraft) -> tuple[SpringTire, SpringTire]:
     """(nose, main) Model B spring tires of ``aircraft`` from the pressure-area rule (``pressure_area_tire``)."""
-    def geometry(prefix):
-        return tuple(float(np.asarray(getattr(aircraft, f"{prefix}_{f}"))) for f in ("radius_in", "width_in",
-                                                                                      "rated_psi"))
 
-    return _spring_tires(geometry("nose"), geometry("main"), float(np.asarray(aircraft.carcass_fraction_of_rated)))
+    def geometry(prefix):
+        return tuple(
+            float(np.asarray(getattr(aircraft, f"{prefix}_{f}")))
+            for f in ("radius_in", "width_in", "rated_psi")
+        )
+
+    return _spring_tires(
+        geometry("nose"), geometry("main"), float(np.asarray(aircraft.carcass_fraction_of_rated))
+    )
 
 
 def gear_grid(aircraft, *, gross_weight_lb, inflation_psi, load_nodes: int = 7):

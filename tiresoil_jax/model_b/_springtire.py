@@ -67,8 +67,12 @@ class SpringTire:
     def at_inflation(self, inflation_psi):
         """The same tire at another inflation: Q1, Q2 scale with (p + 0.08 p_rated)."""
         factor = (inflation_psi + 0.08 * self.rated_psi) / (self.inflation_psi + 0.08 * self.rated_psi)
-        return replace(self, q1_lb_in=self.q1_lb_in * factor, q2_lb_in2=self.q2_lb_in2 * factor,
-                       inflation_psi=inflation_psi)
+        return replace(
+            self,
+            q1_lb_in=self.q1_lb_in * factor,
+            q2_lb_in2=self.q2_lb_in2 * factor,
+            inflation_psi=inflation_psi,
+        )
 
 
 def spring_geometry(radius_in, spring_x_in):
@@ -156,9 +160,17 @@ def pressure_area_load_lb(radius_in, width_in, contact_psi, deflection_in, sampl
     return contact_psi * np.trapezoid(width, x, axis=1)
 
 
-def pressure_area_tire(radius_in: float, width_in: float, rated_psi: float, *, carcass_fraction: float = 0.08,
-                       count: int = 21, span: float = 0.8, max_deflection_fraction: float = 0.35,
-                       friction: float = 0.03) -> tuple[SpringTire, dict]:
+def pressure_area_tire(
+    radius_in: float,
+    width_in: float,
+    rated_psi: float,
+    *,
+    carcass_fraction: float = 0.08,
+    count: int = 21,
+    span: float = 0.8,
+    max_deflection_fraction: float = 0.35,
+    friction: float = 0.03,
+) -> tuple[SpringTire, dict]:
     """A Model B spring tire for a tire with no measured load-deflection curve.
 
     Q1, Q2 are fitted (least squares in load) to ``pressure_area_load_lb`` at the
@@ -184,8 +196,21 @@ def pressure_area_tire(radius_in: float, width_in: float, rated_psi: float, *, c
         q2 = -q1 / (2.0 * d_max)
     model = q1 * lin + q2 * quad
     rel = model / target - 1.0
-    tire = SpringTire(float(radius_in), float(width_in), float(q1), float(q2), np.asarray(x, dtype=float), friction,
-                      float(rated_psi), float(rated_psi))
-    report = {"deflection_in": d, "target_lb": target, "model_lb": model,
-              "max_rel_error": float(np.max(np.abs(rel))), "rel_error_at_max": float(rel[-1])}
+    tire = SpringTire(
+        float(radius_in),
+        float(width_in),
+        float(q1),
+        float(q2),
+        np.asarray(x, dtype=float),
+        friction,
+        float(rated_psi),
+        float(rated_psi),
+    )
+    report = {
+        "deflection_in": d,
+        "target_lb": target,
+        "model_lb": model,
+        "max_rel_error": float(np.max(np.abs(rel))),
+        "rel_error_at_max": float(rel[-1]),
+    }
     return tire, report

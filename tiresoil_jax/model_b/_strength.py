@@ -55,7 +55,11 @@ def _j1(x):
     xl = jnp.maximum(x, 12.0)
     chi = xl - 0.75 * jnp.pi
     mu = 4.0
-    p = 1.0 - (mu - 1) * (mu - 9) / (2 * (8 * xl) ** 2) + (mu - 1) * (mu - 9) * (mu - 25) * (mu - 49) / (24 * (8 * xl) ** 4)
+    p = (
+        1.0
+        - (mu - 1) * (mu - 9) / (2 * (8 * xl) ** 2)
+        + (mu - 1) * (mu - 9) * (mu - 25) * (mu - 49) / (24 * (8 * xl) ** 4)
+    )
     q = (mu - 1) / (8 * xl) - (mu - 1) * (mu - 9) * (mu - 25) / (6 * (8 * xl) ** 3)
     asym = jnp.sqrt(2.0 / (jnp.pi * xl)) * (p * jnp.cos(chi) - q * jnp.sin(chi))
     return jnp.where(x <= 12.0, total, asym)
@@ -137,7 +141,9 @@ def _thickness_from_cone_index(soil: ViscoelasticSoil, ci_psi, lo_in=1.0, hi_in=
     bracketed = jnp.sign(f_lo) != jnp.sign(f_hi)
 
     # the root is above log h where CI(h) - ci_psi has the sign it has at lo
-    a, b = bisect(lambda m: jnp.sign(ci_of(m) - ci_psi) == jnp.sign(f_lo), lo, hi, 26)  # log-h bracket 9.2 -> 1.4e-7
+    a, b = bisect(
+        lambda m: jnp.sign(ci_of(m) - ci_psi) == jnp.sign(f_lo), lo, hi, 26
+    )  # log-h bracket 9.2 -> 1.4e-7
     h = jnp.where(bracketed, jnp.exp(0.5 * (a + b)), jnp.where(jnp.abs(f_lo) < jnp.abs(f_hi), lo_in, hi_in))
     return h, bracketed
 
@@ -170,6 +176,7 @@ def soil_from_cbr(cbr) -> ViscoelasticSoil:
 
     e = jnp.exp(lin([np.log(s.E_psi) for s in table]))
     ratio = lin([s.E2_psi / s.E_psi for s in table])
+
     def field(v):
         return jnp.where(inside, v, jnp.nan)
 

@@ -78,7 +78,11 @@ def _case_grid(tables: Tables, operation: str):
     h = np.array(tables.altitudes_ft)[:, None]
     weights = np.broadcast_to(w, (len(h), 4))
     altitudes = np.broadcast_to(h, (len(h), 4))
-    return jnp.asarray(weights), jnp.asarray(altitudes), ground_speed_kt(jnp.asarray(v), jnp.asarray(altitudes))
+    return (
+        jnp.asarray(weights),
+        jnp.asarray(altitudes),
+        ground_speed_kt(jnp.asarray(v), jnp.asarray(altitudes)),
+    )
 
 
 def ground_rolls(ac: Aircraft, tables: Tables, operation: str, soil=None, **kw):
@@ -182,8 +186,17 @@ def calibrated_aircraft() -> Aircraft:
     return ac
 
 
-TABLE_COLUMNS = ["table", "weight_condition", "altitude_ft", "with_soil", "gross_weight_lb", "speed_kt",
-                 "inflation_psi", "ground_roll_ft", "paper_ground_roll_ft"]
+TABLE_COLUMNS = [
+    "table",
+    "weight_condition",
+    "altitude_ft",
+    "with_soil",
+    "gross_weight_lb",
+    "speed_kt",
+    "inflation_psi",
+    "ground_roll_ft",
+    "paper_ground_roll_ft",
+]
 
 
 def reproduce_tables(ac: Aircraft | None = None, tables: Tables | None = None):
@@ -206,8 +219,19 @@ def reproduce_tables(ac: Aircraft | None = None, tables: Tables | None = None):
             for i, alt in enumerate(tables.altitudes_ft):
                 for j, name in enumerate(tables.names):
                     paper = tables.paper_no_soil_ft[(operation, alt)][j] if not with_soil else np.nan
-                    rows.append([operation, name, alt, with_soil, float(w[i, j]), float(v[i, j]),
-                                 tables.inflation_psi, float(out.distance_ft[i, j]), paper])
+                    rows.append(
+                        [
+                            operation,
+                            name,
+                            alt,
+                            with_soil,
+                            float(w[i, j]),
+                            float(v[i, j]),
+                            tables.inflation_psi,
+                            float(out.distance_ft[i, j]),
+                            paper,
+                        ]
+                    )
     return pd.DataFrame(rows, columns=TABLE_COLUMNS)
 
 
@@ -223,9 +247,20 @@ def plot_tables(frame, path) -> None:
             hard = grp[~grp.with_soil].iloc[0]
             soft = grp[grp.with_soil].iloc[0]
             ax.bar(x - 0.2, hard.ground_roll_ft, 0.4, color="C0", label="no soil" if x == 0 else None)
-            ax.bar(x + 0.2, soft.ground_roll_ft, 0.4, color="C1", label="with soil (prediction)" if x == 0 else None)
-            ax.plot([x - 0.4, x], [hard.paper_ground_roll_ft] * 2, color="k", lw=2,
-                    label="paper, no soil" if x == 0 else None)
+            ax.bar(
+                x + 0.2,
+                soft.ground_roll_ft,
+                0.4,
+                color="C1",
+                label="with soil (prediction)" if x == 0 else None,
+            )
+            ax.plot(
+                [x - 0.4, x],
+                [hard.paper_ground_roll_ft] * 2,
+                color="k",
+                lw=2,
+                label="paper, no soil" if x == 0 else None,
+            )
             labels.append(f"{name}\n{alt:g} ft")
         ax.set_xticks(range(len(labels)), labels, fontsize=7)
         ax.set_ylabel("ground roll [ft]")

@@ -15,8 +15,20 @@ from ..model_b._strength import cone_index, thickness_from_cone_index
 
 PI_LOAD_LB = 9300.0
 CONTACT_RATIOS = (0.02, 0.3, 0.91, 1.0, 1.05, 1.4)
-_COLUMNS = ["soil", "speed_ratio", "speed_kt", "drag_ratio", "sinkage_ratio", "drag_lb", "moment_in_lb",
-            "sinkage_in", "footprint_length_in", "axle_height_in", "footprint_truncated", "status"]
+_COLUMNS = [
+    "soil",
+    "speed_ratio",
+    "speed_kt",
+    "drag_ratio",
+    "sinkage_ratio",
+    "drag_lb",
+    "moment_in_lb",
+    "sinkage_in",
+    "footprint_length_in",
+    "axle_height_in",
+    "footprint_truncated",
+    "status",
+]
 
 
 def _stacked_soils(names):
@@ -86,10 +98,18 @@ def cone_index_table(thickness_in=(10.0, 30.0, 100.0, 200.0, 1000.0)):
         h_fit, bracketed = thickness_from_cone_index(soil, float(table_ci))
         own = float(cone_index(soil))
         for h in thickness_in:
-            rows.append({"soil": name, "thickness_in": h, "cone_index_psi": float(cone_index(replace(soil, thickness_in=h))),
-                         "table_ci_psi": table_ci, "table_cbr": cbr, "table_thickness_in": float(soil.thickness_in),
-                         "ci_at_table_thickness_psi": own,
-                         "implied_thickness_in": float(h_fit) if bool(bracketed) else np.nan})
+            rows.append(
+                {
+                    "soil": name,
+                    "thickness_in": h,
+                    "cone_index_psi": float(cone_index(replace(soil, thickness_in=h))),
+                    "table_ci_psi": table_ci,
+                    "table_cbr": cbr,
+                    "table_thickness_in": float(soil.thickness_in),
+                    "ci_at_table_thickness_psi": own,
+                    "implied_thickness_in": float(h_fit) if bool(bracketed) else np.nan,
+                }
+            )
     return pd.DataFrame(rows)
 
 
@@ -122,7 +142,9 @@ def plot_contact(frame: pd.DataFrame, result, profile, path, radius_in: float = 
         z = np.asarray(result.soil_deflection_in)[0, i]
         h = float(np.asarray(result.axle_height_in)[0, i])
         axes[0, i].bar(x, p, width=0.8 * (x[1] - x[0]), color="tab:blue")
-        axes[0, i].set(title=f"V/V_s = {frame.speed_ratio.iloc[i]:g}", ylabel="pressure (psi)" if i == 0 else None)
+        axes[0, i].set(
+            title=f"V/V_s = {frame.speed_ratio.iloc[i]:g}", ylabel="pressure (psi)" if i == 0 else None
+        )
         xs = np.linspace(x[0], x[-1], 200)
         axes[1, i].plot(profile[0], -profile[1][i], color="tab:brown", label="soil surface")
         axes[1, i].plot(x, -z, "o", ms=2.5, color="tab:brown")
@@ -140,10 +162,15 @@ def plot_cone_index(frame: pd.DataFrame, path):
 
     fig, ax = subplots(figsize=(6, 4))
     for name, group in frame.groupby("soil", sort=False):
-        line, = ax.semilogx(group.thickness_in, group.cone_index_psi, "o-", label=name)
-        ax.plot(group.table_thickness_in.iloc[0], group.table_ci_psi.iloc[0], "x", color=line.get_color(), ms=9)
-    ax.set(xlabel="layer thickness h (in)", ylabel="cone index CI (psi)",
-           title="CI vs h (E2/E = 1); x: the table's (h, CI)")
+        (line,) = ax.semilogx(group.thickness_in, group.cone_index_psi, "o-", label=name)
+        ax.plot(
+            group.table_thickness_in.iloc[0], group.table_ci_psi.iloc[0], "x", color=line.get_color(), ms=9
+        )
+    ax.set(
+        xlabel="layer thickness h (in)",
+        ylabel="cone index CI (psi)",
+        title="CI vs h (E2/E = 1); x: the table's (h, CI)",
+    )
     ax.grid(alpha=0.3)
     ax.legend()
     fig.tight_layout()

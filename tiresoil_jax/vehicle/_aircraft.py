@@ -125,11 +125,15 @@ def load_aircraft(name_or_path: str | pathlib.Path) -> Aircraft:
     if not path.suffix:
         # A bundled name is a bare file stem: "../x" or "a/b" would reach outside the data folder.
         if not re.fullmatch(r"[A-Za-z0-9_\-]+", str(name_or_path)):
-            raise ValueError(f"aircraft name {str(name_or_path)!r} is not a bundled name (letters, digits, _ and -); "
-                             f"bundled: {', '.join(bundled_aircraft_names())}; pass a path ending in .toml for a file")
+            raise ValueError(
+                f"aircraft name {str(name_or_path)!r} is not a bundled name (letters, digits, _ and -); "
+                f"bundled: {', '.join(bundled_aircraft_names())}; pass a path ending in .toml for a file"
+            )
         path = _data_dir() / f"{name_or_path}.toml"
         if not path.is_file():
-            raise ValueError(f"unknown aircraft {str(name_or_path)!r}; bundled: {', '.join(bundled_aircraft_names())}")
+            raise ValueError(
+                f"unknown aircraft {str(name_or_path)!r}; bundled: {', '.join(bundled_aircraft_names())}"
+            )
     try:
         doc = tomllib.loads(path.read_text())
     except (OSError, tomllib.TOMLDecodeError) as err:
@@ -146,8 +150,10 @@ def load_aircraft(name_or_path: str | pathlib.Path) -> Aircraft:
             raise ValueError(f"{where} = {value!r} is outside the allowed range {rule}")
         values[field] = float(value)
     if values["main_rut_following_tires"] > values["main_tires"]:
-        raise ValueError(f"{path.name}: [main_gear] rut_following_tires = {values['main_rut_following_tires']!r} "
-                         f"exceeds n_tires = {values['main_tires']!r}")
+        raise ValueError(
+            f"{path.name}: [main_gear] rut_following_tires = {values['main_rut_following_tires']!r} "
+            f"exceeds n_tires = {values['main_tires']!r}"
+        )
     for section, table in doc.items():
         if isinstance(table, dict):
             for key in table:
@@ -162,8 +168,10 @@ def check_aircraft(aircraft: Aircraft) -> None:
         check_eager(f"aircraft.{field}", as_float(f"aircraft.{field}", getattr(aircraft, field)), rule)
     extra = np.asarray(aircraft.main_rut_following_tires, float) - np.asarray(aircraft.main_tires, float)
     if np.any(extra > 0):
-        raise ValueError(f"aircraft.main_rut_following_tires = {aircraft.main_rut_following_tires!r} exceeds "
-                         f"aircraft.main_tires = {aircraft.main_tires!r}")
+        raise ValueError(
+            f"aircraft.main_rut_following_tires = {aircraft.main_rut_following_tires!r} exceeds "
+            f"aircraft.main_tires = {aircraft.main_tires!r}"
+        )
 
 
 def aircraft_valid_mask(aircraft: Aircraft):

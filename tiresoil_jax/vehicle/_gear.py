@@ -80,8 +80,16 @@ class HardRunway(NamedTuple):
         u = jnp.stack([jnp.zeros_like(nose), jnp.zeros_like(nose), nose])
         nose_load = jnp.clip(nose, 0.0, frame.on_wheels)
         zero = jnp.zeros_like(nose_load)
-        return _gear_state(frame, weight_lb, thrust, nose_load, jnp.stack([zero, zero]), jnp.stack([zero, zero]),
-                           unloaded, Status.OK), u
+        return _gear_state(
+            frame,
+            weight_lb,
+            thrust,
+            nose_load,
+            jnp.stack([zero, zero]),
+            jnp.stack([zero, zero]),
+            unloaded,
+            Status.OK,
+        ), u
 
 
 class _Gears(NamedTuple):
@@ -93,7 +101,9 @@ class _Gears(NamedTuple):
 
     def step(self, ac, weight_lb, speed_kt, frame, thrust, u0):
         q = dynamic_pressure_psi(self.path.rho[0], speed_kt)
-        u, unloaded, overloaded, converged, forces = _solve(self, frame, q, ac.wheelbase_ft, ac.cg_height_ft, u0)
+        u, unloaded, overloaded, converged, forces = _solve(
+            self, frame, q, ac.wheelbase_ft, ac.cg_height_ft, u0
+        )
         return _state(self, frame, q, weight_lb, thrust, u, unloaded, overloaded, converged, forces), u
 
 
@@ -133,7 +143,12 @@ def _airframe(ac, weight_lb, speed_kt, density_ratio, ground_friction, thrust, s
     friction = ground_friction * on_wheels
     # Eq. 26 about the main-gear contact (nose-up positive), D + m a from Eq. 24/28.
     d_plus_ma = thrust - friction - weight_lb * slope
-    moment0 = -ac.cg_ahead_of_main_ft * on_wheels - ac.thrust_line_height_ft * thrust + ac.cg_height_ft * d_plus_ma + m0
+    moment0 = (
+        -ac.cg_ahead_of_main_ft * on_wheels
+        - ac.thrust_line_height_ft * thrust
+        + ac.cg_height_ft * d_plus_ma
+        + m0
+    )
     return _Airframe(lift, drag, on_wheels, thrust - drag - friction - weight_lb * slope, moment0)
 
 
@@ -156,6 +171,7 @@ def _gear_forces(gears, q, x):
 
 def _forces_and_slopes(gears, q, x):
     """Soil forces of both tires and their derivatives along the path, (2,) each."""
+
     def forces(x):
         return _gear_forces(gears, q, x)
 
@@ -175,14 +191,21 @@ def _residual(gears, frame, q, wheelbase, h_cg, u, unloaded):
     r_tires = jnp.log(f.vertical_lb) - jnp.log(_tire_loads(gears, frame, nose_load))
     w1 = jnp.maximum(frame.on_wheels, 1.0)
     moment = _moment(gears, frame, wheelbase, h_cg, nose_load, f.drag_lb)
-    r3 = jnp.where(unloaded < 0, nose_load, jnp.where(unloaded > 0, nose_load - frame.on_wheels, moment / wheelbase))
+    r3 = jnp.where(
+        unloaded < 0, nose_load, jnp.where(unloaded > 0, nose_load - frame.on_wheels, moment / wheelbase)
+    )
     return jnp.concatenate([r_tires, (r3 / w1)[None]])
 
 
 def _live(frame, q, u0):
     """False for a lane with nothing to solve: a NaN start (a roll after its first failed
     solve, see ``_speed_sweep``) or NaN airframe forces."""
-    return jnp.all(jnp.isfinite(u0)) & jnp.isfinite(frame.on_wheels) & jnp.isfinite(frame.moment0) & jnp.isfinite(q)
+    return (
+        jnp.all(jnp.isfinite(u0))
+        & jnp.isfinite(frame.on_wheels)
+        & jnp.isfinite(frame.moment0)
+        & jnp.isfinite(q)
+    )
 
 
 def _tires_converged(gears, frame, vertical_lb, nose_load):
@@ -280,8 +303,9 @@ def _newton(gears, frame, q, wheelbase, h_cg, u0):
         x_u, f_u = jnp.where(reset_u, x_max, x_u), jnp.where(reset_u, cap_per_tire, f_u)
         width = x_u - x_l
         f_l_safe = jnp.where(f_l > 0, f_l, 1.0)
-        frac = jnp.where(f_l > 0, jnp.log(loads_new / f_l_safe) / jnp.log(jnp.maximum(f_u / f_l_safe, 1.0 + 1e-12)),
-                         0.5)
+        frac = jnp.where(
+            f_l > 0, jnp.log(loads_new / f_l_safe) / jnp.log(jnp.maximum(f_u / f_l_safe, 1.0 + 1e-12)), 0.5
+        )
         secant = x_l + jnp.clip(jnp.where(jnp.isfinite(frac), frac, 0.5), 0.05, 0.95) * width
         # Round-off at a converged point can put the step an ulp outside: only a real
         # overshoot (a Newton step across a kink) falls back to the secant point.
@@ -295,8 +319,14 @@ def _newton(gears, frame, q, wheelbase, h_cg, u0):
         res = jnp.concatenate([r, r3[None]])
         res = jnp.where(jnp.isfinite(res), res, jnp.inf)
         target = jnp.concatenate([x_new, n_new[None]])
-        return (jnp.sqrt(jnp.sum(res * res)), jnp.max(jnp.abs(res)), target, unloaded, overloaded,
-                (x_l, f_l, x_u, f_u))
+        return (
+            jnp.sqrt(jnp.sum(res * res)),
+            jnp.max(jnp.abs(res)),
+            target,
+            unloaded,
+            overloaded,
+            (x_l, f_l, x_u, f_u),
+        )
 
     def done(res_max, res_prev):
         # res_max is the residual at the last accepted point. The step from there is the last
@@ -315,18 +345,41 @@ def _newton(gears, frame, q, wheelbase, h_cg, u0):
         norm, res_max, target, unloaded, overloaded, bracket = evaluate(trial, bracket)
         accept = (norm < (1.0 - 1e-4 * t) * norm_u) | (halvings >= _MAX_HALVINGS)
         pick = lambda new, old: jnp.where(accept, new, old)
-        return (pick(trial, u), pick(target - trial, du), pick(jnp.ones_like(t), 0.5 * t), pick(norm, norm_u),
-                pick(0, halvings + 1), pick(unloaded, unloaded_u), pick(res_max, res_u), pick(res_u, res_prev),
-                pick(overloaded, overloaded_u), bracket, i + 1)
+        return (
+            pick(trial, u),
+            pick(target - trial, du),
+            pick(jnp.ones_like(t), 0.5 * t),
+            pick(norm, norm_u),
+            pick(0, halvings + 1),
+            pick(unloaded, unloaded_u),
+            pick(res_max, res_u),
+            pick(res_u, res_prev),
+            pick(overloaded, overloaded_u),
+            bracket,
+            i + 1,
+        )
 
     u0 = u0.at[2].set(jnp.clip(u0[2], n_lo, n_hi))
     bracket0 = (jnp.broadcast_to(x_lo, (2,)), zero, jnp.broadcast_to(x_max, (2,)), cap_per_tire)
     norm0, res0, target0, unloaded0, overloaded0, bracket0 = evaluate(u0, bracket0)
     one = jnp.ones((), u0.dtype)
     # No previous residual yet (0 fails the quadratic test): it needs two accepted points.
-    init = (u0, target0 - u0, one, norm0, jnp.zeros((), jnp.int32), unloaded0, res0, 0.0 * one, overloaded0,
-            bracket0, jnp.ones((), jnp.int32))
-    u, du, _t, _norm, _h, unloaded, res, prev, overloaded, _bracket, steps = jax.lax.while_loop(cond, body, init)
+    init = (
+        u0,
+        target0 - u0,
+        one,
+        norm0,
+        jnp.zeros((), jnp.int32),
+        unloaded0,
+        res0,
+        0.0 * one,
+        overloaded0,
+        bracket0,
+        jnp.ones((), jnp.int32),
+    )
+    u, du, _t, _norm, _h, unloaded, res, prev, overloaded, _bracket, steps = jax.lax.while_loop(
+        cond, body, init
+    )
     # The last accepted point's residual is below the tolerance (or the evaluations ran
     # out): take the full Newton step from it.
     converged = done(res, prev) | infeasible
@@ -400,11 +453,13 @@ def _nested(gears, frame, q, wheelbase, h_cg, u_newton, f_newton, n_bounds, need
         keep = lambda new, old: jnp.where(tires_on, new, old)
         return (
             jnp.where(tires_on, x, x_step),
-            jnp.where(move, x_lo, x_l), jnp.where(move, x_max, x_u),
+            jnp.where(move, x_lo, x_l),
+            jnp.where(move, x_max, x_u),
             jnp.where(move, n_next, n),
             keep(jnp.minimum(phase + 1, 2), phase),
             *(keep(new, old) for new, old in zip(bracket, (a, ga, b, gb, side))),
-            flags, i + 1,
+            flags,
+            i + 1,
             f,  # the forces at x once it stops moving: at the answer
         )
 
@@ -414,10 +469,24 @@ def _nested(gears, frame, q, wheelbase, h_cg, u_newton, f_newton, n_bounds, need
 
     zero = jnp.zeros_like(w_on)
     no = jnp.asarray(False)
-    init = (u_newton[:2], x_lo, x_max, n_lo, jnp.zeros((), jnp.int32), zero, zero, zero, zero,
-            jnp.zeros((), jnp.int32), (no, no, no), jnp.zeros((), jnp.int32), f_newton)
+    init = (
+        u_newton[:2],
+        x_lo,
+        x_max,
+        n_lo,
+        jnp.zeros((), jnp.int32),
+        zero,
+        zero,
+        zero,
+        zero,
+        jnp.zeros((), jnp.int32),
+        (no, no, no),
+        jnp.zeros((), jnp.int32),
+        f_newton,
+    )
     x, *_, n, _phase, _a, _ga, _b, _gb, _side, (below, above, rooted), _i, f = jax.lax.while_loop(
-        cond, body, init)
+        cond, body, init
+    )
     unloaded = jnp.where(below & (n_lo <= 0), -1, jnp.where(above & (n_hi >= w_on), 1, 0)).astype(jnp.int32)
     overloaded = jnp.stack([above & (n_hi < w_on), below & (n_lo > 0)])
     return jnp.concatenate([x, n[None]]), unloaded, overloaded, below | above | rooted, f
@@ -441,7 +510,11 @@ def _solve(gears, frame, q, wheelbase, h_cg, u0):
     need = ~converged & ~jnp.any(overloaded) & _live(frame_sg, q_sg, u0)
     u_n, unloaded_n, overloaded_n, converged_n, f_n = _nested(*plain, u_plain, f_end, n_bounds, need)
     pick = lambda nested, joint: jnp.where(need, nested, joint)
-    u_plain, unloaded, overloaded = pick(u_n, u_plain), pick(unloaded_n, unloaded), pick(overloaded_n, overloaded)
+    u_plain, unloaded, overloaded = (
+        pick(u_n, u_plain),
+        pick(unloaded_n, unloaded),
+        pick(overloaded_n, overloaded),
+    )
     converged = pick(converged_n, converged)
     forces = jax.tree_util.tree_map(pick, f_n, f_end)
 
@@ -489,7 +562,9 @@ def _gear_state(frame, weight_lb, thrust, nose_load, drags, sinks, unloaded, sta
     )
 
 
-def _state(gears, frame, q, weight_lb, thrust, u, unloaded, overloaded, converged=True, forces=None) -> GearState:
+def _state(
+    gears, frame, q, weight_lb, thrust, u, unloaded, overloaded, converged=True, forces=None
+) -> GearState:
     """GearState of a solved Model A split; ``forces``: the solve's forces at u, if it has them."""
     nose_load = jnp.clip(u[2], 0.0, frame.on_wheels)
     f = _gear_forces(gears, q, u[:2]) if forces is None else _known_forces(gears, q, u[:2], forces)
@@ -518,8 +593,17 @@ def _cold_start(ac, weight_lb, speed_kt, density_ratio, ground_friction, thrust,
 
 
 def gear_equilibrium(
-    ac: Aircraft, soil: BekkerSoil | None, weight_lb, speed_kt, density_ratio, inflation_psi,
-    *, ground_friction, thrust, slope=0.0, all_main_tires_drag=True,
+    ac: Aircraft,
+    soil: BekkerSoil | None,
+    weight_lb,
+    speed_kt,
+    density_ratio,
+    inflation_psi,
+    *,
+    ground_friction,
+    thrust,
+    slope=0.0,
+    all_main_tires_drag=True,
 ) -> GearState:
     """Nose/main split and acceleration at one speed (scalars; vmap for batches).
 
@@ -550,16 +634,22 @@ class _TableGears(NamedTuple):
         return _table_step(ac, self, weight_lb, speed_kt, frame, thrust)
 
 
-def _table_gears(ac: Aircraft, nose_table, main_table, inflation_psi, all_main_tires_drag: bool) -> _TableGears:
-    return _TableGears(nose_table, main_table, *_tire_counts(ac, all_main_tires_drag),
-                       jnp.asarray(inflation_psi, float))
+def _table_gears(
+    ac: Aircraft, nose_table, main_table, inflation_psi, all_main_tires_drag: bool
+) -> _TableGears:
+    return _TableGears(
+        nose_table, main_table, *_tire_counts(ac, all_main_tires_drag), jnp.asarray(inflation_psi, float)
+    )
 
 
 def _table_tire_forces(gears: _TableGears, frame, nose_load, speed_kt):
     """(drag per tire (2,), sinkage (2,), inside (2,)) at nose load N."""
     loads = jnp.stack([nose_load, frame.on_wheels - nose_load]) / gears.tires
     loads = jnp.maximum(loads, 0.0)
-    out = [table_forces(t, loads[i], speed_kt, gears.inflation_psi) for i, t in enumerate((gears.nose, gears.main))]
+    out = [
+        table_forces(t, loads[i], speed_kt, gears.inflation_psi)
+        for i, t in enumerate((gears.nose, gears.main))
+    ]
     return tuple(jnp.stack(v) for v in zip(*out))
 
 
@@ -579,9 +669,16 @@ def _table_step(ac, gears: _TableGears, weight_lb, speed_kt, frame, thrust):
     # Relative tolerances at the dtype's reach (float32 cannot resolve 1e-8 of the moment).
     eps = float(jnp.finfo(w_on.dtype).eps)
     res_tol = max(1e-8, 256.0 * eps)
-    root = monotone_root(moment, jnp.zeros_like(w_on), w_on, jnp.clip(-frame.moment0 / wheelbase, 0.0, w_on),
-                         xtol=max(1e-10, 16.0 * eps) * scale, ftol=max(1e-12, 16.0 * eps) * scale, max_steps=30,
-                         sign_lo=-1.0)
+    root = monotone_root(
+        moment,
+        jnp.zeros_like(w_on),
+        w_on,
+        jnp.clip(-frame.moment0 / wheelbase, 0.0, w_on),
+        xtol=max(1e-10, 16.0 * eps) * scale,
+        ftol=max(1e-12, 16.0 * eps) * scale,
+        max_steps=30,
+        sign_lo=-1.0,
+    )
     nose = jnp.where(m_lo >= 0, 0.0, jnp.where(m_hi <= 0, w_on, root))
     unloaded = jnp.where(m_lo > 0, -1, jnp.where(m_hi < 0, 1, 0)).astype(jnp.int32)
     drag, sink, inside = _table_tire_forces(gears, frame, nose, speed_kt)

@@ -127,11 +127,21 @@ MAX_LAG_STEPS = 64
 def _speed_sweep(ac, gears, weight, sigma, speeds, u0, *, ground_friction, thrust_fn, slope):
     """Gear states at ``speeds`` (in the order given), each solve warm-started by
     linear extrapolation from the two before it."""
+
     def body(carry, v):
         u1, u0, v1, v0 = carry
         ratio = jnp.where(v1 != v0, (v - v1) / jnp.where(v1 != v0, v1 - v0, 1.0), 0.0)
-        state, u = _gear_step(ac, gears, weight, v, sigma, ground_friction=ground_friction, thrust=thrust_fn(v),
-                              slope=slope, u0=u1 + (u1 - u0) * ratio)
+        state, u = _gear_step(
+            ac,
+            gears,
+            weight,
+            v,
+            sigma,
+            ground_friction=ground_friction,
+            thrust=thrust_fn(v),
+            slope=slope,
+            u0=u1 + (u1 - u0) * ratio,
+        )
         # After its first failed solve a roll's answer is settled (``_first_failure``): a NaN
         # warm start makes the later solves of that lane free (no iterations).
         u = jnp.where(state.status == Status.OK, u, jnp.nan)
@@ -146,12 +156,14 @@ def _takeoff_scalar(ac, gears, weight, altitude, v_lof, slope, speed_nodes, lag_
     sigma = isa(altitude).density_ratio
     nodes, matrix, points, w = speed_rule(speed_nodes)
     speeds = v_lof * jnp.asarray(nodes)
+
     def thrust_fn(v):
         return thrust_lbf(ac, v, sigma)
 
     u0 = _cold_start(ac, weight, speeds[0], sigma, ac.mu_rolling, thrust_fn(speeds[0]), slope)
-    states = _speed_sweep(ac, gears, weight, sigma, speeds, u0, ground_friction=ac.mu_rolling,
-                          thrust_fn=thrust_fn, slope=slope)
+    states = _speed_sweep(
+        ac, gears, weight, sigma, speeds, u0, ground_friction=ac.mu_rolling, thrust_fn=thrust_fn, slope=slope
+    )
     a_nodes = states.accel_ft_s2
     a = jnp.asarray(matrix) @ a_nodes
     # a(V) on a fine ascending grid from V = 0 (the first Lobatto node) for the stall search.
@@ -216,11 +228,26 @@ def _landing_schedule(ac, lag_steps: int, nodes) -> _Stage:
     brakes = jnp.concatenate([jnp.zeros(n, bool), jnp.full(n, t_b <= t_r)])
     reverse = jnp.concatenate([jnp.zeros(n, bool), jnp.full(n, t_r < t_b)])
     reps, tiles = (lambda x: jnp.repeat(x, 4)), (lambda x: jnp.tile(x, 2 * n))
-    lag = _Stage(reps(h), reps(brakes), reps(reverse), tiles(jnp.array([0.0, 0.5, 0.5, 1.0])),
-                 tiles(jnp.array([1.0, 2.0, 2.0, 1.0]) / 6.0), tiles(jnp.arange(4) == 3), jnp.zeros(8 * n, bool),
-                 jnp.zeros(8 * n))
-    final = _Stage(jnp.zeros(m), jnp.zeros(m, bool), jnp.zeros(m, bool), jnp.zeros(m), jnp.zeros(m),
-                   jnp.zeros(m, bool), jnp.ones(m, bool), jnp.asarray(nodes[::-1]))
+    lag = _Stage(
+        reps(h),
+        reps(brakes),
+        reps(reverse),
+        tiles(jnp.array([0.0, 0.5, 0.5, 1.0])),
+        tiles(jnp.array([1.0, 2.0, 2.0, 1.0]) / 6.0),
+        tiles(jnp.arange(4) == 3),
+        jnp.zeros(8 * n, bool),
+        jnp.zeros(8 * n),
+    )
+    final = _Stage(
+        jnp.zeros(m),
+        jnp.zeros(m, bool),
+        jnp.zeros(m, bool),
+        jnp.zeros(m),
+        jnp.zeros(m),
+        jnp.zeros(m, bool),
+        jnp.ones(m, bool),
+        jnp.asarray(nodes[::-1]),
+    )
     return jax.tree_util.tree_map(lambda x, y: jnp.concatenate([x, y]), lag, final)
 
 
@@ -233,8 +260,15 @@ def _landing_scalar(ac, gears, weight, altitude, v_td, slope, speed_nodes, lag_s
 
     def accel(v_kt, brakes, reverse, u):
         return _gear_step(
-            ac, gears, weight, v_kt, sigma, ground_friction=jnp.where(brakes, braking, ac.mu_rolling),
-            thrust=jnp.where(reverse, thrust_lbf(ac, v_kt, sigma, reverse=True), 0.0), slope=slope, u0=u,
+            ac,
+            gears,
+            weight,
+            v_kt,
+            sigma,
+            ground_friction=jnp.where(brakes, braking, ac.mu_rolling),
+            thrust=jnp.where(reverse, thrust_lbf(ac, v_kt, sigma, reverse=True), 0.0),
+            slope=slope,
+            u0=u,
         )
 
     # Lag phases by RK4 on (V [kt], s [ft]), then the final phase (brakes and reverse) from v_end
@@ -245,8 +279,9 @@ def _landing_scalar(ac, gears, weight, altitude, v_td, slope, speed_nodes, lag_s
         v_eval = jnp.where(x.final, v_end * x.t_node, jnp.maximum(c.v + x.c * x.h * c.kv, 0.0))
         # Final phase: warm start extrapolated linearly from the two previous speeds.
         dv_prev = c.v_prev - c.v_prev2
-        ratio = jnp.where(x.final & (dv_prev != 0), (v_eval - c.v_prev) / jnp.where(dv_prev != 0, dv_prev, 1.0),
-                          0.0)
+        ratio = jnp.where(
+            x.final & (dv_prev != 0), (v_eval - c.v_prev) / jnp.where(dv_prev != 0, dv_prev, 1.0), 0.0
+        )
         guess = c.u + (c.u - c.u_prev) * jnp.clip(ratio, -2.0, 2.0)
         st, u_new = accel(v_eval, x.brakes | x.final, x.reverse | x.final, guess)
         u_new = jnp.where(st.status == Status.OK, u_new, jnp.nan)  # settled after a failure (_speed_sweep)
@@ -266,7 +301,7 @@ def _landing_scalar(ac, gears, weight, altitude, v_td, slope, speed_nodes, lag_s
     v, s = end.v, end.s
     stopped_in_lag = v <= 0
     v_end = jnp.maximum(v, 0.0)
-    a_nodes = accels[8 * n:][::-1]
+    a_nodes = accels[8 * n :][::-1]
     a = jnp.asarray(matrix) @ a_nodes
     decelerates = jnp.all(a < 0) & jnp.all(a_nodes[1:] < 0)
     a_safe = jnp.where(a < 0, -a, 1.0)
@@ -308,8 +343,9 @@ def _safe_aircraft():
 
 
 @functools.partial(jax.jit, static_argnames=("landing", "all_main", "speed_nodes", "lag_steps"))
-def _ground_roll_batched(aircraft: Aircraft, soil, inputs: dict, tables=None, *, landing, all_main, speed_nodes,
-                         lag_steps):
+def _ground_roll_batched(
+    aircraft: Aircraft, soil, inputs: dict, tables=None, *, landing, all_main, speed_nodes, lag_steps
+):
     """All cases of one ground-roll batch, vmapped.
 
     ``aircraft`` is an ``Aircraft`` of float arrays and ``inputs`` a dict of the
@@ -335,27 +371,53 @@ def _ground_roll_batched(aircraft: Aircraft, soil, inputs: dict, tables=None, *,
             nose, main = (jax.tree_util.tree_map(lambda v: v[soil], t) for t in tables)
             infl = jnp.where(ok, inputs["inflation_psi"], main.inflation_nodes_psi[0])
             gears = _table_gears(ac, nose, main, infl, all_main)
-        out = scalar(ac, gears, safe["gross_weight_lb"], safe["altitude_ft"], safe["speed_kt"], safe["slope"],
-                     speed_nodes, lag_steps)
+        out = scalar(
+            ac,
+            gears,
+            safe["gross_weight_lb"],
+            safe["altitude_ft"],
+            safe["speed_kt"],
+            safe["slope"],
+            speed_nodes,
+            lag_steps,
+        )
         return _masked(out._replace(status=jnp.where(ok, out.status, Status.INVALID_INPUT)))
 
     return broadcast_batch(jax.vmap(one), aircraft, soil, inputs)
 
 
-def _ground_roll(landing, aircraft, soil, gross_weight_lb, altitude_ft, speed_kt, inflation_psi, slope,
-                 all_main_tires_drag, speed_nodes, lag_steps, on_error):
+def _ground_roll(
+    landing,
+    aircraft,
+    soil,
+    gross_weight_lb,
+    altitude_ft,
+    speed_kt,
+    inflation_psi,
+    slope,
+    all_main_tires_drag,
+    speed_nodes,
+    lag_steps,
+    on_error,
+):
     raises = raises_eagerly(on_error)
     if not isinstance(aircraft, Aircraft):
         raise TypeError(f"aircraft must be an Aircraft (see load_aircraft), got {type(aircraft).__name__}")
     if soil is not None and not isinstance(soil, (BekkerSoil, ViscoelasticSoil, GearTables)):
-        raise TypeError("soil must be a BekkerSoil (Model A), a ViscoelasticSoil or GearTables (Model B) or "
-                        f"None (hard runway), got {type(soil).__name__}")
+        raise TypeError(
+            "soil must be a BekkerSoil (Model A), a ViscoelasticSoil or GearTables (Model B) or "
+            f"None (hard runway), got {type(soil).__name__}"
+        )
     speed_nodes = check_int_option("speed_nodes", speed_nodes, 3, MAX_SPEED_NODES)
     lag_steps = check_int_option("lag_steps", lag_steps, 1, MAX_LAG_STEPS)
     speed_name = "touchdown_speed_kt" if landing else "liftoff_speed_kt"
     given = (gross_weight_lb, altitude_ft, speed_kt, inflation_psi, slope)
-    inputs = {rule: as_float(name, x) for rule, name, x in zip(
-        _OPERATION_RULES, ("gross_weight_lb", "altitude_ft", speed_name, "inflation_psi", "slope"), given)}
+    inputs = {
+        rule: as_float(name, x)
+        for rule, name, x in zip(
+            _OPERATION_RULES, ("gross_weight_lb", "altitude_ft", speed_name, "inflation_psi", "slope"), given
+        )
+    }
     ac = floats("aircraft", aircraft)
     eager = raises and is_concrete(ac, inputs)
     if eager:
@@ -372,15 +434,23 @@ def _ground_roll(landing, aircraft, soil, gross_weight_lb, altitude_ft, speed_kt
         if isinstance(soil, ViscoelasticSoil):
             weights, inflations = inputs["gross_weight_lb"], inputs["inflation_psi"]
             if not is_concrete(weights, inflations):
-                raise TypeError("with a ViscoelasticSoil the weights and inflations must be concrete (they size "
-                                "the force tables); build them with gear_tables() and pass those instead")
+                raise TypeError(
+                    "with a ViscoelasticSoil the weights and inflations must be concrete (they size "
+                    "the force tables); build them with gear_tables() and pass those instead"
+                )
             # gear_tables checks the soil (always: the tables are built from it, whatever on_error says).
             soil = gear_tables(aircraft, soil, gross_weight_lb=weights, inflation_psi=inflations)
         tables = (soil.nose, soil.main)
         soil = jnp.zeros((), jnp.int32)  # one soil: index 0 of the tables
     out = _ground_roll_batched(
-        ac, soil, inputs, tables, landing=landing,
-        all_main=bool(all_main_tires_drag), speed_nodes=speed_nodes, lag_steps=lag_steps,
+        ac,
+        soil,
+        inputs,
+        tables,
+        landing=landing,
+        all_main=bool(all_main_tires_drag),
+        speed_nodes=speed_nodes,
+        lag_steps=lag_steps,
     )
     if eager and is_concrete(out.status):
         raise_on_status("landing_ground_roll" if landing else "takeoff_ground_roll", out.status, _detail)
@@ -391,17 +461,27 @@ def _detail(code, idx):
     """What a bad ground-roll case means, for the eager error."""
     return {
         Status.OUT_OF_TABLE: "needs Model B soil forces outside its force tables (a tire load above the grid, "
-                             "or an overloaded tire at a grid node)",
+        "or an overloaded tire at a grid node)",
         Status.OVERLOAD: "a tire is overloaded on this soil: its load exceeds what it carries before its "
-                         "deflection limit",
+        "deflection limit",
         Status.NOT_CONVERGED: "the gear solve did not converge",
     }.get(code)
 
 
-def takeoff_ground_roll(aircraft: Aircraft, soil: BekkerSoil | ViscoelasticSoil | GearTables | None,
-                        gross_weight_lb: BatchInput, altitude_ft: BatchInput, liftoff_speed_kt: BatchInput,
-                        inflation_psi: BatchInput, *, slope: BatchInput = 0.0, all_main_tires_drag=True,
-                        speed_nodes=SPEED_NODES, lag_steps=LAG_STEPS, on_error="raise") -> GroundRoll:
+def takeoff_ground_roll(
+    aircraft: Aircraft,
+    soil: BekkerSoil | ViscoelasticSoil | GearTables | None,
+    gross_weight_lb: BatchInput,
+    altitude_ft: BatchInput,
+    liftoff_speed_kt: BatchInput,
+    inflation_psi: BatchInput,
+    *,
+    slope: BatchInput = 0.0,
+    all_main_tires_drag=True,
+    speed_nodes=SPEED_NODES,
+    lag_steps=LAG_STEPS,
+    on_error="raise",
+) -> GroundRoll:
     """Takeoff ground roll from rest to lift-off (Eqs. 24-26), on soil or a hard runway.
 
     Args:
@@ -419,14 +499,36 @@ def takeoff_ground_roll(aircraft: Aircraft, soil: BekkerSoil | ViscoelasticSoil 
     broadcast shape. ``can_take_off`` is False (distance inf, ``stall_speed_kt`` set)
     when a(V) <= 0 before lift-off.
     """
-    return _ground_roll(False, aircraft, soil, gross_weight_lb, altitude_ft, liftoff_speed_kt, inflation_psi,
-                        slope, all_main_tires_drag, speed_nodes, lag_steps, on_error)
+    return _ground_roll(
+        False,
+        aircraft,
+        soil,
+        gross_weight_lb,
+        altitude_ft,
+        liftoff_speed_kt,
+        inflation_psi,
+        slope,
+        all_main_tires_drag,
+        speed_nodes,
+        lag_steps,
+        on_error,
+    )
 
 
-def landing_ground_roll(aircraft: Aircraft, soil: BekkerSoil | ViscoelasticSoil | GearTables | None,
-                        gross_weight_lb: BatchInput, altitude_ft: BatchInput, touchdown_speed_kt: BatchInput,
-                        inflation_psi: BatchInput, *, slope: BatchInput = 0.0, all_main_tires_drag=True,
-                        speed_nodes=SPEED_NODES, lag_steps=LAG_STEPS, on_error="raise") -> GroundRoll:
+def landing_ground_roll(
+    aircraft: Aircraft,
+    soil: BekkerSoil | ViscoelasticSoil | GearTables | None,
+    gross_weight_lb: BatchInput,
+    altitude_ft: BatchInput,
+    touchdown_speed_kt: BatchInput,
+    inflation_psi: BatchInput,
+    *,
+    slope: BatchInput = 0.0,
+    all_main_tires_drag=True,
+    speed_nodes=SPEED_NODES,
+    lag_steps=LAG_STEPS,
+    on_error="raise",
+) -> GroundRoll:
     """Landing ground roll from touchdown to rest (Eqs. 27/28 with K mu_b braking).
 
     Brakes come on after ``aircraft.brake_delay_s`` and reverse thrust after
@@ -434,5 +536,17 @@ def landing_ground_roll(aircraft: Aircraft, soil: BekkerSoil | ViscoelasticSoil 
     phases are integrated in time (RK4), the rest in speed. Arguments as for
     ``takeoff_ground_roll``; ``can_take_off`` is always True here.
     """
-    return _ground_roll(True, aircraft, soil, gross_weight_lb, altitude_ft, touchdown_speed_kt, inflation_psi,
-                        slope, all_main_tires_drag, speed_nodes, lag_steps, on_error)
+    return _ground_roll(
+        True,
+        aircraft,
+        soil,
+        gross_weight_lb,
+        altitude_ft,
+        touchdown_speed_kt,
+        inflation_psi,
+        slope,
+        all_main_tires_drag,
+        speed_nodes,
+        lag_steps,
+        on_error,
+    )
