@@ -346,7 +346,8 @@ def _cmd_sweep(args) -> int:
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="tiresoil",
-        description="Aircraft tires on unprepared soil: sinkage, soil drag and (soon) ground rolls. "
+        description="Aircraft tires on unprepared soil: sinkage, soil drag, ground-roll sweeps and soil "
+        "calibration. "
         "Units are the field's own: lb, in, psi, kt.",
         epilog="Start with 'tiresoil demo'; every subcommand has its own --help.",
     )

@@ -282,3 +282,20 @@ def test_landing_that_needs_the_fallback_is_ok_and_differentiable(ac):
     fd = (float(dist(dry.k_phi + h).distance_ft) - float(dist(dry.k_phi - h).distance_ft)) / (2 * h)
     assert np.isfinite(float(grad))
     np.testing.assert_allclose(float(grad), fd, rtol=1e-4)
+
+
+def test_gear_equilibrium_validates_its_inputs(ac, sand):
+    kw = {"ground_friction": 0.02, "thrust": 1e4}
+    with pytest.raises(ValueError, match=r"density_ratio = 0.0 is outside the allowed range \(0, inf\)"):
+        ts.gear_equilibrium(ac, sand, 120e3, 50.0, 0.0, 60.0, **kw)
+    with pytest.raises(ValueError, match=r"soil\.n = 2.5 is outside"):
+        ts.gear_equilibrium(ac, ts.replace(sand, n=2.5), 120e3, 50.0, 1.0, 60.0, **kw)
+    batch = jax.jit(
+        jax.vmap(
+            lambda f: ts.gear_equilibrium(ac, sand, 120e3, 50.0, 1.0, 60.0, ground_friction=f, thrust=1e4)
+        )
+    )(jnp.array([0.02, 1.5]))
+    assert batch.status.tolist() == [ts.Status.OK, ts.Status.INVALID_INPUT]
+    assert np.isfinite(float(batch.accel_ft_s2[0])) and np.isnan(float(batch.accel_ft_s2[1]))
+    alone = ts.gear_equilibrium(ac, sand, 120e3, 50.0, 1.0, 60.0, **kw)
+    np.testing.assert_allclose(float(batch.nose_load_lb[0]), float(alone.nose_load_lb), rtol=1e-12)

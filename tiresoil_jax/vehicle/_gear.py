@@ -28,11 +28,23 @@ import jax.numpy as jnp
 from .._core.roots import implicit_root, monotone_root
 from .._core.status import Status, status_code
 from .._core.units import FT_S_PER_KNOT, G_FT_S2, dynamic_pressure_psi
+from .._core.validate import (
+    NON_NEGATIVE,
+    POSITIVE,
+    Range,
+    Rule,
+    as_float,
+    check_fields,
+    fields_ok,
+    floats,
+    is_concrete,
+    substitute,
+)
 from ..model_a._bekker import cos_difference
-from ..model_a._equilibrium import _path_forces, _path_state, _tire_path, _TirePath
+from ..model_a._equilibrium import _path_forces, _path_state, _tire_path, _TirePath, check_bekker_soil
 from ..model_a._params import BekkerSoil, Tire, default_max_deflection_in
 from ..model_b._soiltable import table_forces
-from ._aircraft import Aircraft
+from ._aircraft import Aircraft, aircraft_valid_mask, check_aircraft
 from ._atmosphere import SEA_LEVEL_DENSITY_SLUG_FT3
 
 _MAX_STEPS = 40  # force evaluations of one gear solve (accepted steps and halvings)
@@ -592,6 +604,18 @@ def _cold_start(ac, weight_lb, speed_kt, density_ratio, ground_friction, thrust,
     return jnp.stack([zero, zero, nose])
 
 
+#: The inputs of ``gear_equilibrium`` besides the aircraft and soil: allowed range, safe substitute.
+_GEAR_RULES = {
+    "weight_lb": Rule(POSITIVE, 1e5),
+    "speed_kt": Rule(NON_NEGATIVE, 0.0),
+    "density_ratio": Rule(POSITIVE, 1.0),
+    "inflation_psi": Rule(POSITIVE, 60.0),
+    "ground_friction": Rule(Range(0.0, 1.0), 0.02),
+    "thrust": Rule(Range(), 0.0),
+    "slope": Rule(Range(-0.2, 0.2), 0.0),
+}
+
+
 def gear_equilibrium(
     ac: Aircraft,
     soil: BekkerSoil | None,
@@ -607,17 +631,45 @@ def gear_equilibrium(
 ) -> GearState:
     """Nose/main split and acceleration at one speed (scalars; vmap for batches).
 
-    ``ground_friction`` multiplies (W - L): mu_r for a free roll, K mu_b when
-    braking (Eq. 28). ``thrust`` [lbf] is the total thrust (negative = reverse).
-    ``all_main_tires_drag``: the paper's rule (every main tire makes soil drag)
-    or only the rut-following count of the data file. Model A forces on every
-    tire; soil=None is a hard runway.
+    ``weight_lb`` [lb] > 0, ``speed_kt`` [kt] >= 0, ``density_ratio`` sigma > 0,
+    ``inflation_psi`` [psi] > 0 of both gears. ``ground_friction`` in [0, 1] multiplies
+    (W - L): mu_r for a free roll, K mu_b when braking (Eq. 28). ``thrust`` [lbf] is the
+    total thrust (negative = reverse); ``slope`` in [-0.2, 0.2] (rise/run).
+    ``all_main_tires_drag``: the paper's rule (every main tire makes soil drag) or only the
+    rut-following count of the data file. Model A forces on every tire; soil=None is a hard
+    runway.
+
+    Called eagerly, a field outside its range raises ``ValueError`` naming it (the aircraft's
+    and soil's fields too); under jit/vmap such a case has ``Status.INVALID_INPUT`` and NaN
+    outputs.
     """
-    kw = {"ground_friction": ground_friction, "thrust": thrust, "slope": slope}
-    u0 = _cold_start(ac, weight_lb, speed_kt, density_ratio, **kw)
-    gears = HardRunway() if soil is None else _gears(ac, soil, inflation_psi, all_main_tires_drag)
-    state, _ = _gear_step(ac, gears, weight_lb, speed_kt, density_ratio, u0=u0, **kw)
-    return state
+    inputs = {
+        "weight_lb": weight_lb,
+        "speed_kt": speed_kt,
+        "density_ratio": density_ratio,
+        "inflation_psi": inflation_psi,
+        "ground_friction": ground_friction,
+        "thrust": thrust,
+        "slope": slope,
+    }
+    inputs = {k: as_float(k, v) for k, v in inputs.items()}
+    if is_concrete(ac, soil, inputs):
+        check_aircraft(ac)
+        check_fields(_GEAR_RULES, **inputs)
+        if soil is not None:
+            check_bekker_soil(floats("soil", soil), (ac.nose_width_in, ac.main_width_in))
+    ok = fields_ok(_GEAR_RULES, **inputs) & aircraft_valid_mask(ac)
+    x = substitute(_GEAR_RULES, ok, **inputs)
+    kw = {"ground_friction": x["ground_friction"], "thrust": x["thrust"], "slope": x["slope"]}
+    w, v, sigma = x["weight_lb"], x["speed_kt"], x["density_ratio"]
+    u0 = _cold_start(ac, w, v, sigma, **kw)
+    gears = HardRunway() if soil is None else _gears(ac, soil, x["inflation_psi"], all_main_tires_drag)
+    state, _ = _gear_step(ac, gears, w, v, sigma, u0=u0, **kw)
+    status = jnp.where(ok, state.status, Status.INVALID_INPUT).astype(jnp.int32)
+    keep = status == Status.OK
+    return jax.tree_util.tree_map(
+        lambda f: jnp.where(keep, f, jnp.nan if jnp.issubdtype(f.dtype, jnp.floating) else False), state
+    )._replace(status=status)
 
 
 class _TableGears(NamedTuple):

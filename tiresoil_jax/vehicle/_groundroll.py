@@ -486,7 +486,9 @@ def takeoff_ground_roll(
 
     Args:
         aircraft: ``Aircraft`` (e.g. ``load_aircraft("c130e_reference")``).
-        soil: ``BekkerSoil`` for Model A soil forces on every tire, or None (hard runway).
+        soil: ``BekkerSoil`` for Model A soil forces on every tire; ``ViscoelasticSoil``
+            for Model B (force tables built for these weights and inflations) or
+            ``GearTables`` built beforehand (``gear_tables``); None for a hard runway.
         gross_weight_lb: [lb]; altitude_ft: pressure altitude, ISA day [ft];
         liftoff_speed_kt: ground speed at lift-off [kt]; inflation_psi: tire inflation
             of both gears [psi]; slope: runway slope (rise/run, uphill positive).
