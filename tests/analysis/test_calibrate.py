@@ -36,6 +36,23 @@ def test_noise_free_recovery_from_another_start(runs, truth):
     print(f"2-parameter Model A fit to 20 runs: {elapsed:.1f} s, {fit.iterations} iterations")
 
 
+def test_levenberg_marquardt_reaches_the_same_fit_in_fewer_iterations(truth):
+    noisy = synthetic_runs(
+        truth, seed=1, noise=0.03
+    )  # a loss minimum > 0: standard errors that mean something
+    start = ts.replace(truth, k_phi=40.0, n=0.9)
+    lbfgs = C.calibrate(noisy, params=("k_phi", "n"), initial=start)
+    lm = C.calibrate(noisy, params=("k_phi", "n"), initial=start, method="levenberg-marquardt")
+    assert lm.converged, lm.message
+    for p in ("k_phi", "n"):
+        assert lm.params[p] == pytest.approx(lbfgs.params[p], rel=1e-6)
+        assert lm.std_errors[p] == pytest.approx(lbfgs.std_errors[p], rel=1e-3)
+    assert lm.iterations < lbfgs.iterations
+    print(f"iterations: L-BFGS {lbfgs.iterations}, Levenberg-Marquardt {lm.iterations}")
+    with pytest.raises(ValueError, match="method = 'newton'; allowed"):
+        C.calibrate(noisy, params=("k_phi",), method="newton")
+
+
 def test_noisy_recovery_within_the_reported_uncertainty(truth):
     noisy = synthetic_runs(truth, seed=1, noise=0.03)
     fit = C.calibrate(noisy, params=("k_phi", "n"), initial=ts.replace(truth, k_phi=45.0, n=0.9))

@@ -27,6 +27,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from .._core.fit import lbfgs, levenberg_marquardt
 from .._core.pytree import replace
 from .._core.status import status_message
 from .._core.validate import Range, as_float, check_eager, check_int_option
@@ -79,6 +80,8 @@ IDENTIFIABILITY_RELATIVE_ERROR = 0.5
 IDENTIFIABILITY_CORRELATION = 0.99
 #: The largest change of a transformed parameter in the first step (log: a factor e^0.5).
 TRUST_STEP = 0.5
+#: The fitters of ``calibrate(method=...)`` (``_core/fit.py``).
+FIT_METHODS = ("lbfgs", "levenberg-marquardt")
 
 
 class MeasurementError(ValueError):
@@ -511,6 +514,7 @@ def calibrate(
     tolerance: float = 1e-10,
     memory_size: int = 10,
     order: int = 12,
+    method: str = "lbfgs",
 ) -> CalibrationResult:
     """Fit soil parameters to measured ground rolls.
 
@@ -530,11 +534,16 @@ def calibrate(
             or when the gradient norm (transformed space) is below ``tolerance``
             x (1 + loss), or when a step no longer changes the parameters.
         order: Model B kernel quadrature order (as ``rolling_contact``).
+        method: ``"lbfgs"`` (default): optax's L-BFGS preconditioner
+            (``optax.scale_by_lbfgs``, ``memory_size``) with an Armijo backtracking
+            line search on the exact loss, the first step capped at a factor e^0.5 of
+            each positive parameter; or ``"levenberg-marquardt"``: damped
+            Gauss-Newton on the weighted relative residuals (stops when a step is
+            below 1e-10 in the transformed parameters). Both in ``_core/fit.py``.
 
-    The optimizer is optax's L-BFGS preconditioner (``optax.scale_by_lbfgs``)
-    with an Armijo backtracking line search on the exact loss; loss and gradient
-    come from one compiled residual-and-Jacobian function (the Jacobian is
-    needed for the standard errors anyway). Deterministic: no random start.
+    Loss, residuals and Jacobian come from one compiled residual-and-Jacobian
+    function (the Jacobian is needed for the standard errors anyway).
+    Deterministic: no random start.
 
     Model B predictions use force tables on the grid ``gear_grid`` makes from
     all runs of an aircraft, rebuilt at every trial soil (2 x 27 x 7 x Np
@@ -552,6 +561,8 @@ def calibrate(
     max_iterations = check_int_option("max_iterations", max_iterations, 0, 100_000)
     memory_size = check_int_option("memory_size", memory_size, 1, 1000)
     check_eager("tolerance", as_float("tolerance", tolerance), Range(0.0, 1.0))
+    if method not in FIT_METHODS:
+        raise ValueError(f"method = {method!r}; allowed: {list(FIT_METHODS)}")
     frame = load_measurements(measurements)
     soil_model = _resolve_soil_model(frame, soil_model)
     params, kinds = _checked_params(soil_model, params)
@@ -564,21 +575,45 @@ def calibrate(
     w = frame["weight"].to_numpy()
     weights = w / w.sum()
 
+    root_w = np.sqrt(weights)
+    statuses = {}  # each evaluation's per-run status, by the parameters it was evaluated at
+
     def evaluate(u):
-        """(relative residuals, their Jacobian, loss, its gradient, status) at transformed parameters u."""
+        """(weighted relative residuals, their Jacobian) at transformed parameters u."""
         predicted, jac = np.zeros(len(frame)), np.zeros((len(frame), len(params)))
         status = np.zeros(len(frame), dtype=int)
         for idx, fn in groups:
             d, st, dd = fn(u)
             predicted[idx], status[idx], jac[idx] = np.asarray(d), np.asarray(st), np.asarray(dd)
+        statuses[np.asarray(u).tobytes()] = status
         r = predicted / measured_np - 1.0
-        jac = jac / measured_np[:, None]
-        with np.errstate(invalid="ignore", over="ignore"):  # a trial step may leave the feasible soils
-            return r, jac, float(np.sum(weights * r * r)), 2.0 * (weights * r) @ jac, status
+        return root_w * r, (root_w / measured_np)[:, None] * jac
 
     u0 = np.array([_inverse(k, float(_get(soil0, p))) for p, k in zip(params, kinds)])
-    fit = _minimize(evaluate, u0, max_iterations=max_iterations, tolerance=tolerance, memory_size=memory_size)
-    u_np, r, jac, status = np.asarray(fit.u), fit.residuals, fit.jacobian, fit.status
+    if method == "lbfgs":
+        fit = lbfgs(
+            evaluate,
+            u0,
+            max_iterations=max_iterations,
+            tolerance=tolerance,
+            memory_size=memory_size,
+            first_step=TRUST_STEP,
+        )
+    else:
+        fit = levenberg_marquardt(evaluate, u0, max_iterations=max_iterations)
+    u_np = np.asarray(fit.u)
+    r, jac, status = fit.residuals / root_w, fit.jacobian / root_w[:, None], statuses[u_np.tobytes()]
+    message = fit.message
+    if not np.isfinite(fit.history[0]):
+        failed = np.flatnonzero(~np.isfinite(r))
+        code = int(status[failed[0]])
+        why = (
+            status_message(code) if code != 0 else "the aircraft cannot take off (a(V) <= 0 before lift-off)"
+        )
+        message = (
+            f"loss is not finite at the start: {len(failed)} run(s) have no ground roll on the initial "
+            f"soil, first row {int(failed[0])} ({why})"
+        )
     values = {p: float(v) for p, v in _physical(u_np, params, kinds).items()}
     errors = _uncertainty(r, jac, weights, u_np, params, kinds, values)
     if not all(errors.identifiable.values()):
@@ -612,7 +647,7 @@ def calibrate(
         fit.history,
         len(fit.history) - 1,
         fit.converged,
-        fit.message,
+        message,
         errors.correlated,
     )
 
@@ -667,71 +702,6 @@ def _checked_initial(soil_model, initial, params, kinds):
                 f"({'> 0' if k == 'log' else f'(0, {_UPPER[k]:g})'})"
             )
     return jax.tree_util.tree_map(lambda x: jnp.asarray(x, dtype=float), soil0)
-
-
-class _Fit(NamedTuple):
-    u: np.ndarray  #: transformed parameters at the end
-    residuals: np.ndarray
-    jacobian: np.ndarray
-    status: np.ndarray
-    history: list  #: loss at the start and after each accepted step
-    converged: bool
-    message: str
-
-
-def _minimize(evaluate, u, *, max_iterations, tolerance, memory_size) -> _Fit:
-    """L-BFGS (optax's preconditioner) with an Armijo backtracking line search on the exact loss."""
-    import optax
-
-    r, jac, value, grad, status = evaluate(u)
-    history = [value]
-    converged, message = False, f"stopped after max_iterations = {max_iterations}"
-    if not np.isfinite(value):
-        failed = np.flatnonzero(~np.isfinite(r))
-        code = int(status[failed[0]])
-        why = (
-            status_message(code) if code != 0 else "the aircraft cannot take off (a(V) <= 0 before lift-off)"
-        )
-        message = (
-            f"loss is not finite at the start: {len(failed)} run(s) have no ground roll on the initial "
-            f"soil, first row {int(failed[0])} ({why})"
-        )
-    solver = optax.scale_by_lbfgs(memory_size=memory_size)
-    precondition = jax.jit(solver.update)
-    state = solver.init(jnp.asarray(u))
-    for _ in range(max_iterations if np.isfinite(value) else 0):
-        gnorm = float(np.linalg.norm(grad))
-        if gnorm <= tolerance * (1.0 + value):
-            converged, message = True, "gradient below tolerance"
-            break
-        direction, state = precondition(jnp.asarray(grad), state, jnp.asarray(u))
-        direction = -np.asarray(direction)
-        if float(direction @ grad) >= 0:  # not a descent direction: fall back to the gradient
-            direction = -grad
-        # The first step changes a positive parameter by at most a factor e^0.5: the L-BFGS memory is
-        # empty, so its length is the raw gradient's.
-        biggest = float(np.max(np.abs(direction)))
-        t = min(1.0, TRUST_STEP / biggest) if len(history) == 1 else 1.0
-        slope = float(direction @ grad)
-        while True:
-            u_try = u + t * direction
-            r_try, jac_try, value_try, grad_try, status_try = evaluate(u_try)
-            if np.isfinite(value_try) and value_try <= value + 1e-4 * t * slope:
-                break
-            t *= 0.5
-            if t * biggest < 1e-9 * TRUST_STEP:  # 30 halvings: a trial costs a whole (Model B: table) solve
-                break
-        if not (np.isfinite(value_try) and value_try <= value):
-            converged = gnorm < 1e-6
-            message = (
-                "line search found no decrease (at the round-off floor)"
-                if converged
-                else "line search failed: the loss is not finite or does not decrease along the L-BFGS direction"
-            )
-            break
-        u, r, jac, value, grad, status = u_try, r_try, jac_try, value_try, grad_try, status_try
-        history.append(value)
-    return _Fit(u, r, jac, status, history, converged, message)
 
 
 class _Errors(NamedTuple):

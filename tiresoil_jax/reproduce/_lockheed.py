@@ -13,6 +13,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from .._core.fit import levenberg_marquardt
 from .._core.pytree import replace
 from ..model_a._presets import bekker_soil
 from ..vehicle._aircraft import Aircraft, _data_dir, load_aircraft
@@ -118,22 +119,12 @@ def calibrate(ac: Aircraft, tables: Tables, operation: str, *, names=None, itera
     jac_jit = jax.jit(jax.jacfwd(residual))
     start = np.array([float(getattr(ac, n)) for n in names])
     frac = np.clip((start - np.asarray(lo)) / np.asarray(hi - lo), 1e-3, 1 - 1e-3)
-    u = jnp.asarray(np.log(frac / (1 - frac)))
-    damping = 1e-3
-    r = res_jit(u)
-    for _ in range(iterations):
-        J = jac_jit(u)
-        A = J.T @ J
-        step = jnp.linalg.solve(A + damping * jnp.diag(jnp.diag(A) + 1e-12), -J.T @ r)
-        r_new = res_jit(u + step)
-        if float(r_new @ r_new) < float(r @ r):
-            u, r, damping = u + step, r_new, damping * 0.3
-            if float(jnp.max(jnp.abs(step))) < 1e-10:
-                break
-        else:
-            damping *= 10.0
-            if damping > 1e12:
-                break
+    fit = levenberg_marquardt(
+        lambda u: (np.asarray(res_jit(u)), np.asarray(jac_jit(u))),
+        np.log(frac / (1 - frac)),
+        max_iterations=iterations,
+    )
+    u, r = jnp.asarray(fit.u), fit.residuals
     fitted_ac = build(u)
     fitted = {n: float(getattr(fitted_ac, n)) for n in names}
     return fitted_ac, fitted, np.asarray(r).reshape(target.shape)
