@@ -165,18 +165,34 @@ def load_config(config=None) -> dict:
     min > max, a missing unit suffix, values out of range, or an unknown
     aircraft / soil / operation. Fields not given take ``DEFAULT_SWEEP``'s values.
     """
+    cfg = _merged_with_defaults(_read_config(config))
+    cfg["aircraft"] = _checked_aircraft(cfg["aircraft"])
+    cfg["operation"] = _checked_operations(cfg["operation"])
+    for k, (lo, hi) in _AXES.items():
+        cfg[k] = [float(v) for v in _values(k, cfg[k], lo, hi)]
+    cfg["soil"] = _checked_soils(cfg["soil"])
+    cfg["speed"] = _checked_speed_rule(cfg["speed"])
+    _check_run(cfg)
+    return cfg
+
+
+def _read_config(config) -> dict:
+    """The raw config: {} for None, a copy of a dict, or a TOML file's tables."""
     if config is None:
-        raw = {}
-    elif isinstance(config, dict):
-        raw = copy.deepcopy(config)
-    else:
-        path = pathlib.Path(config)
-        try:
-            raw = tomllib.loads(path.read_text())
-        except FileNotFoundError:
-            raise SweepConfigError(f"sweep config: file {str(path)!r} not found") from None
-        except tomllib.TOMLDecodeError as e:
-            raise SweepConfigError(f"sweep config: {path}: not valid TOML: {e}") from None
+        return {}
+    if isinstance(config, dict):
+        return copy.deepcopy(config)
+    path = pathlib.Path(config)
+    try:
+        return tomllib.loads(path.read_text())
+    except FileNotFoundError:
+        raise SweepConfigError(f"sweep config: file {str(path)!r} not found") from None
+    except tomllib.TOMLDecodeError as e:
+        raise SweepConfigError(f"sweep config: {path}: not valid TOML: {e}") from None
+
+
+def _merged_with_defaults(raw: dict) -> dict:
+    """``DEFAULT_SWEEP`` updated with the raw config's known keys (a given soil table replaces the default soils)."""
     _check_keys("", raw, _TOP)
     cfg = copy.deepcopy(DEFAULT_SWEEP)
     for k in ("speed", "soil", "run"):
@@ -191,57 +207,72 @@ def load_config(config=None) -> dict:
             cfg[k].update(v)
         else:
             cfg[k] = v
-    names = cfg["aircraft"] if isinstance(cfg["aircraft"], list) else [cfg["aircraft"]]
+    return cfg
+
+
+def _checked_aircraft(value) -> list[str]:
+    """Bundled names or TOML paths, each once."""
+    names = value if isinstance(value, list) else [value]
     known = set(bundled_aircraft_names())
     if not names:
         _fail("aircraft", "no aircraft: give at least one bundled name or TOML file path")
     for a in names:
         if not isinstance(a, str) or (a not in known and not pathlib.Path(a).is_file()):
             _fail("aircraft", f"unknown aircraft {a!r}; bundled: {sorted(known)} (or a TOML file path)")
-    cfg["aircraft"] = list(dict.fromkeys(str(a) for a in names))  # a name given twice is one aircraft
-    ops = cfg["operation"] if isinstance(cfg["operation"], list) else [cfg["operation"]]
+    return list(dict.fromkeys(str(a) for a in names))  # a name given twice is one aircraft
+
+
+def _checked_operations(value) -> list[str]:
+    ops = value if isinstance(value, list) else [value]
     if not ops:
         _fail("operation", "no operation: give 'takeoff' and/or 'landing'")
     for op in ops:
         if op not in ("takeoff", "landing"):
             _fail("operation", f"unknown operation {op!r}; allowed: 'takeoff', 'landing'")
-    cfg["operation"] = list(dict.fromkeys(ops))
-    for k, (lo, hi) in _AXES.items():
-        cfg[k] = [float(v) for v in _values(k, cfg[k], lo, hi)]
-    cbr = cfg["soil"].get("cbr", [])
-    cfg["soil"]["cbr"] = [float(v) for v in _values("soil.cbr", cbr, 2.0, 6.0)] if cbr != [] else []
-    bek = cfg["soil"].get("bekker", [])
+    return list(dict.fromkeys(ops))
+
+
+def _checked_soils(soil: dict) -> dict:
+    """CBR values (Model B, in [2, 6]) and bundled Bekker soil names (Model A); at least one soil."""
+    cbr = soil.get("cbr", [])
+    soil["cbr"] = [float(v) for v in _values("soil.cbr", cbr, 2.0, 6.0)] if cbr != [] else []
+    bek = soil.get("bekker", [])
     bek = [bek] if isinstance(bek, str) else list(bek)
     for name in bek:
         if not isinstance(name, str) or name not in BEKKER_SOILS:
             _fail("soil.bekker", f"unknown Bekker soil {name!r}; known: {sorted(BEKKER_SOILS)}")
-    cfg["soil"]["bekker"] = list(dict.fromkeys(bek))
-    if not cfg["soil"]["cbr"] and not bek:
+    soil["bekker"] = list(dict.fromkeys(bek))
+    if not soil["cbr"] and not bek:
         _fail("soil", "no soil: give soil.cbr (Model B) and/or soil.bekker (Model A)")
-    sp = cfg["speed"]
+    return soil
+
+
+def _checked_speed_rule(sp: dict) -> dict:
+    """A table of equivalent airspeeds, or the constant-CL rule's reference speeds and weights."""
     if "speed_kt_eas" in sp:
         sp["rule"] = "table"
         sp["speed_kt_eas"] = [float(v) for v in _values("speed.speed_kt_eas", sp["speed_kt_eas"], 1.0, 400.0)]
-    elif sp.get("rule") != "constant_cl":
+        return sp
+    if sp.get("rule") != "constant_cl":
         _fail(
             "speed.rule",
             f"unknown rule {sp.get('rule')!r}; allowed: 'constant_cl' (or give speed.speed_kt_eas)",
         )
-    else:
-        for k, (lo, hi) in (
-            ("takeoff_kt_eas", (1.0, 400.0)),
-            ("takeoff_weight_lb", _AXES["gross_weight_lb"]),
-            ("landing_kt_eas", (1.0, 400.0)),
-            ("landing_weight_lb", _AXES["gross_weight_lb"]),
-        ):
-            v = sp[k]
-            if (
-                isinstance(v, bool)
-                or not isinstance(v, (int, float))
-                or not (math.isfinite(v) and lo <= v <= hi)
-            ):
-                _fail(f"speed.{k}", f"must be a finite number in [{lo:g}, {hi:g}], got {v!r}")
-            sp[k] = float(v)
+    for k, (lo, hi) in (
+        ("takeoff_kt_eas", (1.0, 400.0)),
+        ("takeoff_weight_lb", _AXES["gross_weight_lb"]),
+        ("landing_kt_eas", (1.0, 400.0)),
+        ("landing_weight_lb", _AXES["gross_weight_lb"]),
+    ):
+        v = sp[k]
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not (math.isfinite(v) and lo <= v <= hi):
+            _fail(f"speed.{k}", f"must be a finite number in [{lo:g}, {hi:g}], got {v!r}")
+        sp[k] = float(v)
+    return sp
+
+
+def _check_run(cfg: dict) -> None:
+    """The chunk size, and the case count against run.max_cases (set in place)."""
     size = cfg["run"]["chunk_size"]
     if isinstance(size, bool) or not isinstance(size, int) or not 1 <= size <= MAX_CHUNK_SIZE:
         _fail("run.chunk_size", f"must be an integer in [1, {MAX_CHUNK_SIZE}], got {size!r}")
@@ -257,7 +288,6 @@ def load_config(config=None) -> dict:
             f"run.max_cases = {n} to run it (it is computed chunk by chunk; the result "
             "holds one row per case)",
         )
-    return cfg
 
 
 def config_hash(cfg: dict) -> str:
