@@ -10,7 +10,14 @@ os.environ.setdefault("JAX_COMPILATION_CACHE_DIR", tempfile.mkdtemp(prefix="tire
 os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "1")
 os.environ.setdefault("TIRESOIL_JAX_CACHE_DIR", os.environ["JAX_COMPILATION_CACHE_DIR"])
 
+import jax
+
 import tiresoil_jax as ts
+
+# Strict dtype promotion in the tests: an implicit cast (float32 meeting float64, an int index
+# meeting a float) is an error here, not a silent change of precision. Subprocesses (the CLI, the
+# notebooks) run with JAX's default, as users do.
+jax.config.update("jax_numpy_dtype_promotion", "strict")
 
 
 @pytest.fixture

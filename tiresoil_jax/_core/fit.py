@@ -80,8 +80,16 @@ def lbfgs(evaluate, u, *, max_iterations: int, tolerance: float, memory_size: in
     if not np.isfinite(value):
         return Fit(u, r, jac, history, False, "loss is not finite at the start")
     solver = optax.scale_by_lbfgs(memory_size=memory_size)
-    precondition = jax.jit(solver.update)
-    state = solver.init(jnp.asarray(u))
+    update = jax.jit(solver.update)
+
+    def precondition(*args):
+        # optax's L-BFGS state mixes int32 and int64 counters under x64: standard promotion for it,
+        # whatever the caller's setting (the tests run strict).
+        with jax.numpy_dtype_promotion("standard"):
+            return update(*args)
+
+    with jax.numpy_dtype_promotion("standard"):
+        state = solver.init(jnp.asarray(u))
     for _ in range(max_iterations):
         gnorm = float(np.linalg.norm(grad))
         if gnorm <= tolerance * (1.0 + value):

@@ -46,6 +46,7 @@ Units: in, lb, s; ``speed_in_s`` inside, knots at the public interface.
 
 from __future__ import annotations
 
+import functools
 from typing import Any
 
 import jax
@@ -140,6 +141,22 @@ def elastic_soil(
     g_mod = E_psi / (2.0 * (1.0 + nu)) if G_psi is None else G_psi
     # E/eta2 = 0 switches the hereditary term off (Rbar = 0); E2 only enters through n.
     return ViscoelasticSoil(E_psi, E_psi, 0.0, g_mod, nu, density_lb_s2_in4, damping, thickness_in, 0.0)
+
+
+def _complex_arithmetic(fn):
+    """Run ``fn`` (a kernel of the Fourier-domain compliance) under standard dtype promotion.
+
+    The layer's algebra mixes real soil parameters and speeds with complex coefficients on
+    purpose (real -> complex promotion at every term); strict promotion, which the tests use
+    for everything else, would need a cast at each of them.
+    """
+
+    @functools.wraps(fn)
+    def wrapped(*args, **kwargs):
+        with jax.numpy_dtype_promotion("standard"):
+            return fn(*args, **kwargs)
+
+    return wrapped
 
 
 # ---------------------------------------------------------------------------
@@ -293,6 +310,7 @@ def _surface_transfer(a, b, cs, nn, big_h):
     return (phi[:2, 2:] @ tb)[1]
 
 
+@_complex_arithmetic
 def _vbar_one(soil: ViscoelasticSoil, speed_in_s, beta, use_transfer: bool):
     a, b, cs, nn = _coefficients(soil, speed_in_s, beta)
     l1, l2 = _lambdas(a, b, cs, nn)
@@ -309,6 +327,7 @@ def _vbar_one(soil: ViscoelasticSoil, speed_in_s, beta, use_transfer: bool):
     return w / (soil.E_psi * beta)
 
 
+@_complex_arithmetic
 def surface_compliance(soil: ViscoelasticSoil, speed_kt, beta_per_in):
     """vbar(beta, 0): Fourier surface deflection under a unit moving line load.
 
@@ -385,6 +404,7 @@ def _chebyshev_map(order: int):
     return t_nodes, mat
 
 
+@_complex_arithmetic
 def _compliance_on_rule(soil, speed_in_s, order: int):
     """vbar at the rule's nodes, sorted (transfer-branch nodes first), and the tail constant.
 
@@ -434,6 +454,7 @@ def _tail_j(d):
     return jnp.exp(1j * bc * d) / bc + 1j * d * _tail_e(d)
 
 
+@_complex_arithmetic
 def element_kernels(soil: ViscoelasticSoil, speed_kt, points_in, left_in, right_in, *, order: int = 12):
     """Element influence coefficients of the two kernels (Eq. 42 integrands).
 
@@ -452,6 +473,7 @@ def element_kernels(soil: ViscoelasticSoil, speed_kt, points_in, left_in, right_
     return _element_from(_compliance_on_rule(soil, v, order), order, points_in, left_in, right_in)
 
 
+@_complex_arithmetic
 def _element_from(compliance, order, points_in, left_in, right_in):
     vb, tail = compliance
     nodes_sorted, weights_sorted = _sorted_rule(order)
@@ -473,12 +495,14 @@ def _element_from(compliance, order, points_in, left_in, right_in):
     return g1, g2
 
 
+@_complex_arithmetic
 def point_kernels(soil: ViscoelasticSoil, speed_kt, offsets_in, *, order: int = 12):
     """Point values G1(d), G2(d) [in^2/lb] of the kernels at offsets d != 0 (any shape)."""
     v = jnp.asarray(speed_kt, dtype=float) * IN_S_PER_KNOT
     return _point_from(_compliance_on_rule(soil, v, order), order, offsets_in)
 
 
+@_complex_arithmetic
 def _point_from(compliance, order, offsets_in):
     vb, tail = compliance
     nodes_sorted, weights_sorted = _sorted_rule(order)
