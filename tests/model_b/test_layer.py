@@ -33,7 +33,8 @@ def test_large_beta_decays_like_one_over_beta(speed_ratio):
     speed = speed_ratio * float(soil.shear_wave_speed_kt)
     beta = jnp.array([50.0, 500.0, 5000.0])
     normal, tangential = surface_compliance(soil, speed, beta)
-    scaled_n, scaled_t = np.asarray(normal * beta), np.asarray(tangential * beta)
+    # complex kernel x real beta: numpy (the tests run with strict promotion)
+    scaled_n, scaled_t = np.asarray(normal) * np.asarray(beta), np.asarray(tangential) * np.asarray(beta)
     assert np.all(np.isfinite(scaled_n)) and np.all(np.isfinite(scaled_t))
     # beta vbar converges to the instantaneous half-space constant with an O(1/beta) correction (Rbar ~ 1/beta)
     d1, d2 = abs(scaled_n[1] - scaled_n[0]), abs(scaled_n[2] - scaled_n[1])
@@ -46,8 +47,10 @@ def test_elastic_half_space_limits():
     soil = elastic_soil(e, nu, thickness_in=1e5)
     beta = jnp.array([0.01, 1.0, 30.0])
     normal, tangential = surface_compliance(soil, 0.0, beta)
-    np.testing.assert_allclose(np.asarray(normal * beta), -2 * (1 - nu**2) / e, rtol=1e-12)
-    np.testing.assert_allclose(np.asarray(tangential * beta).imag, (1 - 2 * nu) * (1 + nu) / e, rtol=1e-12)
+    np.testing.assert_allclose(np.asarray(normal) * np.asarray(beta), -2 * (1 - nu**2) / e, rtol=1e-12)
+    np.testing.assert_allclose(
+        (np.asarray(tangential) * np.asarray(beta)).imag, (1 - 2 * nu) * (1 + nu) / e, rtol=1e-12
+    )
     # log slope 2(1 - nu^2)/(pi E) of the normal kernel, step (1 - 2 nu)(1 + nu)/(2E) of the tangential one
     d = jnp.array([-4.0, -2.0, 2.0, 4.0])
     g1, g2 = L.point_kernels(soil, 0.0, d)

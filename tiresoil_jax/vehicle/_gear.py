@@ -667,9 +667,15 @@ def gear_equilibrium(
     state, _ = _gear_step(ac, gears, w, v, sigma, u0=u0, **kw)
     status = jnp.where(ok, state.status, Status.INVALID_INPUT).astype(jnp.int32)
     keep = status == Status.OK
-    return jax.tree_util.tree_map(
-        lambda f: jnp.where(keep, f, jnp.nan if jnp.issubdtype(f.dtype, jnp.floating) else False), state
-    )._replace(status=status)
+    return state._replace(
+        **{
+            name: jnp.where(keep, getattr(state, name), jnp.nan)
+            for name in state._fields
+            if jnp.issubdtype(getattr(state, name).dtype, jnp.floating)
+        },
+        nose_unloaded=keep & state.nose_unloaded,
+        status=status,
+    )
 
 
 class _TableGears(NamedTuple):
