@@ -31,7 +31,6 @@ from .._core.validate import (
     Rule,
     as_float,
     check_eager,
-    check_fields,
     check_int_option,
     fields_ok,
     floats,
@@ -411,20 +410,16 @@ def _ground_roll(
     speed_nodes = check_int_option("speed_nodes", speed_nodes, 3, MAX_SPEED_NODES)
     lag_steps = check_int_option("lag_steps", lag_steps, 1, MAX_LAG_STEPS)
     speed_name = "touchdown_speed_kt" if landing else "liftoff_speed_kt"
+    # The inputs keyed by their rule; errors name them as the caller did (the speed by its operation).
+    names = ("gross_weight_lb", "altitude_ft", speed_name, "inflation_psi", "slope")
     given = (gross_weight_lb, altitude_ft, speed_kt, inflation_psi, slope)
-    inputs = {
-        rule: as_float(name, x)
-        for rule, name, x in zip(
-            _OPERATION_RULES, ("gross_weight_lb", "altitude_ft", speed_name, "inflation_psi", "slope"), given
-        )
-    }
+    inputs = {rule: as_float(name, x) for rule, name, x in zip(_OPERATION_RULES, names, given)}
     ac = floats("aircraft", aircraft)
     eager = raises and is_concrete(ac, inputs)
     if eager:
         check_aircraft(aircraft)
-        for (rule, value), name in zip(inputs.items(), ("gross_weight_lb", "altitude_ft", speed_name)):
-            check_eager(name, value, _OPERATION_RULES[rule].allowed)  # named as the caller named them
-        check_fields(_OPERATION_RULES, inflation_psi=inputs["inflation_psi"], slope=inputs["slope"])
+        for (rule, value), name in zip(inputs.items(), names):
+            check_eager(name, value, _OPERATION_RULES[rule].allowed)
     tables = None
     if isinstance(soil, BekkerSoil):
         soil = floats("soil", soil)
