@@ -49,3 +49,19 @@ def test_not_converged_and_non_finite_starts_are_said():
         lbfgs(nan, np.zeros(2), max_iterations=5, tolerance=1e-9, memory_size=3, first_step=0.5),
     ):
         assert not run.converged and run.message == "loss is not finite at the start"
+
+
+def test_a_separate_jacobian_is_computed_only_at_accepted_points():
+    calls = []
+
+    def jacobian(u):
+        calls.append(u)
+        return rosenbrock(u)[1]
+
+    joint = levenberg_marquardt(rosenbrock, np.array([-1.2, 1.0]), max_iterations=200)
+    split = levenberg_marquardt(
+        lambda u: rosenbrock(u)[0], np.array([-1.2, 1.0]), max_iterations=200, jacobian=jacobian
+    )
+    np.testing.assert_array_equal(split.u, joint.u)
+    assert split.history == joint.history and split.converged
+    assert len(calls) == len(split.history)  # the start and each accepted step, no rejected trial

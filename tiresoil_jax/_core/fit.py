@@ -11,7 +11,9 @@ compiled call. Two methods:
   exact loss, the first step capped (``first_step``) while its memory is empty.
 
 ``evaluate(u) -> (r, J)``: the residual vector and its Jacobian (numpy arrays) at u. The loss
-is r @ r; weights go into r and J (sqrt(w) r). Both return a ``Fit``.
+is r @ r; weights go into r and J (sqrt(w) r). Both return a ``Fit``. Where the Jacobian costs
+much more than the residuals, ``levenberg_marquardt`` also takes ``evaluate(u) -> r`` with a
+separate ``jacobian(u)``, called only at accepted points.
 """
 
 from __future__ import annotations
@@ -43,20 +45,31 @@ def levenberg_marquardt(
     step_tol: float = 1e-10,
     damping: float = 1e-3,
     max_damping: float = 1e12,
+    jacobian=None,
 ) -> Fit:
-    """Levenberg-Marquardt: converged when an accepted step is below ``step_tol`` (every component)."""
+    """Levenberg-Marquardt: converged when an accepted step is below ``step_tol`` (every component).
+
+    With ``jacobian``, ``evaluate(u)`` returns r alone and J is computed only where a step is accepted.
+    """
+
+    def at(v, accepted):
+        if jacobian is None:
+            return evaluate(v)
+        return evaluate(v), (jacobian(v) if accepted else None)
+
     u = np.asarray(u, dtype=float)
-    r, jac = evaluate(u)
+    r, jac = at(u, True)
     history = [_loss(r)]
     if not np.isfinite(history[0]):
         return Fit(u, r, jac, history, False, "loss is not finite at the start")
     for _ in range(max_iterations):
         a = jac.T @ jac
         step = np.linalg.solve(a + damping * np.diag(np.diag(a) + 1e-12), -jac.T @ r)
-        r_try, jac_try = evaluate(u + step)
+        r_try, jac_try = at(u + step, False)
         value = _loss(r_try)
         if np.isfinite(value) and value < history[-1]:
-            u, r, jac, damping = u + step, r_try, jac_try, damping * 0.3
+            u, r, damping = u + step, r_try, damping * 0.3
+            jac = jac_try if jacobian is None else jacobian(u)
             history.append(value)
             if float(np.max(np.abs(step))) < step_tol:
                 return Fit(u, r, jac, history, True, "step below tolerance")

@@ -120,9 +120,10 @@ def calibrate(ac: Aircraft, tables: Tables, operation: str, *, names=None, itera
     start = np.array([float(getattr(ac, n)) for n in names])
     frac = np.clip((start - np.asarray(lo)) / np.asarray(hi - lo), 1e-3, 1 - 1e-3)
     fit = levenberg_marquardt(
-        lambda u: (np.asarray(res_jit(u)), np.asarray(jac_jit(u))),
+        lambda u: np.asarray(res_jit(u)),
         np.log(frac / (1 - frac)),
         max_iterations=iterations,
+        jacobian=lambda u: np.asarray(jac_jit(u)),
     )
     u, r = jnp.asarray(fit.u), fit.residuals
     fitted_ac = build(u)
