@@ -9,6 +9,8 @@ import pytest
 os.environ.setdefault("JAX_COMPILATION_CACHE_DIR", tempfile.mkdtemp(prefix="tiresoil_xla_"))
 os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "1")
 os.environ.setdefault("TIRESOIL_JAX_CACHE_DIR", os.environ["JAX_COMPILATION_CACHE_DIR"])
+# The CLI's Model B force-table cache: the session's own, never the user's ~/.cache.
+os.environ["TIRESOIL_JAX_TABLE_CACHE_DIR"] = tempfile.mkdtemp(prefix="tiresoil_tables_")
 
 import jax
 

@@ -314,8 +314,24 @@ def _cmd_sweep(args) -> int:
     import time
     import warnings
 
-    from .analysis._sweep import COLLECT_LIMIT, case_count, load_config, plot_sweep, summarize_sweep, sweep
+    from .analysis._sweep import (
+        COLLECT_LIMIT,
+        case_count,
+        default_config_toml,
+        load_config,
+        plot_sweep,
+        summarize_sweep,
+        sweep,
+    )
+    from .analysis._tablecache import default_cache_dir
 
+    if args.write_config:
+        path = pathlib.Path(args.write_config)
+        if path.exists():
+            raise ValueError(f"--write-config {path}: exists; give a new file name")
+        path.write_text(default_config_toml())
+        print(f"wrote {path} (the default sweep; edit it, then: tiresoil sweep {path} --out DIR)")
+        return 0
     cfg = load_config(args.config)  # fails on a bad config before anything is computed
     if args.chunk_size is not None:
         cfg = load_config({**cfg, "run": {**cfg["run"], "chunk_size": args.chunk_size}})
@@ -327,8 +343,16 @@ def _cmd_sweep(args) -> int:
         warnings.simplefilter("always")
         warnings.showwarning = lambda message, *_a, **_k: print(f"note: {message}", file=sys.stderr)
         # Above COLLECT_LIMIT cases nothing holds the whole sweep: the summary and the plots stream its parts.
-        big = case_count(cfg) > COLLECT_LIMIT
-        frame = sweep(cfg, args.out, quiet=args.quiet, max_chunks=args.max_chunks, collect=not big)
+        total = case_count(cfg)
+        big = total > COLLECT_LIMIT
+        frame = sweep(
+            cfg,
+            args.out,
+            quiet=args.quiet,
+            max_chunks=args.max_chunks,
+            collect=not big,
+            table_cache=default_cache_dir(),
+        )
     dt = time.perf_counter() - t0
     out = pathlib.Path(args.out)
     source = out if big else frame
@@ -340,6 +364,15 @@ def _cmd_sweep(args) -> int:
         print(summary.to_string(float_format=lambda v: f"{v:.3g}"))
     for p in pngs:
         print(f"wrote {p}")
+    if n < total:
+        again = " ".join(
+            ["tiresoil sweep", *([str(args.config)] if args.config else []), "--out", str(out)]
+            + ([f"--chunk-size {args.chunk_size}"] if args.chunk_size is not None else [])
+        )
+        print(
+            f"sweep INCOMPLETE: {n:,} of {total:,} cases done (--max-chunks {args.max_chunks}); "
+            f"the summary and plots cover those only. Resume with: {again}"
+        )
     return 0
 
 
@@ -441,7 +474,13 @@ def build_parser() -> argparse.ArgumentParser:
     sw.add_argument("--out", default="out/sweep", help="output folder (%(default)s)")
     sw.add_argument("--chunk-size", type=int, default=None, help="cases per chunk (config's run.chunk_size)")
     sw.add_argument("--max-chunks", type=int, default=None, help="stop after this many chunks (resume later)")
-    sw.add_argument("--quiet", action="store_true", help="no progress bar")
+    sw.add_argument("--quiet", action="store_true", help="no progress on stderr")
+    sw.add_argument(
+        "--write-config",
+        metavar="FILE",
+        default=None,
+        help="write the default sweep config (every key, its unit, commented) to FILE and exit",
+    )
     sw.add_argument(
         "--host-devices",
         type=int,

@@ -1,5 +1,6 @@
 """Sweeps (tiresoil_jax.analysis._sweep): config checks, Parquet output, resume after a kill, sharding."""
 
+import itertools
 import json
 import os
 import pathlib
@@ -357,3 +358,162 @@ def test_cli_streams_a_sweep_above_its_collect_limit(tmp_path, monkeypatch, caps
     assert calls == [False]
     text = capsys.readouterr().out
     assert "24 cases in" in text and "(24 ok, 0 not computed)" in text and "takeoff_feasibility.png" in text
+
+
+# --- one folder, one sweep at a time -----------------------------------------------------------
+
+_HOLD_LOCK = """
+import pathlib, sys
+from tiresoil_jax.analysis._sweep import _Lock
+lock = _Lock(pathlib.Path(sys.argv[1])).acquire()
+print("locked", flush=True)
+sys.stdin.read()  # hold it until the test closes our stdin
+"""
+
+
+def test_a_second_sweep_into_a_locked_folder_is_refused_naming_the_holder(tmp_path):
+    out = tmp_path / "out"
+    out.mkdir()
+    holder = subprocess.Popen(
+        [sys.executable, "-c", _HOLD_LOCK, str(out)],
+        stdin=subprocess.PIPE,
+        stdout=subprocess.PIPE,
+        env={**os.environ, "PYTHONPATH": str(ROOT)},
+        cwd=ROOT,
+    )
+    try:
+        assert holder.stdout.readline().strip() == b"locked"
+        with pytest.raises(ts.SweepOutputError, match=f"another sweep is running.*pid {holder.pid}"):
+            ts.sweep(SMALL, out)
+        assert not (out / "manifest.json").exists() and not list((out / "cases").glob("*.parquet"))
+    finally:
+        holder.stdin.close()
+        holder.wait(timeout=60)
+    # the holder is gone: its lock went with it
+    assert len(ts.sweep(SMALL, out)) == 24
+
+
+def test_two_sweeps_started_together_do_the_work_once(tmp_path):
+    config = tmp_path / "small.toml"
+    config.write_text(SMALL_TOML)
+    out = tmp_path / "out"
+    procs = [
+        _cli([str(config), "--out", str(out)], stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+        for _ in range(2)
+    ]
+    results = [(p.wait(timeout=600), p.stdout.read().decode(), p.stderr.read().decode()) for p in procs]
+    computed = [code == 0 and "cases/s" in err for code, _out, err in results]
+    refused = [code == 2 and "another sweep is running" in err for code, _out, err in results]
+    nothing = [code == 0 and "nothing to compute" in err for code, _out, err in results]
+    assert sum(computed) == 1, results
+    assert sum(refused) + sum(nothing) == 1, results
+    manifest = json.loads((out / "manifest.json").read_text())
+    assert len(manifest["parts"]) == 6
+    assert sorted(ts.read_sweep(out)["case_id"]) == list(range(24))
+
+
+# --- what a user sees --------------------------------------------------------------------------
+
+
+class _Stream:
+    def __init__(self, tty):
+        self.tty, self.text = tty, ""
+
+    def isatty(self):
+        return self.tty
+
+    def write(self, s):
+        self.text += s
+
+    def flush(self):
+        pass
+
+
+def test_progress_on_a_terminal_redraws_over_the_whole_previous_line():
+    """The ETA read "745 s s": a shorter redraw left the end of the longer line before it."""
+    stream = _Stream(tty=True)
+    p = ts.analysis._sweep._Progress(10_000, 0, quiet=False, stream=stream)
+    p.t0 -= 100.0  # a slow start: a long ETA first, then shorter ones
+    for _ in range(10):
+        p.update(1000)
+    p.close()
+    frames = stream.text.strip("\n").split("\r")[1:]
+    assert len(frames) == 10
+    for before, after in itertools.pairwise(frames):
+        assert len(after) >= len(before.rstrip())
+    assert frames[-1].rstrip().endswith("done") and "s s" not in stream.text
+
+
+def test_progress_off_a_terminal_prints_lines():
+    stream = _Stream(tty=False)
+    p = ts.analysis._sweep._Progress(3000, 0, quiet=False, stream=stream, every_s=0.0)
+    p.stage("sweep: tables")
+    for _ in range(3):
+        p.update(1000)
+    p.close()
+    lines = stream.text.splitlines()
+    assert lines[0] == "sweep: tables" and len(lines) == 4
+    assert lines[-1].startswith("sweep: 3,000/3,000 cases (100 %)") and "\r" not in stream.text
+    quiet = _Stream(tty=False)
+    q = ts.analysis._sweep._Progress(3000, 0, quiet=True, stream=quiet, every_s=0.0)
+    q.stage("x")
+    q.update(3000)
+    assert quiet.text == ""
+
+
+def test_cli_says_when_a_sweep_is_incomplete_and_when_it_is_already_done(tmp_path, capsys):
+    from tiresoil_jax.cli import main
+
+    config = tmp_path / "small.toml"
+    config.write_text(SMALL_TOML)
+    out = tmp_path / "o"
+    assert main(["sweep", str(config), "--out", str(out), "--max-chunks", "2"]) == 0
+    text = capsys.readouterr().out
+    assert "8 cases in" in text
+    assert "INCOMPLETE: 8 of 24 cases done (--max-chunks 2)" in text
+    assert f"Resume with: tiresoil sweep {config} --out {out}" in text
+    assert main(["sweep", str(config), "--out", str(out)]) == 0
+    cap = capsys.readouterr()
+    assert "resuming: 8 of 24 cases" in cap.err and "INCOMPLETE" not in cap.out
+    assert main(["sweep", str(config), "--out", str(out)]) == 0
+    cap = capsys.readouterr()
+    assert "all 24 cases are already in" in cap.err and "24 cases in" in cap.out
+
+
+def test_write_config_writes_the_default_sweep_with_every_key_commented(tmp_path, capsys):
+    import tomllib
+
+    from tiresoil_jax.cli import main
+
+    path = tmp_path / "sweep.toml"
+    assert main(["sweep", "--write-config", str(path)]) == 0
+    text = path.read_text()
+    assert ts.analysis._sweep.load_config(path) == ts.analysis._sweep.load_config(None)
+    raw = tomllib.loads(text)
+    assert set(raw) == set(ts.analysis._sweep.DEFAULT_SWEEP)
+    for key in raw:  # each key has its comment, with the unit where it has one
+        header = f"[{key}]" if isinstance(raw[key], dict) and "min" not in raw[key] else f"{key} ="
+        above = text[: text.index(header)].rstrip().splitlines()[-1]
+        assert above.startswith("# "), key
+    assert "[lb]" in text and "[ft]" in text and "[psi]" in text and "[kt EAS]" in text
+    assert main(["sweep", "--write-config", str(path)]) == 2  # never overwrites
+    assert "exists" in capsys.readouterr().err
+
+
+def test_sweep_reads_its_force_tables_from_the_cache_the_second_time(tmp_path, monkeypatch):
+    cfg = {**SMALL, "operation": ["takeoff"], "soil": {"cbr": [4.0]}, "run": {"chunk_size": 8}}
+    stream = _Stream(tty=False)
+    import tiresoil_jax.analysis._sweep as sw
+
+    real = sw._Progress
+
+    def progress(*a, **k):
+        return real(*a, **{**k, "stream": stream})
+
+    monkeypatch.setattr(sw, "_Progress", progress)
+    first = ts.sweep(cfg, quiet=False, table_cache=tmp_path / "tables")
+    second = ts.sweep(cfg, quiet=False, table_cache=tmp_path / "tables")
+    assert stream.text.count("CBR 4: computed in") == 1
+    assert stream.text.count("CBR 4: read from the cache") == 1
+    assert (first["status"] == 0).all()
+    pd.testing.assert_frame_equal(first, second, check_exact=True)

@@ -36,11 +36,12 @@ from .._core.sharding import case_mesh, gather, replicate, split
 from .._version import __version__
 from ..model_a._params import BekkerSoil
 from ..model_a._presets import BEKKER_SOILS, bekker_soil
-from ..model_b._soiltable import gear_tables
+from ..model_b._soiltable import SPEED_RATIO_NODES, gear_grid
 from ..model_b._strength import soil_from_cbr
 from ..vehicle._aircraft import bundled_aircraft_names, load_aircraft
 from ..vehicle._atmosphere import ground_speed_kt
 from ..vehicle._groundroll import LAG_STEPS, SPEED_NODES, _ground_roll_batched
+from ._tablecache import cached_gear_tables
 
 #: The bundled default sweep (``tiresoil sweep`` without a config): 59,892 cases.
 DEFAULT_SWEEP = {
@@ -156,6 +157,62 @@ def _check_keys(section, given, allowed):
         if k not in allowed:
             hint = f" (units are part of the name: did you mean {_UNITLESS[k]}?)" if k in _UNITLESS else ""
             _fail(f"{section}{k}", f"unknown field{hint}; allowed: {sorted(allowed)}")
+
+
+# What ``default_config_toml`` writes above each key: its meaning, unit and allowed values.
+_KEY_DOCS = {
+    "aircraft": "aircraft: bundled names ({bundled}) or paths of aircraft TOML files",
+    "operation": 'operations: "takeoff" and/or "landing"',
+    "gross_weight_lb": "gross weight [lb], in [1, 1e7]: a list, {{min, max, step}} or {{min, max, num}}",
+    "altitude_ft": "field pressure altitude [ft], ISA, in [-2000, 36089]: a list or a range table",
+    "inflation_psi": "inflation pressure of every tire [psi], in [1, 1000]: a list or a range table",
+    "speed": (
+        'lift-off / touchdown speed. rule = "constant_cl": V = V_ref sqrt(W / W_ref) in equivalent\n'
+        "# airspeed [kt EAS] from a reference speed and weight per operation, in [1, 400] kt.\n"
+        "# Or instead: speed_kt_eas = [...] (a table of speeds, crossed with every other axis)."
+    ),
+    "soil": (
+        "soils. cbr: California Bearing Ratios, in [2, 6] (Model B, viscoelastic layer from CBR);\n"
+        "# bekker: named Bekker soils (Model A; `tiresoil soils` lists them). One of them may be []."
+    ),
+    "run": (
+        "chunk_size: cases per chunk, in [1, {max_chunk}] (part of the sweep's identity: a resume\n"
+        "# needs the same value); max_cases: a sweep with more cases is refused (a mistyped range guard)."
+    ),
+}
+
+
+def _toml_value(v) -> str:
+    if isinstance(v, str):
+        return json.dumps(v)
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, (int, float)):
+        return repr(v)
+    if isinstance(v, list):
+        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+    return "{ " + ", ".join(f"{k} = {_toml_value(x)}" for k, x in v.items()) + " }"
+
+
+def default_config_toml() -> str:
+    """``DEFAULT_SWEEP`` as a commented TOML file: every key with its unit and allowed values."""
+    docs = {
+        k: v.format(bundled=", ".join(sorted(bundled_aircraft_names())), max_chunk=MAX_CHUNK_SIZE)
+        for k, v in _KEY_DOCS.items()
+    }
+    lines = [
+        "# tiresoil sweep config: the Cartesian product of every axis below is run.",
+        "# Written by `tiresoil sweep --write-config`; run it with `tiresoil sweep FILE --out DIR`.",
+        "",
+    ]
+    for k, v in DEFAULT_SWEEP.items():
+        if not isinstance(v, dict) or {"min", "max"} <= set(v):
+            lines += [f"# {docs[k]}", f"{k} = {_toml_value(v)}", ""]
+    for k, v in DEFAULT_SWEEP.items():
+        if isinstance(v, dict) and not {"min", "max"} <= set(v):
+            table = {**v, "max_cases": MAX_CASES} if k == "run" else v
+            lines += [f"# {docs[k]}", f"[{k}]", *(f"{f} = {_toml_value(x)}" for f, x in table.items()), ""]
+    return "\n".join(lines)
 
 
 def load_config(config=None) -> dict:
@@ -443,14 +500,34 @@ def run_chunk(
     return {k: getattr(out, k)[:n] for k in OUTPUT_COLUMNS}
 
 
-def _cbr_tables(aircraft, name, cfg):
-    """Model B force tables of one aircraft on the config's CBR soils; a warning names each gap."""
+def _cbr_tables(aircraft, name, cfg, cache_dir=None, progress=None):
+    """Model B force tables of one aircraft on the config's CBR soils (from the disk cache where it has
+    them); a warning names each gap, and ``progress`` gets a line per soil."""
     cbr = cfg["soil"]["cbr"]
-    tables = gear_tables(
+    grid = gear_grid(aircraft, gross_weight_lb=cfg["gross_weight_lb"], inflation_psi=cfg["inflation_psi"])
+    solves = sum(len(SPEED_RATIO_NODES) * len(loads) * len(p) for loads, p in grid)
+    if progress is not None:
+        where = f"; cache {cache_dir}" if cache_dir is not None else ""
+        progress.stage(
+            f"sweep: {name}: Model B force tables on {len(cbr)} soil(s), about {solves:,} contact "
+            f"solves each unless cached{where}"
+        )
+    t0 = [time.perf_counter()]
+
+    def on_soil(k, cached):
+        now = time.perf_counter()
+        if progress is not None:
+            how = "read from the cache" if cached else f"computed in {now - t0[0]:.1f} s"
+            progress.stage(f"sweep:   CBR {cbr[k]:g}: {how}")
+        t0[0] = now
+
+    tables, _hits = cached_gear_tables(
         aircraft,
         [soil_from_cbr(c) for c in cbr],
         gross_weight_lb=cfg["gross_weight_lb"],
         inflation_psi=cfg["inflation_psi"],
+        cache_dir=cache_dir,
+        on_soil=on_soil,
     )
     for note in table_gaps(tables, cbr):
         warnings.warn(f"sweep: {name}: {note}", stacklevel=3)
@@ -475,9 +552,7 @@ class _Store:
         or parts without one are refused; parts that fail their checksum are dropped (recomputed)."""
         parts = out / "cases"
         manifest_path = out / "manifest.json"
-        records = {}
-        if writer:
-            _prepare_out_dir(out)
+        records = {}  # (sweep() has created the folder and locked it)
         if manifest_path.exists():
             try:
                 old = json.loads(manifest_path.read_text())
@@ -537,30 +612,101 @@ class _Store:
 
 
 class _Progress:
-    """A one-line progress bar with cases/s and ETA (stderr, only on a terminal)."""
+    """What a sweep is doing, on stderr (or ``stream``).
 
-    def __init__(self, total, done, quiet):
-        self.total, self.done, self.t0, self.ran = total, done, time.perf_counter(), 0
-        self.on = (not quiet) and sys.stderr.isatty()
+    On a terminal: a one-line bar with cases/s and ETA, redrawn in place. Otherwise (a log
+    file, a pipe): a line per ``every_s`` seconds of chunks, and one at the end. Stages
+    (force tables, resume, nothing to do) are lines of their own either way.
+    """
+
+    def __init__(self, total, done, quiet, stream=None, every_s: float = 5.0):
+        self.total, self.done, self.ran = total, done, 0
+        self.stream = sys.stderr if stream is None else stream
+        self.on = not quiet
+        self.tty = bool(getattr(self.stream, "isatty", lambda: False)())
+        self.every_s, self.width = every_s, 0
+        self.t0 = self.last = time.perf_counter()
+
+    def _write(self, text):
+        self.stream.write(text)
+        self.stream.flush()
+
+    def stage(self, message: str):
+        """A line of its own (ends a bar drawn on a terminal first)."""
+        if self.on:
+            self._write(("\n" if self.tty and self.width else "") + message + "\n")
+            self.width = 0
+
+    def start_chunks(self):
+        """The clock of cases/s and ETA starts here (after the force tables)."""
+        self.t0 = self.last = time.perf_counter()
+
+    def line(self) -> str:
+        dt = time.perf_counter() - self.t0
+        rate = self.ran / dt if dt > 0 else 0.0
+        left = self.total - self.done
+        eta = f"ETA {left / rate:,.0f} s" if rate > 0 and left else ("done" if not left else "ETA -")
+        return f"{self.done:,}/{self.total:,} cases ({100 * self.done / max(self.total, 1):.0f} %), {rate:,.0f} cases/s, {eta}"
 
     def update(self, n):
         self.done += n
         self.ran += n
         if not self.on:
             return
-        dt = time.perf_counter() - self.t0
-        rate = self.ran / dt if dt > 0 else 0.0
-        eta = (self.total - self.done) / rate if rate > 0 else float("inf")
-        frac = self.done / self.total
-        bar = "#" * int(30 * frac)
-        sys.stderr.write(
-            f"\r[{bar:<30}] {self.done}/{self.total} cases  {rate:,.0f} cases/s  ETA {eta:,.0f} s "
-        )
-        sys.stderr.flush()
+        if self.tty:
+            bar = "#" * int(30 * self.done / max(self.total, 1))
+            text = f"[{bar:<30}] {self.line()}"
+            # pad to the last line's width: a shorter line must not leave the end of a longer one
+            self._write("\r" + text.ljust(self.width))
+            self.width = len(text)
+        elif time.perf_counter() - self.last >= self.every_s or self.done >= self.total:
+            self.last = time.perf_counter()
+            self._write(f"sweep: {self.line()}\n")
 
     def close(self):
-        if self.on:
-            sys.stderr.write("\n")
+        if self.on and self.tty and self.width:
+            self._write("\n")
+        self.width = 0
+
+
+class _Lock:
+    """An exclusive lock on a sweep folder (``OUT/.lock``, ``fcntl.flock``), held while the sweep runs.
+
+    The kernel drops the lock when its process ends, however it ends, so a killed sweep never
+    leaves a stale lock behind. A second sweep into a locked folder is refused with the
+    holder's pid, host and start time. (flock is local to one machine: on a network file
+    system shared by several hosts, give each host's sweep its own folder, or use
+    ``jax.distributed`` so that only process 0 writes.)
+    """
+
+    def __init__(self, out: pathlib.Path):
+        self.path = out / ".lock"
+        self.fd = None
+
+    def acquire(self) -> _Lock:
+        import fcntl
+        import socket
+
+        fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            holder = os.read(fd, 512).decode(errors="replace").strip() or "another process"
+            os.close(fd)
+            raise SweepOutputError(
+                f"--out {self.path.parent}: another sweep is running into this folder ({holder}); "
+                "wait for it to finish (then run again to resume or read it), or use another --out"
+            ) from None
+        os.ftruncate(fd, 0)
+        stamp = time.strftime("%Y-%m-%d %H:%M:%S", time.localtime())
+        os.write(fd, f"pid {os.getpid()} on {socket.gethostname()}, since {stamp}".encode())
+        self.fd = fd
+        return self
+
+    def release(self):
+        if self.fd is not None:
+            os.close(self.fd)  # closing drops the flock
+            self.fd = None
 
 
 def _write_atomic(path: pathlib.Path, write):
@@ -657,7 +803,13 @@ def _prepare_out_dir(out: pathlib.Path) -> None:
 
 
 def sweep(
-    config=None, out_dir=None, *, quiet: bool = True, max_chunks: int | None = None, collect: bool = True
+    config=None,
+    out_dir=None,
+    *,
+    quiet: bool = True,
+    max_chunks: int | None = None,
+    collect: bool = True,
+    table_cache=None,
 ) -> pd.DataFrame | None:
     """Run a sweep; returns one row per case: its inputs, outputs, status and the toolkit version.
 
@@ -665,12 +817,16 @@ def sweep(
         config: dict, TOML path, or None (``DEFAULT_SWEEP``); see ``load_config``.
         out_dir: with a directory, every finished chunk is written to
             ``out_dir/cases/part-NNNNN.parquet`` and a re-run resumes; None keeps
-            everything in memory.
-        quiet: no progress bar (it shows only on a terminal anyway).
+            everything in memory. The folder is locked while the sweep runs: a
+            second sweep into it raises ``SweepOutputError``.
+        quiet: no progress on stderr (a bar on a terminal, a line every 5 s otherwise).
         max_chunks: stop after computing this many chunks (testing, staged runs); >= 0.
         collect: False (with ``out_dir``) returns None instead of the cases as one frame:
             each chunk is written and dropped, so memory stays flat in the case count
             (``summarize_sweep`` and ``plot_sweep`` take the folder and stream its parts).
+        table_cache: a folder for the Model B force tables (``_tablecache``): tables found
+            there are read, not computed; None computes them (the CLI passes
+            ``$TIRESOIL_JAX_TABLE_CACHE_DIR`` or ``~/.cache/tiresoil_jax/tables``).
     Columns carry units: distance_ft, time_s, max_main_sinkage_in, max_soil_drag_lb, min_accel_g, ...
     Rows whose status is not 0 have NaN outputs and False flags (``status_message`` says why);
     ``marginal`` marks OK rows whose smallest acceleration is below ``MARGINAL_ACCEL_G`` of g.
@@ -692,15 +848,43 @@ def sweep(
     n_cases = case_count(cfg)
     plan = _plan(cfg, cfg["run"]["chunk_size"])
     writer = jax.process_index() == 0
-    store = (
-        None
-        if out_dir is None
-        else _Store.open(pathlib.Path(out_dir), cfg, inputs, digest, n_cases, plan, writer)
+    lock = None
+    if out_dir is not None and writer:
+        _prepare_out_dir(pathlib.Path(out_dir))
+        lock = _Lock(pathlib.Path(out_dir)).acquire()
+    try:
+        store = (
+            None
+            if out_dir is None
+            else _Store.open(pathlib.Path(out_dir), cfg, inputs, digest, n_cases, plan, writer)
+        )
+        records = {} if store is None else store.parts
+        todo = [i for i in range(len(plan)) if i not in records]
+        done_cases = sum(plan[i][2] - plan[i][1] for i in range(len(plan)) if i not in todo)
+        progress = _Progress(n_cases, done_cases, quiet)
+        if not todo:
+            progress.stage(f"sweep: all {n_cases:,} cases are already in {out_dir}: nothing to compute")
+        elif done_cases:
+            progress.stage(f"sweep: resuming: {done_cases:,} of {n_cases:,} cases already in {out_dir}")
+        results = _run_chunks(cfg, plan, todo, store, progress, max_chunks, table_cache)
+        progress.close()
+    finally:
+        if lock is not None:
+            lock.release()
+    if not collect:
+        return None
+    if store is not None:
+        # Every recorded part was verified at the start of this run or written by it: no second checksum pass.
+        return _read_parts(store.out, store.parts)
+    return (
+        pd.concat([results[i] for i in sorted(results)], ignore_index=True)
+        if results
+        else case_rows(cfg, 0, 0)
     )
-    records = {} if store is None else store.parts
-    todo = [i for i in range(len(plan)) if i not in records]
-    done_cases = sum(plan[i][2] - plan[i][1] for i in range(len(plan)) if i not in todo)
-    progress = _Progress(n_cases, done_cases, quiet)
+
+
+def _run_chunks(cfg, plan, todo, store, progress, max_chunks, table_cache) -> dict[int, pd.DataFrame]:
+    """Compute the chunks ``todo`` of ``plan`` (at most ``max_chunks``): into the store, or returned."""
     mesh = case_mesh()
     aircraft = {name: load_aircraft(name) for name in cfg["aircraft"]}
     cbr = cfg["soil"]["cbr"]
@@ -709,6 +893,7 @@ def sweep(
         padded[g] = max(padded.get(g, 0), b - a)
     tables = {}
     results = {}
+    started = False
     for computed, i in enumerate(todo):
         if max_chunks is not None and computed >= max_chunks:
             break
@@ -717,8 +902,11 @@ def sweep(
         index = None
         if model == "viscoelastic":
             if ac_name not in tables:
-                tables[ac_name] = _cbr_tables(aircraft[ac_name], ac_name, cfg)
+                tables[ac_name] = _cbr_tables(aircraft[ac_name], ac_name, cfg, table_cache, progress)
             index = np.searchsorted(np.asarray(cbr), chunk["cbr"].to_numpy())
+        if not started:
+            progress.start_chunks()
+            started = True
         cols = run_chunk(
             aircraft[ac_name],
             op,
@@ -735,17 +923,7 @@ def sweep(
         else:
             results[i] = frame
         progress.update(b - a)
-    progress.close()
-    if not collect:
-        return None
-    if store is not None:
-        # Every recorded part was verified at the start of this run or written by it: no second checksum pass.
-        return _read_parts(store.out, store.parts)
-    return (
-        pd.concat([results[i] for i in sorted(results)], ignore_index=True)
-        if results
-        else case_rows(cfg, 0, 0)
-    )
+    return results
 
 
 def read_sweep(out_dir) -> pd.DataFrame:
