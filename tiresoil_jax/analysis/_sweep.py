@@ -716,11 +716,14 @@ def _write_atomic(path: pathlib.Path, write):
 
 
 def table_gaps(tables, cbr) -> list[str]:
-    """What part of a sweep's Model B grid cannot be computed, and why: one line per soil, tire and inflation.
+    """What part of a sweep's Model B grid cannot be computed: one line per soil, tire and inflation.
 
-    A failed table node is a contact solve with no equilibrium (the tire cannot carry that load
-    on that soil at that speed). Cases whose bracketing cell holds such a node are OUT_OF_TABLE;
-    this says where, before any case runs.
+    A failed table node is a contact solve that found no equilibrium within the table's Newton
+    budget. Most are overloads (heavy loads at low inflation on soft soil); a few are isolated
+    nodes at light loads above the shear-wave speed where the Newton iteration cycles between
+    two contact sets (a strip at the footprint edge alternating in and out of contact), which
+    the full 60-step ``rolling_contact`` solve does not resolve either. Cases whose bracketing
+    cell holds such a node are OUT_OF_TABLE; this says where, before any case runs.
     """
     notes = []
     for k, c in enumerate(cbr):
@@ -737,11 +740,16 @@ def table_gaps(tables, cbr) -> list[str]:
                     continue
                 first_load = loads[np.argmax(sub.any(axis=0))]
                 speeds = ratios[sub.any(axis=1)] * v_s
+                kind = (
+                    "an isolated node: the contact solve does not converge there"
+                    if sub.sum() == 1
+                    else "the tire overloads on this soil, or the solve does not converge"
+                )
                 notes.append(
-                    f"CBR {c:g}, {tire} tire at {p:g} psi: no contact equilibrium (the contact solve "
-                    f"fails: the tire overloads on this soil) at {int(sub.sum())} of {sub.size} grid "
-                    f"nodes, from {first_load:,.0f} lb per tire, at {speeds.min():.0f}-{speeds.max():.0f} "
-                    "kt; the cases that need those nodes are OUT_OF_TABLE"
+                    f"CBR {c:g}, {tire} tire at {p:g} psi: no contact equilibrium found ({kind}) at "
+                    f"{int(sub.sum())} of {sub.size} grid nodes, from {first_load:,.0f} lb per tire, "
+                    f"at {speeds.min():.0f}-{speeds.max():.0f} kt; the cases that need those nodes "
+                    "are OUT_OF_TABLE"
                 )
     return notes
 
@@ -847,21 +855,23 @@ def sweep(
     digest = config_hash({"config": cfg, "inputs": inputs, "version": __version__})
     n_cases = case_count(cfg)
     plan = _plan(cfg, cfg["run"]["chunk_size"])
+    # Several processes (jax.distributed): every process computes every chunk's shard of cases;
+    # process 0 alone locks and writes the folder and decides which chunks are left to do.
     writer = jax.process_index() == 0
-    lock = None
-    if out_dir is not None and writer:
-        _prepare_out_dir(pathlib.Path(out_dir))
-        lock = _Lock(pathlib.Path(out_dir)).acquire()
+    lock = store = failure = None
+    todo = list(range(len(plan)))
     try:
-        store = (
-            None
-            if out_dir is None
-            else _Store.open(pathlib.Path(out_dir), cfg, inputs, digest, n_cases, plan, writer)
-        )
-        records = {} if store is None else store.parts
-        todo = [i for i in range(len(plan)) if i not in records]
-        done_cases = sum(plan[i][2] - plan[i][1] for i in range(len(plan)) if i not in todo)
-        progress = _Progress(n_cases, done_cases, quiet)
+        if out_dir is not None and writer:
+            try:
+                _prepare_out_dir(pathlib.Path(out_dir))
+                lock = _Lock(pathlib.Path(out_dir)).acquire()
+                store = _Store.open(pathlib.Path(out_dir), cfg, inputs, digest, n_cases, plan, writer)
+                todo = [i for i in todo if i not in store.parts]
+            except (SweepOutputError, SweepConfigError) as err:
+                failure = err
+        todo = _agree_with_process_0(todo, len(plan), failure)
+        done_cases = n_cases - sum(plan[i][2] - plan[i][1] for i in todo)
+        progress = _Progress(n_cases, done_cases, quiet or not writer)
         if not todo:
             progress.stage(f"sweep: all {n_cases:,} cases are already in {out_dir}: nothing to compute")
         elif done_cases:
@@ -871,16 +881,45 @@ def sweep(
     finally:
         if lock is not None:
             lock.release()
+    if jax.process_count() > 1 and out_dir is not None:
+        from jax.experimental import multihost_utils
+
+        multihost_utils.sync_global_devices("tiresoil sweep written")  # the folder is complete for all
     if not collect:
         return None
     if store is not None:
         # Every recorded part was verified at the start of this run or written by it: no second checksum pass.
         return _read_parts(store.out, store.parts)
+    if out_dir is not None:  # another process than 0: the folder process 0 wrote
+        return read_sweep(out_dir)
     return (
         pd.concat([results[i] for i in sorted(results)], ignore_index=True)
         if results
         else case_rows(cfg, 0, 0)
     )
+
+
+def _agree_with_process_0(todo: list[int], n_chunks: int, failure: Exception | None) -> list[int]:
+    """Process 0's list of chunks to do, on every process (one process: ``todo``, or ``failure`` raised).
+
+    The processes of a distributed sweep must run the same chunks in the same order (each chunk
+    is one collective program); a failure of process 0 to open the folder stops them all.
+    """
+    if jax.process_count() == 1:
+        if failure is not None:
+            raise failure
+        return todo
+    from jax.experimental import multihost_utils
+
+    mask = np.zeros(n_chunks + 1, dtype=np.int32)
+    mask[todo] = 1
+    mask[-1] = failure is not None
+    mask = np.asarray(multihost_utils.broadcast_one_to_all(mask))
+    if mask[-1]:
+        if failure is not None:
+            raise failure
+        raise SweepOutputError("process 0 could not use the output folder (its error says why)")
+    return [int(i) for i in np.flatnonzero(mask[:-1])]
 
 
 def _run_chunks(cfg, plan, todo, store, progress, max_chunks, table_cache) -> dict[int, pd.DataFrame]:
