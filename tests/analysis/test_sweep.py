@@ -515,5 +515,6 @@ def test_sweep_reads_its_force_tables_from_the_cache_the_second_time(tmp_path, m
     second = ts.sweep(cfg, quiet=False, table_cache=tmp_path / "tables")
     assert stream.text.count("CBR 4: computed in") == 1
     assert stream.text.count("CBR 4: read from the cache") == 1
+    assert stream.text.count("takeoff, Model B (CBR) soils: 6 cases in 1 chunk(s)") == 2
     assert (first["status"] == 0).all()
     pd.testing.assert_frame_equal(first, second, check_exact=True)

@@ -932,7 +932,7 @@ def _run_chunks(cfg, plan, todo, store, progress, max_chunks, table_cache) -> di
         padded[g] = max(padded.get(g, 0), b - a)
     tables = {}
     results = {}
-    started = False
+    started, group = False, None
     for computed, i in enumerate(todo):
         if max_chunks is not None and computed >= max_chunks:
             break
@@ -943,6 +943,12 @@ def _run_chunks(cfg, plan, todo, store, progress, max_chunks, table_cache) -> di
             if ac_name not in tables:
                 tables[ac_name] = _cbr_tables(aircraft[ac_name], ac_name, cfg, table_cache, progress)
             index = np.searchsorted(np.asarray(cbr), chunk["cbr"].to_numpy())
+        if plan[i][0] != group:  # a new group: a new program (compiled, or read from the cache)
+            group = plan[i][0]
+            mine = [j for j in todo if plan[j][0] == group]
+            n = sum(plan[j][2] - plan[j][1] for j in mine)
+            label = "Model B (CBR)" if model == "viscoelastic" else "Model A (Bekker)"
+            progress.stage(f"sweep: {ac_name}, {op}, {label} soils: {n:,} cases in {len(mine)} chunk(s)")
         if not started:
             progress.start_chunks()
             started = True
