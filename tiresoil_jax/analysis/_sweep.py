@@ -684,9 +684,15 @@ class _Lock:
         self.fd = None
 
     def acquire(self) -> _Lock:
-        import fcntl
         import socket
 
+        try:
+            import fcntl
+        except ImportError:  # not POSIX (Windows): no flock; say so rather than pretend
+            warnings.warn(
+                f"{self.path}: no file locking on this platform; run one sweep per folder", stacklevel=3
+            )
+            return self
         fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
         try:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
