@@ -536,10 +536,11 @@ def _cbr_tables(aircraft, name, cfg, cache_dir=None, progress=None):
 
 class _Store:
     """A sweep's output folder: its manifest (config, hash, the plan, each finished part's checksum)
-    and its parts. Only the writer process (process 0) writes."""
+    and its parts. Only process 0 opens one (``sweep``); the other processes of a distributed
+    sweep write nothing."""
 
-    def __init__(self, out, manifest, writer):
-        self.out, self.manifest, self.writer = out, manifest, writer
+    def __init__(self, out, manifest):
+        self.out, self.manifest = out, manifest
 
     @property
     def parts(self) -> dict[int, dict]:
@@ -547,7 +548,7 @@ class _Store:
         return {int(i): r for i, r in self.manifest["parts"].items()}
 
     @classmethod
-    def open(cls, out, cfg, inputs, digest, n_cases, plan, writer) -> _Store:
+    def open(cls, out, cfg, inputs, digest, n_cases, plan) -> _Store:
         """Prepare ``out`` for this sweep, or resume it: a manifest of another sweep, an unreadable one,
         or parts without one are refused; parts that fail their checksum are dropped (recomputed)."""
         parts = out / "cases"
@@ -587,20 +588,15 @@ class _Store:
             ],
             "parts": {str(i): r for i, r in sorted(records.items())},
         }
-        store = cls(out, manifest, writer)
+        store = cls(out, manifest)
         store.save()
         return store
 
     def save(self):
-        if self.writer:
-            _write_atomic(
-                self.out / "manifest.json", lambda p: p.write_text(json.dumps(self.manifest, indent=1))
-            )
+        _write_atomic(self.out / "manifest.json", lambda p: p.write_text(json.dumps(self.manifest, indent=1)))
 
     def write_part(self, i: int, frame: pd.DataFrame):
         """Chunk ``i``'s cases as its Parquet part, then its record in the manifest (both atomic)."""
-        if not self.writer:
-            return
         path = _part_path(self.out, i)
         _write_atomic(path, lambda p: frame.to_parquet(p, engine="pyarrow", index=False))
         self.manifest["parts"][str(i)] = {
@@ -871,7 +867,7 @@ def sweep(
             try:
                 _prepare_out_dir(pathlib.Path(out_dir))
                 lock = _Lock(pathlib.Path(out_dir)).acquire()
-                store = _Store.open(pathlib.Path(out_dir), cfg, inputs, digest, n_cases, plan, writer)
+                store = _Store.open(pathlib.Path(out_dir), cfg, inputs, digest, n_cases, plan)
                 todo = [i for i in todo if i not in store.parts]
             except (SweepOutputError, SweepConfigError) as err:
                 failure = err
@@ -882,7 +878,9 @@ def sweep(
             progress.stage(f"sweep: all {n_cases:,} cases are already in {out_dir}: nothing to compute")
         elif done_cases:
             progress.stage(f"sweep: resuming: {done_cases:,} of {n_cases:,} cases already in {out_dir}")
-        results = _run_chunks(cfg, plan, todo, store, progress, max_chunks, table_cache)
+        # with a folder, every process drops its chunks once computed: process 0 has written them
+        keep = out_dir is None
+        results = _run_chunks(cfg, plan, todo, store, progress, max_chunks, table_cache, keep)
         progress.close()
     finally:
         if lock is not None:
@@ -928,8 +926,9 @@ def _agree_with_process_0(todo: list[int], n_chunks: int, failure: Exception | N
     return [int(i) for i in np.flatnonzero(mask[:-1])]
 
 
-def _run_chunks(cfg, plan, todo, store, progress, max_chunks, table_cache) -> dict[int, pd.DataFrame]:
-    """Compute the chunks ``todo`` of ``plan`` (at most ``max_chunks``): into the store, or returned."""
+def _run_chunks(cfg, plan, todo, store, progress, max_chunks, table_cache, keep) -> dict[int, pd.DataFrame]:
+    """Compute the chunks ``todo`` of ``plan`` (at most ``max_chunks``): into the store (if any), and
+    returned by chunk index if ``keep``."""
     mesh = case_mesh()
     aircraft = {name: load_aircraft(name) for name in cfg["aircraft"]}
     cbr = cfg["soil"]["cbr"]
@@ -971,7 +970,7 @@ def _run_chunks(cfg, plan, todo, store, progress, max_chunks, table_cache) -> di
         frame = chunk.assign(**cols, version=__version__)
         if store is not None:
             store.write_part(i, frame)
-        else:
+        if keep:
             results[i] = frame
         progress.update(b - a)
     return results
