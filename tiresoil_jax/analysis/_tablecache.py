@@ -33,15 +33,14 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ..model_b._contact import check_viscoelastic_soil
 from ..model_b._layer import ViscoelasticSoil
 from ..model_b._soiltable import (
     SPEED_RATIO_NODES,
     ForceTable,
     GearTables,
-    aircraft_spring_tires,
-    gear_grid,
+    gear_table_inputs,
     gear_tables_on_grid,
+    stack_gear_tables,
 )
 
 #: Environment variable naming the cache folder of the CLI ("" turns the cache off).
@@ -164,11 +163,9 @@ def cached_gear_tables(
         on_soil: called as ``on_soil(k, cached)`` after soil k is read or computed (progress).
     A cache folder that cannot be written warns once and the tables are still returned.
     """
-    soils = [soils] if isinstance(soils, ViscoelasticSoil) else list(soils)
-    for s in soils:
-        check_viscoelastic_soil(s)
-    grid = gear_grid(aircraft, gross_weight_lb=gross_weight_lb, inflation_psi=inflation_psi)
-    tires = aircraft_spring_tires(aircraft)
+    soils, grid, tires = gear_table_inputs(
+        aircraft, soils, gross_weight_lb=gross_weight_lb, inflation_psi=inflation_psi
+    )
     root = None if cache_dir is None else pathlib.Path(cache_dir)
     out, hits, write_ok = [], 0, True
     for k, soil in enumerate(soils):
@@ -195,4 +192,4 @@ def cached_gear_tables(
         out.append(tables)
         if on_soil is not None:
             on_soil(k, cached)
-    return jax.tree_util.tree_map(lambda *v: jnp.stack(v), *out), hits
+    return stack_gear_tables(out), hits

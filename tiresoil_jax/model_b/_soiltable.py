@@ -359,19 +359,30 @@ def gear_tables_on_grid(tires, soil: ViscoelasticSoil, grid, order: int = 12) ->
     return GearTables(*(_table(t, soil, log_loads, p, order=order) for t, (log_loads, p) in zip(tires, grid)))
 
 
+def gear_table_inputs(aircraft, soils, *, gross_weight_lb, inflation_psi):
+    """(soils as a list, the ``gear_grid``, the spring tires) of ``gear_tables``; concrete soils are checked."""
+    soils = [soils] if isinstance(soils, ViscoelasticSoil) else list(soils)
+    for s in soils:
+        if is_concrete(s):
+            check_viscoelastic_soil(s)
+    grid = gear_grid(aircraft, gross_weight_lb=gross_weight_lb, inflation_psi=inflation_psi)
+    return soils, grid, aircraft_spring_tires(aircraft)
+
+
+def stack_gear_tables(tables) -> GearTables:
+    """One ``GearTables`` with a leading soil axis from a list of per-soil ones."""
+    return jax.tree_util.tree_map(lambda *v: jnp.stack(v), *tables)
+
+
 def gear_tables(aircraft, soils, *, gross_weight_lb, inflation_psi, order: int = 12) -> GearTables:
     """Model B force tables of the nose and main tires on each of ``soils`` (a list, or one soil).
 
     The grid is ``gear_grid(aircraft, gross_weight_lb=..., inflation_psi=...)``.
     Costs 2 x 27 x 7 x Np contact solves per soil.
     """
-    soils = [soils] if isinstance(soils, ViscoelasticSoil) else list(soils)
-    for s in soils:
-        if is_concrete(s):
-            check_viscoelastic_soil(s)
-    grid = gear_grid(aircraft, gross_weight_lb=gross_weight_lb, inflation_psi=inflation_psi)
-    tires = aircraft_spring_tires(aircraft)
-    # One soil at a time on the default device. (A version with the soil axis split over several
-    # host devices deadlocked XLA:CPU in its first run here; not pursued.)
-    out = [gear_tables_on_grid(tires, s, grid, order) for s in soils]
-    return jax.tree_util.tree_map(lambda *v: jnp.stack(v), *out)
+    soils, grid, tires = gear_table_inputs(
+        aircraft, soils, gross_weight_lb=gross_weight_lb, inflation_psi=inflation_psi
+    )
+    # One soil at a time on the default device: the build hangs XLA:CPU when two host devices run
+    # it at once (sharded, shard_map or threads; benchmarks/README.md, "Force tables over two devices").
+    return stack_gear_tables([gear_tables_on_grid(tires, s, grid, order) for s in soils])
