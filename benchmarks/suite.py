@@ -310,7 +310,7 @@ def _roll(landing: bool, quick: bool) -> dict:
     if landing:
         v = v + 5.0
     as_array = lambda t: jax.tree_util.tree_map(lambda x: jnp.asarray(x, dtype=float), t)
-    names = ("gross_weight_lb", "altitude_ft", "speed_kt", "inflation_psi", "slope")
+    names = ("gross_weight_lb", "altitude_ft", "speed_kt", "inflation_psi", "slope_pct")
     args = (
         as_array(ac),
         as_array(sand),

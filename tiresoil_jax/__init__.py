@@ -100,8 +100,19 @@ from .model_b._strength import (
 )
 from .vehicle._aircraft import Aircraft, bundled_aircraft_names, load_aircraft
 from .vehicle._atmosphere import Atmosphere, isa
+from .vehicle._fielddist import (
+    LandingDistance,
+    TakeoffDistance,
+    climb_gradient,
+    landing_air_distance,
+    landing_distance,
+    stall_speed_kt,
+    takeoff_air_distance,
+    takeoff_distance,
+)
 from .vehicle._gear import GearState, gear_equilibrium, thrust_lbf
 from .vehicle._groundroll import MARGINAL_ACCEL_G, GroundRoll, landing_ground_roll, takeoff_ground_roll
+from .vehicle._maxweight import LimitedBy, MaxWeight, max_landing_weight, max_takeoff_weight
 
 __all__ = [
     "BEKKER_SOILS",
@@ -118,6 +129,9 @@ __all__ = [
     "GearTables",
     "GroundRoll",
     "InvalidInputError",
+    "LandingDistance",
+    "LimitedBy",
+    "MaxWeight",
     "MeasurementError",
     "NotConvergedError",
     "OutOfTableError",
@@ -129,6 +143,7 @@ __all__ = [
     "StatusError",
     "SweepConfigError",
     "SweepOutputError",
+    "TakeoffDistance",
     "Tire",
     "TireEquilibrium",
     "ViscoelasticSoil",
@@ -140,6 +155,7 @@ __all__ = [
     "bundled_aircraft_names",
     "calibrate",
     "cbr_from_cone_index",
+    "climb_gradient",
     "cone_index",
     "cone_index_curve",
     "critical_speed_kt",
@@ -153,10 +169,14 @@ __all__ = [
     "gear_equilibrium",
     "gear_tables",
     "isa",
+    "landing_air_distance",
+    "landing_distance",
     "landing_ground_roll",
     "load_aircraft",
     "load_config",
     "load_measurements",
+    "max_landing_weight",
+    "max_takeoff_weight",
     "pi_tire",
     "plot_sweep",
     "point_kernels",
@@ -170,12 +190,15 @@ __all__ = [
     "soil_forces",
     "soil_from_cbr",
     "soil_profile_in",
+    "stall_speed_kt",
     "static_forces",
     "status_message",
     "summarize_sweep",
     "surface_compliance",
     "sweep",
     "synthetic_measurements",
+    "takeoff_air_distance",
+    "takeoff_distance",
     "takeoff_ground_roll",
     "thickness_from_cone_index",
     "thrust_lbf",

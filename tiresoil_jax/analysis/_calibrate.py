@@ -36,7 +36,8 @@ from ..model_a._presets import bekker_soil
 from ..model_b._layer import VISCOELASTIC_SOILS, ViscoelasticSoil, viscoelastic_soil
 from ..model_b._soiltable import aircraft_spring_tires, gear_grid, gear_tables, gear_tables_on_grid
 from ..vehicle._aircraft import Aircraft, bundled_aircraft_names, load_aircraft
-from ..vehicle._groundroll import _OPERATION_RULES, landing_ground_roll, takeoff_ground_roll
+from ..vehicle._cases import CONDITION_RULES
+from ..vehicle._groundroll import landing_ground_roll, takeoff_ground_roll
 
 REQUIRED_COLUMNS = (
     "operation",
@@ -141,7 +142,7 @@ def load_measurements(source):
             row = int(np.flatnonzero(low.to_numpy())[0])
             allowed = "must be >= 0" if column == "weight" else "must be > 0"
             raise bad(row, column, float(frame[column][row]), allowed)
-    altitude_rule = _OPERATION_RULES["altitude_ft"].allowed  # the ground rolls' own bound (ISA troposphere)
+    altitude_rule = CONDITION_RULES["altitude_ft"].allowed  # the ground rolls' own bound (ISA troposphere)
     outside = ~altitude_rule.ok(frame["altitude_ft"].to_numpy())
     if outside.any():
         row = int(np.flatnonzero(outside)[0])

@@ -471,7 +471,7 @@ def run_chunk(
         "altitude_ft": column(chunk["altitude_ft"], 0.0),
         "speed_kt": column(chunk["speed_kt"], 80.0),
         "inflation_psi": column(chunk["inflation_psi"], 60.0),
-        "slope": column(np.zeros(n), 0.0),
+        "slope_pct": column(np.zeros(n), 0.0),
     }
     ac = replicate(jax.tree_util.tree_map(lambda x: np.asarray(x, dtype=float), aircraft), mesh)
     if model == "bekker":

@@ -50,7 +50,40 @@ _SCHEMA = {
     ("friction", "brake_effectiveness"): ("brake_effectiveness", Range(0.0, 1.0)),
     ("friction", "brake_delay_s"): ("brake_delay_s", Range(0.0, 60.0)),
     ("friction", "reverse_delay_s"): ("reverse_delay_s", Range(0.0, 60.0)),
+    # Field performance (spec 05): stall speeds from CL_max, speeds as multiples of stall, the
+    # airborne drag polar of the climb, the conventional rotation/transition/flare constants.
+    ("airborne", "cd0"): ("cd0", Range(0.0, 0.5)),
+    ("airborne", "induced_drag_factor"): ("induced_drag_factor", Range(0.0, 0.5)),
+    ("airborne", "gear_cd"): ("gear_cd", Range(0.0, 0.5)),
+    ("takeoff", "cl_max"): ("cl_max_takeoff", Range(0.5, 6.0)),
+    ("takeoff", "flap_cd"): ("takeoff_flap_cd", Range(0.0, 0.5)),
+    ("takeoff", "liftoff_speed_ratio"): ("liftoff_speed_ratio", Range(1.0, 1.6)),
+    ("takeoff", "transition_speed_ratio"): ("transition_speed_ratio", Range(1.0, 1.6)),
+    ("takeoff", "v2_speed_ratio"): ("v2_speed_ratio", Range(1.0, 1.6)),
+    ("takeoff", "rotation_time_s"): ("rotation_time_s", Range(0.0, 10.0)),
+    ("takeoff", "transition_load_factor"): ("transition_load_factor", Range(1.0, 2.0, lower_open=True)),
+    ("landing", "cl_max"): ("cl_max_landing", Range(0.5, 6.0)),
+    ("landing", "approach_speed_ratio"): ("approach_speed_ratio", Range(1.0, 1.6)),
+    ("landing", "flare_speed_ratio"): ("flare_speed_ratio", Range(1.0, 1.6)),
+    ("landing", "touchdown_speed_ratio"): ("touchdown_speed_ratio", Range(1.0, 1.6)),
+    ("landing", "flare_load_factor"): ("flare_load_factor", Range(1.0, 2.0, lower_open=True)),
+    ("landing", "glide_angle_deg"): ("glide_angle_deg", Range(0.0, 15.0, lower_open=True)),
+    ("weights", "min_operating_lb"): ("min_operating_weight_lb", Range(0.0, 1e7, lower_open=True)),
+    ("weights", "max_takeoff_lb"): ("max_takeoff_weight_lb", Range(0.0, 1e7, lower_open=True)),
+    ("weights", "max_landing_lb"): ("max_landing_weight_lb", Range(0.0, 1e7, lower_open=True)),
 }
+#: Pairs (a, b) of Aircraft fields that must satisfy a <= b (a weight range, the order of the speeds).
+_ORDERED = (
+    ("main_rut_following_tires", "main_tires"),
+    ("min_operating_weight_lb", "max_takeoff_weight_lb"),
+    ("min_operating_weight_lb", "max_landing_weight_lb"),
+    ("liftoff_speed_ratio", "transition_speed_ratio"),
+    ("transition_speed_ratio", "v2_speed_ratio"),
+    ("touchdown_speed_ratio", "flare_speed_ratio"),
+    ("flare_speed_ratio", "approach_speed_ratio"),
+)
+#: Where each Aircraft field comes from in the TOML file (for errors that name the file's key).
+_KEY_OF = {field: f"[{section}] {key}" for (section, key), (field, _) in _SCHEMA.items()}
 #: Aircraft field -> allowed range (see _SCHEMA).
 AIRCRAFT_RULES = {field: rule for field, rule in _SCHEMA.values()}
 _SECTIONS = {section for section, _ in _SCHEMA}
@@ -69,7 +102,13 @@ class Aircraft:
     +wheelbase. Carcass pressure of each tire p_c = carcass_fraction_of_rated x
     rated pressure, independent of inflation (Smiley & Horne, NASA TR R-64).
 
-    Units: ft, ft^2, lbf, kt, psi, in, s; mu and K dimensionless.
+    Field performance (spec 05): stall speeds V_s = sqrt(2 W / (rho S CL_max)) in the takeoff
+    and landing configurations; V_LOF, V_TR, V2, V_A, V_F, V_TD as the ``*_speed_ratio`` multiples
+    of them; the airborne drag polar CD = cd0 + gear_cd + takeoff_flap_cd + K CL^2 of the climb;
+    rotation time, transition and flare load factors and the glide angle of the conventional air
+    distances; the weight range the field-length-limited weights search.
+
+    Units: ft, ft^2, lbf, kt, psi, in, s, deg, lb; mu, K and the coefficients dimensionless.
     """
 
     wing_area_ft2: ArrayLike
@@ -102,6 +141,25 @@ class Aircraft:
     brake_effectiveness: ArrayLike
     brake_delay_s: ArrayLike
     reverse_delay_s: ArrayLike
+    cd0: ArrayLike
+    induced_drag_factor: ArrayLike
+    gear_cd: ArrayLike
+    cl_max_takeoff: ArrayLike
+    takeoff_flap_cd: ArrayLike
+    liftoff_speed_ratio: ArrayLike
+    transition_speed_ratio: ArrayLike
+    v2_speed_ratio: ArrayLike
+    rotation_time_s: ArrayLike
+    transition_load_factor: ArrayLike
+    cl_max_landing: ArrayLike
+    approach_speed_ratio: ArrayLike
+    flare_speed_ratio: ArrayLike
+    touchdown_speed_ratio: ArrayLike
+    flare_load_factor: ArrayLike
+    glide_angle_deg: ArrayLike
+    min_operating_weight_lb: ArrayLike
+    max_takeoff_weight_lb: ArrayLike
+    max_landing_weight_lb: ArrayLike
 
 
 def _data_dir() -> pathlib.Path:
@@ -149,11 +207,11 @@ def load_aircraft(name_or_path: str | pathlib.Path) -> Aircraft:
         if not rule.ok(value):
             raise ValueError(f"{where} = {value!r} is outside the allowed range {rule}")
         values[field] = float(value)
-    if values["main_rut_following_tires"] > values["main_tires"]:
-        raise ValueError(
-            f"{path.name}: [main_gear] rut_following_tires = {values['main_rut_following_tires']!r} "
-            f"exceeds n_tires = {values['main_tires']!r}"
-        )
+    for a, b in _ORDERED:
+        if values[a] > values[b]:
+            raise ValueError(
+                f"{path.name}: {_KEY_OF[a]} = {values[a]!r} exceeds {_KEY_OF[b]} = {values[b]!r}"
+            )
     for section, table in doc.items():
         if isinstance(table, dict):
             for key in table:
@@ -166,15 +224,15 @@ def check_aircraft(aircraft: Aircraft) -> None:
     """Raise ValueError naming the first aircraft field outside its range (eager, concrete fields)."""
     for field, rule in AIRCRAFT_RULES.items():
         check_eager(f"aircraft.{field}", as_float(f"aircraft.{field}", getattr(aircraft, field)), rule)
-    extra = np.asarray(aircraft.main_rut_following_tires, float) - np.asarray(aircraft.main_tires, float)
-    if np.any(extra > 0):
-        raise ValueError(
-            f"aircraft.main_rut_following_tires = {aircraft.main_rut_following_tires!r} exceeds "
-            f"aircraft.main_tires = {aircraft.main_tires!r}"
-        )
+    for a, b in _ORDERED:
+        va, vb = getattr(aircraft, a), getattr(aircraft, b)
+        if np.any(np.asarray(va, float) - np.asarray(vb, float) > 0):
+            raise ValueError(f"aircraft.{a} = {va!r} exceeds aircraft.{b} = {vb!r}")
 
 
 def aircraft_valid_mask(aircraft: Aircraft):
     """Per-case validity of every aircraft field (jit-safe)."""
     ok = valid_mask((getattr(aircraft, f), rule) for f, rule in AIRCRAFT_RULES.items())
-    return ok & (aircraft.main_rut_following_tires <= aircraft.main_tires)
+    for a, b in _ORDERED:
+        ok = ok & (getattr(aircraft, a) <= getattr(aircraft, b))
+    return ok

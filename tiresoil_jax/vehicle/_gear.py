@@ -146,10 +146,14 @@ class _Airframe(NamedTuple):
     moment0: jax.Array  #: Eq. 26 residual at N = 0 without soil drag [ft lb]
 
 
-def _airframe(ac, weight_lb, speed_kt, density_ratio, ground_friction, thrust, slope) -> _Airframe:
-    q_air = 0.5 * SEA_LEVEL_DENSITY_SLUG_FT3 * density_ratio * (speed_kt * FT_S_PER_KNOT) ** 2
+def _airframe(ac, weight_lb, airspeed_kt, density_ratio, ground_friction, thrust, slope) -> _Airframe:
+    """``airspeed_kt`` is the true airspeed (ground speed + headwind); negative in a tailwind faster
+    than the aircraft, where the air pushes it forward (signed drag) and the wing lifts nothing."""
+    v_fts = airspeed_kt * FT_S_PER_KNOT
+    q_signed = 0.5 * SEA_LEVEL_DENSITY_SLUG_FT3 * density_ratio * v_fts * jnp.abs(v_fts)
+    q_air = jnp.maximum(q_signed, 0.0)
     lift = q_air * ac.wing_area_ft2 * ac.cl_ground
-    drag = q_air * ac.wing_area_ft2 * ac.cd_ground
+    drag = q_signed * ac.wing_area_ft2 * ac.cd_ground
     m0 = q_air * ac.wing_area_ft2 * ac.mean_chord_ft * ac.cm_ground
     on_wheels = jnp.maximum(weight_lb - lift, 0.0)
     friction = ground_friction * on_wheels
@@ -590,15 +594,19 @@ def _state(
     return _gear_state(frame, weight_lb, thrust, nose_load, drags, sinks, unloaded, status)
 
 
-def _gear_step(ac, gears, weight_lb, speed_kt, density_ratio, *, ground_friction, thrust, slope, u0):
-    """(GearState, u) at one speed on the surface ``gears``; ``u0`` is the warm start (e.g. the previous speed's u)."""
-    frame = _airframe(ac, weight_lb, speed_kt, density_ratio, ground_friction, thrust, slope)
+def _gear_step(
+    ac, gears, weight_lb, speed_kt, density_ratio, *, ground_friction, thrust, slope, u0, headwind_kt=0.0
+):
+    """(GearState, u) at ground speed ``speed_kt`` on the surface ``gears``; ``u0`` is the warm start
+    (e.g. the previous speed's u). The air loads see the airspeed ``speed_kt + headwind_kt``, the
+    soil the ground speed."""
+    frame = _airframe(ac, weight_lb, speed_kt + headwind_kt, density_ratio, ground_friction, thrust, slope)
     return gears.step(ac, weight_lb, speed_kt, frame, thrust, u0)
 
 
-def _cold_start(ac, weight_lb, speed_kt, density_ratio, ground_friction, thrust, slope):
+def _cold_start(ac, weight_lb, speed_kt, density_ratio, ground_friction, thrust, slope, headwind_kt=0.0):
     """Initial u: the hard-runway split, both tires at their flattening point."""
-    frame = _airframe(ac, weight_lb, speed_kt, density_ratio, ground_friction, thrust, slope)
+    frame = _airframe(ac, weight_lb, speed_kt + headwind_kt, density_ratio, ground_friction, thrust, slope)
     nose = jnp.clip(-frame.moment0 / ac.wheelbase_ft, 0.0, frame.on_wheels)
     zero = jnp.zeros_like(nose)
     return jnp.stack([zero, zero, nose])

@@ -21,29 +21,17 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._core.numerics import barycentric_matrix, chebyshev_lobatto, composite_gauss_legendre, lobatto_weights
-from .._core.pytree import broadcast_batch
 from .._core.shapes import BatchInput
-from .._core.status import Status, raise_on_status, raises_eagerly
+from .._core.status import Status
 from .._core.units import FT_S_PER_KNOT, G_FT_S2
-from .._core.validate import (
-    POSITIVE,
-    Range,
-    Rule,
-    as_float,
-    check_eager,
-    check_int_option,
-    fields_ok,
-    floats,
-    is_concrete,
-    substitute,
-)
-from ..model_a._equilibrium import check_bekker_soil
+from .._core.validate import POSITIVE, Rule, check_int_option
 from ..model_a._params import BekkerSoil
 from ..model_b._layer import ViscoelasticSoil
-from ..model_b._soiltable import GearTables, gear_tables
-from ._aircraft import Aircraft, aircraft_valid_mask, check_aircraft, load_aircraft
-from ._atmosphere import ALTITUDE_RANGE, isa
-from ._gear import HardRunway, _cold_start, _gear_step, _gears, _table_gears, thrust_lbf
+from ..model_b._soiltable import GearTables
+from ._aircraft import Aircraft
+from ._atmosphere import isa
+from ._cases import CONDITION_RULES, finish, prepare, roll_detail, run_batched
+from ._gear import _cold_start, _gear_step, thrust_lbf
 
 
 @functools.cache
@@ -123,8 +111,8 @@ MAX_SPEED_NODES = 129
 MAX_LAG_STEPS = 64
 
 
-def _speed_sweep(ac, gears, weight, sigma, speeds, u0, *, ground_friction, thrust_fn, slope):
-    """Gear states at ``speeds`` (in the order given), each solve warm-started by
+def _speed_sweep(ac, gears, weight, sigma, speeds, u0, *, ground_friction, thrust_fn, slope, headwind):
+    """Gear states at ground speeds ``speeds`` (in the order given), each solve warm-started by
     linear extrapolation from the two before it."""
 
     def body(carry, v):
@@ -140,6 +128,7 @@ def _speed_sweep(ac, gears, weight, sigma, speeds, u0, *, ground_friction, thrus
             thrust=thrust_fn(v),
             slope=slope,
             u0=u1 + (u1 - u0) * ratio,
+            headwind_kt=headwind,
         )
         # After its first failed solve a roll's answer is settled (``_first_failure``): a NaN
         # warm start makes the later solves of that lane free (no iterations).
@@ -150,18 +139,30 @@ def _speed_sweep(ac, gears, weight, sigma, speeds, u0, *, ground_friction, thrus
     return states
 
 
-def _takeoff_scalar(ac, gears, weight, altitude, v_lof, slope, speed_nodes, lag_steps):
+def _takeoff_scalar(ac, gears, weight, sigma, v_lof_air, headwind, slope, speed_nodes, lag_steps):
+    """Takeoff roll of one case from rest to the lift-off airspeed ``v_lof_air`` [kt TAS], in a
+    ``headwind`` [kt]: the roll ends at the ground speed v_lof_air - headwind (> 0, checked by the
+    caller). ``sigma`` is the density ratio, ``slope`` rise/run."""
     del lag_steps
-    sigma = isa(altitude).density_ratio
+    v_lof = v_lof_air - headwind
     nodes, matrix, points, w = speed_rule(speed_nodes)
     speeds = v_lof * jnp.asarray(nodes)
 
     def thrust_fn(v):
-        return thrust_lbf(ac, v, sigma)
+        return thrust_lbf(ac, v + headwind, sigma)  # the propellers see the airspeed
 
-    u0 = _cold_start(ac, weight, speeds[0], sigma, ac.mu_rolling, thrust_fn(speeds[0]), slope)
+    u0 = _cold_start(ac, weight, speeds[0], sigma, ac.mu_rolling, thrust_fn(speeds[0]), slope, headwind)
     states = _speed_sweep(
-        ac, gears, weight, sigma, speeds, u0, ground_friction=ac.mu_rolling, thrust_fn=thrust_fn, slope=slope
+        ac,
+        gears,
+        weight,
+        sigma,
+        speeds,
+        u0,
+        ground_friction=ac.mu_rolling,
+        thrust_fn=thrust_fn,
+        slope=slope,
+        headwind=headwind,
     )
     a_nodes = states.accel_ft_s2
     a = jnp.asarray(matrix) @ a_nodes
@@ -250,8 +251,10 @@ def _landing_schedule(ac, lag_steps: int, nodes) -> _Stage:
     return jax.tree_util.tree_map(lambda x, y: jnp.concatenate([x, y]), lag, final)
 
 
-def _landing_scalar(ac, gears, weight, altitude, v_td, slope, speed_nodes, lag_steps):
-    sigma = isa(altitude).density_ratio
+def _landing_scalar(ac, gears, weight, sigma, v_td_air, headwind, slope, speed_nodes, lag_steps):
+    """Landing roll of one case from the touchdown airspeed ``v_td_air`` [kt TAS] to rest, in a
+    ``headwind`` [kt] (touchdown ground speed v_td_air - headwind > 0, checked by the caller)."""
+    v_td = v_td_air - headwind
     braking = ac.brake_effectiveness * ac.mu_braking
     t2 = jnp.maximum(ac.brake_delay_s, ac.reverse_delay_s)
     n = lag_steps
@@ -265,9 +268,10 @@ def _landing_scalar(ac, gears, weight, altitude, v_td, slope, speed_nodes, lag_s
             v_kt,
             sigma,
             ground_friction=jnp.where(brakes, braking, ac.mu_rolling),
-            thrust=jnp.where(reverse, thrust_lbf(ac, v_kt, sigma, reverse=True), 0.0),
+            thrust=jnp.where(reverse, thrust_lbf(ac, v_kt + headwind, sigma, reverse=True), 0.0),
             slope=slope,
             u0=u,
+            headwind_kt=headwind,
         )
 
     # Lag phases by RK4 on (V [kt], s [ft]), then the final phase (brakes and reverse) from v_end
@@ -294,7 +298,7 @@ def _landing_scalar(ac, gears, weight, altitude, v_td, slope, speed_nodes, lag_s
 
     inputs = _landing_schedule(ac, lag_steps, nodes)
     zero = jnp.zeros_like(v_td)
-    u0 = _cold_start(ac, weight, v_td, sigma, ac.mu_rolling, zero, slope)
+    u0 = _cold_start(ac, weight, v_td, sigma, ac.mu_rolling, zero, slope, headwind)
     init = _Carry(v_td, zero, zero, zero, zero, zero, u0, u0, v_td, v_td)
     end, (accels, sinks, drags, statuses) = jax.lax.scan(stage, init, inputs)
     v, s = end.v, end.s
@@ -324,65 +328,57 @@ def _landing_scalar(ac, gears, weight, altitude, v_td, slope, speed_nodes, lag_s
     )
 
 
-#: The operating inputs of a ground roll: allowed range and the safe case of an invalid lane. The
-#: speed is the lift-off or touchdown speed.
-_OPERATION_RULES = {
+#: The inputs of a ground roll: allowed range and the safe case of an invalid lane. The speed is the
+#: lift-off or touchdown true airspeed.
+ROLL_RULES = {
     "gross_weight_lb": Rule(POSITIVE, 1e5),
-    "altitude_ft": Rule(ALTITUDE_RANGE, 0.0),
     "speed_kt": Rule(POSITIVE, 80.0),
-    "inflation_psi": Rule(POSITIVE, 60.0),
-    "slope": Rule(Range(-0.2, 0.2), 0.0),
+    **CONDITION_RULES,
 }
+_ROLL_RULE_ITEMS = tuple(ROLL_RULES.items())
+_detail = roll_detail
 
 
-@functools.cache
-def _safe_aircraft():
-    """The bundled C-130E: a valid case substituted for an invalid aircraft under jit."""
-    return jax.tree_util.tree_map(float, load_aircraft("c130e_reference"))
+def roll_conditions(x, ok, speed_kt):
+    """(ok, sigma, headwind [kt], slope rise/run, airspeed [kt]) of one case whose lift-off or touchdown
+    true airspeed is ``speed_kt``: the case is also invalid where the wind leaves no positive ground
+    speed (a tailwind) or blows faster than the aircraft flies (a headwind); such a lane runs the
+    safe no-wind case."""
+    moving = speed_kt - x["headwind_kt"] > 0
+    ok = ok & moving
+    headwind = jnp.where(ok, x["headwind_kt"], 0.0)
+    speed = jnp.where(ok, speed_kt, jnp.where(moving, speed_kt, 80.0))
+    sigma = isa(x["altitude_ft"], x["isa_deviation_c"]).density_ratio
+    return ok, sigma, headwind, x["slope_pct"] / 100.0, speed
 
 
-@functools.partial(jax.jit, static_argnames=("landing", "all_main", "speed_nodes", "lag_steps"))
+def _roll_lane(ac, gears, x, ok, options):
+    landing, speed_nodes, lag_steps = options
+    ok, sigma, headwind, slope, speed = roll_conditions(x, ok, x["speed_kt"])
+    scalar = _landing_scalar if landing else _takeoff_scalar
+    out = scalar(ac, gears, x["gross_weight_lb"], sigma, speed, headwind, slope, speed_nodes, lag_steps)
+    return _masked(out._replace(status=jnp.where(ok, out.status, Status.INVALID_INPUT)))
+
+
 def _ground_roll_batched(
     aircraft: Aircraft, soil, inputs: dict, tables=None, *, landing, all_main, speed_nodes, lag_steps
 ):
-    """All cases of one ground-roll batch, vmapped.
+    """All cases of one ground-roll batch, vmapped and jitted (``run_batched`` with the roll lane).
 
-    ``aircraft`` is an ``Aircraft`` of float arrays and ``inputs`` a dict of the
-    ``_OPERATION_RULES`` names. The surface: ``soil`` None (hard runway), a ``BekkerSoil``
-    (Model A) or, with ``tables`` = (nose, main) ``ForceTable``s with a leading soil axis K,
-    an int32 index per case into them (Model B). Every leaf broadcasts against every other.
+    ``inputs`` is a dict of the ``ROLL_RULES`` names; the conditions left out are the standard
+    day, no wind and a level field.
     """
-    scalar = _landing_scalar if landing else _takeoff_scalar
-    safe_ac = _safe_aircraft()
-
-    def one(ac, soil, inputs):
-        ok = fields_ok(_OPERATION_RULES, **inputs)
-        # An invalid aircraft is swapped for the bundled one so its lane costs no more than any other.
-        ac_ok = aircraft_valid_mask(ac)
-        ok = ok & ac_ok
-        ac = jax.tree_util.tree_map(lambda x, s: jnp.where(ac_ok, x, s), ac, safe_ac)
-        safe = substitute(_OPERATION_RULES, ok, **inputs)
-        if tables is None and soil is None:
-            gears = HardRunway()
-        elif tables is None:
-            gears = _gears(ac, soil, safe["inflation_psi"], all_main)
-        else:
-            nose, main = (jax.tree_util.tree_map(lambda v: v[soil], t) for t in tables)
-            infl = jnp.where(ok, inputs["inflation_psi"], main.inflation_nodes_psi[0])
-            gears = _table_gears(ac, nose, main, infl, all_main)
-        out = scalar(
-            ac,
-            gears,
-            safe["gross_weight_lb"],
-            safe["altitude_ft"],
-            safe["speed_kt"],
-            safe["slope"],
-            speed_nodes,
-            lag_steps,
-        )
-        return _masked(out._replace(status=jnp.where(ok, out.status, Status.INVALID_INPUT)))
-
-    return broadcast_batch(jax.vmap(one), aircraft, soil, inputs)
+    inputs = {**{k: 0.0 for k in CONDITION_RULES if k != "inflation_psi"}, **inputs}
+    return run_batched(
+        aircraft,
+        soil,
+        inputs,
+        tables,
+        lane=_roll_lane,
+        rules=_ROLL_RULE_ITEMS,
+        all_main=all_main,
+        options=(bool(landing), speed_nodes, lag_steps),
+    )
 
 
 def _ground_roll(
@@ -393,50 +389,26 @@ def _ground_roll(
     altitude_ft,
     speed_kt,
     inflation_psi,
-    slope,
+    conditions,
     all_main_tires_drag,
     speed_nodes,
     lag_steps,
     on_error,
 ):
-    raises = raises_eagerly(on_error)
-    if not isinstance(aircraft, Aircraft):
-        raise TypeError(f"aircraft must be an Aircraft (see load_aircraft), got {type(aircraft).__name__}")
-    if soil is not None and not isinstance(soil, (BekkerSoil, ViscoelasticSoil, GearTables)):
-        raise TypeError(
-            "soil must be a BekkerSoil (Model A), a ViscoelasticSoil or GearTables (Model B) or "
-            f"None (hard runway), got {type(soil).__name__}"
-        )
     speed_nodes = check_int_option("speed_nodes", speed_nodes, 3, MAX_SPEED_NODES)
     lag_steps = check_int_option("lag_steps", lag_steps, 1, MAX_LAG_STEPS)
     speed_name = "touchdown_speed_kt" if landing else "liftoff_speed_kt"
-    # The inputs keyed by their rule; errors name them as the caller did (the speed by its operation).
-    names = ("gross_weight_lb", "altitude_ft", speed_name, "inflation_psi", "slope")
-    given = (gross_weight_lb, altitude_ft, speed_kt, inflation_psi, slope)
-    inputs = {rule: as_float(name, x) for rule, name, x in zip(_OPERATION_RULES, names, given)}
-    ac = floats("aircraft", aircraft)
-    eager = raises and is_concrete(ac, inputs)
+    entry = "landing_ground_roll" if landing else "takeoff_ground_roll"
+    given = {
+        "gross_weight_lb": ("gross_weight_lb", gross_weight_lb),
+        "speed_kt": (speed_name, speed_kt),
+        "altitude_ft": ("altitude_ft", altitude_ft),
+        "inflation_psi": ("inflation_psi", inflation_psi),
+        **{k: (k, v) for k, v in conditions.items()},
+    }
+    ac, soil, inputs, tables, eager = prepare(entry, aircraft, soil, given, ROLL_RULES, on_error)
     if eager:
-        check_aircraft(aircraft)
-        for (rule, value), name in zip(inputs.items(), names):
-            check_eager(name, value, _OPERATION_RULES[rule].allowed)
-    tables = None
-    if isinstance(soil, BekkerSoil):
-        soil = floats("soil", soil)
-        if eager and is_concrete(soil):
-            check_bekker_soil(soil, (aircraft.nose_width_in, aircraft.main_width_in))
-    elif soil is not None:
-        if isinstance(soil, ViscoelasticSoil):
-            weights, inflations = inputs["gross_weight_lb"], inputs["inflation_psi"]
-            if not is_concrete(weights, inflations):
-                raise TypeError(
-                    "with a ViscoelasticSoil the weights and inflations must be concrete (they size "
-                    "the force tables); build them with gear_tables() and pass those instead"
-                )
-            # gear_tables checks the soil (always: the tables are built from it, whatever on_error says).
-            soil = gear_tables(aircraft, soil, gross_weight_lb=weights, inflation_psi=inflations)
-        tables = (soil.nose, soil.main)
-        soil = jnp.zeros((), jnp.int32)  # one soil: index 0 of the tables
+        check_wind(inputs["speed_kt"], inputs["headwind_kt"], speed_name)
     out = _ground_roll_batched(
         ac,
         soil,
@@ -447,20 +419,17 @@ def _ground_roll(
         speed_nodes=speed_nodes,
         lag_steps=lag_steps,
     )
-    if eager and is_concrete(out.status):
-        raise_on_status("landing_ground_roll" if landing else "takeoff_ground_roll", out.status, _detail)
-    return out
+    return finish(entry, out, eager)
 
 
-def _detail(code, idx):
-    """What a bad ground-roll case means, for the eager error."""
-    return {
-        Status.OUT_OF_TABLE: "needs Model B soil forces outside its force tables (a tire load above the grid, "
-        "or an overloaded tire at a grid node)",
-        Status.OVERLOAD: "a tire is overloaded on this soil: its load exceeds what it carries before its "
-        "deflection limit",
-        Status.NOT_CONVERGED: "the gear solve did not converge",
-    }.get(code)
+def check_wind(speed_kt, headwind_kt, speed_name):
+    """Eager: a ValueError where the wind leaves the aircraft no positive ground speed at ``speed_kt``."""
+    ground = np.asarray(speed_kt - headwind_kt)
+    if np.any(ground <= 0):
+        raise ValueError(
+            f"headwind_kt = {np.asarray(headwind_kt).max()!r} with {speed_name} = "
+            f"{np.asarray(speed_kt).min()!r}: the ground speed {speed_name} - headwind_kt must be > 0"
+        )
 
 
 def takeoff_ground_roll(
@@ -471,7 +440,9 @@ def takeoff_ground_roll(
     liftoff_speed_kt: BatchInput,
     inflation_psi: BatchInput,
     *,
-    slope: BatchInput = 0.0,
+    isa_deviation_c: BatchInput = 0.0,
+    headwind_kt: BatchInput = 0.0,
+    slope_pct: BatchInput = 0.0,
     all_main_tires_drag=True,
     speed_nodes=SPEED_NODES,
     lag_steps=LAG_STEPS,
@@ -484,9 +455,14 @@ def takeoff_ground_roll(
         soil: ``BekkerSoil`` for Model A soil forces on every tire; ``ViscoelasticSoil``
             for Model B (force tables built for these weights and inflations) or
             ``GearTables`` built beforehand (``gear_tables``); None for a hard runway.
-        gross_weight_lb: [lb]; altitude_ft: pressure altitude, ISA day [ft];
-        liftoff_speed_kt: ground speed at lift-off [kt]; inflation_psi: tire inflation
-            of both gears [psi]; slope: runway slope (rise/run, uphill positive).
+        gross_weight_lb: [lb]; altitude_ft: pressure altitude [ft];
+        liftoff_speed_kt: true airspeed at lift-off [kt]; inflation_psi: tire inflation
+            of both gears [psi].
+        isa_deviation_c: temperature above ISA [deg C] (density at the pressure altitude);
+        headwind_kt: headwind component [kt], negative for a tailwind: the air loads and
+            thrust see the airspeed, the soil the ground speed = airspeed - headwind (pass the
+            component you plan with; certified data factor it 50 % headwind / 150 % tailwind,
+            FAR 25.105(d)); slope_pct: runway slope [%], uphill positive (Eq. 24's W slope).
         all_main_tires_drag: the paper's rule (every main tire makes soil drag); False
             counts only the rut-following tires of the aircraft data.
         speed_nodes: gear solves along the speed axis (Chebyshev-Lobatto nodes of the
@@ -504,7 +480,7 @@ def takeoff_ground_roll(
         altitude_ft,
         liftoff_speed_kt,
         inflation_psi,
-        slope,
+        {"isa_deviation_c": isa_deviation_c, "headwind_kt": headwind_kt, "slope_pct": slope_pct},
         all_main_tires_drag,
         speed_nodes,
         lag_steps,
@@ -520,7 +496,9 @@ def landing_ground_roll(
     touchdown_speed_kt: BatchInput,
     inflation_psi: BatchInput,
     *,
-    slope: BatchInput = 0.0,
+    isa_deviation_c: BatchInput = 0.0,
+    headwind_kt: BatchInput = 0.0,
+    slope_pct: BatchInput = 0.0,
     all_main_tires_drag=True,
     speed_nodes=SPEED_NODES,
     lag_steps=LAG_STEPS,
@@ -541,7 +519,7 @@ def landing_ground_roll(
         altitude_ft,
         touchdown_speed_kt,
         inflation_psi,
-        slope,
+        {"isa_deviation_c": isa_deviation_c, "headwind_kt": headwind_kt, "slope_pct": slope_pct},
         all_main_tires_drag,
         speed_nodes,
         lag_steps,
