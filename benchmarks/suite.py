@@ -359,6 +359,81 @@ def bench_landing(quick: bool) -> dict:
     return _roll(True, quick)
 
 
+# --- field performance ----------------------------------------------------------------------
+
+
+def _field_inputs(n_cases):
+    w, h, _v, p = _roll_cases(n_cases)
+    return {k: jnp.asarray(x) for k, x in zip(("gross_weight_lb", "altitude_ft", "inflation_psi"), (w, h, p))}
+
+
+def bench_takeoff_distance(quick: bool) -> dict:
+    """Takeoff to the 50-ft screen on the paper's sand, timed beside the ground roll of the same cases
+    (the same lift-off speeds): the airborne closed forms should add under 10 %."""
+    from tiresoil_jax.vehicle._fielddist import distance_batched
+    from tiresoil_jax.vehicle._groundroll import LAG_STEPS, SPEED_NODES, _ground_roll_batched
+
+    n_cases = 1024 if quick else 10_000
+    ac, sand = ts.load_aircraft("c130e_reference"), ts.bekker_soil("paper_sand")
+    as_array = lambda t: jax.tree_util.tree_map(lambda x: jnp.asarray(x, dtype=float), t)
+    x = _field_inputs(n_cases)
+    kw = {"landing": False, "all_main": True, "speed_nodes": SPEED_NODES, "lag_steps": LAG_STEPS}
+    out, c_s, r_s, costs = _timed(distance_batched, (as_array(ac), as_array(sand), x), 3, kw)
+    roll_inputs = {**{k: x[k] for k in ("gross_weight_lb", "altitude_ft", "inflation_psi")}}
+    roll_inputs["speed_kt"] = out.liftoff_speed_kt
+    _, rc_s, rr_s, _ = _timed(_ground_roll_batched, (as_array(ac), as_array(sand), roll_inputs), 3, kw)
+    row = _row(
+        "takeoff_distance",
+        n_cases,
+        c_s,
+        r_s,
+        costs,
+        note=f"paper's sand, to 50 ft; {r_s / rr_s:.3f}x the ground roll's run time on the same cases "
+        f"(target <= 1.10; roll {rr_s:.3f} s, compile {rc_s:.1f} s); "
+        f"{int(jnp.sum(out.status == 0))} of {n_cases} OK",
+    )
+    row["cost_vs_ground_roll"] = r_s / rr_s
+    return row
+
+
+def bench_max_takeoff_weight(quick: bool) -> dict:
+    """Field-length-limited weights on the paper's sand: random fields 2,000-12,000 ft, altitudes, inflations."""
+    from tiresoil_jax.vehicle._groundroll import LAG_STEPS, SPEED_NODES
+    from tiresoil_jax.vehicle._maxweight import max_weight_batched
+
+    n_cases = 1024 if quick else 10_000
+    rng = np.random.default_rng(3)
+    ac, sand = ts.load_aircraft("c130e_reference"), ts.bekker_soil("paper_sand")
+    as_array = lambda t: jax.tree_util.tree_map(lambda x: jnp.asarray(x, dtype=float), t)
+    x = _field_inputs(n_cases)
+    del x["gross_weight_lb"]
+    x["field_length_ft"] = jnp.asarray(rng.uniform(2000.0, 12000.0, n_cases))
+    kw = {
+        "landing": False,
+        "basis": "screen",
+        "all_main": True,
+        "speed_nodes": SPEED_NODES,
+        "lag_steps": LAG_STEPS,
+    }
+    out, c_s, r_s, costs = _timed(max_weight_batched, (as_array(ac), as_array(sand), x), 1, kw)
+    evals = np.asarray(out.evaluations)
+    limited = np.bincount(np.asarray(out.limited_by)[np.asarray(out.status) == 0], minlength=4)
+    row = _row(
+        "max_takeoff_weight",
+        n_cases,
+        c_s,
+        r_s,
+        costs,
+        note=f"paper's sand, screen basis; distance evaluations per case mean {evals.mean():.2f}, "
+        f"max {evals.max()} (the vmapped batch pays the max); limited by field/max weight/"
+        f"cannot/tire: {'/'.join(str(int(c)) for c in limited)}; {int(np.sum(np.asarray(out.status) == 0))} of "
+        f"{n_cases} OK; target: 10^4 cases under 10 s after compile",
+    )
+    row["evaluations_mean"] = float(evals.mean())
+    row["evaluations_max"] = int(evals.max())
+    return row
+
+
 # --- calibration ----------------------------------------------------------------------------
 
 
@@ -569,6 +644,8 @@ BENCHMARKS = {
     "tire_equilibrium": bench_tire_equilibrium,
     "takeoff_ground_roll": bench_takeoff,
     "landing_ground_roll": bench_landing,
+    "takeoff_distance": bench_takeoff_distance,
+    "max_takeoff_weight": bench_max_takeoff_weight,
     "calibration_fit": bench_calibration,
     "calibration_fit_model_b": bench_calibration_model_b,
     "model_b_kernels": bench_model_b_kernels,

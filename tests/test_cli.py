@@ -15,7 +15,7 @@ def test_help_lists_subcommands(capsys):
         main(["--help"])
     assert exc.value.code == 0
     text = capsys.readouterr().out
-    for cmd in ("demo", "equilibrium", "soils"):
+    for cmd in ("demo", "equilibrium", "soils", "takeoff", "landing", "field"):
         assert cmd in text
 
 
@@ -103,3 +103,52 @@ assert len(jax.devices("cpu")) == 2
         [sys.executable, "-c", code], check=False, capture_output=True, text=True, timeout=300, env=env
     )
     assert run.returncode == 0, run.stderr[-2000:]
+
+
+def test_takeoff_and_landing_print_one_case_each_with_units(capsys):
+    import tiresoil_jax as ts
+
+    assert main(["takeoff", "--soil", "hard", "--weight-lb", "120000", "--altitude-ft", "2000"]) == 0
+    text = capsys.readouterr().out
+    want = ts.takeoff_distance(ts.load_aircraft("c130e_reference"), None, 120e3, 2000.0, 60.0)
+    assert "distance_ft" in text and "hard runway" in text and f"{float(want.distance_ft):.1f}" in text
+    assert main(["landing", "--soil", "hard", "--weight-lb", "120000", "--headwind-kt", "10"]) == 0
+    text = capsys.readouterr().out
+    assert "10 kt headwind" in text and "touchdown_kt" in text
+
+
+def test_field_writes_both_charts_and_names_bad_soils(tmp_path, capsys):
+    out = tmp_path / "field"
+    args = [
+        "field",
+        "--soils",
+        "hard,paper_sand",
+        "--points",
+        "4",
+        "--altitude-ft",
+        "4000",
+        "--out",
+        str(out),
+    ]
+    assert main(args) == 0
+    need = pd.read_csv(out / "field_length_required.csv")
+    limit = pd.read_csv(out / "max_takeoff_weight.csv")
+    assert len(need) == 8 and len(limit) == 8 and (need.status == 0).all() and (limit.status == 0).all()
+    for soil, g in need.groupby("soil"):
+        assert (g.field_length_required_ft.diff().dropna() > 0).all(), soil  # heavier: longer
+    hard = need[need.soil == "hard runway"].field_length_required_ft.to_numpy()
+    sand = need[need.soil == "paper_sand (Model A)"].field_length_required_ft.to_numpy()
+    assert (sand > hard).all()
+    assert set(limit.limited_by) <= {"field_length", "max_weight", "cannot_take_off", "tire"}
+    assert (out / "field_chart.png").stat().st_size > 20_000
+    capsys.readouterr()
+    assert main(["takeoff", "--soil", "cbr:9"]) == 2
+    assert "cbr:N with N in [2, 6]" in capsys.readouterr().err
+    assert main(["takeoff", "--soil", "peat"]) == 2
+    assert "unknown soil 'peat'" in capsys.readouterr().err
+
+
+def test_soils_lists_both_models(capsys):
+    assert main(["soils"]) == 0
+    text = capsys.readouterr().out
+    assert "paper_sand" in text and "ci80" in text and "cbr:N" in text

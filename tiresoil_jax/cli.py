@@ -125,12 +125,23 @@ def _cmd_demo(args) -> int:
 
 
 def _cmd_soils(args) -> int:
+    from .model_b._layer import VISCOELASTIC_SOILS
+
+    print("Model A (Bekker): --soil NAME")
     print(f"{'name':26s} {'k_c':>10s} {'k_phi':>10s} {'n':>5s} {'rho':>6s}  description")
     print(f"{'':26s} {'lb/in^n+1':>10s} {'lb/in^n+2':>10s} {'':>5s} {'sl/ft3':>6s}")
     for name, s in BEKKER_SOILS.items():
         print(
             f"{name:26s} {s.k_c:10.4g} {s.k_phi:10.4g} {s.n:5.2f} {s.density_slug_ft3:6.2f}  "
             f"{BEKKER_SOIL_DESCRIPTIONS[name]}"
+        )
+    print("\nModel B (viscoelastic layer): --soil NAME, or --soil cbr:N for N in [2, 6] (soil_from_cbr)")
+    print(f"{'name':8s} {'E':>8s} {'G':>8s} {'nu':>5s} {'h':>6s}  description")
+    print(f"{'':8s} {'psi':>8s} {'psi':>8s} {'':>5s} {'in':>6s}")
+    for name, s in VISCOELASTIC_SOILS.items():
+        print(
+            f"{name:8s} {float(s.E_psi):8.0f} {float(s.G_psi):8.0f} {float(s.nu):5.2f} {float(s.thickness_in):6.1f}"
+            f"  the paper's cone-index {name[2:]} soil"
         )
     return 0
 
@@ -376,6 +387,271 @@ def _cmd_sweep(args) -> int:
     return 0
 
 
+# ---- field performance: single cases and the flight-manual charts -----------------------------
+
+_HARD = ("hard", "hard_runway", "none")
+
+
+def _surface(name: str):
+    """(label, soil) of a soil name: a Bekker preset (Model A), a Model B preset (ci80...), cbr:N
+    (Model B at a CBR in [2, 6]) or 'hard' (no soil)."""
+    from .model_b._layer import VISCOELASTIC_SOILS
+    from .model_b._strength import soil_from_cbr
+
+    key = name.strip()
+    if key.lower() in _HARD:
+        return "hard runway", None
+    if key in BEKKER_SOILS:
+        return f"{key} (Model A)", bekker_soil(key)
+    if key in VISCOELASTIC_SOILS:
+        return f"{key} (Model B)", VISCOELASTIC_SOILS[key]
+    low = key.lower().replace("=", ":")
+    if low.startswith("cbr"):
+        text = low[3:].lstrip(":")
+        try:
+            cbr = float(text)
+        except ValueError:
+            cbr = None
+        if cbr is None or not 2.0 <= cbr <= 6.0:
+            raise ValueError(f"soil {name!r}: a CBR soil is written cbr:N with N in [2, 6] (e.g. cbr:3)")
+        return f"CBR {cbr:g} (Model B)", soil_from_cbr(cbr)
+    known = ", ".join([*BEKKER_SOILS, *VISCOELASTIC_SOILS])
+    raise ValueError(f"unknown soil {name!r}; known: hard, cbr:N (N in [2, 6]), {known}")
+
+
+def _aircraft(name: str):
+    from .vehicle._aircraft import load_aircraft
+
+    if name == "c130e_calibrated":
+        from .reproduce._lockheed import calibrated_aircraft
+
+        return calibrated_aircraft()
+    return load_aircraft(name)
+
+
+def _add_condition_options(p: argparse.ArgumentParser, *, weights: bool = True) -> None:
+    p.add_argument(
+        "--aircraft",
+        default="c130e_reference",
+        help="bundled aircraft name, c130e_calibrated (the reference with the stored no-soil "
+        "calibration), or a .toml file (%(default)s)",
+    )
+    p.add_argument(
+        "--soil",
+        default="paper_sand",
+        help="hard, a Bekker soil (tiresoil soils), a Model B soil (ci80 ...) or cbr:N (%(default)s)",
+    )
+    if weights:
+        p.add_argument(
+            "--weight-lb",
+            type=float,
+            nargs="+",
+            default=[130000.0],
+            help="gross weight(s) [lb] (%(default)s)",
+        )
+    p.add_argument("--altitude-ft", type=float, default=0.0, help="pressure altitude [ft] (%(default)s)")
+    p.add_argument("--inflation-psi", type=float, default=60.0, help="tire inflation [psi] (%(default)s)")
+    p.add_argument(
+        "--isa-deviation-c", type=float, default=0.0, help="temperature above ISA [deg C] (%(default)s)"
+    )
+    p.add_argument(
+        "--headwind-kt", type=float, default=0.0, help="headwind component [kt], tailwind < 0 (%(default)s)"
+    )
+    p.add_argument("--slope-pct", type=float, default=0.0, help="runway slope [%%], uphill > 0 (%(default)s)")
+    p.add_argument(
+        "--screen-height-ft", type=float, default=50.0, help="screen (obstacle) height [ft] (%(default)s)"
+    )
+
+
+def _conditions(args) -> dict:
+    return {
+        "isa_deviation_c": args.isa_deviation_c,
+        "headwind_kt": args.headwind_kt,
+        "slope_pct": args.slope_pct,
+        "screen_height_ft": args.screen_height_ft,
+    }
+
+
+def _conditions_text(args) -> str:
+    wind = (
+        f"{args.headwind_kt:g} kt headwind" if args.headwind_kt >= 0 else f"{-args.headwind_kt:g} kt tailwind"
+    )
+    return (
+        f"{args.altitude_ft:g} ft, ISA{args.isa_deviation_c:+g} C, {wind}, slope {args.slope_pct:+g} %, "
+        f"{args.inflation_psi:g} psi, screen {args.screen_height_ft:g} ft"
+    )
+
+
+def _cmd_single(args, landing: bool) -> int:
+    import pandas as pd
+
+    from .vehicle._fielddist import landing_distance, takeoff_distance
+
+    label, soil = _surface(args.soil)
+    ac = _aircraft(args.aircraft)
+    fn = landing_distance if landing else takeoff_distance
+    w = np.asarray(args.weight_lb, float)
+    out = fn(ac, soil, w, args.altitude_ft, args.inflation_psi, on_error="status", **_conditions(args))
+    from ._core.status import status_message
+
+    if landing:
+        cols = {
+            "gross_weight_lb": w,
+            "distance_ft": out.distance_ft,
+            "approach_ft": out.approach_ft,
+            "flare_ft": out.flare_ft,
+            "ground_roll_ft": out.ground_roll_ft,
+            "time_s": out.time_s,
+            "approach_kt": out.approach_speed_kt,
+            "touchdown_kt": out.touchdown_speed_kt,
+        }
+    else:
+        cols = {
+            "gross_weight_lb": w,
+            "distance_ft": out.distance_ft,
+            "ground_roll_ft": out.ground_roll_ft,
+            "rotation_ft": out.rotation_ft,
+            "air_ft": out.air_distance_ft,
+            "time_s": out.time_s,
+            "liftoff_kt": out.liftoff_speed_kt,
+            "climb_gradient_%": 100 * np.asarray(out.climb_gradient),
+            "can_take_off": out.can_take_off,
+            "marginal": out.marginal,
+        }
+    frame = pd.DataFrame({k: np.asarray(v) for k, v in cols.items()})
+    frame["status"] = [str(m) for m in np.atleast_1d(status_message(out.status))]
+    what = "landing from" if landing else "takeoff to"
+    print(
+        f"{ac_label(args.aircraft)} {what} {args.screen_height_ft:g} ft on {label}; {_conditions_text(args)}"
+    )
+    print("(speeds: true airspeed; distances over the ground)")
+    print(frame.to_string(index=False, float_format=lambda x: f"{x:10.1f}"))
+    return 0 if bool(np.all(np.asarray(out.status) == 0)) else 1
+
+
+def ac_label(name: str) -> str:
+    return pathlib.Path(name).stem
+
+
+def _cmd_takeoff(args) -> int:
+    return _cmd_single(args, landing=False)
+
+
+def _cmd_landing(args) -> int:
+    return _cmd_single(args, landing=True)
+
+
+def _cmd_field(args) -> int:
+    """The two flight-manual charts: field length required vs weight, and max takeoff weight vs field."""
+    import pandas as pd
+
+    from .plots import subplots
+    from .vehicle._fielddist import takeoff_distance
+    from .vehicle._maxweight import LimitedBy, max_takeoff_weight
+
+    ac = _aircraft(args.aircraft)
+    surfaces = [_surface(s) for s in args.soils.split(",") if s.strip()]
+    out = pathlib.Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    w_lo, w_hi = float(ac.min_operating_weight_lb), float(ac.max_takeoff_weight_lb)
+    weights = np.linspace(w_lo, w_hi, args.points)
+    fields = np.linspace(args.min_field_ft, args.max_field_ft, args.points)
+    cond = _conditions(args)
+    need, limit = [], []
+    for label, soil in surfaces:
+        print(f"  {label} ...", file=sys.stderr, flush=True)
+        d = takeoff_distance(
+            ac, soil, weights, args.altitude_ft, args.inflation_psi, on_error="status", **cond
+        )
+        need.append(
+            pd.DataFrame(
+                {
+                    "soil": label,
+                    "gross_weight_lb": weights,
+                    "field_length_required_ft": np.asarray(d.distance_ft),
+                    "ground_roll_ft": np.asarray(d.ground_roll_ft),
+                    "can_take_off": np.asarray(d.can_take_off),
+                    "status": np.asarray(d.status),
+                }
+            )
+        )
+        m = max_takeoff_weight(
+            ac,
+            soil,
+            field_length_ft=fields,
+            altitude_ft=args.altitude_ft,
+            inflation_psi=args.inflation_psi,
+            on_error="status",
+            **cond,
+        )
+        names = {int(c): c.name.lower() for c in LimitedBy}
+        limit.append(
+            pd.DataFrame(
+                {
+                    "soil": label,
+                    "field_length_ft": fields,
+                    "max_takeoff_weight_lb": np.asarray(m.gross_weight_lb),
+                    "fits": np.asarray(m.fits),
+                    "limited_by": [names.get(int(c), "failed") for c in np.asarray(m.limited_by)],
+                    "status": np.asarray(m.status),
+                }
+            )
+        )
+    need, limit = pd.concat(need, ignore_index=True), pd.concat(limit, ignore_index=True)
+    title = f"{ac_label(args.aircraft)} takeoff, {_conditions_text(args)}"
+    need.to_csv(out / "field_length_required.csv", index=False)
+    limit.to_csv(out / "max_takeoff_weight.csv", index=False)
+
+    fig, (ax1, ax2) = subplots(1, 2, figsize=(13, 5.5))
+    for i, (label, _soil) in enumerate(surfaces):
+        a = need[need.soil == label]
+        ok = a.can_take_off & (a.status == 0)
+        ax1.plot(a.gross_weight_lb[ok] / 1000, a.field_length_required_ft[ok], color=f"C{i}", label=label)
+        stuck = a[~a.can_take_off & (a.status == 0)]
+        if len(stuck):
+            ax1.plot(stuck.gross_weight_lb / 1000, np.full(len(stuck), ax1.get_ylim()[1]), "x", color=f"C{i}")
+        b = limit[limit.soil == label]
+        fit = b.fits & (b.status == 0)
+        ax2.plot(b.field_length_ft[fit], b.max_takeoff_weight_lb[fit] / 1000, color=f"C{i}", label=label)
+    ax1.set_xlabel("gross weight [1000 lb]")
+    ax1.set_ylabel(f"field length required to {args.screen_height_ft:g} ft [ft]")
+    ax1.set_title("field length required (x: cannot take off)", fontsize=10)
+    ax2.set_xlabel("available field length [ft]")
+    ax2.set_ylabel("maximum takeoff weight [1000 lb]")
+    ax2.set_title(
+        f"field-length-limited weight (aircraft range {w_lo / 1000:g}-{w_hi / 1000:g}k lb)", fontsize=10
+    )
+    for ax in (ax1, ax2):
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8)
+    fig.suptitle(title, fontsize=10)
+    fig.tight_layout()
+    png = out / "field_chart.png"
+    fig.savefig(png, dpi=120)
+
+    print(title)
+    print("field length required [ft] (inf: cannot take off)")
+    wide = need.pivot(index="gross_weight_lb", columns="soil", values="field_length_required_ft")
+    print(
+        wide[[s for s, _ in surfaces]]
+        .iloc[:: max(1, len(wide) // 8)]
+        .to_string(float_format=lambda x: f"{x:9.0f}")
+    )
+    print("\nmaximum takeoff weight [lb] (0: nothing fits)")
+    wide = limit.pivot(index="field_length_ft", columns="soil", values="max_takeoff_weight_lb")
+    print(
+        wide[[s for s, _ in surfaces]]
+        .iloc[:: max(1, len(wide) // 8)]
+        .to_string(float_format=lambda x: f"{x:9.0f}")
+    )
+    for name in ("field_length_required.csv", "max_takeoff_weight.csv", "field_chart.png"):
+        print(f"wrote {out / name}")
+    bad = int((need.status != 0).sum() + (limit.status != 0).sum())
+    if bad:
+        print(f"WARNING: {bad} case(s) did not end OK (see the status columns)", file=sys.stderr)
+    return 0 if bad == 0 else 1
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="tiresoil",
@@ -489,7 +765,40 @@ def build_parser() -> argparse.ArgumentParser:
     )
     sw.set_defaults(func=_cmd_sweep)
 
-    soils = sub.add_parser("soils", help="list the named Bekker soils")
+    for op in ("takeoff", "landing"):
+        one = sub.add_parser(
+            op,
+            help=f"{op} distance to/from the screen height for one or a few weights (printed)",
+            description=f"The {op} distance (screen height, ground roll, airborne parts) on a soil or "
+            "a hard runway, at the day's conditions. Speeds follow from the stall speed (the aircraft's "
+            "CL_max and speed ratios).",
+        )
+        _add_condition_options(one)
+        one.set_defaults(func=_cmd_takeoff if op == "takeoff" else _cmd_landing)
+
+    field = sub.add_parser(
+        "field",
+        help="flight-manual charts: field length required vs weight, max takeoff weight vs field (CSV + PNG)",
+        description="For one aircraft and day: the takeoff field length required (to the screen "
+        "height) vs gross weight, one curve per soil, and the field-length-limited maximum takeoff "
+        "weight vs the available field length.",
+    )
+    _add_condition_options(field, weights=False)
+    field.set_defaults(soil=None)
+    field.add_argument(
+        "--soils",
+        default="hard,paper_sand,cbr:3,cbr:5",
+        help="comma-separated soils, as --soil of 'tiresoil takeoff' (%(default)s)",
+    )
+    field.add_argument(
+        "--points", type=int, default=15, help="weights and field lengths per curve (%(default)s)"
+    )
+    field.add_argument("--min-field-ft", type=float, default=1500.0, help="shortest field [ft] (%(default)s)")
+    field.add_argument("--max-field-ft", type=float, default=9000.0, help="longest field [ft] (%(default)s)")
+    field.add_argument("--out", default="out/field", help="output folder (%(default)s)")
+    field.set_defaults(func=_cmd_field)
+
+    soils = sub.add_parser("soils", help="list the named soils (Model A Bekker and Model B)")
     soils.set_defaults(func=_cmd_soils)
     return parser
 

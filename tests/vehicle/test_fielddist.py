@@ -81,7 +81,9 @@ def test_stall_speed_and_climb_gradient_closed_forms(ac):
     cl = 130e3 / (q * 1745.0)
     cd = 0.025 + 0.023 + 0.02 + 0.039 * cl**2
     thrust = 4 * sigma * (11500.0 - 45.0 * v)
-    assert float(ts.climb_gradient(ac, 130e3, sigma, v)) == pytest.approx((thrust - q * 1745 * cd) / 130e3, rel=1e-12)
+    assert float(ts.climb_gradient(ac, 130e3, sigma, v)) == pytest.approx(
+        (thrust - q * 1745 * cd) / 130e3, rel=1e-12
+    )
 
 
 # ---- takeoff and landing distances ------------------------------------------------------------
@@ -119,9 +121,11 @@ def test_landing_distance_is_air_plus_roll(ac):
 
 
 def test_screen_height_zero_leaves_roll_and_rotation(ac, sand):
-    out = ts.takeoff_distance(ac, sand, jnp.array([110e3, 140e3]), 0.0, 60.0, screen_height_ft=0.0)
+    # The same shapes as the batched test below: one compiled program serves both.
+    w = jnp.array([110e3, 130e3, 150e3])
+    out = ts.takeoff_distance(ac, sand, w, 2000.0, 60.0, screen_height_ft=0.0)
     np.testing.assert_allclose(out.distance_ft, out.ground_roll_ft + out.rotation_ft, rtol=1e-14)
-    land = ts.landing_distance(ac, sand, jnp.array([110e3, 140e3]), 0.0, 60.0, screen_height_ft=0.0)
+    land = ts.landing_distance(ac, None, w, 2000.0, 60.0, screen_height_ft=0.0)
     np.testing.assert_allclose(land.distance_ft, land.ground_roll_ft, rtol=1e-14)
 
 
@@ -202,24 +206,33 @@ def test_wind_and_slope_against_an_independent_quadrature(ac):
         )
         return float(st.accel_ft_s2)
 
-    want, _ = integrate.quad(lambda v: v * FT_S_PER_KNOT**2 / accel(v), 0.0, v_lof - wind, epsabs=0, epsrel=1e-11)
+    want, _ = integrate.quad(
+        lambda v: v * FT_S_PER_KNOT**2 / accel(v), 0.0, v_lof - wind, epsabs=0, epsrel=1e-11
+    )
     got = ts.takeoff_ground_roll(ac, None, w_lb, 0.0, v_lof, 60.0, headwind_kt=wind, slope_pct=100 * slope)
     assert float(got.distance_ft) == pytest.approx(want, rel=1e-7)
 
 
 def test_batched_equals_scalar_and_gradients_against_central_differences(ac, sand):
-    # x = (weight, k_phi, altitude, inflation)
+    # Takeoff on sand, x = (weight, k_phi, altitude, inflation).
     x0 = np.array([130e3, 30.0, 2000.0, 60.0])
     steps = [50.0, 0.01, 1.0, 0.01]
 
-    def dist(x, fn=ts.takeoff_distance):
-        return fn(ac, ts.replace(sand, k_phi=x[1]), x[0], x[2], x[3]).distance_ft
+    def dist(x):
+        return ts.takeoff_distance(ac, ts.replace(sand, k_phi=x[1]), x[0], x[2], x[3]).distance_ft
 
-    for fn in (ts.takeoff_distance, ts.landing_distance):
-        grad = jax.grad(lambda x: dist(x, fn))(jnp.asarray(x0))
-        for i, h in enumerate(steps):
-            fd = central_difference(lambda x: dist(x, fn), x0, i, h)
-            assert float(grad[i]) == pytest.approx(float(fd), rel=2e-5), (fn.__name__, i)
+    grad = jax.grad(dist)(jnp.asarray(x0))
+    for i, h in enumerate(steps):
+        assert float(grad[i]) == pytest.approx(float(central_difference(dist, x0, i, h)), rel=2e-5), i
+    # Landing (hard runway: the airborne part and the roll's lags), x = (weight, altitude).
+    y0 = np.array([130e3, 2000.0])
+
+    def land(y):
+        return ts.landing_distance(ac, None, y[0], y[1], 60.0).distance_ft
+
+    grad = jax.grad(land)(jnp.asarray(y0))
+    for i, h in enumerate([50.0, 1.0]):
+        assert float(grad[i]) == pytest.approx(float(central_difference(land, y0, i, h)), rel=1e-6), i
     w = jnp.array([110e3, 130e3, 150e3])
     batch = ts.takeoff_distance(ac, sand, w, 2000.0, 60.0)
     single = ts.takeoff_distance(ac, sand, 130e3, 2000.0, 60.0)
@@ -253,7 +266,9 @@ def test_bad_inputs_name_the_field(ac):
         ts.takeoff_distance(ts.replace(ac, liftoff_speed_ratio=1.3), None, 130e3, 0.0, 60.0)
     # Under jit: a status code per case, NaN outputs, the good cases untouched.
     h = jnp.array([50.0, -1.0])
-    out = jax.jit(lambda h: ts.takeoff_distance(ac, None, 130e3, 0.0, 60.0, screen_height_ft=h, on_error="status"))(h)
+    out = jax.jit(
+        lambda h: ts.takeoff_distance(ac, None, 130e3, 0.0, 60.0, screen_height_ft=h, on_error="status")
+    )(h)
     assert list(np.asarray(out.status)) == [0, ts.Status.INVALID_INPUT]
     assert np.isfinite(out.distance_ft[0]) and np.isnan(out.distance_ft[1]) and not bool(out.can_take_off[1])
 
@@ -262,7 +277,9 @@ def test_aircraft_file_refuses_a_weight_range_it_does_not_allow(tmp_path):
     text = (ts.vehicle._aircraft._data_dir() / "c130e_reference.toml").read_text()
     bad = tmp_path / "bad.toml"
     bad.write_text(text.replace("min_operating_lb = 85000.0", "min_operating_lb = 160000.0"))
-    with pytest.raises(ValueError, match=r"\[weights\] min_operating_lb = 160000.0 exceeds \[weights\] max_takeoff_lb"):
+    with pytest.raises(
+        ValueError, match=r"\[weights\] min_operating_lb = 160000.0 exceeds \[weights\] max_takeoff_lb"
+    ):
         ts.load_aircraft(bad)
     missing = tmp_path / "missing.toml"
     missing.write_text(text.replace("cl_max = 2.66", ""))

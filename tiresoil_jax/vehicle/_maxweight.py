@@ -141,7 +141,8 @@ def _searching(b: _Bracket):
 
 
 def _converged(b: _Bracket):
-    field_root = (b.kind_hi == _TOO_LONG) & (jnp.minimum(-b.r_lo, b.r_hi) <= RESIDUAL_TOL)
+    # The answer is the end that fits: converged once it is within RESIDUAL_TOL of the field length.
+    field_root = (b.kind_hi == _TOO_LONG) & (-b.r_lo <= RESIDUAL_TOL)
     narrow = (b.u_hi - b.u_lo) <= BOUNDARY_TOL
     return field_root | narrow
 
@@ -220,10 +221,9 @@ def _max_weight_lane(ac, gears, x, ok, options):
     searching = _searching(b)
     k_max, k_min, s_min, d_max, d_min = b.k_max, b.k_min, b.s_min, b.d_max, b.d_min
     field_limited = searching & (b.kind_hi == _TOO_LONG)
-    # The converged end nearer the root (either is within RESIDUAL_TOL of it).
-    take_hi = field_limited & (b.r_hi < -b.r_lo)
-    u_star = jnp.where(take_hi, b.u_hi, b.u_lo)
-    d_star = jnp.where(take_hi, jnp.exp(b.r_hi) * field_s, b.d_lo)
+    # The end that fits: its distance is at most the field length (and within RESIDUAL_TOL of it, or of
+    # a weight bracket narrowed to BOUNDARY_TOL).
+    u_star, d_star = b.u_lo, b.d_lo
 
     # IFT: r(W, p) = log(d(W, p) / L) = 0 at W*; evaluated (under differentiation only) at W* for
     # field-limited cases and at the heaviest fitting weight otherwise, where d is finite.
