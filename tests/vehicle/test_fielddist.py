@@ -12,17 +12,6 @@ import tiresoil_jax as ts
 from tests.helpers import assert_case_matches_batch, central_difference
 from tiresoil_jax._core.units import FT_S_PER_KNOT, G_FT_S2
 
-
-@pytest.fixture(scope="module")
-def ac():
-    return ts.load_aircraft("c130e_reference")
-
-
-@pytest.fixture(scope="module")
-def sand():
-    return ts.bekker_soil("paper_sand")
-
-
 # ---- the airborne closed forms, derived by hand ---------------------------------------------
 
 

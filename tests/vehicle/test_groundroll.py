@@ -12,16 +12,6 @@ from tiresoil_jax._core.units import FT_S_PER_KNOT, G_FT_S2
 WEIGHTS = jnp.array([105e3, 120e3, 135e3])
 
 
-@pytest.fixture(scope="module")
-def ac():
-    return ts.load_aircraft("c130e_reference")
-
-
-@pytest.fixture(scope="module")
-def sand():
-    return ts.bekker_soil("paper_sand")
-
-
 def test_hard_runway_takeoff_closed_form(ac):
     # Constant thrust, no aerodynamics, no friction: a = g T / W, s = V^2 / (2 a), t = V / a.
     bare = ts.replace(ac, thrust_per_kt_lbf=0.0, cl_ground=0.0, cd_ground=0.0, mu_rolling=0.0, cm_ground=0.0)

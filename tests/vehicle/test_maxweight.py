@@ -9,17 +9,6 @@ import tiresoil_jax as ts
 from tests.helpers import central_difference
 from tiresoil_jax import LimitedBy
 
-
-@pytest.fixture(scope="module")
-def ac():
-    return ts.load_aircraft("c130e_reference")
-
-
-@pytest.fixture(scope="module")
-def sand():
-    return ts.bekker_soil("paper_sand")
-
-
 FIELDS = jnp.array([2500.0, 3500.0, 5000.0, 7000.0])
 LANDING_FIELDS = jnp.array([2200.0, 2500.0, 2800.0, 3100.0])
 

@@ -60,6 +60,16 @@ CONDITION_RULES = {
 Surface = BekkerSoil | ViscoelasticSoil | GearTables | None
 
 
+def day(screen_height_ft, isa_deviation_c, headwind_kt, slope_pct) -> dict:
+    """The screen height and the day's conditions of a field answer, keyed by their rules."""
+    return {
+        "screen_height_ft": screen_height_ft,
+        "isa_deviation_c": isa_deviation_c,
+        "headwind_kt": headwind_kt,
+        "slope_pct": slope_pct,
+    }
+
+
 @functools.cache
 def _safe_aircraft():
     """The bundled C-130E: a valid case substituted for an invalid aircraft under jit."""

@@ -33,7 +33,7 @@ from .._core.units import FT_S_PER_KNOT, G_FT_S2
 from .._core.validate import POSITIVE, Range, Rule, check_int_option
 from ._aircraft import Aircraft
 from ._atmosphere import SEA_LEVEL_DENSITY_SLUG_FT3, isa
-from ._cases import CONDITION_RULES, Surface, finish, prepare, run_batched
+from ._cases import CONDITION_RULES, Surface, day, finish, prepare, run_batched
 from ._gear import thrust_lbf
 from ._groundroll import (
     LAG_STEPS,
@@ -365,12 +365,7 @@ def takeoff_distance(
     (``roll_limit_speed_kt`` says where it stalls) or the climb gradient is not positive.
     Differentiable with respect to every float input.
     """
-    conditions = {
-        "screen_height_ft": screen_height_ft,
-        "isa_deviation_c": isa_deviation_c,
-        "headwind_kt": headwind_kt,
-        "slope_pct": slope_pct,
-    }
+    conditions = day(screen_height_ft, isa_deviation_c, headwind_kt, slope_pct)
     options = (all_main_tires_drag, speed_nodes, lag_steps, on_error)
     return _distance(False, aircraft, soil, gross_weight_lb, altitude_ft, inflation_psi, conditions, options)
 
@@ -400,11 +395,6 @@ def landing_distance(
     ``cl_max_landing``. The bundled C-130E uses the military 1.2 / 1.15 / 1.1, n_f = 1.2 and a
     3 degree glide. Arguments as for ``takeoff_distance``; the output is a ``LandingDistance``.
     """
-    conditions = {
-        "screen_height_ft": screen_height_ft,
-        "isa_deviation_c": isa_deviation_c,
-        "headwind_kt": headwind_kt,
-        "slope_pct": slope_pct,
-    }
+    conditions = day(screen_height_ft, isa_deviation_c, headwind_kt, slope_pct)
     options = (all_main_tires_drag, speed_nodes, lag_steps, on_error)
     return _distance(True, aircraft, soil, gross_weight_lb, altitude_ft, inflation_psi, conditions, options)

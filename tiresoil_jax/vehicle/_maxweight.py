@@ -38,7 +38,7 @@ from .._core.shapes import BatchInput
 from .._core.status import Status
 from .._core.validate import Range, Rule, check_int_option, is_concrete
 from ._aircraft import Aircraft
-from ._cases import CONDITION_RULES, Surface, finish, prepare, run_batched
+from ._cases import CONDITION_RULES, Surface, day, finish, prepare, run_batched
 from ._fielddist import SCREEN_HEIGHT_RANGE, _landing_lane, _takeoff_lane
 from ._groundroll import LAG_STEPS, MAX_LAG_STEPS, MAX_SPEED_NODES, SPEED_NODES
 
@@ -374,12 +374,7 @@ def max_takeoff_weight(
     other float inputs come from the implicit function theorem (see the module notes).
     """
     options = (basis, all_main_tires_drag, speed_nodes, lag_steps, on_error)
-    conditions = {
-        "screen_height_ft": screen_height_ft,
-        "isa_deviation_c": isa_deviation_c,
-        "headwind_kt": headwind_kt,
-        "slope_pct": slope_pct,
-    }
+    conditions = day(screen_height_ft, isa_deviation_c, headwind_kt, slope_pct)
     return _max_weight(
         False, aircraft, soil, field_length_ft, altitude_ft, inflation_psi, conditions, options
     )
@@ -410,10 +405,5 @@ def max_landing_weight(
     ``max_takeoff_weight`` (``CANNOT_TAKE_OFF`` does not occur: a landing always stops).
     """
     options = (basis, all_main_tires_drag, speed_nodes, lag_steps, on_error)
-    conditions = {
-        "screen_height_ft": screen_height_ft,
-        "isa_deviation_c": isa_deviation_c,
-        "headwind_kt": headwind_kt,
-        "slope_pct": slope_pct,
-    }
+    conditions = day(screen_height_ft, isa_deviation_c, headwind_kt, slope_pct)
     return _max_weight(True, aircraft, soil, field_length_ft, altitude_ft, inflation_psi, conditions, options)
