@@ -171,3 +171,27 @@ def test_bad_inputs_name_the_field(ac):
     )
     assert list(np.asarray(out.status)) == [0, ts.Status.INVALID_INPUT]
     assert np.isnan(out.gross_weight_lb[1]) and not bool(out.fits[1])
+
+
+def test_float32_max_weight_converges_within_its_tolerances(ac):
+    # float32 cannot resolve the float64 tolerances (1e-9 in log d): the search uses a few ulps instead.
+    import os
+    import subprocess
+    import sys
+
+    code = (
+        "import tiresoil_jax as ts\n"
+        "ac = ts.load_aircraft('c130e_reference')\n"
+        "m = ts.max_takeoff_weight(ac, None, field_length_ft=[3500.0, 5000.0], altitude_ft=4000.0, inflation_psi=60.0)\n"
+        "print(m.gross_weight_lb.dtype, *[float(w) for w in m.gross_weight_lb], *[int(s) for s in m.status])\n"
+    )
+    env = dict(os.environ, TIRESOIL_JAX_ENABLE_X64="0")
+    out = subprocess.run(
+        [sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True
+    ).stdout
+    dtype, w1, w2, s1, s2 = out.split()
+    ref = ts.max_takeoff_weight(
+        ac, None, field_length_ft=jnp.array([3500.0, 5000.0]), altitude_ft=4000.0, inflation_psi=60.0
+    )
+    assert dtype == "float32" and s1 == s2 == "0"
+    np.testing.assert_allclose([float(w1), float(w2)], np.asarray(ref.gross_weight_lb), rtol=5e-6)

@@ -73,9 +73,10 @@ _RULE_ITEMS = tuple(MAX_WEIGHT_RULES.items())
 #: tolerance (measured: see benchmarks/README.md).
 FIXED_STEPS = 5
 MAX_EXTRA_STEPS = 60
-#: |log(d / L)| at which a field-limited weight is converged (distance equal to the field to 1e-9)
+#: |log(d / L)| at which a field-limited weight is converged (distance equal to the field to 1e-9;
+#: float32: 64 ulps, 8e-6)
 RESIDUAL_TOL = 1e-9
-#: relative bracket width at which a boundary (tire, lift-off) is located
+#: bracket width in log W at which a boundary (tire, lift-off) is located (float32: 128 ulps, 1.5e-5)
 BOUNDARY_TOL = 1e-7
 
 
@@ -140,10 +141,19 @@ def _searching(b: _Bracket):
     return (b.k_max != _FITS) & (b.k_min == _FITS)
 
 
+def _tolerances(dtype):
+    """(residual, log-weight bracket) tolerances: RESIDUAL_TOL and BOUNDARY_TOL where the dtype
+    resolves them (float64), else a few ulps of the distance and of log W (about 12: W ~ 1e5)."""
+    eps = float(jnp.finfo(dtype).eps)
+    return max(RESIDUAL_TOL, 64.0 * eps), max(BOUNDARY_TOL, 128.0 * eps)
+
+
 def _converged(b: _Bracket):
-    # The answer is the end that fits: converged once it is within RESIDUAL_TOL of the field length.
-    field_root = (b.kind_hi == _TOO_LONG) & (-b.r_lo <= RESIDUAL_TOL)
-    narrow = (b.u_hi - b.u_lo) <= BOUNDARY_TOL
+    # The answer is the end that fits: converged once it is within the residual tolerance of the
+    # field length, or the weight bracket is narrower than the boundary tolerance.
+    residual_tol, boundary_tol = _tolerances(b.u_lo.dtype)
+    field_root = (b.kind_hi == _TOO_LONG) & (-b.r_lo <= residual_tol)
+    narrow = (b.u_hi - b.u_lo) <= boundary_tol
     return field_root | narrow
 
 
