@@ -518,3 +518,37 @@ def test_sweep_reads_its_force_tables_from_the_cache_the_second_time(tmp_path, m
     assert stream.text.count("takeoff, Model B (CBR) soils: 6 cases in 1 chunk(s)") == 2
     assert (first["status"] == 0).all()
     pd.testing.assert_frame_equal(first, second, check_exact=True)
+
+
+def test_aircraft_speed_rule_adds_the_distances_to_the_screen_height(tmp_path):
+    cfg = {
+        **SMALL,
+        "soil": {"bekker": ["paper_sand"]},
+        "speed": {"rule": "aircraft", "screen_height_ft": 35.0},
+    }
+    ts.sweep(cfg, tmp_path / "s")
+    frame = ts.read_sweep(tmp_path / "s")
+    assert {"screen_distance_ft", "air_distance_ft", "screen_time_s"} <= set(frame.columns)
+    ac, sand = ts.load_aircraft("c130e_reference"), ts.bekker_soil("paper_sand")
+    for op, fn in (("takeoff", ts.takeoff_distance), ("landing", ts.landing_distance)):
+        rows = frame[frame.operation == op]
+        want = fn(
+            ac,
+            sand,
+            rows.gross_weight_lb.to_numpy(),
+            rows.altitude_ft.to_numpy(),
+            70.0,
+            screen_height_ft=35.0,
+        )
+        np.testing.assert_allclose(rows.screen_distance_ft, want.distance_ft, rtol=1e-12)
+        np.testing.assert_allclose(rows.distance_ft, want.ground_roll_ft, rtol=1e-12)
+        np.testing.assert_allclose(rows.air_distance_ft, want.air_distance_ft, rtol=1e-12)
+        # The row's speed is the one the distance flew: V_LOF / V_TD from the aircraft's stall speed.
+        speed = want.liftoff_speed_kt if op == "takeoff" else want.touchdown_speed_kt
+        np.testing.assert_allclose(rows.speed_kt, speed, rtol=1e-12)
+    manifest = json.loads((tmp_path / "s" / "manifest.json").read_text())
+    assert "screen_distance_ft" in manifest["columns"]
+    with pytest.raises(ts.SweepConfigError, match=r"speed\.takeoff_kt_eas"):
+        ts.load_config({"speed": {"rule": "aircraft", "takeoff_kt_eas": 100.0}})
+    with pytest.raises(ts.SweepConfigError, match=r"speed\.screen_height_ft"):
+        ts.load_config({"speed": {"rule": "aircraft", "screen_height_ft": 500.0}})

@@ -33,13 +33,15 @@ import numpy as np
 import pandas as pd
 
 from .._core.sharding import case_mesh, gather, replicate, split
+from .._core.units import FT_S_PER_KNOT
 from .._version import __version__
 from ..model_a._params import BekkerSoil
 from ..model_a._presets import BEKKER_SOILS, bekker_soil
 from ..model_b._soiltable import SPEED_RATIO_NODES, gear_grid
 from ..model_b._strength import soil_from_cbr
 from ..vehicle._aircraft import bundled_aircraft_names, load_aircraft
-from ..vehicle._atmosphere import ground_speed_kt
+from ..vehicle._atmosphere import SEA_LEVEL_DENSITY_SLUG_FT3, ground_speed_kt
+from ..vehicle._fielddist import distance_batched
 from ..vehicle._groundroll import LAG_STEPS, SPEED_NODES, _ground_roll_batched
 from ._tablecache import cached_gear_tables
 
@@ -80,6 +82,7 @@ _SPEED_KEYS = {
     "landing_kt_eas",
     "landing_weight_lb",
     "speed_kt_eas",
+    "screen_height_ft",
 }
 _SOIL_KEYS = {"cbr", "bekker"}
 _RUN_KEYS = {"chunk_size", "max_cases"}
@@ -94,6 +97,8 @@ OUTPUT_COLUMNS = [
     "marginal",
     "status",
 ]
+#: The extra columns of a sweep with speed.rule = "aircraft": the distances to the screen height.
+SCREEN_COLUMNS = ["screen_distance_ft", "air_distance_ft", "screen_time_s"]
 #: A sweep with more cases is refused unless its config raises ``run.max_cases`` (a guard against a
 #: mistyped range: the case table is built chunk by chunk, but the returned frame has a row per case;
 #: ``sweep(..., collect=False)`` keeps none and the CLI streams sweeps above ``COLLECT_LIMIT``).
@@ -169,7 +174,10 @@ _KEY_DOCS = {
     "speed": (
         'lift-off / touchdown speed. rule = "constant_cl": V = V_ref sqrt(W / W_ref) in equivalent\n'
         "# airspeed [kt EAS] from a reference speed and weight per operation, in [1, 400] kt.\n"
-        "# Or instead: speed_kt_eas = [...] (a table of speeds, crossed with every other axis)."
+        "# Or instead: speed_kt_eas = [...] (a table of speeds, crossed with every other axis).\n"
+        '# Or rule = "aircraft" [, screen_height_ft = 50]: the aircraft\'s own V_LOF / V_TD (multiples of\n'
+        "# its stall speed) and the distances to the screen height as extra columns\n"
+        "# (screen_distance_ft, air_distance_ft, screen_time_s)."
     ),
     "soil": (
         "soils. cbr: California Bearing Ratios, in [2, 6] (Model B, viscoelastic layer from CBR);\n"
@@ -259,6 +267,8 @@ def _merged_with_defaults(raw: dict) -> dict:
             _check_keys(f"{k}.", raw[k], {"speed": _SPEED_KEYS, "soil": _SOIL_KEYS, "run": _RUN_KEYS}[k])
     if "soil" in raw:  # a given soil table replaces the default soils entirely
         cfg["soil"] = {"cbr": [], "bekker": []}
+    if isinstance(raw.get("speed"), dict) and raw["speed"].get("rule") == "aircraft":
+        cfg["speed"] = {}  # the aircraft's own speeds: none of the default rule's reference speeds apply
     for k, v in raw.items():
         if isinstance(v, dict) and k in ("speed", "soil", "run"):
             cfg[k].update(v)
@@ -305,7 +315,16 @@ def _checked_soils(soil: dict) -> dict:
 
 
 def _checked_speed_rule(sp: dict) -> dict:
-    """A table of equivalent airspeeds, or the constant-CL rule's reference speeds and weights."""
+    """A table of equivalent airspeeds, the constant-CL rule's reference speeds and weights, or the
+    aircraft's own speeds (multiples of its stall speed) with the screen height."""
+    if sp.get("rule") == "aircraft":
+        extra = set(sp) - {"rule", "screen_height_ft"}
+        if extra:
+            _fail(f"speed.{min(extra)}", 'not a key of rule = "aircraft" (its keys: screen_height_ft)')
+        h = sp.get("screen_height_ft", 50.0)
+        if isinstance(h, bool) or not isinstance(h, (int, float)) or not (math.isfinite(h) and 0.0 <= h <= 200.0):
+            _fail("speed.screen_height_ft", f"must be a finite number in [0, 200], got {h!r}")
+        return {"rule": "aircraft", "screen_height_ft": float(h)}
     if "speed_kt_eas" in sp:
         sp["rule"] = "table"
         sp["speed_kt_eas"] = [float(v) for v in _values("speed.speed_kt_eas", sp["speed_kt_eas"], 1.0, 400.0)]
@@ -313,7 +332,7 @@ def _checked_speed_rule(sp: dict) -> dict:
     if sp.get("rule") != "constant_cl":
         _fail(
             "speed.rule",
-            f"unknown rule {sp.get('rule')!r}; allowed: 'constant_cl' (or give speed.speed_kt_eas)",
+            f"unknown rule {sp.get('rule')!r}; allowed: 'constant_cl', 'aircraft' (or give speed.speed_kt_eas)",
         )
     for k, (lo, hi) in (
         ("takeoff_kt_eas", (1.0, 400.0)),
@@ -405,12 +424,34 @@ def case_rows(cfg: dict, start: int = 0, stop: int | None = None) -> pd.DataFram
         v_ref = np.where(take, sp["takeoff_kt_eas"], sp["landing_kt_eas"])
         w_ref = np.where(take, sp["takeoff_weight_lb"], sp["landing_weight_lb"])
         frame["speed_kt_eas"] = v_ref * np.sqrt(frame["gross_weight_lb"].to_numpy() / w_ref)
+    elif sp["rule"] == "aircraft":
+        frame["speed_kt_eas"] = _aircraft_speeds_eas(frame)
     frame["speed_kt"] = np.asarray(
         ground_speed_kt(
             jnp.asarray(frame["speed_kt_eas"].to_numpy()), jnp.asarray(frame["altitude_ft"].to_numpy())
         )
     )
     return frame
+
+
+def _aircraft_speeds_eas(frame: pd.DataFrame) -> np.ndarray:
+    """Lift-off / touchdown EAS [kt] of each row from its aircraft's CL_max and speed ratio (spec 05)."""
+    out = np.empty(len(frame))
+    for name in frame["aircraft"].unique():
+        ac = load_aircraft(name)
+        rows = (frame["aircraft"] == name).to_numpy()
+        take = frame["operation"].to_numpy()[rows] == "takeoff"
+        cl = np.where(take, float(ac.cl_max_takeoff), float(ac.cl_max_landing))
+        ratio = np.where(take, float(ac.liftoff_speed_ratio), float(ac.touchdown_speed_ratio))
+        w = frame["gross_weight_lb"].to_numpy()[rows]
+        v_s = np.sqrt(2.0 * w / (SEA_LEVEL_DENSITY_SLUG_FT3 * float(ac.wing_area_ft2) * cl)) / FT_S_PER_KNOT
+        out[rows] = ratio * v_s
+    return out
+
+
+def output_columns(cfg: dict) -> list[str]:
+    """The output columns of the config's sweep (the screen distances with speed.rule = "aircraft")."""
+    return OUTPUT_COLUMNS + (SCREEN_COLUMNS if cfg["speed"]["rule"] == "aircraft" else [])
 
 
 def case_table(cfg: dict) -> pd.DataFrame:
@@ -451,8 +492,12 @@ def run_chunk(
     tables=None,
     mesh=None,
     padded_size=None,
+    screen_height_ft=None,
 ):
     """Ground rolls of one chunk (one group) as a dict of numpy output columns; one jitted, sharded call.
+
+    With ``screen_height_ft``, the distances to the screen height too (``SCREEN_COLUMNS``): the
+    chunk's speeds must then be the aircraft's own (speed.rule = "aircraft").
 
     The chunk is padded to ``padded_size`` cases (a multiple of the device count), so that every
     chunk of a sweep has the same shape and compiles once.
@@ -486,18 +531,31 @@ def run_chunk(
     else:
         soil = column(soil_index, 0, np.int32)  # each case's soil: an index into the tables
         tabs = replicate((tables.nose, tables.main), mesh)
-    out = _ground_roll_batched(
-        ac,
-        soil,
-        inputs,
-        tabs,
-        landing=operation == "landing",
-        all_main=True,
-        speed_nodes=SPEED_NODES,
-        lag_steps=LAG_STEPS,
-    )
-    out = gather(out)
-    return {k: getattr(out, k)[:n] for k in OUTPUT_COLUMNS}
+    options = {"landing": operation == "landing", "all_main": True, "speed_nodes": SPEED_NODES, "lag_steps": LAG_STEPS}
+    if screen_height_ft is None:
+        out = gather(_ground_roll_batched(ac, soil, inputs, tabs, **options))
+        return {k: getattr(out, k)[:n] for k in OUTPUT_COLUMNS}
+    # The distance lanes compute the same lift-off / touchdown speeds from the aircraft (case_rows
+    # gave the chunk those speeds), so the ground roll columns are the screen distance's roll.
+    del inputs["speed_kt"]
+    inputs["screen_height_ft"] = column(np.full(n, screen_height_ft), screen_height_ft)
+    out = gather(distance_batched(ac, soil, inputs, tabs, **options))
+    landing = operation == "landing"
+    cols = {
+        "distance_ft": out.ground_roll_ft,
+        "time_s": out.ground_roll_time_s,
+        "can_take_off": out.can_take_off if not landing else out.status == 0,
+        "stall_speed_kt": np.full(padded, np.nan) if landing else out.roll_limit_speed_kt,
+        "max_main_sinkage_in": out.max_main_sinkage_in,
+        "max_soil_drag_lb": out.max_soil_drag_lb,
+        "min_accel_g": out.min_accel_g,
+        "marginal": out.marginal,
+        "status": out.status,
+        "screen_distance_ft": out.distance_ft,
+        "air_distance_ft": out.air_distance_ft,
+        "screen_time_s": out.time_s,
+    }
+    return {k: np.asarray(v)[:n] for k, v in cols.items()}
 
 
 def _cbr_tables(aircraft, name, cfg, cache_dir=None, progress=None):
@@ -581,7 +639,7 @@ class _Store:
             "config_hash": digest,
             "tiresoil_jax_version": __version__,
             "cases": n_cases,
-            "columns": [*case_rows(cfg, 0, 0).columns, *OUTPUT_COLUMNS, "version"],
+            "columns": [*case_rows(cfg, 0, 0).columns, *output_columns(cfg), "version"],
             "chunks": [
                 {"chunk": i, "group": list(g), "start": a, "stop": b, "file": str(files[i].relative_to(out))}
                 for i, (g, a, b) in enumerate(plan)
@@ -966,6 +1024,7 @@ def _run_chunks(cfg, plan, todo, store, progress, max_chunks, table_cache, keep)
             tables=tables.get(ac_name),
             mesh=mesh,
             padded_size=padded[plan[i][0]],
+            screen_height_ft=cfg["speed"].get("screen_height_ft") if cfg["speed"]["rule"] == "aircraft" else None,
         )
         frame = chunk.assign(**cols, version=__version__)
         if store is not None:

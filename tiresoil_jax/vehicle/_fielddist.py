@@ -77,6 +77,8 @@ class TakeoffDistance(NamedTuple):
     climb_gradient: jax.Array  #: sin(gamma) = (T - D) / W at V_TR [-]
     cleared_in_transition: jax.Array  #: the transition arc reaches the screen height (bool)
     roll_limit_speed_kt: jax.Array  #: ground speed where the roll's a(V) first reaches 0 (NaN if none)
+    ground_roll_time_s: jax.Array  #: brake release to lift-off [s]
+    min_accel_g: jax.Array  #: the ground roll's ``min_accel_g``
     max_main_sinkage_in: jax.Array
     max_soil_drag_lb: jax.Array
     marginal: jax.Array  #: the ground roll is marginal (``GroundRoll.marginal``)
@@ -99,6 +101,8 @@ class LandingDistance(NamedTuple):
     approach_speed_kt: jax.Array  #: V_A [kt TAS]
     touchdown_speed_kt: jax.Array  #: V_TD [kt TAS]
     flare_above_screen: jax.Array  #: the flare starts above the screen height (steep approach) (bool)
+    ground_roll_time_s: jax.Array  #: touchdown to a stop [s]
+    min_accel_g: jax.Array  #: the ground roll's ``min_accel_g`` (smallest braked deceleration)
     max_main_sinkage_in: jax.Array
     max_soil_drag_lb: jax.Array
     marginal: jax.Array
@@ -215,6 +219,8 @@ def _takeoff_lane(ac, gears, x, ok, options):
         climb_gradient=out(sin_gamma),
         cleared_in_transition=good & in_arc,
         roll_limit_speed_kt=roll.stall_speed_kt,
+        ground_roll_time_s=roll.time_s,
+        min_accel_g=roll.min_accel_g,
         max_main_sinkage_in=roll.max_main_sinkage_in,
         max_soil_drag_lb=roll.max_soil_drag_lb,
         marginal=roll.marginal,
@@ -263,6 +269,8 @@ def _landing_lane(ac, gears, x, ok, options):
         approach_speed_kt=out(v_a),
         touchdown_speed_kt=out(v_td),
         flare_above_screen=good & above,
+        ground_roll_time_s=roll.time_s,
+        min_accel_g=roll.min_accel_g,
         max_main_sinkage_in=roll.max_main_sinkage_in,
         max_soil_drag_lb=roll.max_soil_drag_lb,
         marginal=roll.marginal,
