@@ -119,27 +119,15 @@ def test_takeoff_and_landing_print_one_case_each_with_units(capsys):
 
 def test_field_writes_both_charts_and_names_bad_soils(tmp_path, capsys):
     out = tmp_path / "field"
-    args = [
-        "field",
-        "--soils",
-        "hard,paper_sand",
-        "--points",
-        "4",
-        "--altitude-ft",
-        "4000",
-        "--out",
-        str(out),
-    ]
+    # One hard-runway curve keeps it quick: the soils' physics is tested in tests/vehicle.
+    args = ["field", "--soils", "hard", "--points", "5", "--altitude-ft", "4000", "--out", str(out)]
     assert main(args) == 0
     need = pd.read_csv(out / "field_length_required.csv")
     limit = pd.read_csv(out / "max_takeoff_weight.csv")
-    assert len(need) == 8 and len(limit) == 8 and (need.status == 0).all() and (limit.status == 0).all()
-    for soil, g in need.groupby("soil"):
-        assert (g.field_length_required_ft.diff().dropna() > 0).all(), soil  # heavier: longer
-    hard = need[need.soil == "hard runway"].field_length_required_ft.to_numpy()
-    sand = need[need.soil == "paper_sand (Model A)"].field_length_required_ft.to_numpy()
-    assert (sand > hard).all()
-    assert set(limit.limited_by) <= {"field_length", "max_weight", "cannot_take_off", "tire"}
+    assert len(need) == 5 and len(limit) == 5 and (need.status == 0).all() and (limit.status == 0).all()
+    assert (need.field_length_required_ft.diff().dropna() > 0).all()  # heavier: longer
+    assert (limit.max_takeoff_weight_lb.diff().dropna() >= 0).all()  # a longer field: heavier
+    assert {"field_length", "max_weight"} <= set(limit.limited_by)
     assert (out / "field_chart.png").stat().st_size > 20_000
     capsys.readouterr()
     assert main(["takeoff", "--soil", "cbr:9"]) == 2
