@@ -378,13 +378,10 @@ def bench_takeoff_distance(quick: bool) -> dict:
     as_array = lambda t: jax.tree_util.tree_map(lambda x: jnp.asarray(x, dtype=float), t)
     x = _field_inputs(n_cases)
     kw = {"landing": False, "all_main": True, "speed_nodes": SPEED_NODES, "lag_steps": LAG_STEPS}
-    # The public batched entries jit inside (run_batched); jit the whole call to time its compile.
-    jitted = jax.jit(distance_batched, static_argnames=tuple(kw))
-    out, c_s, r_s, costs = _timed(jitted, (as_array(ac), as_array(sand), x), 3, kw)
+    out, c_s, r_s, costs = _timed(distance_batched, (as_array(ac), as_array(sand), x), 3, kw)
     roll_inputs = {**{k: x[k] for k in ("gross_weight_lb", "altitude_ft", "inflation_psi")}}
     roll_inputs["speed_kt"] = out.liftoff_speed_kt
-    roll = jax.jit(_ground_roll_batched, static_argnames=tuple(kw))
-    _, rc_s, rr_s, _ = _timed(roll, (as_array(ac), as_array(sand), roll_inputs), 3, kw)
+    _, rc_s, rr_s, _ = _timed(_ground_roll_batched, (as_array(ac), as_array(sand), roll_inputs), 3, kw)
     row = _row(
         "takeoff_distance",
         n_cases,
@@ -418,8 +415,7 @@ def bench_max_takeoff_weight(quick: bool) -> dict:
         "speed_nodes": SPEED_NODES,
         "lag_steps": LAG_STEPS,
     }
-    jitted = jax.jit(max_weight_batched, static_argnames=tuple(kw))
-    out, c_s, r_s, costs = _timed(jitted, (as_array(ac), as_array(sand), x), 1, kw)
+    out, c_s, r_s, costs = _timed(max_weight_batched, (as_array(ac), as_array(sand), x), 1, kw)
     evals = np.asarray(out.evaluations)
     limited = np.bincount(np.asarray(out.limited_by)[np.asarray(out.status) == 0], minlength=4)
     row = _row(

@@ -322,7 +322,11 @@ def _checked_speed_rule(sp: dict) -> dict:
         if extra:
             _fail(f"speed.{min(extra)}", 'not a key of rule = "aircraft" (its keys: screen_height_ft)')
         h = sp.get("screen_height_ft", 50.0)
-        if isinstance(h, bool) or not isinstance(h, (int, float)) or not (math.isfinite(h) and 0.0 <= h <= 200.0):
+        if (
+            isinstance(h, bool)
+            or not isinstance(h, (int, float))
+            or not (math.isfinite(h) and 0.0 <= h <= 200.0)
+        ):
             _fail("speed.screen_height_ft", f"must be a finite number in [0, 200], got {h!r}")
         return {"rule": "aircraft", "screen_height_ft": float(h)}
     if "speed_kt_eas" in sp:
@@ -531,7 +535,12 @@ def run_chunk(
     else:
         soil = column(soil_index, 0, np.int32)  # each case's soil: an index into the tables
         tabs = replicate((tables.nose, tables.main), mesh)
-    options = {"landing": operation == "landing", "all_main": True, "speed_nodes": SPEED_NODES, "lag_steps": LAG_STEPS}
+    options = {
+        "landing": operation == "landing",
+        "all_main": True,
+        "speed_nodes": SPEED_NODES,
+        "lag_steps": LAG_STEPS,
+    }
     if screen_height_ft is None:
         out = gather(_ground_roll_batched(ac, soil, inputs, tabs, **options))
         return {k: getattr(out, k)[:n] for k in OUTPUT_COLUMNS}
@@ -1024,7 +1033,9 @@ def _run_chunks(cfg, plan, todo, store, progress, max_chunks, table_cache, keep)
             tables=tables.get(ac_name),
             mesh=mesh,
             padded_size=padded[plan[i][0]],
-            screen_height_ft=cfg["speed"].get("screen_height_ft") if cfg["speed"]["rule"] == "aircraft" else None,
+            screen_height_ft=cfg["speed"].get("screen_height_ft")
+            if cfg["speed"]["rule"] == "aircraft"
+            else None,
         )
         frame = chunk.assign(**cols, version=__version__)
         if store is not None:

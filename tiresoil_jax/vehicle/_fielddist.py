@@ -22,6 +22,7 @@ horizontal length scaled by ground speed / airspeed (its time times the ground s
 
 from __future__ import annotations
 
+import functools
 from typing import NamedTuple
 
 import jax
@@ -278,6 +279,7 @@ def _landing_lane(ac, gears, x, ok, options):
     )
 
 
+@functools.partial(jax.jit, static_argnames=("landing", "all_main", "speed_nodes", "lag_steps"))
 def distance_batched(aircraft, soil, inputs, tables=None, *, landing, all_main, speed_nodes, lag_steps):
     """All cases of a batch of distances to the screen height, vmapped and jitted (the sweep's entry)."""
     inputs = {**{k: 0.0 for k in CONDITION_RULES if k != "inflation_psi"}, "screen_height_ft": 50.0, **inputs}

@@ -360,6 +360,7 @@ def _roll_lane(ac, gears, x, ok, options):
     return _masked(out._replace(status=jnp.where(ok, out.status, Status.INVALID_INPUT)))
 
 
+@functools.partial(jax.jit, static_argnames=("landing", "all_main", "speed_nodes", "lag_steps"))
 def _ground_roll_batched(
     aircraft: Aircraft, soil, inputs: dict, tables=None, *, landing, all_main, speed_nodes, lag_steps
 ):

@@ -27,6 +27,7 @@ sensitivity is not computed: check ``limited_by``), as has "nothing fits" (0 lb)
 from __future__ import annotations
 
 import enum
+import functools
 from typing import NamedTuple
 
 import jax
@@ -295,6 +296,7 @@ def _limit_of(kind):
     )
 
 
+@functools.partial(jax.jit, static_argnames=("landing", "basis", "all_main", "speed_nodes", "lag_steps"))
 def max_weight_batched(
     aircraft, soil, inputs, tables=None, *, landing, basis, all_main, speed_nodes, lag_steps
 ):
