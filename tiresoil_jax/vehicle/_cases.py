@@ -139,9 +139,9 @@ def prepare(entry: str, aircraft, soil, given: dict, rules: dict, on_error: str,
             check_bekker_soil(soil, (aircraft.nose_width_in, aircraft.main_width_in))
     elif soil is not None:
         if isinstance(soil, ViscoelasticSoil):
-            weights = inputs["gross_weight_lb"] if table_weights is None else table_weights
+            weights = inputs.get("gross_weight_lb") if table_weights is None else table_weights
             inflations = inputs["inflation_psi"]
-            if not is_concrete(weights, inflations):
+            if weights is None or not is_concrete(weights, inflations):
                 raise TypeError(
                     f"{entry}: with a ViscoelasticSoil the weights and inflations must be concrete (they "
                     "size the force tables); build them with gear_tables() and pass those instead"
