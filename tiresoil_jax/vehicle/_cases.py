@@ -60,6 +60,12 @@ CONDITION_RULES = {
 Surface = BekkerSoil | ViscoelasticSoil | GearTables | None
 
 
+def with_defaults(inputs: dict, **defaults) -> dict:
+    """``inputs`` with the conditions left out at the standard day, no wind and a level field (and
+    the other ``defaults`` given, e.g. the screen height): the batched entries' inputs."""
+    return {**{k: 0.0 for k in CONDITION_RULES if k != "inflation_psi"}, **defaults, **inputs}
+
+
 def day(screen_height_ft, isa_deviation_c, headwind_kt, slope_pct) -> dict:
     """The screen height and the day's conditions of a field answer, keyed by their rules."""
     return {
@@ -160,9 +166,18 @@ def finish(entry: str, out, eager: bool, detail: Callable | None = None):
     return out
 
 
+#: An eager call checks every input field first, so a case that is still INVALID_INPUT is one whose
+#: wind leaves the aircraft no positive ground speed at lift-off or touchdown (its speed is derived).
+WIND_DETAIL = (
+    "headwind_kt is at least the lift-off or touchdown airspeed of this case: the ground speed "
+    "airspeed - headwind_kt must be > 0"
+)
+
+
 def roll_detail(code, idx):
     """What a bad ground-roll case means, for the eager error."""
     return {
+        Status.INVALID_INPUT: WIND_DETAIL,
         Status.OUT_OF_TABLE: "needs Model B soil forces outside its force tables (a tire load above the grid, "
         "or an overloaded tire at a grid node)",
         Status.OVERLOAD: "a tire is overloaded on this soil: its load exceeds what it carries before its "

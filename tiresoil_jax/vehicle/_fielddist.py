@@ -34,7 +34,7 @@ from .._core.units import FT_S_PER_KNOT, G_FT_S2
 from .._core.validate import POSITIVE, Range, Rule, check_int_option
 from ._aircraft import Aircraft
 from ._atmosphere import SEA_LEVEL_DENSITY_SLUG_FT3, isa
-from ._cases import CONDITION_RULES, Surface, day, finish, prepare, run_batched
+from ._cases import CONDITION_RULES, Surface, day, finish, prepare, run_batched, with_defaults
 from ._gear import thrust_lbf
 from ._groundroll import (
     LAG_STEPS,
@@ -42,9 +42,9 @@ from ._groundroll import (
     MAX_SPEED_NODES,
     SPEED_NODES,
     _landing_scalar,
-    _masked,
     _takeoff_scalar,
     roll_conditions,
+    with_input_status,
 )
 
 #: Screen (obstacle) heights the model covers [ft]: 0 (ground roll + rotation only) to 200 ft.
@@ -190,7 +190,7 @@ def _takeoff_lane(ac, gears, x, ok, options):
     v_s = stall_speed_kt(ac, weight, sigma0, ac.cl_max_takeoff)
     v_lof = ac.liftoff_speed_ratio * v_s
     ok, sigma, wind, slope, v_lof = roll_conditions(x, ok, v_lof)
-    roll = _with_input_status(
+    roll = with_input_status(
         _takeoff_scalar(ac, gears, weight, sigma, v_lof, wind, slope, speed_nodes, lag_steps), ok
     )
     v_tr = ac.transition_speed_ratio * v_s
@@ -233,18 +233,13 @@ def _sigma(x):
     return isa(x["altitude_ft"], x["isa_deviation_c"]).density_ratio
 
 
-def _with_input_status(roll, ok):
-    """The roll, masked, with INVALID_INPUT where the inputs are not valid (before the roll's own status)."""
-    return _masked(roll._replace(status=jnp.where(ok, roll.status, Status.INVALID_INPUT)))
-
-
 def _landing_lane(ac, gears, x, ok, options):
     speed_nodes, lag_steps = options
     weight, h = x["gross_weight_lb"], x["screen_height_ft"]
     v_s = stall_speed_kt(ac, weight, _sigma(x), ac.cl_max_landing)
     v_a, v_f = ac.approach_speed_ratio * v_s, ac.flare_speed_ratio * v_s
     ok, sigma, wind, slope, v_td = roll_conditions(x, ok, ac.touchdown_speed_ratio * v_s)
-    roll = _with_input_status(
+    roll = with_input_status(
         _landing_scalar(ac, gears, weight, sigma, v_td, wind, slope, speed_nodes, lag_steps), ok
     )
     theta = jnp.deg2rad(ac.glide_angle_deg)
@@ -282,7 +277,7 @@ def _landing_lane(ac, gears, x, ok, options):
 @functools.partial(jax.jit, static_argnames=("landing", "all_main", "speed_nodes", "lag_steps"))
 def distance_batched(aircraft, soil, inputs, tables=None, *, landing, all_main, speed_nodes, lag_steps):
     """All cases of a batch of distances to the screen height, vmapped and jitted (the sweep's entry)."""
-    inputs = {**{k: 0.0 for k in CONDITION_RULES if k != "inflation_psi"}, "screen_height_ft": 50.0, **inputs}
+    inputs = with_defaults(inputs, screen_height_ft=50.0)
     return run_batched(
         aircraft,
         soil,
@@ -317,24 +312,7 @@ def _distance(landing, aircraft, soil, gross_weight_lb, altitude_ft, inflation_p
         speed_nodes=speed_nodes,
         lag_steps=lag_steps,
     )
-    if eager:
-        _check_ground_speed(out, inputs, landing)
     return finish(entry, out, eager)
-
-
-def _check_ground_speed(out, inputs, landing):
-    """Eager: the wind leaves the aircraft a positive ground speed at lift-off / touchdown."""
-    import numpy as np
-
-    bad = np.asarray(out.status) == Status.INVALID_INPUT
-    if bad.any():
-        wind = np.broadcast_to(np.asarray(inputs["headwind_kt"]), bad.shape)
-        speed = "touchdown" if landing else "lift-off"
-        raise ValueError(
-            f"headwind_kt = {float(wind[bad].flat[0])!r} is at least the {speed} airspeed of a case "
-            f"(the ground speed airspeed - headwind_kt must be > 0); headwinds allowed "
-            f"{CONDITION_RULES['headwind_kt'].allowed}"
-        )
 
 
 def takeoff_distance(

@@ -30,7 +30,7 @@ from ..model_b._layer import ViscoelasticSoil
 from ..model_b._soiltable import GearTables
 from ._aircraft import Aircraft
 from ._atmosphere import isa
-from ._cases import CONDITION_RULES, finish, prepare, roll_detail, run_batched
+from ._cases import CONDITION_RULES, finish, prepare, roll_detail, run_batched, with_defaults
 from ._gear import _cold_start, _gear_step, thrust_lbf
 
 
@@ -357,7 +357,12 @@ def _roll_lane(ac, gears, x, ok, options):
     ok, sigma, headwind, slope, speed = roll_conditions(x, ok, x["speed_kt"])
     scalar = _landing_scalar if landing else _takeoff_scalar
     out = scalar(ac, gears, x["gross_weight_lb"], sigma, speed, headwind, slope, speed_nodes, lag_steps)
-    return _masked(out._replace(status=jnp.where(ok, out.status, Status.INVALID_INPUT)))
+    return with_input_status(out, ok)
+
+
+def with_input_status(roll: GroundRoll, ok) -> GroundRoll:
+    """The roll, masked (``_masked``), with INVALID_INPUT where the inputs are not valid (before its own status)."""
+    return _masked(roll._replace(status=jnp.where(ok, roll.status, Status.INVALID_INPUT)))
 
 
 @functools.partial(jax.jit, static_argnames=("landing", "all_main", "speed_nodes", "lag_steps"))
@@ -369,7 +374,7 @@ def _ground_roll_batched(
     ``inputs`` is a dict of the ``ROLL_RULES`` names; the conditions left out are the standard
     day, no wind and a level field.
     """
-    inputs = {**{k: 0.0 for k in CONDITION_RULES if k != "inflation_psi"}, **inputs}
+    inputs = with_defaults(inputs)
     return run_batched(
         aircraft,
         soil,
@@ -408,8 +413,6 @@ def _ground_roll(
         **{k: (k, v) for k, v in conditions.items()},
     }
     ac, soil, inputs, tables, eager = prepare(entry, aircraft, soil, given, ROLL_RULES, on_error)
-    if eager:
-        check_wind(inputs["speed_kt"], inputs["headwind_kt"], speed_name)
     out = _ground_roll_batched(
         ac,
         soil,
@@ -421,16 +424,6 @@ def _ground_roll(
         lag_steps=lag_steps,
     )
     return finish(entry, out, eager)
-
-
-def check_wind(speed_kt, headwind_kt, speed_name):
-    """Eager: a ValueError where the wind leaves the aircraft no positive ground speed at ``speed_kt``."""
-    ground = np.asarray(speed_kt - headwind_kt)
-    if np.any(ground <= 0):
-        raise ValueError(
-            f"headwind_kt = {np.asarray(headwind_kt).max()!r} with {speed_name} = "
-            f"{np.asarray(speed_kt).min()!r}: the ground speed {speed_name} - headwind_kt must be > 0"
-        )
 
 
 def takeoff_ground_roll(

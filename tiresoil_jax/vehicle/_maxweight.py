@@ -39,7 +39,7 @@ from .._core.shapes import BatchInput
 from .._core.status import Status
 from .._core.validate import Range, Rule, check_int_option, is_concrete
 from ._aircraft import Aircraft
-from ._cases import CONDITION_RULES, Surface, day, finish, prepare, run_batched
+from ._cases import CONDITION_RULES, WIND_DETAIL, Surface, day, finish, prepare, run_batched, with_defaults
 from ._fielddist import SCREEN_HEIGHT_RANGE, _landing_lane, _takeoff_lane
 from ._groundroll import LAG_STEPS, MAX_LAG_STEPS, MAX_SPEED_NODES, SPEED_NODES
 
@@ -301,7 +301,7 @@ def max_weight_batched(
     aircraft, soil, inputs, tables=None, *, landing, basis, all_main, speed_nodes, lag_steps
 ):
     """All cases of a batch of field-length-limited weights, vmapped and jitted (the sweep's entry)."""
-    inputs = {**{k: 0.0 for k in CONDITION_RULES if k != "inflation_psi"}, "screen_height_ft": 50.0, **inputs}
+    inputs = with_defaults(inputs, screen_height_ft=50.0)
     return run_batched(
         aircraft,
         soil,
@@ -355,6 +355,7 @@ def _detail(code, idx):
         Status.OUT_OF_TABLE: "a weight in the search needs Model B soil forces outside the force tables",
         Status.NOT_CONVERGED: "the weight search (or a gear solve it decides on) did not converge",
         Status.OVERLOAD: "a tire is overloaded",
+        Status.INVALID_INPUT: WIND_DETAIL,
     }.get(code)
 
 
