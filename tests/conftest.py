@@ -16,6 +16,12 @@ import jax
 
 import tiresoil_jax as ts
 
+# The test processes themselves neither write nor read that cache: in two full runs in a row (one
+# local, one CI) an xdist worker segfaulted in a Model B test, once seen inside XLA:CPU's executable
+# serialisation (compilation_cache.put_executable_and_time -> executable.serialize()); the same
+# tests alone, with a fresh cache, passed 8 of 8 times. Only the subprocesses use the cache.
+jax.config.update("jax_enable_compilation_cache", False)
+
 # Strict dtype promotion in the tests: an implicit cast (float32 meeting float64, an int index
 # meeting a float) is an error here, not a silent change of precision. Subprocesses (the CLI, the
 # notebooks) run with JAX's default, as users do.

@@ -61,6 +61,22 @@ def test_default_sweep_is_large_and_complete():
         ({"operation": ["hover"]}, "operation: unknown operation 'hover'"),
         ({"run": {"chunks": 3}}, "run.chunks: unknown field"),
         ({"inflation_psi": {"min": 40.0}}, "inflation_psi: a range needs both min and max"),
+        ({"kind": "fastest"}, "kind: unknown kind 'fastest'"),
+        ({"field_length_ft": [3000.0]}, 'field_length_ft: only a kind = "max_weight" sweep'),
+        ({"kind": "max_weight"}, "field_length_ft: a kind"),
+        (
+            {"kind": "max_weight", "field_length_ft": [3e3], "gross_weight_lb": [1e5]},
+            "gross_weight_lb: a kind",
+        ),
+        ({"kind": "max_weight", "field_length_ft": [0.0, 3e3]}, "field_length_ft: values 0..3000 outside"),
+        (
+            {"kind": "max_weight", "field_length_ft": [3e3], "basis": "runway"},
+            "basis: unknown basis 'runway'",
+        ),
+        (
+            {"kind": "max_weight", "field_length_ft": [3e3], "speed": {"rule": "constant_cl"}},
+            "speed.rule: a max",
+        ),
     ],
 )
 def test_bad_config_fails_before_computing_naming_the_key(config, key):
@@ -323,12 +339,13 @@ def test_uncollected_sweep_streams_its_summary_and_plots(tmp_path):
     exact, streamed = ts.summarize_sweep(frame), ts.summarize_sweep(out)
     counts = [c for c in exact.columns if c != "median_ok_ft"]
     pd.testing.assert_frame_equal(streamed[counts], exact[counts])
-    # The streamed median is the (lower) middle OK distance, to the histogram's 2.3e-4.
+    # The streamed median is the exact one (the mean of the two middle OK distances when their
+    # count is even) to the histogram's 2.3e-4.
     ok = frame[(frame["status"] == 0) & np.isfinite(frame["distance_ft"])]
     for key, g in ok.groupby(["operation", "soil"]):
         d = np.sort(g["distance_ft"].to_numpy())
-        lower = d[(len(d) - 1) // 2]
-        np.testing.assert_allclose(streamed.loc[key, "median_ok_ft"], lower, rtol=2.5e-4)
+        middle = 0.5 * (d[(len(d) - 1) // 2] + d[len(d) // 2])
+        np.testing.assert_allclose(streamed.loc[key, "median_ok_ft"], middle, rtol=2.5e-4)
     assert streamed["median_ok_ft"].notna().sum() == exact["median_ok_ft"].notna().sum()
     (tmp_path / "plots").mkdir()
     pngs = ts.plot_sweep(out, tmp_path / "plots")
@@ -552,3 +569,88 @@ def test_aircraft_speed_rule_adds_the_distances_to_the_screen_height(tmp_path):
         ts.load_config({"speed": {"rule": "aircraft", "takeoff_kt_eas": 100.0}})
     with pytest.raises(ts.SweepConfigError, match=r"speed\.screen_height_ft"):
         ts.load_config({"speed": {"rule": "aircraft", "screen_height_ft": 500.0}})
+
+
+def test_max_weight_sweep_equals_the_api_and_summarises_what_limits_each_weight(tmp_path):
+    """kind = "max_weight": the field-length-limited weight of every (soil, field, altitude) case, as
+    max_takeoff_weight gives it, with its limit by name, a summary and a chart."""
+    cfg = {
+        "kind": "max_weight",
+        "operation": ["takeoff"],
+        "field_length_ft": {"min": 1000.0, "max": 9000.0, "step": 2000.0},
+        "altitude_ft": [0.0, 4000.0],
+        "inflation_psi": [60.0],
+        "basis": "ground_roll",
+        "soil": {"bekker": ["paper_sand"]},
+        "run": {"chunk_size": 4},
+    }
+    assert case_count(ts.load_config(cfg)) == 10
+    frame = ts.sweep(cfg, tmp_path / "mw")
+    assert "speed_kt" not in frame.columns and (frame["status"] == 0).all()
+    ac, sand = ts.load_aircraft("c130e_reference"), ts.bekker_soil("paper_sand")
+    names = {int(c): c.name.lower() for c in ts.LimitedBy}
+    want = ts.max_takeoff_weight(
+        ac,
+        sand,
+        field_length_ft=frame.field_length_ft.to_numpy(),
+        altitude_ft=frame.altitude_ft.to_numpy(),
+        inflation_psi=60.0,
+        basis="ground_roll",
+    )
+    np.testing.assert_allclose(frame.gross_weight_lb, want.gross_weight_lb, rtol=1e-12)
+    np.testing.assert_allclose(frame.distance_ft, want.distance_ft, rtol=1e-12)
+    assert list(frame.limited_by) == [names[int(c)] for c in np.asarray(want.limited_by)]
+    assert (frame.fits.to_numpy() == np.asarray(want.fits)).all()
+    # No weight rolls to lift-off within 1,000 ft; a longer field never gives a lighter weight.
+    assert not frame[frame.field_length_ft == 1000.0].fits.any()
+    for _, g in frame.groupby("altitude_ft"):
+        assert (np.diff(g.sort_values("field_length_ft").gross_weight_lb.to_numpy()) >= 0).all()
+    summary = ts.summarize_sweep(frame)
+    streamed = ts.summarize_sweep(tmp_path / "mw")
+    counts = [c for c in summary.columns if c != "median_max_weight_lb"]
+    pd.testing.assert_frame_equal(summary[counts], streamed[counts])
+    take = summary.loc[("takeoff", "paper_sand")]
+    assert take["cases"] == 10 and take["nothing_fits"] == 2
+    assert (
+        take["fits"]
+        == take["by_field_length"] + take["by_max_weight"] + take["by_cannot_take_off"] + take["by_tire"]
+    )
+    fitting = frame[frame.fits].gross_weight_lb
+    assert take["median_max_weight_lb"] == pytest.approx(fitting.median(), rel=1e-12)
+    assert streamed.loc[("takeoff", "paper_sand"), "median_max_weight_lb"] == pytest.approx(
+        fitting.median(), rel=3e-4
+    )
+    (png,) = ts.plot_sweep(tmp_path / "mw", tmp_path)
+    assert png.name == "max_weight_vs_field_length.png" and png.stat().st_size > 10_000
+    manifest = json.loads((tmp_path / "mw" / "manifest.json").read_text())
+    assert {"field_length_ft", "limited_by", "evaluations"} <= set(manifest["columns"])
+    assert "gross_weight_lb" not in manifest["config"]
+
+
+def test_max_weight_sweep_on_model_b_soil_spans_the_aircraft_weights_in_its_tables():
+    """The Model B tables of a max-weight sweep cover the whole weight search: the answers equal the
+    API's on tables built for [min_operating_weight_lb, max_landing_weight_lb]."""
+    cfg = {
+        "kind": "max_weight",
+        "operation": ["landing"],
+        "field_length_ft": [2500.0, 4000.0],
+        "altitude_ft": [0.0],
+        "inflation_psi": [70.0],
+        "soil": {"cbr": [5.0]},
+    }
+    frame = ts.sweep(cfg)
+    assert (frame["status"] == 0).all() and frame["fits"].all()
+    ac = ts.load_aircraft("c130e_reference")
+    tables = ts.gear_tables(
+        ac,
+        ts.soil_from_cbr(5.0),
+        gross_weight_lb=[float(ac.min_operating_weight_lb), float(ac.max_landing_weight_lb)],
+        inflation_psi=[70.0],
+    )
+    want = ts.max_landing_weight(
+        ac, tables, field_length_ft=frame.field_length_ft.to_numpy(), altitude_ft=0.0, inflation_psi=70.0
+    )
+    np.testing.assert_allclose(frame.gross_weight_lb, want.gross_weight_lb, rtol=1e-10)
+    np.testing.assert_allclose(frame.distance_ft, want.distance_ft, rtol=1e-10)
+    summary = ts.summarize_sweep(frame).loc[("landing", "cbr_5")]
+    assert summary["fits"] == 2 and pd.isna(summary["by_cannot_take_off"])  # a landing always stops

@@ -43,10 +43,12 @@ from ..vehicle._aircraft import bundled_aircraft_names, load_aircraft
 from ..vehicle._atmosphere import SEA_LEVEL_DENSITY_SLUG_FT3, ground_speed_kt
 from ..vehicle._fielddist import distance_batched
 from ..vehicle._groundroll import LAG_STEPS, SPEED_NODES, _ground_roll_batched
+from ..vehicle._maxweight import BASES, LimitedBy, max_weight_batched
 from ._tablecache import cached_gear_tables
 
 #: The bundled default sweep (``tiresoil sweep`` without a config): 59,892 cases.
 DEFAULT_SWEEP = {
+    "kind": "distance",
     "aircraft": ["c130e_reference"],
     "operation": ["takeoff", "landing"],
     "gross_weight_lb": {"min": 100000.0, "max": 155000.0, "step": 2500.0},
@@ -65,7 +67,12 @@ DEFAULT_SWEEP = {
 }
 
 _AXES = {"gross_weight_lb": (1.0, 1e7), "altitude_ft": (-2000.0, 36089.0), "inflation_psi": (1.0, 1000.0)}
-_TOP = {"aircraft", "operation", "speed", "soil", "run", *_AXES}
+#: The sweep kinds: ground rolls (and distances) over gross weights, or field-length-limited weights
+#: over field lengths (``kind = "max_weight"``: a field_length_ft axis instead of gross_weight_lb).
+KINDS = ("distance", "max_weight")
+#: Field lengths of a max-weight sweep [ft] (the model's FIELD_LENGTH_RANGE: > 0).
+FIELD_LENGTH_FT = (1.0, 1e5)
+_TOP = {"aircraft", "operation", "speed", "soil", "run", "kind", "field_length_ft", "basis", *_AXES}
 _UNITLESS = {
     "gross_weight": "gross_weight_lb",
     "weight": "gross_weight_lb",
@@ -99,6 +106,9 @@ OUTPUT_COLUMNS = [
 ]
 #: The extra columns of a sweep with speed.rule = "aircraft": the distances to the screen height.
 SCREEN_COLUMNS = ["screen_distance_ft", "air_distance_ft", "screen_time_s"]
+#: The output columns of a max-weight sweep (``MaxWeight``'s fields; ``limited_by`` as its name:
+#: field_length, max_weight, cannot_take_off, tire, or "" where the status is not OK).
+MAX_WEIGHT_COLUMNS = ["gross_weight_lb", "distance_ft", "fits", "limited_by", "evaluations", "status"]
 #: A sweep with more cases is refused unless its config raises ``run.max_cases`` (a guard against a
 #: mistyped range: the case table is built chunk by chunk, but the returned frame has a row per case;
 #: ``sweep(..., collect=False)`` keeps none and the CLI streams sweeps above ``COLLECT_LIMIT``).
@@ -166,6 +176,13 @@ def _check_keys(section, given, allowed):
 
 # What ``default_config_toml`` writes above each key: its meaning, unit and allowed values.
 _KEY_DOCS = {
+    "kind": (
+        'what each case answers: "distance" (the ground roll, and with speed.rule = "aircraft" the\n'
+        '# distance to the screen height, at each gross weight) or "max_weight" (the heaviest weight\n'
+        "# whose distance fits each field: then give field_length_ft [ft] in [1, 1e5] instead of\n"
+        '# gross_weight_lb, optionally basis = "screen" (default) or "ground_roll", and the speeds are\n'
+        '# the aircraft\'s own: speed.rule = "aircraft" [, screen_height_ft])'
+    ),
     "aircraft": "aircraft: bundled names ({bundled}) or paths of aircraft TOML files",
     "operation": 'operations: "takeoff" and/or "landing"',
     "gross_weight_lb": "gross weight [lb], in [1, 1e7]: a list, {{min, max, step}} or {{min, max, num}}",
@@ -230,15 +247,52 @@ def load_config(config=None) -> dict:
     min > max, a missing unit suffix, values out of range, or an unknown
     aircraft / soil / operation. Fields not given take ``DEFAULT_SWEEP``'s values.
     """
-    cfg = _merged_with_defaults(_read_config(config))
+    raw = _read_config(config)
+    cfg = _merged_with_defaults(raw)
     cfg["aircraft"] = _checked_aircraft(cfg["aircraft"])
     cfg["operation"] = _checked_operations(cfg["operation"])
+    _checked_kind(cfg, raw)
     for k, (lo, hi) in _AXES.items():
-        cfg[k] = [float(v) for v in _values(k, cfg[k], lo, hi)]
+        if k in cfg:
+            cfg[k] = [float(v) for v in _values(k, cfg[k], lo, hi)]
     cfg["soil"] = _checked_soils(cfg["soil"])
     cfg["speed"] = _checked_speed_rule(cfg["speed"])
+    if cfg["kind"] == "max_weight" and cfg["speed"]["rule"] != "aircraft":
+        _fail(
+            "speed.rule",
+            'a max_weight sweep flies the aircraft\'s own speeds at each weight it tries: rule = "aircraft" '
+            f"(the default of this kind), got {cfg['speed']['rule']!r}",
+        )
     _check_run(cfg)
     return cfg
+
+
+def _checked_kind(cfg: dict, raw: dict) -> None:
+    """The sweep kind and its own keys (set in place): a max-weight sweep has field lengths and a
+    basis, and no weight axis (the weight is its answer)."""
+    kind = cfg["kind"]
+    if kind not in KINDS:
+        _fail("kind", f"unknown kind {kind!r}; allowed: {', '.join(map(repr, KINDS))}")
+    if kind == "distance":
+        for k in ("field_length_ft", "basis"):
+            if k in raw:
+                _fail(k, 'only a kind = "max_weight" sweep has it (the default kind is "distance")')
+        return
+    if "gross_weight_lb" in raw:
+        _fail(
+            "gross_weight_lb",
+            'a kind = "max_weight" sweep has no weight axis: the weight is its answer, sought between '
+            "the aircraft's min_operating_weight_lb and its maximum (give field_length_ft instead)",
+        )
+    if "field_length_ft" not in raw:
+        _fail("field_length_ft", 'a kind = "max_weight" sweep needs the field lengths [ft] it answers for')
+    del cfg["gross_weight_lb"]
+    cfg["field_length_ft"] = [
+        float(v) for v in _values("field_length_ft", raw["field_length_ft"], *FIELD_LENGTH_FT)
+    ]
+    basis = cfg.setdefault("basis", "screen")
+    if basis not in BASES:
+        _fail("basis", f"unknown basis {basis!r}; allowed: {', '.join(map(repr, BASES))}")
 
 
 def _read_config(config) -> dict:
@@ -269,6 +323,10 @@ def _merged_with_defaults(raw: dict) -> dict:
         cfg["soil"] = {"cbr": [], "bekker": []}
     if isinstance(raw.get("speed"), dict) and raw["speed"].get("rule") == "aircraft":
         cfg["speed"] = {}  # the aircraft's own speeds: none of the default rule's reference speeds apply
+    if raw.get("kind") == "max_weight" and not (
+        isinstance(raw.get("speed"), dict) and "rule" in raw["speed"]
+    ):
+        cfg["speed"] = {"rule": "aircraft"}  # the kind's speeds: the aircraft's own at each weight tried
     for k, v in raw.items():
         if isinstance(v, dict) and k in ("speed", "soil", "run"):
             cfg[k].update(v)
@@ -385,11 +443,16 @@ def _axes(cfg: dict):
         cfg["aircraft"],
         cfg["operation"],
         soils,
-        cfg["gross_weight_lb"],
+        cfg[_weight_axis(cfg)],
         cfg["altitude_ft"],
         cfg["inflation_psi"],
         speeds,
     ]
+
+
+def _weight_axis(cfg: dict) -> str:
+    """The case table's fourth axis: the gross weight, or a max-weight sweep's field length."""
+    return "field_length_ft" if cfg.get("kind") == "max_weight" else "gross_weight_lb"
 
 
 def case_count(cfg: dict) -> int:
@@ -416,12 +479,14 @@ def case_rows(cfg: dict, start: int = 0, stop: int | None = None) -> pd.DataFram
             "soil_model": np.asarray(models, dtype=str)[idx[2]],
             "soil": np.asarray(names, dtype=str)[idx[2]],
             "cbr": np.asarray(cbrs, dtype=float)[idx[2]],
-            "gross_weight_lb": np.asarray(axes[3], float)[idx[3]],
+            _weight_axis(cfg): np.asarray(axes[3], float)[idx[3]],
             "altitude_ft": np.asarray(axes[4], float)[idx[4]],
             "inflation_psi": np.asarray(axes[5], float)[idx[5]],
             "speed_kt_eas": np.asarray(axes[6], float)[idx[6]],
         }
     )
+    if cfg.get("kind") == "max_weight":  # the speeds follow from the weight each search tries
+        return frame.drop(columns="speed_kt_eas")
     sp = cfg["speed"]
     if sp["rule"] == "constant_cl":
         take = frame["operation"].to_numpy() == "takeoff"
@@ -454,7 +519,10 @@ def _aircraft_speeds_eas(frame: pd.DataFrame) -> np.ndarray:
 
 
 def output_columns(cfg: dict) -> list[str]:
-    """The output columns of the config's sweep (the screen distances with speed.rule = "aircraft")."""
+    """The output columns of the config's sweep (the screen distances with speed.rule = "aircraft";
+    ``MAX_WEIGHT_COLUMNS`` for a max-weight sweep)."""
+    if cfg.get("kind") == "max_weight":
+        return list(MAX_WEIGHT_COLUMNS)
     return OUTPUT_COLUMNS + (SCREEN_COLUMNS if cfg["speed"]["rule"] == "aircraft" else [])
 
 
@@ -497,11 +565,14 @@ def run_chunk(
     mesh=None,
     padded_size=None,
     screen_height_ft=None,
+    basis=None,
 ):
     """Ground rolls of one chunk (one group) as a dict of numpy output columns; one jitted, sharded call.
 
     With ``screen_height_ft``, the distances to the screen height too (``SCREEN_COLUMNS``): the
-    chunk's speeds must then be the aircraft's own (speed.rule = "aircraft").
+    chunk's speeds must then be the aircraft's own (speed.rule = "aircraft"). With ``basis``
+    ("screen" or "ground_roll"), the chunk is a max-weight sweep's (a field_length_ft column, no
+    weights or speeds): the field-length-limited weights (``MAX_WEIGHT_COLUMNS``).
 
     The chunk is padded to ``padded_size`` cases (a multiple of the device count), so that every
     chunk of a sweep has the same shape and compiles once.
@@ -515,10 +586,15 @@ def run_chunk(
         v = np.asarray(values, dtype=dtype)
         return split(np.concatenate([v, np.full(padded - n, fill, dtype=dtype)]), mesh)
 
-    inputs = {
-        "gross_weight_lb": column(chunk["gross_weight_lb"], 1e5),
+    if basis is not None:
+        inputs = {"field_length_ft": column(chunk["field_length_ft"], 5000.0)}
+    else:
+        inputs = {
+            "gross_weight_lb": column(chunk["gross_weight_lb"], 1e5),
+            "speed_kt": column(chunk["speed_kt"], 80.0),
+        }
+    inputs |= {
         "altitude_ft": column(chunk["altitude_ft"], 0.0),
-        "speed_kt": column(chunk["speed_kt"], 80.0),
         "inflation_psi": column(chunk["inflation_psi"], 60.0),
         "slope_pct": column(np.zeros(n), 0.0),
     }
@@ -541,6 +617,12 @@ def run_chunk(
         "speed_nodes": SPEED_NODES,
         "lag_steps": LAG_STEPS,
     }
+    if basis is not None:
+        inputs["screen_height_ft"] = column(np.full(n, screen_height_ft), screen_height_ft)
+        out = gather(max_weight_batched(ac, soil, inputs, tabs, basis=basis, **options))
+        names = np.array(["", *(c.name.lower() for c in LimitedBy)])  # code -1 (not OK) -> ""
+        cols = out._asdict() | {"limited_by": names[np.asarray(out.limited_by) + 1]}
+        return {k: np.asarray(cols[k])[:n] for k in MAX_WEIGHT_COLUMNS}
     if screen_height_ft is None:
         out = gather(_ground_roll_batched(ac, soil, inputs, tabs, **options))
         return {k: getattr(out, k)[:n] for k in OUTPUT_COLUMNS}
@@ -571,7 +653,8 @@ def _cbr_tables(aircraft, name, cfg, cache_dir=None, progress=None):
     """Model B force tables of one aircraft on the config's CBR soils (from the disk cache where it has
     them); a warning names each gap, and ``progress`` gets a line per soil."""
     cbr = cfg["soil"]["cbr"]
-    grid = gear_grid(aircraft, gross_weight_lb=cfg["gross_weight_lb"], inflation_psi=cfg["inflation_psi"])
+    weights = _table_weights(aircraft, cfg)
+    grid = gear_grid(aircraft, gross_weight_lb=weights, inflation_psi=cfg["inflation_psi"])
     solves = sum(len(SPEED_RATIO_NODES) * len(loads) * len(p) for loads, p in grid)
     if progress is not None:
         where = f"; cache {cache_dir}" if cache_dir is not None else ""
@@ -591,7 +674,7 @@ def _cbr_tables(aircraft, name, cfg, cache_dir=None, progress=None):
     tables, _hits = cached_gear_tables(
         aircraft,
         [soil_from_cbr(c) for c in cbr],
-        gross_weight_lb=cfg["gross_weight_lb"],
+        gross_weight_lb=weights,
         inflation_psi=cfg["inflation_psi"],
         cache_dir=cache_dir,
         on_soil=on_soil,
@@ -599,6 +682,15 @@ def _cbr_tables(aircraft, name, cfg, cache_dir=None, progress=None):
     for note in table_gaps(tables, cbr):
         warnings.warn(f"sweep: {name}: {note}", stacklevel=3)
     return tables
+
+
+def _table_weights(aircraft, cfg: dict) -> list[float]:
+    """The gross weights the Model B tables span: the config's, or a max-weight sweep's search range
+    (the aircraft's min_operating_weight_lb to its heaviest maximum over the config's operations)."""
+    if cfg.get("kind") != "max_weight":
+        return cfg["gross_weight_lb"]
+    tops = {"takeoff": aircraft.max_takeoff_weight_lb, "landing": aircraft.max_landing_weight_lb}
+    return [float(aircraft.min_operating_weight_lb), max(float(tops[op]) for op in cfg["operation"])]
 
 
 class _Store:
@@ -1036,6 +1128,7 @@ def _run_chunks(cfg, plan, todo, store, progress, max_chunks, table_cache, keep)
             screen_height_ft=cfg["speed"].get("screen_height_ft")
             if cfg["speed"]["rule"] == "aircraft"
             else None,
+            basis=cfg.get("basis"),
         )
         frame = chunk.assign(**cols, version=__version__)
         if store is not None:
@@ -1068,23 +1161,57 @@ def _read_parts(out: pathlib.Path, records: dict) -> pd.DataFrame:
 
 
 _SUMMARY_COLUMNS = ["case_id", "operation", "soil", "status", "can_take_off", "marginal", "distance_ft"]
+_MAX_WEIGHT_SUMMARY_COLUMNS = [
+    "case_id",
+    "operation",
+    "soil",
+    "status",
+    "fits",
+    "limited_by",
+    "gross_weight_lb",
+]
 # Log-spaced distance bins of a streamed median: 1 ft to 1e7 ft, 2.3e-4 relative width.
 _MEDIAN_BINS = np.linspace(0.0, 7.0, 70_001)
 
 
+def _is_max_weight(frame: pd.DataFrame) -> bool:
+    return "limited_by" in frame.columns
+
+
 def _outcome_counts(frame: pd.DataFrame) -> pd.DataFrame:
-    """Per (operation, soil): case counts by outcome (int64, additive over parts of a sweep)."""
+    """Per (operation, soil): case counts by outcome (int64, additive over parts of a sweep).
+
+    A max-weight sweep's outcomes: a weight fits (and what limits it), or nothing fits."""
     from .._core.status import Status
 
     f = frame.assign(_ok=frame["status"] == 0)
+    for code in (Status.OVERLOAD, Status.NOT_CONVERGED, Status.OUT_OF_TABLE, Status.INVALID_INPUT):
+        f[f"_{code.name.lower()}"] = f["status"] == int(code)
+    not_ok = {
+        "overload": ("_overload", "sum"),
+        "out_of_table": ("_out_of_table", "sum"),
+        "not_converged": ("_not_converged", "sum"),
+        "invalid": ("_invalid_input", "sum"),
+    }
+    if _is_max_weight(f):
+        fits = f["_ok"] & f["fits"].astype(bool)
+        limits = {c.name.lower(): fits & (f["limited_by"] == c.name.lower()) for c in LimitedBy}
+        f = f.assign(_fits=fits, _none=f["_ok"] & ~fits, **{f"_{k}": v for k, v in limits.items()})
+        groups = f.groupby(["operation", "soil"], sort=False)
+        return groups.agg(
+            cases=("case_id", "size"),
+            ok=("_ok", "sum"),
+            fits=("_fits", "sum"),
+            **{f"by_{k}": (f"_{k}", "sum") for k in limits},
+            nothing_fits=("_none", "sum"),
+            **not_ok,
+        )
     take = f["operation"] == "takeoff"
     f = f.assign(
         _takes_off=f["_ok"] & take & f["can_take_off"],
         _grounded=f["_ok"] & take & ~f["can_take_off"],
         _marginal=f["_ok"] & f["marginal"].astype(bool),
     )
-    for code in (Status.OVERLOAD, Status.NOT_CONVERGED, Status.OUT_OF_TABLE, Status.INVALID_INPUT):
-        f[f"_{code.name.lower()}"] = f["status"] == int(code)
     groups = f.groupby(["operation", "soil"], sort=False)
     return groups.agg(
         cases=("case_id", "size"),
@@ -1092,22 +1219,32 @@ def _outcome_counts(frame: pd.DataFrame) -> pd.DataFrame:
         takes_off=("_takes_off", "sum"),
         cannot_take_off=("_grounded", "sum"),
         marginal=("_marginal", "sum"),
-        overload=("_overload", "sum"),
-        out_of_table=("_out_of_table", "sum"),
-        not_converged=("_not_converged", "sum"),
-        invalid=("_invalid_input", "sum"),
+        **not_ok,
     )
 
 
-def _ok_distances(frame: pd.DataFrame) -> pd.DataFrame:
-    return frame[(frame["status"] == 0) & np.isfinite(frame["distance_ft"])]
+def _ok_values(frame: pd.DataFrame) -> pd.Series:
+    """The summarised value of the OK rows: the distance, or a max-weight sweep's weight where one fits."""
+    if _is_max_weight(frame):
+        keep = (frame["status"] == 0) & frame["fits"].astype(bool)
+        return frame.loc[keep, "gross_weight_lb"]
+    keep = (frame["status"] == 0) & np.isfinite(frame["distance_ft"])
+    return frame.loc[keep, "distance_ft"]
 
 
-def _finish_summary(counts: pd.DataFrame, medians) -> pd.DataFrame:
+def _median_name(frame: pd.DataFrame) -> str:
+    return "median_max_weight_lb" if _is_max_weight(frame) else "median_ok_ft"
+
+
+def _finish_summary(counts: pd.DataFrame, medians, name: str) -> pd.DataFrame:
     out = counts.astype("Int64")
-    landing = out.index.get_level_values("operation") == "landing"
-    out.loc[landing, ["takes_off", "cannot_take_off"]] = pd.NA  # not a landing's question
-    out["median_ok_ft"] = medians
+    if "takes_off" in out.columns:
+        landing = out.index.get_level_values("operation") == "landing"
+        out.loc[landing, ["takes_off", "cannot_take_off"]] = pd.NA  # not a landing's question
+    if "by_cannot_take_off" in out.columns:
+        landing = out.index.get_level_values("operation") == "landing"
+        out.loc[landing, "by_cannot_take_off"] = pd.NA  # a landing always stops
+    out[name] = medians
     return out
 
 
@@ -1121,11 +1258,16 @@ def summarize_sweep(frame) -> pd.DataFrame:
 
     Not-OK rows (any status but 0) are their own columns, never counted as "does not take off";
     ``marginal`` counts OK rows whose smallest acceleration is below ``MARGINAL_ACCEL_G`` of g.
+
+    A max-weight sweep's summary counts the cases where a weight fits, by what limits it
+    (``by_field_length``, ``by_max_weight``, ``by_cannot_take_off``, ``by_tire``), those where
+    nothing fits, and the median maximum weight of the fitting cases (``median_max_weight_lb``).
     """
     if not isinstance(frame, pd.DataFrame):
         return _summarize_dir(pathlib.Path(frame))
-    medians = _ok_distances(frame).groupby(["operation", "soil"], sort=False)["distance_ft"].median()
-    return _finish_summary(_outcome_counts(frame), medians)
+    values = _ok_values(frame)
+    medians = values.groupby([frame["operation"], frame["soil"]], sort=False).median()
+    return _finish_summary(_outcome_counts(frame), medians, _median_name(frame))
 
 
 def _read_manifest(out: pathlib.Path) -> dict:
@@ -1155,39 +1297,41 @@ def _verified_parts(out: pathlib.Path):
 
 
 def _summarize_dir(out: pathlib.Path) -> pd.DataFrame:
+    columns = _MAX_WEIGHT_SUMMARY_COLUMNS if _folder_kind(out) == "max_weight" else _SUMMARY_COLUMNS
     counts, hists = [], {}
     for path in _verified_parts(out):
-        part = pd.read_parquet(path, engine="pyarrow", columns=_SUMMARY_COLUMNS)
+        part = pd.read_parquet(path, engine="pyarrow", columns=columns)
         counts.append(_outcome_counts(part))
-        for key, g in _ok_distances(part).groupby(["operation", "soil"], sort=False):
-            h, _ = np.histogram(
-                np.clip(np.log10(np.maximum(g["distance_ft"].to_numpy(), 1.0)), 0.0, 7.0), _MEDIAN_BINS
-            )
+        values = _ok_values(part)
+        for key, g in values.groupby([part["operation"], part["soil"]], sort=False):
+            h, _ = np.histogram(np.clip(np.log10(np.maximum(g.to_numpy(), 1.0)), 0.0, 7.0), _MEDIAN_BINS)
             hists[key] = hists.get(key, 0) + h
+    name = _median_name(pd.DataFrame(columns=columns))
     if not counts:
-        return _finish_summary(_outcome_counts(pd.DataFrame(columns=_SUMMARY_COLUMNS)), np.nan)
+        return _finish_summary(_outcome_counts(pd.DataFrame(columns=columns)), np.nan, name)
     total = pd.concat(counts).groupby(level=["operation", "soil"], sort=False).sum()
     medians = pd.Series(np.nan, index=total.index)
     for key, h in hists.items():
-        cum = np.cumsum(h)
-        j = int(np.searchsorted(cum, 0.5 * cum[-1]))  # the bin holding the middle case
-        medians[key] = 10.0 ** (0.5 * (_MEDIAN_BINS[j] + _MEDIAN_BINS[j + 1]))
-    return _finish_summary(total, medians)
+        cum, n = np.cumsum(h), int(h.sum())
+        # the bins holding the two middle cases (one case if n is odd), averaged as pandas does
+        j = np.searchsorted(cum, [(n - 1) // 2 + 1, n // 2 + 1])
+        medians[key] = float(np.mean(10.0 ** (0.5 * (_MEDIAN_BINS[j] + _MEDIAN_BINS[j + 1]))))
+    return _finish_summary(total, medians, name)
+
+
+def _folder_kind(out: pathlib.Path) -> str:
+    """The kind of the sweep whose folder is ``out`` (its manifest's config)."""
+    config = _read_manifest(out).get("config")
+    return config.get("kind", "distance") if isinstance(config, dict) else "distance"
 
 
 def _lowest_altitude_slice(out: pathlib.Path) -> pd.DataFrame:
     """The plotted rows of a sweep folder (its lowest altitude), read part by part with a filter."""
-    cols = [
-        "operation",
-        "soil",
-        "gross_weight_lb",
-        "altitude_ft",
-        "inflation_psi",
-        "distance_ft",
-        "status",
-        "can_take_off",
-        "marginal",
-    ]
+    cols = ["operation", "soil", "altitude_ft", "inflation_psi", "status"]
+    if _folder_kind(out) == "max_weight":
+        cols += ["field_length_ft", "gross_weight_lb", "fits", "limited_by"]
+    else:
+        cols += ["gross_weight_lb", "distance_ft", "can_take_off", "marginal"]
     try:
         alt = min(_read_manifest(out)["config"]["altitude_ft"])
     except (KeyError, TypeError, ValueError) as err:
@@ -1213,6 +1357,8 @@ def plot_sweep(frame, out_dir) -> list[pathlib.Path]:
     written = []
     if frame.empty:
         return written
+    if _is_max_weight(frame):
+        return [_plot_max_weight(frame, out)]
     # the reference slice: lowest altitude, the inflation nearest 70 psi
     alt = frame["altitude_ft"].min()
     p_ref = frame["inflation_psi"].iloc[(frame["inflation_psi"] - 70.0).abs().argmin()]
@@ -1267,3 +1413,43 @@ def plot_sweep(frame, out_dir) -> list[pathlib.Path]:
         fig.savefig(path, dpi=110)
         written.append(path)
     return written
+
+
+def _plot_max_weight(frame: pd.DataFrame, out: pathlib.Path) -> pathlib.Path:
+    """A max-weight sweep's chart: the field-length-limited weight vs field length, one curve per soil
+    (lowest altitude, the inflation nearest 70 psi); x on the axis where nothing fits."""
+    from ..plots import subplots
+
+    alt = frame["altitude_ft"].min()
+    p_ref = frame["inflation_psi"].iloc[(frame["inflation_psi"] - 70.0).abs().argmin()]
+    ref = frame[(frame["altitude_ft"] == alt) & (frame["inflation_psi"] == p_ref)]
+    ops = [op for op in ("takeoff", "landing") if (ref["operation"] == op).any()]
+    fig, axes = subplots(1, len(ops), figsize=(5.5 * len(ops), 4.2), squeeze=False)
+    for ax, op in zip(axes[0], ops):
+        sub = ref[ref["operation"] == op].sort_values("field_length_ft")
+        for i, (soil, g) in enumerate(sub.groupby("soil", sort=False)):
+            fit = (g["status"] == 0) & g["fits"].astype(bool)
+            ax.plot(
+                g["field_length_ft"][fit],
+                g["gross_weight_lb"][fit] / 1000,
+                marker=".",
+                color=f"C{i}",
+                label=soil,
+            )
+            none = (g["status"] == 0) & ~g["fits"].astype(bool)
+            if none.any():
+                ax.plot(
+                    g["field_length_ft"][none], np.zeros(int(none.sum())), "x", color=f"C{i}", clip_on=False
+                )
+        ax.set(
+            title=f"max {op} weight, {alt:g} ft, {p_ref:g} psi (x: nothing fits)",
+            xlabel="available field length [ft]",
+            ylabel=f"maximum {op} weight [1000 lb]",
+        )
+        ax.set_ylim(bottom=0)
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8)
+    fig.tight_layout()
+    path = out / "max_weight_vs_field_length.png"
+    fig.savefig(path, dpi=110)
+    return path
