@@ -10,13 +10,65 @@ import pytest
 from tiresoil_jax.cli import main
 
 
+def _subcommands():
+    from tiresoil_jax.cli import build_parser
+
+    (action,) = [a for a in build_parser()._actions if a.dest == "command"]
+    return action.choices  # name -> its parser
+
+
 def test_help_lists_subcommands(capsys):
     with pytest.raises(SystemExit) as exc:
         main(["--help"])
     assert exc.value.code == 0
     text = capsys.readouterr().out
-    for cmd in ("demo", "equilibrium", "soils", "takeoff", "landing", "field"):
-        assert cmd in text
+    for cmd in _subcommands():
+        assert f"    {cmd}" in text  # each listed with its one-line help
+
+
+@pytest.mark.parametrize("command", sorted(_subcommands()))
+def test_every_subcommand_help_has_a_description_and_every_option_a_help_text(command, capsys):
+    """Issue 21 item 6: subcommands without a description, options without help (--max-iterations)."""
+    sub = _subcommands()[command]
+    assert sub.description and len(sub.description) > 40, command
+    for action in sub._actions:
+        assert action.help, f"tiresoil {command} {action.option_strings or action.dest}: no help text"
+    with pytest.raises(SystemExit) as exc:
+        main([command, "--help"])
+    assert exc.value.code == 0 and sub.description.split()[0] in capsys.readouterr().out
+    # A vertical load is not a soil property: --load-lb is not filed under the soil options.
+    for group in sub._action_groups:
+        if group.title == "soil":
+            assert all(a.dest != "load_lb" for a in group._group_actions)
+
+
+def test_field_has_no_single_soil_option_that_it_would_ignore():
+    """`tiresoil field --soil cbr:3` was accepted and ignored (the charts take --soils); now it is
+    argparse's abbreviation of --soils."""
+    from tiresoil_jax.cli import build_parser
+
+    args = build_parser().parse_args(["field", "--soil", "cbr:3"])
+    assert args.soils == "cbr:3" and not hasattr(args, "soil")
+
+
+def test_equilibrium_prints_rounded_values_and_a_named_status(capsys):
+    assert main(["equilibrium", "--load-lb", "25000"]) == 0
+    text = capsys.readouterr().out
+    lines = dict(line.split(None, 1) for line in text.splitlines()[1:])
+    assert lines["vertical_lb"] == "25000"  # not 25000.00000000002
+    assert lines["status"].startswith("OK") and lines["flattened"] in ("yes", "no")
+
+
+def test_a_cli_error_does_not_suggest_the_python_only_option(capsys):
+    assert main(["equilibrium", "--load-lb", "1e6"]) == 2
+    err = capsys.readouterr().err
+    assert "exceeds the tire's capacity" in err and "on_error" not in err
+
+
+def test_aircraft_lists_the_bundled_aircraft_and_the_calibrated_one_loads_by_name(capsys):
+    assert main(["aircraft"]) == 0
+    text = capsys.readouterr().out
+    assert "c130e_reference" in text and "c130e_calibrated" in text and "C-130E-class" in text
 
 
 def test_demo_writes_table_and_plot(tmp_path, capsys):
@@ -140,3 +192,5 @@ def test_soils_lists_both_models(capsys):
     assert main(["soils"]) == 0
     text = capsys.readouterr().out
     assert "paper_sand" in text and "ci80" in text and "cbr:N" in text
+    # the column names are the parameter fields' own (density_slug_ft3, not rho)
+    assert "density_slug_ft3" in text and "rho" not in text and "thickness_in" in text

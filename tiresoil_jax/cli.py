@@ -3,13 +3,16 @@
 from __future__ import annotations
 
 import argparse
+import os
 import pathlib
 import sys
+import tomllib
 
 import jax.numpy as jnp
 import numpy as np
 
 from . import __version__
+from ._core.status import Status, status_message
 from .analysis._frames import equilibrium_frame
 from .model_a._equilibrium import tire_equilibrium
 from .model_a._params import Tire
@@ -51,7 +54,8 @@ def _add_case_options(p: argparse.ArgumentParser) -> None:
     s.add_argument(
         "--soil", default="paper_sand", choices=sorted(BEKKER_SOILS), help="named Bekker soil (%(default)s)"
     )
-    s.add_argument(
+    c = p.add_argument_group("load")
+    c.add_argument(
         "--load-lb", type=float, default=_MAIN_LOAD_LB, help="vertical load per tire [lb] (%(default)s)"
     )
 
@@ -128,19 +132,20 @@ def _cmd_soils(args) -> int:
     from .model_b._layer import VISCOELASTIC_SOILS
 
     print("Model A (Bekker): --soil NAME")
-    print(f"{'name':26s} {'k_c':>10s} {'k_phi':>10s} {'n':>5s} {'rho':>6s}  description")
-    print(f"{'':26s} {'lb/in^n+1':>10s} {'lb/in^n+2':>10s} {'':>5s} {'sl/ft3':>6s}")
+    # the column names are the BekkerSoil fields, the units those of their names
+    print(f"{'name':23s} {'k_c':>10s} {'k_phi':>10s} {'n':>5s} {'density_slug_ft3':>16s}  description")
+    print(f"{'':23s} {'lb/in^n+1':>10s} {'lb/in^n+2':>10s} {'':>5s} {'slug/ft^3':>16s}")
     for name, s in BEKKER_SOILS.items():
         print(
-            f"{name:26s} {s.k_c:10.4g} {s.k_phi:10.4g} {s.n:5.2f} {s.density_slug_ft3:6.2f}  "
+            f"{name:23s} {s.k_c:10.4g} {s.k_phi:10.4g} {s.n:5.2f} {s.density_slug_ft3:16.2f}  "
             f"{BEKKER_SOIL_DESCRIPTIONS[name]}"
         )
     print("\nModel B (viscoelastic layer): --soil NAME, or --soil cbr:N for N in [2, 6] (soil_from_cbr)")
-    print(f"{'name':8s} {'E':>8s} {'G':>8s} {'nu':>5s} {'h':>6s}  description")
-    print(f"{'':8s} {'psi':>8s} {'psi':>8s} {'':>5s} {'in':>6s}")
+    print(f"{'name':8s} {'E_psi':>8s} {'G_psi':>8s} {'nu':>5s} {'thickness_in':>12s}  description")
+    print(f"{'':8s} {'psi':>8s} {'psi':>8s} {'':>5s} {'in':>12s}")
     for name, s in VISCOELASTIC_SOILS.items():
         print(
-            f"{name:8s} {float(s.E_psi):8.0f} {float(s.G_psi):8.0f} {float(s.nu):5.2f} {float(s.thickness_in):6.1f}"
+            f"{name:8s} {float(s.E_psi):8.0f} {float(s.G_psi):8.0f} {float(s.nu):5.2f} {float(s.thickness_in):12.1f}"
             f"  the paper's cone-index {name[2:]} soil"
         )
     return 0
@@ -148,8 +153,30 @@ def _cmd_soils(args) -> int:
 
 def _cmd_equilibrium(args) -> int:
     result = tire_equilibrium(_tire(args), bekker_soil(args.soil), args.load_lb, args.speed_kt)
+    print(
+        f"Model A tire equilibrium on {args.soil}: {args.load_lb:g} lb at {args.speed_kt:g} kt, "
+        f"p_i = {args.inflation_psi:g} psi"
+    )
     for name, value in result._asdict().items():
-        print(f"{name:20s} {np.asarray(value)}")
+        v = np.asarray(value)
+        if name == "status":
+            text = f"{Status(int(v))} ({status_message(v)})"
+        elif v.dtype == bool:
+            text = "yes" if bool(v) else "no"
+        else:  # 6 significant digits: the solver's tolerance, not its rounding noise
+            text = f"{float(v):.6g}"
+        print(f"{name:20s} {text}")
+    return 0 if int(result.status) == 0 else 1
+
+
+def _cmd_aircraft(args) -> int:
+    from .vehicle._aircraft import _data_dir, bundled_aircraft_names
+
+    print("bundled aircraft (--aircraft NAME, the sweep's aircraft, the measurements' aircraft column):")
+    for name in bundled_aircraft_names():
+        doc = tomllib.loads((_data_dir() / f"{name}.toml").read_text())
+        print(f"  {name:20s} {doc.get('description', '')}")
+    print("or the path of an aircraft TOML file (data/c130e_reference.toml shows every field)")
     return 0
 
 
@@ -286,7 +313,6 @@ def _cmd_calibrate(args) -> int:
 
 def _compilation_cache() -> str | None:
     """Use JAX's persistent compilation cache for the CLI (TIRESOIL_JAX_CACHE_DIR; empty disables)."""
-    import os
 
     import jax
 
@@ -305,7 +331,6 @@ def _host_devices(count: int | None) -> int | None:
     uses every core: XLA:CPU runs a vmapped while-loop on one thread per device. Public route:
     ``jax_num_cpu_devices``, which JAX accepts only before its backend starts (None is returned then,
     and when XLA_FLAGS already forces a device count)."""
-    import os
 
     import jax
 
@@ -422,26 +447,24 @@ def _surface(name: str):
 def _aircraft(name: str):
     from .vehicle._aircraft import load_aircraft
 
-    if name == "c130e_calibrated":
-        from .reproduce._lockheed import calibrated_aircraft
-
-        return calibrated_aircraft()
     return load_aircraft(name)
 
 
-def _add_condition_options(p: argparse.ArgumentParser, *, weights: bool = True) -> None:
+def _add_condition_options(p: argparse.ArgumentParser, *, single_case: bool = True) -> None:
+    """The aircraft and the day's conditions; with ``single_case``, the soil and the weights too (the
+    charts of ``tiresoil field`` take --soils and span the aircraft's weights)."""
     p.add_argument(
         "--aircraft",
         default="c130e_reference",
-        help="bundled aircraft name, c130e_calibrated (the reference with the stored no-soil "
-        "calibration), or a .toml file (%(default)s)",
+        help="bundled aircraft name (tiresoil aircraft lists them; c130e_calibrated: the reference "
+        "with the stored no-soil calibration) or a .toml file (%(default)s)",
     )
-    p.add_argument(
-        "--soil",
-        default="paper_sand",
-        help="hard, a Bekker soil (tiresoil soils), a Model B soil (ci80 ...) or cbr:N (%(default)s)",
-    )
-    if weights:
+    if single_case:
+        p.add_argument(
+            "--soil",
+            default="paper_sand",
+            help="hard, a Bekker soil (tiresoil soils), a Model B soil (ci80 ...) or cbr:N (%(default)s)",
+        )
         p.add_argument(
             "--weight-lb",
             type=float,
@@ -492,7 +515,6 @@ def _cmd_single(args, landing: bool) -> int:
     fn = landing_distance if landing else takeoff_distance
     w = np.asarray(args.weight_lb, float)
     out = fn(ac, soil, w, args.altitude_ft, args.inflation_psi, on_error="status", **_conditions(args))
-    from ._core.status import status_message
 
     if landing:
         cols = {
@@ -677,12 +699,22 @@ def build_parser() -> argparse.ArgumentParser:
     demo.add_argument("--out", default="out", help="output folder (%(default)s)")
     demo.set_defaults(func=_cmd_demo)
 
-    eq = sub.add_parser("equilibrium", help="one tire equilibrium, all outputs printed")
+    eq = sub.add_parser(
+        "equilibrium",
+        help="one tire equilibrium, all outputs printed",
+        description="One Model A tire equilibrium (Bekker sinkage and soil pressure on a flattening "
+        "tire) at a load and ground speed: every output with its unit in its name.",
+    )
     _add_case_options(eq)
     eq.add_argument("--speed-kt", type=float, default=0.0, help="ground speed [kt] (%(default)s)")
     eq.set_defaults(func=_cmd_equilibrium)
 
-    rep = sub.add_parser("reproduce", help="recompute the paper's tables (CSV, printed table, PNG)")
+    rep = sub.add_parser(
+        "reproduce",
+        help="recompute the paper's tables (CSV, printed table, PNG)",
+        description="Recompute a published table or figure from the bundled data and models, beside "
+        "the published values where the spec gives them.",
+    )
     rep.add_argument(
         "what",
         choices=["lockheed-tables", "lockheed-calibration", "pi-drag-sinkage", "pi-contact", "pi-cone-index"],
@@ -712,7 +744,10 @@ def build_parser() -> argparse.ArgumentParser:
         help="fit soil parameters to measured ground rolls (JSON + PNG)",
         description="Fit soil parameters to flight-test ground rolls. MEASUREMENTS is a CSV or "
         "Parquet file with one row per run: operation, aircraft, gross_weight_lb, altitude_ft, "
-        "speed_kt, inflation_psi, ground_roll_ft [, weight, soil_model].",
+        "speed_kt, inflation_psi, ground_roll_ft [, weight, soil_model]. speed_kt is the lift-off or "
+        "touchdown true airspeed [kt], the ground speed of a run without wind; a speed_kt_eas column "
+        "(equivalent airspeed, as a sweep writes it) may replace it. 'tiresoil aircraft' lists the "
+        "aircraft names (c130e_calibrated: the reference with the paper's no-soil calibration).",
     )
     cal.add_argument("measurements", help="CSV or Parquet file of runs")
     cal.add_argument(
@@ -733,7 +768,9 @@ def build_parser() -> argparse.ArgumentParser:
         default=None,
         help="named soil to start from (bekker: paper_sand; viscoelastic: ci160 by default)",
     )
-    cal.add_argument("--max-iterations", type=int, default=100)
+    cal.add_argument(
+        "--max-iterations", type=int, default=100, help="most iterations of the fit (%(default)s)"
+    )
     cal.add_argument("--out", default="out/fit.json", help="JSON path; the PNG goes beside it (%(default)s)")
     cal.set_defaults(func=_cmd_calibrate)
 
@@ -783,8 +820,7 @@ def build_parser() -> argparse.ArgumentParser:
         "height) vs gross weight, one curve per soil, and the field-length-limited maximum takeoff "
         "weight vs the available field length.",
     )
-    _add_condition_options(field, weights=False)
-    field.set_defaults(soil=None)
+    _add_condition_options(field, single_case=False)
     field.add_argument(
         "--soils",
         default="hard,paper_sand,cbr:3,cbr:5",
@@ -798,8 +834,20 @@ def build_parser() -> argparse.ArgumentParser:
     field.add_argument("--out", default="out/field", help="output folder (%(default)s)")
     field.set_defaults(func=_cmd_field)
 
-    soils = sub.add_parser("soils", help="list the named soils (Model A Bekker and Model B)")
+    soils = sub.add_parser(
+        "soils",
+        help="list the named soils (Model A Bekker and Model B)",
+        description="The named soils the --soil options accept: Bekker soils (Model A) and "
+        "viscoelastic layers (Model B), with their parameters and units.",
+    )
     soils.set_defaults(func=_cmd_soils)
+    acs = sub.add_parser(
+        "aircraft",
+        help="list the bundled aircraft",
+        description="The bundled aircraft names the --aircraft options, sweep configs and measurement "
+        "files accept, each with its description.",
+    )
+    acs.set_defaults(func=_cmd_aircraft)
     return parser
 
 
@@ -811,8 +859,12 @@ def main(argv=None) -> int:
         return 0
     try:
         return args.func(args)
+    except BrokenPipeError:  # `tiresoil soils | head`: the reader has what it wanted
+        sys.stdout = open(os.devnull, "w")  # noqa: SIM115 (no flush error at exit)
+        return 0
     except (ValueError, NotImplementedError) as err:
-        print(f"tiresoil {args.command}: error: {err}", file=sys.stderr)
+        # a StatusError's own hint (on_error='status') is for Python callers, not for the CLI
+        print(f"tiresoil {args.command}: error: {getattr(err, 'reason', err)}", file=sys.stderr)
         return 2
 
 

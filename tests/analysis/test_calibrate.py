@@ -108,6 +108,22 @@ def test_bad_measurements_are_rejected_with_row_and_column(runs, tmp_path):
         )
 
 
+def test_measurements_may_give_the_equivalent_airspeed_as_a_sweep_writes_it(runs):
+    """Issue 21 item 6: speed_kt is the true airspeed (= ground speed, no wind) at lift-off or
+    touchdown; a speed_kt_eas column is converted at the row's altitude, and both at once are refused."""
+    from tiresoil_jax.vehicle._atmosphere import isa
+
+    sigma = np.asarray(isa(runs.altitude_ft.to_numpy()).density_ratio)
+    eas = runs.drop(columns="speed_kt").assign(speed_kt_eas=runs.speed_kt * np.sqrt(sigma))
+    np.testing.assert_allclose(C.load_measurements(eas).speed_kt, runs.speed_kt, rtol=1e-12)
+    with pytest.raises(C.MeasurementError, match="both speed_kt .* and speed_kt_eas"):
+        C.load_measurements(runs.assign(speed_kt_eas=runs.speed_kt))
+    bad = eas.copy()
+    bad.loc[1, "speed_kt_eas"] = -3.0
+    with pytest.raises(C.MeasurementError, match=r"row 1 .*'speed_kt_eas': -3\.0 must be > 0"):
+        C.load_measurements(bad)
+
+
 def test_cli_writes_fit_json_and_plot(runs, tmp_path):
     from tiresoil_jax.cli import main
 

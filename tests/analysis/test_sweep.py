@@ -14,7 +14,7 @@ import pandas as pd
 import pytest
 
 import tiresoil_jax as ts
-from tiresoil_jax.analysis._sweep import case_count, case_table
+from tiresoil_jax.analysis._sweep import case_count, case_table, soil_label
 
 ROOT = pathlib.Path(__file__).resolve().parents[2]
 
@@ -620,6 +620,7 @@ def test_max_weight_sweep_equals_the_api_and_summarises_what_limits_each_weight(
     assert streamed.loc[("takeoff", "paper_sand"), "median_max_weight_lb"] == pytest.approx(
         fitting.median(), rel=3e-4
     )
+    assert soil_label("paper_sand") == "paper_sand (Model A)" and soil_label("cbr_2.5") == "CBR 2.5 (Model B)"
     (png,) = ts.plot_sweep(tmp_path / "mw", tmp_path)
     assert png.name == "max_weight_vs_field_length.png" and png.stat().st_size > 10_000
     manifest = json.loads((tmp_path / "mw" / "manifest.json").read_text())

@@ -29,6 +29,15 @@ def test_each_status_raises_its_own_class_naming_the_first_bad_case(code):
     assert text.startswith("some_entry: ") and "at index (1, 0)" in text and "2 case(s) in all" in text
     assert f"Status.{code.name}" in text
     assert ("please report" in text) == (code == ts.Status.NOT_CONVERGED)
+    # the reason without the Python-only hint (what the CLI prints)
+    assert text.startswith(e.reason) and "on_error" not in e.reason and "at index (1, 0)" in e.reason
+
+
+def test_a_status_prints_as_its_name_and_stays_an_int():
+    """Issue 21 item 6: a Status printed as a bare number."""
+    s = ts.Status.OVERLOAD
+    assert str(s) == f"{s}" == "OVERLOAD" and f"{s:d}" == "2" and f"{s:>3d}" == "  2"
+    assert s == 2 and int(s) == 2 and ts.Status(2) is s
 
 
 def test_ok_batches_and_scalars_pass_and_detail_replaces_the_standard_text():

@@ -79,3 +79,22 @@ def test_stored_calibration_is_what_the_calibration_computes(tmp_path):
             assert value == pytest.approx(stored[operation][name], rel=1e-6, abs=1e-9), name
     ac = L.calibrated_aircraft()
     assert float(ac.thrust_density_exponent) == pytest.approx(fitted["takeoff"]["thrust_density_exponent"])
+
+
+def test_bundled_calibrated_aircraft_is_the_reference_with_the_stored_calibration():
+    """Issue 21 item 4: one aircraft for the CLI and the API. load_aircraft("c130e_calibrated")
+    equals calibrated_aircraft() in every field, and the bundled file is what the calibration
+    writes from the current reference file (an edit of either without regenerating it fails here)."""
+    import tomllib
+
+    import jax
+
+    a, b = ts.load_aircraft(L.CALIBRATED_AIRCRAFT), L.calibrated_aircraft()
+    for name, x, y in zip(a._field_names, jax.tree_util.tree_leaves(a), jax.tree_util.tree_leaves(b)):
+        assert float(x) == float(y), name
+    assert float(a.mu_braking) != float(ts.load_aircraft("c130e_reference").mu_braking)  # calibrated
+    stored = tomllib.loads((L._data_dir() / L.CALIBRATION_FILE).read_text())
+    text = (L._data_dir() / f"{L.CALIBRATED_AIRCRAFT}.toml").read_text()
+    assert text == L.calibrated_aircraft_toml(stored)
+    assert L.CALIBRATED_AIRCRAFT in ts.bundled_aircraft_names()
+    assert ts.load_config({"aircraft": L.CALIBRATED_AIRCRAFT})["aircraft"] == [L.CALIBRATED_AIRCRAFT]

@@ -23,6 +23,12 @@ class Status(enum.IntEnum):
     #: that failed (overloaded tire) is needed for this case
     OUT_OF_TABLE = 4
 
+    def __str__(self) -> str:  # "OK", not "0": a printed status says what it is
+        return self.name
+
+    def __format__(self, spec: str) -> str:
+        return self.name if not spec else format(int(self), spec)
+
 
 _MESSAGES = {
     Status.OK: "ok",
@@ -44,8 +50,10 @@ class StatusError(Exception):
 
     status: Status
 
-    def __init__(self, message: str, *, index: tuple[int, ...] = (), count: int = 1):
-        super().__init__(message)
+    def __init__(self, message: str, *, index: tuple[int, ...] = (), count: int = 1, hint: str = ""):
+        super().__init__(message + hint)
+        #: the message without the Python hint (``on_error="status"``): what the CLI prints
+        self.reason = message
         self.index = index
         self.count = count
 
@@ -105,8 +113,8 @@ def raise_on_status(entry: str, status, detail=None) -> None:
     also = f" ({count} case(s) in all)" if count > 1 else ""
     report = "; please report it" if code == Status.NOT_CONVERGED else ""
     raise _ERRORS[code](
-        f"{entry}: {text or _MESSAGES[code]}{where}{also}{report}; "
-        f"pass on_error='status' to get Status.{code.name} instead",
+        f"{entry}: {text or _MESSAGES[code]}{where}{also}{report}",
+        hint=f"; pass on_error='status' to get Status.{code.name} instead",
         index=index,
         count=count,
     )

@@ -36,6 +36,7 @@ from ..model_a._presets import bekker_soil
 from ..model_b._layer import VISCOELASTIC_SOILS, ViscoelasticSoil, viscoelastic_soil
 from ..model_b._soiltable import aircraft_spring_tires, gear_grid, gear_tables, gear_tables_on_grid
 from ..vehicle._aircraft import Aircraft, bundled_aircraft_names, load_aircraft
+from ..vehicle._atmosphere import ground_speed_kt
 from ..vehicle._cases import CONDITION_RULES
 from ..vehicle._groundroll import landing_ground_roll, takeoff_ground_roll
 
@@ -48,7 +49,9 @@ REQUIRED_COLUMNS = (
     "inflation_psi",
     "ground_roll_ft",
 )
-OPTIONAL_COLUMNS = ("weight", "soil_model")
+#: ``speed_kt_eas`` (equivalent airspeed, the sweep's speed column) may replace ``speed_kt`` (the
+#: true airspeed at lift-off or touchdown, which is the ground speed: the runs have no wind).
+OPTIONAL_COLUMNS = ("weight", "soil_model", "speed_kt_eas")
 _POSITIVE_COLUMNS = ("gross_weight_lb", "speed_kt", "inflation_psi", "ground_roll_ft")
 
 #: Parameters a Model A fit may take, with their transform to an unbounded u.
@@ -94,7 +97,10 @@ def load_measurements(source):
 
     One row per flight-test run; columns ``REQUIRED_COLUMNS`` plus optional
     ``weight`` (relative weight of the run in the fit, default 1) and
-    ``soil_model``. Raises ``MeasurementError`` naming the row and column of the
+    ``soil_model``. ``speed_kt`` is the true airspeed at lift-off (takeoff) or
+    touchdown (landing), which is the ground speed (the runs have no wind column);
+    ``speed_kt_eas``, the equivalent airspeed as a sweep writes it, may be given
+    instead (converted at the row's altitude, ISA). Raises ``MeasurementError`` naming the row and column of the
     first bad value.
     """
     import pandas as pd
@@ -107,6 +113,13 @@ def load_measurements(source):
             raise MeasurementError(f"measurements file {str(path)!r} does not exist")
         frame = pd.read_parquet(path) if path.suffix in (".parquet", ".pq") else pd.read_csv(path)
         name = path.name
+    if "speed_kt_eas" in frame.columns and "speed_kt" in frame.columns:
+        raise MeasurementError(
+            f"{name}: both speed_kt (true airspeed) and speed_kt_eas (equivalent airspeed); give one"
+        )
+    eas = "speed_kt_eas" in frame.columns
+    if eas:
+        frame = frame.rename(columns={"speed_kt_eas": "speed_kt"})
     missing = [c for c in REQUIRED_COLUMNS if c not in frame.columns]
     if missing:
         raise MeasurementError(f"{name}: missing column(s) {missing}; required: {list(REQUIRED_COLUMNS)}")
@@ -122,6 +135,8 @@ def load_measurements(source):
     frame = frame.reset_index(drop=True)
 
     def bad(row, column, value, allowed):
+        if eas and column == "speed_kt":
+            column = "speed_kt_eas"
         return MeasurementError(
             f"{name}: row {row} (data line {row + 2}), column {column!r}: {value!r} {allowed}"
         )
@@ -162,6 +177,12 @@ def load_measurements(source):
                 raise bad(row, "soil_model", model, "must be 'bekker' or 'viscoelastic'")
     if float(frame["weight"].sum()) <= 0:
         raise MeasurementError(f"{name}: column 'weight' sums to zero: nothing to fit")
+    if eas:  # the ground rolls take the true airspeed: V = V_eas / sqrt(sigma), ISA
+        frame["speed_kt"] = np.asarray(
+            ground_speed_kt(
+                jnp.asarray(frame["speed_kt"].to_numpy()), jnp.asarray(frame["altitude_ft"].to_numpy())
+            )
+        )
     return frame
 
 

@@ -1343,6 +1343,13 @@ def _lowest_altitude_slice(out: pathlib.Path) -> pd.DataFrame:
     return pd.concat(frames, ignore_index=True) if frames else pd.DataFrame(columns=cols)
 
 
+def soil_label(soil: str) -> str:
+    """A sweep's soil name as a chart says it: "CBR 2 (Model B)", "paper_sand (Model A)"."""
+    if soil.startswith("cbr_"):
+        return f"CBR {soil[4:]} (Model B)"
+    return f"{soil} (Model A)"
+
+
 def plot_sweep(frame, out_dir) -> list[pathlib.Path]:
     """PNGs of a sweep next to its data: ground roll vs weight per soil, and the takeoff-feasibility carpet.
 
@@ -1368,7 +1375,7 @@ def plot_sweep(frame, out_dir) -> list[pathlib.Path]:
         sub = ref[ref["operation"] == op]
         for soil, g in sub.groupby("soil", sort=False):
             d = g["distance_ft"].where(np.isfinite(g["distance_ft"]))
-            ax.plot(g["gross_weight_lb"] / 1000, d, marker=".", label=soil)
+            ax.plot(g["gross_weight_lb"] / 1000, d, marker=".", label=soil_label(soil))
         ax.set(
             title=f"{op}, {alt:g} ft, {p_ref:g} psi",
             xlabel="gross weight [1000 lb]",
@@ -1402,7 +1409,7 @@ def plot_sweep(frame, out_dir) -> list[pathlib.Path]:
             origin="lower",
             extent=(carpet.columns.min() / 1000, carpet.columns.max() / 1000, -0.5, len(carpet) - 0.5),
         )
-        ax.set_yticks(range(len(carpet)), carpet.index)
+        ax.set_yticks(range(len(carpet)), [soil_label(x) for x in carpet.index])
         ax.set(
             title=f"takeoff outcome (worst over the inflations), {alt:g} ft", xlabel="gross weight [1000 lb]"
         )
@@ -1434,7 +1441,7 @@ def _plot_max_weight(frame: pd.DataFrame, out: pathlib.Path) -> pathlib.Path:
                 g["gross_weight_lb"][fit] / 1000,
                 marker=".",
                 color=f"C{i}",
-                label=soil,
+                label=soil_label(soil),
             )
             none = (g["status"] == 0) & ~g["fits"].astype(bool)
             if none.any():
