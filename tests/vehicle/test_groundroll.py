@@ -51,6 +51,44 @@ def test_hard_runway_landing_closed_form(ac):
     np.testing.assert_allclose(lagged.distance_ft, want, rtol=1e-10)
 
 
+def test_reverse_thrust_only_landing_closed_form_and_limits(ac, sand):
+    """Issue 21 item 5 (three of the paper's landings used reverse thrust only): brakes=False.
+
+    Hard runway, no aerodynamics, constant reverse thrust R from t_r on: coasting at mu_r for t_r,
+    then a = -g (mu_r + R / W): s = V t_r - g mu_r t_r^2 / 2 + V1^2 / (2 a)."""
+    bare = ts.replace(ac, cl_ground=0.0, cd_ground=0.0, cm_ground=0.0, thrust_density_exponent=0.0)
+    bare = ts.replace(bare, reverse_delay_s=1.5, brake_delay_s=0.5)
+    # the reverse thrust of this aircraft does not depend on speed (checked, not assumed)
+    rev = [float(ts.thrust_lbf(bare, v, 1.0, reverse=True)) for v in (0.0, 100.0)]
+    assert rev[0] == rev[1] < 0
+    out = ts.landing_ground_roll(bare, None, WEIGHTS, 0.0, 100.0, 60.0, brakes=False)
+    v, t_r, mu = 100.0 * FT_S_PER_KNOT, 1.5, float(ac.mu_rolling)
+    v1 = v - G_FT_S2 * mu * t_r
+    decel = G_FT_S2 * (mu + -rev[0] / WEIGHTS)
+    want = (v + v1) / 2 * t_r + v1**2 / (2 * decel)
+    np.testing.assert_allclose(out.distance_ft, want, rtol=1e-10)
+    # Without brakes the roll is longer, on the hard runway and on sand, and the brake lag is moot.
+    for soil in (None, sand):
+        braked = ts.landing_ground_roll(ac, soil, WEIGHTS, 0.0, 100.0, 60.0)
+        free = ts.landing_ground_roll(ac, soil, WEIGHTS, 0.0, 100.0, 60.0, brakes=False)
+        assert bool(jnp.all(free.distance_ft > 1.2 * braked.distance_ft))
+        late = ts.landing_ground_roll(
+            ts.replace(ac, brake_delay_s=9.0), soil, WEIGHTS, 0.0, 100.0, 60.0, brakes=False
+        )
+        np.testing.assert_allclose(late.distance_ft, free.distance_ft, rtol=1e-12)
+    # It reaches the landing distance and the max landing weight; a non-bool is refused.
+    d = ts.landing_distance(ac, sand, 120e3, 0.0, 60.0, brakes=False)
+    free = ts.landing_ground_roll(ac, sand, 120e3, 0.0, d.touchdown_speed_kt, 60.0, brakes=False)
+    assert float(d.ground_roll_ft) == pytest.approx(float(free.distance_ft), rel=1e-12)
+    m = ts.max_landing_weight(ac, None, field_length_ft=3000.0, altitude_ft=0.0, inflation_psi=60.0)
+    m_free = ts.max_landing_weight(
+        ac, None, field_length_ft=3000.0, altitude_ft=0.0, inflation_psi=60.0, brakes=False
+    )
+    assert float(m_free.gross_weight_lb) < float(m.gross_weight_lb)
+    with pytest.raises(TypeError, match="brakes = 1 must be True or False"):
+        ts.landing_ground_roll(ac, None, 120e3, 0.0, 100.0, 60.0, brakes=1)
+
+
 def test_gear_moment_and_vertical_balance(ac, sand):
     speeds = jnp.linspace(0.0, 100.0, 11)
     sigma = 1.0

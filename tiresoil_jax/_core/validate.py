@@ -141,6 +141,13 @@ def check_int_option(name: str, value, lower: int, upper: int) -> int:
     return int(value)
 
 
+def check_bool_option(name: str, value) -> bool:
+    """A static on/off option: True or False (a numpy bool too), else a TypeError naming it."""
+    if not isinstance(value, (bool, np.bool_)):
+        raise TypeError(f"{name} = {value!r} must be True or False")
+    return bool(value)
+
+
 def valid_mask(pairs) -> jax.Array:
     """Elementwise AND of ``allowed.ok(value)`` over (value, allowed) pairs (jit-safe)."""
     mask = True

@@ -31,7 +31,7 @@ import jax.numpy as jnp
 from .._core.shapes import BatchInput
 from .._core.status import Status
 from .._core.units import FT_S_PER_KNOT, G_FT_S2
-from .._core.validate import POSITIVE, Range, Rule, check_int_option
+from .._core.validate import POSITIVE, Range, Rule, check_bool_option, check_int_option
 from ._aircraft import Aircraft
 from ._atmosphere import SEA_LEVEL_DENSITY_SLUG_FT3, isa
 from ._cases import CONDITION_RULES, Surface, day, finish, prepare, run_batched, with_defaults
@@ -184,7 +184,7 @@ def landing_air_distance(approach_fts, flare_fts, glide_angle_rad, load_factor, 
 
 
 def _takeoff_lane(ac, gears, x, ok, options):
-    speed_nodes, lag_steps = options
+    speed_nodes, lag_steps, _brakes = options
     weight, h = x["gross_weight_lb"], x["screen_height_ft"]
     sigma0 = _sigma(x)
     v_s = stall_speed_kt(ac, weight, sigma0, ac.cl_max_takeoff)
@@ -234,13 +234,13 @@ def _sigma(x):
 
 
 def _landing_lane(ac, gears, x, ok, options):
-    speed_nodes, lag_steps = options
+    speed_nodes, lag_steps, brakes = options
     weight, h = x["gross_weight_lb"], x["screen_height_ft"]
     v_s = stall_speed_kt(ac, weight, _sigma(x), ac.cl_max_landing)
     v_a, v_f = ac.approach_speed_ratio * v_s, ac.flare_speed_ratio * v_s
     ok, sigma, wind, slope, v_td = roll_conditions(x, ok, ac.touchdown_speed_ratio * v_s)
     roll = with_input_status(
-        _landing_scalar(ac, gears, weight, sigma, v_td, wind, slope, speed_nodes, lag_steps), ok
+        _landing_scalar(ac, gears, weight, sigma, v_td, wind, slope, speed_nodes, lag_steps, brakes), ok
     )
     theta = jnp.deg2rad(ac.glide_angle_deg)
     s_a, s_f, t_air, above = landing_air_distance(
@@ -274,9 +274,12 @@ def _landing_lane(ac, gears, x, ok, options):
     )
 
 
-@functools.partial(jax.jit, static_argnames=("landing", "all_main", "speed_nodes", "lag_steps"))
-def distance_batched(aircraft, soil, inputs, tables=None, *, landing, all_main, speed_nodes, lag_steps):
-    """All cases of a batch of distances to the screen height, vmapped and jitted (the sweep's entry)."""
+@functools.partial(jax.jit, static_argnames=("landing", "all_main", "speed_nodes", "lag_steps", "brakes"))
+def distance_batched(
+    aircraft, soil, inputs, tables=None, *, landing, all_main, speed_nodes, lag_steps, brakes=True
+):
+    """All cases of a batch of distances to the screen height, vmapped and jitted (the sweep's entry);
+    ``brakes`` (landing): False for reverse thrust only."""
     inputs = with_defaults(inputs, screen_height_ft=50.0)
     return run_batched(
         aircraft,
@@ -286,14 +289,15 @@ def distance_batched(aircraft, soil, inputs, tables=None, *, landing, all_main, 
         lane=_landing_lane if landing else _takeoff_lane,
         rules=_DISTANCE_RULE_ITEMS,
         all_main=all_main,
-        options=(speed_nodes, lag_steps),
+        options=(speed_nodes, lag_steps, bool(brakes)),
     )
 
 
 def _distance(landing, aircraft, soil, gross_weight_lb, altitude_ft, inflation_psi, conditions, options):
-    all_main, speed_nodes, lag_steps, on_error = options
+    all_main, speed_nodes, lag_steps, on_error, brakes = options
     speed_nodes = check_int_option("speed_nodes", speed_nodes, 3, MAX_SPEED_NODES)
     lag_steps = check_int_option("lag_steps", lag_steps, 1, MAX_LAG_STEPS)
+    brakes = check_bool_option("brakes", brakes)
     entry = "landing_distance" if landing else "takeoff_distance"
     given = {
         "gross_weight_lb": ("gross_weight_lb", gross_weight_lb),
@@ -311,6 +315,7 @@ def _distance(landing, aircraft, soil, gross_weight_lb, altitude_ft, inflation_p
         all_main=bool(all_main),
         speed_nodes=speed_nodes,
         lag_steps=lag_steps,
+        brakes=brakes,
     )
     return finish(entry, out, eager)
 
@@ -354,7 +359,7 @@ def takeoff_distance(
     Differentiable with respect to every float input.
     """
     conditions = day(screen_height_ft, isa_deviation_c, headwind_kt, slope_pct)
-    options = (all_main_tires_drag, speed_nodes, lag_steps, on_error)
+    options = (all_main_tires_drag, speed_nodes, lag_steps, on_error, True)
     return _distance(False, aircraft, soil, gross_weight_lb, altitude_ft, inflation_psi, conditions, options)
 
 
@@ -373,6 +378,7 @@ def landing_distance(
     speed_nodes=SPEED_NODES,
     lag_steps=LAG_STEPS,
     on_error="raise",
+    brakes: bool = True,
 ) -> LandingDistance:
     """Landing distance from ``screen_height_ft`` to a full stop (spec 05), on soil or a hard runway.
 
@@ -382,7 +388,8 @@ def landing_distance(
     V_TD = touchdown_speed_ratio x V_s (Raymer 17.9; Anderson ch. 6). V_s is the stall speed with
     ``cl_max_landing``. The bundled C-130E uses the military 1.2 / 1.15 / 1.1, n_f = 1.2 and a
     3 degree glide. Arguments as for ``takeoff_distance``; the output is a ``LandingDistance``.
+    ``brakes=False``: reverse thrust only (``landing_ground_roll``).
     """
     conditions = day(screen_height_ft, isa_deviation_c, headwind_kt, slope_pct)
-    options = (all_main_tires_drag, speed_nodes, lag_steps, on_error)
+    options = (all_main_tires_drag, speed_nodes, lag_steps, on_error, brakes)
     return _distance(True, aircraft, soil, gross_weight_lb, altitude_ft, inflation_psi, conditions, options)

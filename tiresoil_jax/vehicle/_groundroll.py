@@ -24,7 +24,7 @@ from .._core.numerics import barycentric_matrix, chebyshev_lobatto, composite_ga
 from .._core.shapes import BatchInput
 from .._core.status import Status
 from .._core.units import FT_S_PER_KNOT, G_FT_S2
-from .._core.validate import POSITIVE, Rule, check_int_option
+from .._core.validate import POSITIVE, Rule, check_bool_option, check_int_option
 from ..model_a._params import BekkerSoil
 from ..model_b._layer import ViscoelasticSoil
 from ..model_b._soiltable import GearTables
@@ -218,19 +218,21 @@ class _Carry(NamedTuple):
     v_prev2: jax.Array
 
 
-def _landing_schedule(ac, lag_steps: int, nodes) -> _Stage:
+def _landing_schedule(ac, lag_steps: int, nodes, brakes: bool = True) -> _Stage:
     """The scan's stages: lag phases in time, [0, t1) neither, [t1, t2) whichever of brakes and reverse
-    comes first, ``lag_steps`` RK4 steps each; then the final phase at the speed nodes, fastest first."""
-    t_b, t_r = ac.brake_delay_s, ac.reverse_delay_s
+    comes first, ``lag_steps`` RK4 steps each; then the final phase at the speed nodes, fastest first.
+    Without brakes the only lag is the reverse thrust's (the second phase has zero length)."""
+    t_r = ac.reverse_delay_s
+    t_b = ac.brake_delay_s if brakes else t_r
     t1, t2 = jnp.minimum(t_b, t_r), jnp.maximum(t_b, t_r)
     n, m = lag_steps, len(nodes)
     h = jnp.concatenate([jnp.full(n, t1 / n), jnp.full(n, (t2 - t1) / n)])
-    brakes = jnp.concatenate([jnp.zeros(n, bool), jnp.full(n, t_b <= t_r)])
+    braked = jnp.concatenate([jnp.zeros(n, bool), jnp.full(n, t_b <= t_r)])
     reverse = jnp.concatenate([jnp.zeros(n, bool), jnp.full(n, t_r < t_b)])
     reps, tiles = (lambda x: jnp.repeat(x, 4)), (lambda x: jnp.tile(x, 2 * n))
     lag = _Stage(
         reps(h),
-        reps(brakes),
+        reps(braked),
         reps(reverse),
         tiles(jnp.array([0.0, 0.5, 0.5, 1.0])),
         tiles(jnp.array([1.0, 2.0, 2.0, 1.0]) / 6.0),
@@ -251,12 +253,14 @@ def _landing_schedule(ac, lag_steps: int, nodes) -> _Stage:
     return jax.tree_util.tree_map(lambda x, y: jnp.concatenate([x, y]), lag, final)
 
 
-def _landing_scalar(ac, gears, weight, sigma, v_td_air, headwind, slope, speed_nodes, lag_steps):
+def _landing_scalar(ac, gears, weight, sigma, v_td_air, headwind, slope, speed_nodes, lag_steps, brakes=True):
     """Landing roll of one case from the touchdown airspeed ``v_td_air`` [kt TAS] to rest, in a
-    ``headwind`` [kt] (touchdown ground speed v_td_air - headwind > 0, checked by the caller)."""
+    ``headwind`` [kt] (touchdown ground speed v_td_air - headwind > 0, checked by the caller).
+    ``brakes`` False: reverse thrust only, the wheels rolling free (mu_r) all the way."""
     v_td = v_td_air - headwind
-    braking = ac.brake_effectiveness * ac.mu_braking
-    t2 = jnp.maximum(ac.brake_delay_s, ac.reverse_delay_s)
+    # Eq. 28's K mu_b (W - L) replaces the rolling friction mu_r (W - L) once the brakes are on
+    braking = ac.brake_effectiveness * ac.mu_braking if brakes else ac.mu_rolling
+    t2 = jnp.maximum(ac.brake_delay_s, ac.reverse_delay_s) if brakes else ac.reverse_delay_s
     n = lag_steps
     nodes, matrix, points, w = speed_rule(speed_nodes)
 
@@ -296,7 +300,7 @@ def _landing_scalar(ac, gears, weight, sigma, v_td_air, headwind, slope, speed_n
         out = (st.accel_ft_s2, st.main_sinkage_in, st.nose_soil_drag_lb + st.main_soil_drag_lb, st.status)
         return _Carry(v0, s0, kv, ks, dv, ds, u_new, c.u, v_eval, c.v_prev), out
 
-    inputs = _landing_schedule(ac, lag_steps, nodes)
+    inputs = _landing_schedule(ac, lag_steps, nodes, brakes)
     zero = jnp.zeros_like(v_td)
     u0 = _cold_start(ac, weight, v_td, sigma, ac.mu_rolling, zero, slope, headwind)
     init = _Carry(v_td, zero, zero, zero, zero, zero, u0, u0, v_td, v_td)
@@ -353,10 +357,10 @@ def roll_conditions(x, ok, speed_kt):
 
 
 def _roll_lane(ac, gears, x, ok, options):
-    landing, speed_nodes, lag_steps = options
+    landing, speed_nodes, lag_steps, brakes = options
     ok, sigma, headwind, slope, speed = roll_conditions(x, ok, x["speed_kt"])
-    scalar = _landing_scalar if landing else _takeoff_scalar
-    out = scalar(ac, gears, x["gross_weight_lb"], sigma, speed, headwind, slope, speed_nodes, lag_steps)
+    args = (ac, gears, x["gross_weight_lb"], sigma, speed, headwind, slope, speed_nodes, lag_steps)
+    out = _landing_scalar(*args, brakes) if landing else _takeoff_scalar(*args)
     return with_input_status(out, ok)
 
 
@@ -365,14 +369,23 @@ def with_input_status(roll: GroundRoll, ok) -> GroundRoll:
     return _masked(roll._replace(status=jnp.where(ok, roll.status, Status.INVALID_INPUT)))
 
 
-@functools.partial(jax.jit, static_argnames=("landing", "all_main", "speed_nodes", "lag_steps"))
+@functools.partial(jax.jit, static_argnames=("landing", "all_main", "speed_nodes", "lag_steps", "brakes"))
 def _ground_roll_batched(
-    aircraft: Aircraft, soil, inputs: dict, tables=None, *, landing, all_main, speed_nodes, lag_steps
+    aircraft: Aircraft,
+    soil,
+    inputs: dict,
+    tables=None,
+    *,
+    landing,
+    all_main,
+    speed_nodes,
+    lag_steps,
+    brakes=True,
 ):
     """All cases of one ground-roll batch, vmapped and jitted (``run_batched`` with the roll lane).
 
     ``inputs`` is a dict of the ``ROLL_RULES`` names; the conditions left out are the standard
-    day, no wind and a level field.
+    day, no wind and a level field. ``brakes`` (landing): False for reverse thrust only.
     """
     inputs = with_defaults(inputs)
     return run_batched(
@@ -383,7 +396,7 @@ def _ground_roll_batched(
         lane=_roll_lane,
         rules=_ROLL_RULE_ITEMS,
         all_main=all_main,
-        options=(bool(landing), speed_nodes, lag_steps),
+        options=(bool(landing), speed_nodes, lag_steps, bool(brakes)),
     )
 
 
@@ -400,9 +413,11 @@ def _ground_roll(
     speed_nodes,
     lag_steps,
     on_error,
+    brakes=True,
 ):
     speed_nodes = check_int_option("speed_nodes", speed_nodes, 3, MAX_SPEED_NODES)
     lag_steps = check_int_option("lag_steps", lag_steps, 1, MAX_LAG_STEPS)
+    brakes = check_bool_option("brakes", brakes)
     speed_name = "touchdown_speed_kt" if landing else "liftoff_speed_kt"
     entry = "landing_ground_roll" if landing else "takeoff_ground_roll"
     given = {
@@ -422,6 +437,7 @@ def _ground_roll(
         all_main=bool(all_main_tires_drag),
         speed_nodes=speed_nodes,
         lag_steps=lag_steps,
+        brakes=brakes,
     )
     return finish(entry, out, eager)
 
@@ -497,6 +513,7 @@ def landing_ground_roll(
     speed_nodes=SPEED_NODES,
     lag_steps=LAG_STEPS,
     on_error="raise",
+    brakes: bool = True,
 ) -> GroundRoll:
     """Landing ground roll from touchdown to rest (Eqs. 27/28 with K mu_b braking).
 
@@ -504,6 +521,10 @@ def landing_ground_roll(
     ``aircraft.reverse_delay_s`` (idle thrust taken as zero before that); the lag
     phases are integrated in time (RK4), the rest in speed. Arguments as for
     ``takeoff_ground_roll``; ``can_take_off`` is always True here.
+
+    ``brakes=False`` is a landing on reverse thrust alone (three of the paper's flight-test
+    landings): the wheels roll free (mu_r (W - L)) all the way and the only lag is the
+    reverse thrust's.
     """
     return _ground_roll(
         True,
@@ -518,4 +539,5 @@ def landing_ground_roll(
         speed_nodes,
         lag_steps,
         on_error,
+        brakes,
     )

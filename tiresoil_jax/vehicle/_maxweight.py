@@ -37,7 +37,7 @@ import numpy as np
 from .._core.roots import implicit_root
 from .._core.shapes import BatchInput
 from .._core.status import Status
-from .._core.validate import Range, Rule, check_int_option, is_concrete
+from .._core.validate import Range, Rule, check_bool_option, check_int_option, is_concrete
 from ._aircraft import Aircraft
 from ._cases import CONDITION_RULES, WIND_DETAIL, Surface, day, finish, prepare, run_batched, with_defaults
 from ._fielddist import SCREEN_HEIGHT_RANGE, _landing_lane, _takeoff_lane
@@ -205,9 +205,9 @@ def _distance_at(lane, ac, gears, x, basis, options):
 
 
 def _max_weight_lane(ac, gears, x, ok, options):
-    landing, basis, speed_nodes, lag_steps = options
+    landing, basis, speed_nodes, lag_steps, brakes = options
     lane = _landing_lane if landing else _takeoff_lane
-    distance_at = _distance_at(lane, ac, gears, x, basis, (speed_nodes, lag_steps))
+    distance_at = _distance_at(lane, ac, gears, x, basis, (speed_nodes, lag_steps, brakes))
     field = x["field_length_ft"]
     w_min = ac.min_operating_weight_lb
     w_max = ac.max_landing_weight_lb if landing else ac.max_takeoff_weight_lb
@@ -218,7 +218,7 @@ def _max_weight_lane(ac, gears, x, ok, options):
     # the weight range, then at least FIXED_STEPS root-find steps for every case, more only while
     # some case is still short of its tolerance.
     fixed = jax.tree_util.tree_map(sg, (ac, gears, x))
-    search = _distance_at(lane, *fixed, basis, (speed_nodes, lag_steps))
+    search = _distance_at(lane, *fixed, basis, (speed_nodes, lag_steps, brakes))
     field_s = sg(field)
     u_min, u_max = jnp.log(sg(w_min)), jnp.log(sg(w_max))
     zero, i0 = jnp.zeros_like(u_min), jnp.asarray(0, jnp.int32)
@@ -296,11 +296,14 @@ def _limit_of(kind):
     )
 
 
-@functools.partial(jax.jit, static_argnames=("landing", "basis", "all_main", "speed_nodes", "lag_steps"))
+@functools.partial(
+    jax.jit, static_argnames=("landing", "basis", "all_main", "speed_nodes", "lag_steps", "brakes")
+)
 def max_weight_batched(
-    aircraft, soil, inputs, tables=None, *, landing, basis, all_main, speed_nodes, lag_steps
+    aircraft, soil, inputs, tables=None, *, landing, basis, all_main, speed_nodes, lag_steps, brakes=True
 ):
-    """All cases of a batch of field-length-limited weights, vmapped and jitted (the sweep's entry)."""
+    """All cases of a batch of field-length-limited weights, vmapped and jitted (the sweep's entry);
+    ``brakes`` (landing): False for reverse thrust only."""
     inputs = with_defaults(inputs, screen_height_ft=50.0)
     return run_batched(
         aircraft,
@@ -310,14 +313,15 @@ def max_weight_batched(
         lane=_max_weight_lane,
         rules=_RULE_ITEMS,
         all_main=all_main,
-        options=(bool(landing), basis, speed_nodes, lag_steps),
+        options=(bool(landing), basis, speed_nodes, lag_steps, bool(brakes)),
     )
 
 
 def _max_weight(landing, aircraft, soil, field_length_ft, altitude_ft, inflation_psi, conditions, options):
-    basis, all_main, speed_nodes, lag_steps, on_error = options
+    basis, all_main, speed_nodes, lag_steps, on_error, brakes = options
     if basis not in BASES:
         raise ValueError(f"basis = {basis!r}; allowed: {', '.join(map(repr, BASES))}")
+    brakes = check_bool_option("brakes", brakes)
     speed_nodes = check_int_option("speed_nodes", speed_nodes, 3, MAX_SPEED_NODES)
     lag_steps = check_int_option("lag_steps", lag_steps, 1, MAX_LAG_STEPS)
     entry = "max_landing_weight" if landing else "max_takeoff_weight"
@@ -346,6 +350,7 @@ def _max_weight(landing, aircraft, soil, field_length_ft, altitude_ft, inflation
         all_main=bool(all_main),
         speed_nodes=speed_nodes,
         lag_steps=lag_steps,
+        brakes=brakes,
     )
     return finish(entry, out, eager, _detail)
 
@@ -386,7 +391,7 @@ def max_takeoff_weight(
     broadcasts. Gradients with respect to the field length, soil, altitude, inflation and the
     other float inputs come from the implicit function theorem (see the module notes).
     """
-    options = (basis, all_main_tires_drag, speed_nodes, lag_steps, on_error)
+    options = (basis, all_main_tires_drag, speed_nodes, lag_steps, on_error, True)
     conditions = day(screen_height_ft, isa_deviation_c, headwind_kt, slope_pct)
     return _max_weight(
         False, aircraft, soil, field_length_ft, altitude_ft, inflation_psi, conditions, options
@@ -409,6 +414,7 @@ def max_landing_weight(
     speed_nodes=SPEED_NODES,
     lag_steps=LAG_STEPS,
     on_error="raise",
+    brakes: bool = True,
 ) -> MaxWeight:
     """The heaviest gross weight whose landing fits ``field_length_ft`` (spec 05), per case.
 
@@ -416,7 +422,8 @@ def max_landing_weight(
     fits; ``"ground_roll"``: the roll from touchdown does. Sought between
     ``aircraft.min_operating_weight_lb`` and ``aircraft.max_landing_weight_lb``; otherwise as
     ``max_takeoff_weight`` (``CANNOT_TAKE_OFF`` does not occur: a landing always stops).
+    ``brakes=False``: reverse thrust only (``landing_ground_roll``).
     """
-    options = (basis, all_main_tires_drag, speed_nodes, lag_steps, on_error)
+    options = (basis, all_main_tires_drag, speed_nodes, lag_steps, on_error, brakes)
     conditions = day(screen_height_ft, isa_deviation_c, headwind_kt, slope_pct)
     return _max_weight(True, aircraft, soil, field_length_ft, altitude_ft, inflation_psi, conditions, options)
