@@ -1,3 +1,4 @@
+import gc
 import os
 import tempfile
 
@@ -16,16 +17,41 @@ import jax
 
 import tiresoil_jax as ts
 
-# The test processes themselves neither write nor read that cache: in two full runs in a row (one
-# local, one CI) an xdist worker segfaulted in a Model B test, once seen inside XLA:CPU's executable
-# serialisation (compilation_cache.put_executable_and_time -> executable.serialize()); the same
-# tests alone, with a fresh cache, passed 8 of 8 times. Only the subprocesses use the cache.
-jax.config.update("jax_enable_compilation_cache", False)
-
 # Strict dtype promotion in the tests: an implicit cast (float32 meeting float64, an int index
 # meeting a float) is an error here, not a silent change of precision. Subprocesses (the CLI, the
 # notebooks) run with JAX's default, as users do.
 jax.config.update("jax_numpy_dtype_promotion", "strict")
+
+
+def _memory_maps() -> int:
+    try:
+        with open("/proc/self/maps") as f:
+            return sum(1 for _ in f)
+    except OSError:  # not Linux
+        return 0
+
+
+@pytest.fixture(autouse=True, scope="module")
+def _free_compiled_programs(request):
+    """Drop the compiled programs of each test module when it ends.
+
+    XLA:CPU maps every compiled executable into many memory regions (about 1,150 for one
+    ground-roll program, jaxlib 0.10.2), and a process keeps them until its jit caches let go:
+    23,133 regions after 8.5 minutes of the vehicle and Model A tests in one process, while an
+    xdist worker runs for 45. Past Linux's vm.max_map_count (65,530) LLVM's next allocation
+    fails and the process aborts (or segfaults) in whatever test compiles then: the likely cause
+    of four worker crashes in the last three full runs, in different tests, each passing alone.
+    Clearing the caches frees the regions (measured: 7,717 -> 869 after six programs); a graph
+    compiled again is read from the persistent cache above.
+    """
+    yield
+    before = _memory_maps()
+    jax.clear_caches()
+    gc.collect()
+    log = os.environ.get("TIRESOIL_TEST_MAPS_LOG")  # where each module's regions go, to check the margin
+    if log:
+        with open(log, "a") as f:
+            f.write(f"{os.getpid()} {request.module.__name__} {before} {_memory_maps()}\n")
 
 
 @pytest.fixture
