@@ -569,7 +569,7 @@ def _cmd_field(args) -> int:
 
     from .plots import subplots
     from .vehicle._fielddist import takeoff_distance
-    from .vehicle._maxweight import LimitedBy, max_takeoff_weight
+    from .vehicle._maxweight import limited_by_names, max_takeoff_weight
 
     ac = _aircraft(args.aircraft)
     surfaces = [_surface(s) for s in args.soils.split(",") if s.strip()]
@@ -606,7 +606,6 @@ def _cmd_field(args) -> int:
             on_error="status",
             **cond,
         )
-        names = {int(c): c.name.lower() for c in LimitedBy}
         limit.append(
             pd.DataFrame(
                 {
@@ -614,7 +613,7 @@ def _cmd_field(args) -> int:
                     "field_length_ft": fields,
                     "max_takeoff_weight_lb": np.asarray(m.gross_weight_lb),
                     "fits": np.asarray(m.fits),
-                    "limited_by": [names.get(int(c), "failed") for c in np.asarray(m.limited_by)],
+                    "limited_by": limited_by_names(m.limited_by, not_ok="failed"),
                     "status": np.asarray(m.status),
                 }
             )

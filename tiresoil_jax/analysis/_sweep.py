@@ -43,7 +43,7 @@ from ..vehicle._aircraft import bundled_aircraft_names, load_aircraft
 from ..vehicle._atmosphere import SEA_LEVEL_DENSITY_SLUG_FT3, ground_speed_kt
 from ..vehicle._fielddist import distance_batched
 from ..vehicle._groundroll import LAG_STEPS, SPEED_NODES, _ground_roll_batched
-from ..vehicle._maxweight import BASES, LimitedBy, max_weight_batched
+from ..vehicle._maxweight import BASES, LimitedBy, limited_by_names, max_weight_batched
 from ._tablecache import cached_gear_tables
 
 #: The bundled default sweep (``tiresoil sweep`` without a config): 59,892 cases.
@@ -617,21 +617,19 @@ def run_chunk(
         "speed_nodes": SPEED_NODES,
         "lag_steps": LAG_STEPS,
     }
-    if basis is not None:
-        inputs["screen_height_ft"] = column(np.full(n, screen_height_ft), screen_height_ft)
-        out = gather(max_weight_batched(ac, soil, inputs, tabs, basis=basis, **options))
-        names = np.array(["", *(c.name.lower() for c in LimitedBy)])  # code -1 (not OK) -> ""
-        cols = out._asdict() | {"limited_by": names[np.asarray(out.limited_by) + 1]}
-        return {k: np.asarray(cols[k])[:n] for k in MAX_WEIGHT_COLUMNS}
     if screen_height_ft is None:
         out = gather(_ground_roll_batched(ac, soil, inputs, tabs, **options))
         return {k: getattr(out, k)[:n] for k in OUTPUT_COLUMNS}
+    inputs["screen_height_ft"] = column(np.full(n, screen_height_ft), screen_height_ft)
+    if basis is not None:
+        out = gather(max_weight_batched(ac, soil, inputs, tabs, basis=basis, **options))
+        cols = out._asdict() | {"limited_by": limited_by_names(out.limited_by)}
+        return {k: np.asarray(cols[k])[:n] for k in MAX_WEIGHT_COLUMNS}
     # The distance lanes compute the same lift-off / touchdown speeds from the aircraft (case_rows
     # gave the chunk those speeds), so the ground roll columns are the screen distance's roll.
     del inputs["speed_kt"]
-    inputs["screen_height_ft"] = column(np.full(n, screen_height_ft), screen_height_ft)
     out = gather(distance_batched(ac, soil, inputs, tabs, **options))
-    landing = operation == "landing"
+    landing = options["landing"]
     cols = {
         "distance_ft": out.ground_roll_ft,
         "time_s": out.ground_roll_time_s,
@@ -1232,18 +1230,16 @@ def _ok_values(frame: pd.DataFrame) -> pd.Series:
     return frame.loc[keep, "distance_ft"]
 
 
-def _median_name(frame: pd.DataFrame) -> str:
-    return "median_max_weight_lb" if _is_max_weight(frame) else "median_ok_ft"
+def _median_name(columns) -> str:
+    return "median_max_weight_lb" if "limited_by" in columns else "median_ok_ft"
 
 
 def _finish_summary(counts: pd.DataFrame, medians, name: str) -> pd.DataFrame:
     out = counts.astype("Int64")
-    if "takes_off" in out.columns:
-        landing = out.index.get_level_values("operation") == "landing"
-        out.loc[landing, ["takes_off", "cannot_take_off"]] = pd.NA  # not a landing's question
-    if "by_cannot_take_off" in out.columns:
-        landing = out.index.get_level_values("operation") == "landing"
-        out.loc[landing, "by_cannot_take_off"] = pd.NA  # a landing always stops
+    # not a landing's question: a landing always stops
+    takeoff_only = [c for c in ("takes_off", "cannot_take_off", "by_cannot_take_off") if c in out.columns]
+    landing = out.index.get_level_values("operation") == "landing"
+    out.loc[landing, takeoff_only] = pd.NA
     out[name] = medians
     return out
 
@@ -1267,7 +1263,7 @@ def summarize_sweep(frame) -> pd.DataFrame:
         return _summarize_dir(pathlib.Path(frame))
     values = _ok_values(frame)
     medians = values.groupby([frame["operation"], frame["soil"]], sort=False).median()
-    return _finish_summary(_outcome_counts(frame), medians, _median_name(frame))
+    return _finish_summary(_outcome_counts(frame), medians, _median_name(frame.columns))
 
 
 def _read_manifest(out: pathlib.Path) -> dict:
@@ -1306,7 +1302,7 @@ def _summarize_dir(out: pathlib.Path) -> pd.DataFrame:
         for key, g in values.groupby([part["operation"], part["soil"]], sort=False):
             h, _ = np.histogram(np.clip(np.log10(np.maximum(g.to_numpy(), 1.0)), 0.0, 7.0), _MEDIAN_BINS)
             hists[key] = hists.get(key, 0) + h
-    name = _median_name(pd.DataFrame(columns=columns))
+    name = _median_name(columns)
     if not counts:
         return _finish_summary(_outcome_counts(pd.DataFrame(columns=columns)), np.nan, name)
     total = pd.concat(counts).groupby(level=["operation", "soil"], sort=False).sum()

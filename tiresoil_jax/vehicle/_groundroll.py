@@ -218,12 +218,16 @@ class _Carry(NamedTuple):
     v_prev2: jax.Array
 
 
+def _brake_delay_s(ac, brakes: bool):
+    """Touchdown to brake application [s]; without brakes the reverse thrust's lag is the only one."""
+    return ac.brake_delay_s if brakes else ac.reverse_delay_s
+
+
 def _landing_schedule(ac, lag_steps: int, nodes, brakes: bool = True) -> _Stage:
     """The scan's stages: lag phases in time, [0, t1) neither, [t1, t2) whichever of brakes and reverse
     comes first, ``lag_steps`` RK4 steps each; then the final phase at the speed nodes, fastest first.
     Without brakes the only lag is the reverse thrust's (the second phase has zero length)."""
-    t_r = ac.reverse_delay_s
-    t_b = ac.brake_delay_s if brakes else t_r
+    t_b, t_r = _brake_delay_s(ac, brakes), ac.reverse_delay_s
     t1, t2 = jnp.minimum(t_b, t_r), jnp.maximum(t_b, t_r)
     n, m = lag_steps, len(nodes)
     h = jnp.concatenate([jnp.full(n, t1 / n), jnp.full(n, (t2 - t1) / n)])
@@ -260,7 +264,7 @@ def _landing_scalar(ac, gears, weight, sigma, v_td_air, headwind, slope, speed_n
     v_td = v_td_air - headwind
     # Eq. 28's K mu_b (W - L) replaces the rolling friction mu_r (W - L) once the brakes are on
     braking = ac.brake_effectiveness * ac.mu_braking if brakes else ac.mu_rolling
-    t2 = jnp.maximum(ac.brake_delay_s, ac.reverse_delay_s) if brakes else ac.reverse_delay_s
+    t2 = jnp.maximum(_brake_delay_s(ac, brakes), ac.reverse_delay_s)
     n = lag_steps
     nodes, matrix, points, w = speed_rule(speed_nodes)
 

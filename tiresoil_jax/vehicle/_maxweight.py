@@ -59,6 +59,13 @@ class LimitedBy(enum.IntEnum):
     TIRE = 3
 
 
+def limited_by_names(codes, not_ok: str = "") -> np.ndarray:
+    """``LimitedBy`` codes (any shape) as their lower-case names (field_length, max_weight,
+    cannot_take_off, tire); ``not_ok`` where the code is -1 (the case's status is not OK)."""
+    names = np.array([not_ok, *(c.name.lower() for c in LimitedBy)], dtype=object)
+    return names[np.asarray(codes) + 1]
+
+
 BASES = ("screen", "ground_roll")
 #: Field lengths the model covers [ft].
 FIELD_LENGTH_RANGE = Range(0.0, 1e5, lower_open=True)
