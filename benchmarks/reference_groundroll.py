@@ -28,9 +28,10 @@ def density_ratio(altitude_ft):
     return theta ** (9.80665 / (287.05287 * 0.0065) - 1.0)
 
 
-def acceleration(ac: dict, soil: dict, weight, v_kt, sigma, p_i, mu=None, thrust=None):
+def acceleration(ac: dict, soil: dict, weight, v_kt, sigma, p_i, mu=None, thrust=None, brake=None):
     """a(V) [ft/s^2]: mu_r friction and forward thrust unless ``mu`` / ``thrust`` [lbf] are given;
-    None if a tire is overloaded."""
+    ``brake`` = (K, mu_b): Eq. 27's brake torque over the main tire's loaded radius r cos(theta),
+    at most K mu_b x the braked wheels' load. None if a tire is overloaded."""
     q = 0.5 * RHO0 * sigma * (v_kt * ref.KT) ** 2
     s = ac["wing_area_ft2"]
     lift, drag = q * s * ac["cl_ground"], q * s * ac["cd_ground"]
@@ -61,12 +62,23 @@ def acceleration(ac: dict, soil: dict, weight, v_kt, sigma, p_i, mu=None, thrust
         )
         if eq is None:
             raise OverflowError("tire overloaded")
-        return eq["drag_lb"]
+        return eq["drag_lb"], eq["theta_rad"]
 
     def soil_drag(nose):
-        return ac["nose_tires"] * tire_drag("nose", nose / ac["nose_tires"]) + ac["main_tires"] * tire_drag(
-            "main", (w_on - nose) / ac["main_tires"]
+        main_drag, theta_m = tire_drag("main", (w_on - nose) / ac["main_tires"])
+        drag = ac["nose_tires"] * tire_drag("nose", nose / ac["nose_tires"])[0] + ac["main_tires"] * main_drag
+        if brake is None:
+            return drag
+        k, mu_b = brake
+        torque = (
+            k
+            * ac["main_braked_tires"]
+            * 12.0
+            * ac["brake_torque_ft_lb"]
+            / (ac["main_radius_in"] * math.cos(theta_m))
         )
+        grip = k * mu_b * ac["main_braked_tires"] / ac["main_tires"] * (w_on - nose)
+        return drag + min(torque, grip)
 
     def moment(nose):
         d_plus_ma = thrust - friction - soil_drag(nose)
@@ -84,7 +96,9 @@ def acceleration(ac: dict, soil: dict, weight, v_kt, sigma, p_i, mu=None, thrust
             -(moment(0.0) - ac["wheelbase_ft"] * 0.0 + ac["cg_height_ft"] * soil_drag(0.0))
             / ac["wheelbase_ft"]
         )
-        lo, hi = 0.5 * nose_hard, min(2.0 * nose_hard, 0.999 * w_on)
+        # (Eq. 27 braking moves load to the nose by up to h_cg x K mu_b W' / wheelbase.)
+        shift = 0.0 if brake is None else ac["cg_height_ft"] * brake[0] * brake[1] * w_on / ac["wheelbase_ft"]
+        lo, hi = 0.5 * nose_hard, min(2.0 * nose_hard + shift, 0.999 * w_on)
         nose = brentq(moment, lo, hi, xtol=1e-9 * weight, rtol=1e-14)
         return (thrust - drag - friction - soil_drag(nose)) * G / weight
     except OverflowError:
@@ -108,16 +122,24 @@ def takeoff_distance_ft(ac: dict, soil: dict, weight, altitude_ft, v_lof_kt, p_i
     return total
 
 
-def landing_distance_ft(ac: dict, soil: dict, weight, altitude_ft, v_td_kt, p_i, nodes=16):
+def landing_distance_ft(
+    ac: dict, soil: dict, weight, altitude_ft, v_td_kt, p_i, nodes=16, surface=(0.55, 0.8)
+):
     """Landing ground roll [ft]: the free-roll and single-aid lags by scipy's solve_ivp in time,
-    then brakes (K mu_b) and reverse thrust down to rest by an n-point Gauss-Legendre rule in speed."""
+    then brakes and reverse thrust down to rest by an n-point Gauss-Legendre rule in speed.
+    ``surface`` = (K, mu_b); ``ac["torque_braking"]`` 1: Eq. 27 brake torque, 0: Eq. 28 K mu_b."""
     sigma = density_ratio(altitude_ft)
     t_b, t_r = ac["brake_delay_s"], ac["reverse_delay_s"]
-    braking = ac["brake_effectiveness"] * ac["mu_braking"]
+    torque = ac["torque_braking"] == 1.0
     reverse = -ac["n_engines"] * sigma ** ac["thrust_density_exponent"] * ac["reverse_thrust_lbf"]
 
     def config(brakes, rev):
-        return {"mu": braking if brakes else ac["mu_rolling"], "thrust": reverse if rev else 0.0}
+        mu = ac["mu_rolling"] if (torque or not brakes) else surface[0] * surface[1]
+        return {
+            "mu": mu,
+            "thrust": reverse if rev else 0.0,
+            "brake": surface if (brakes and torque) else None,
+        }
 
     t1, t2 = min(t_b, t_r), max(t_b, t_r)
     phases = [(0.0, t1, config(False, False)), (t1, t2, config(t_b <= t_r, t_r < t_b))]

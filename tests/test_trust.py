@@ -31,7 +31,13 @@ def test_model_b_ground_roll_validates_its_soil():
 
 @pytest.mark.parametrize(
     "field, value",
-    [("wing_area_ft2", math.nan), ("mu_rolling", -1.0), ("brake_effectiveness", 1.5), ("main_tires", 0.0)],
+    [
+        ("wing_area_ft2", math.nan),
+        ("mu_rolling", -1.0),
+        ("brake_torque_ft_lb", -1.0),
+        ("torque_braking", 0.5),
+        ("main_tires", 0.0),
+    ],
 )
 def test_aircraft_fields_are_validated_eagerly_and_under_jit(field, value):
     """Item 2: a NaN wing area was an infinite distance with status OK; mu_r = -1 gave 394 ft, OK."""

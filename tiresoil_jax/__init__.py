@@ -111,8 +111,15 @@ from .vehicle._fielddist import (
     takeoff_distance,
 )
 from .vehicle._gear import GearState, gear_equilibrium, thrust_lbf
-from .vehicle._groundroll import MARGINAL_ACCEL_G, GroundRoll, landing_ground_roll, takeoff_ground_roll
+from .vehicle._groundroll import (
+    MARGINAL_ACCEL_G,
+    GroundRoll,
+    landing_braking,
+    landing_ground_roll,
+    takeoff_ground_roll,
+)
 from .vehicle._maxweight import LimitedBy, MaxWeight, max_landing_weight, max_takeoff_weight
+from .vehicle._surface import Surface, named_surface, surface_descriptions, surface_names
 
 __all__ = [
     "BEKKER_SOILS",
@@ -141,6 +148,7 @@ __all__ = [
     "SpringTire",
     "Status",
     "StatusError",
+    "Surface",
     "SweepConfigError",
     "SweepOutputError",
     "TakeoffDistance",
@@ -170,6 +178,7 @@ __all__ = [
     "gear_tables",
     "isa",
     "landing_air_distance",
+    "landing_braking",
     "landing_distance",
     "landing_ground_roll",
     "load_aircraft",
@@ -177,6 +186,7 @@ __all__ = [
     "load_measurements",
     "max_landing_weight",
     "max_takeoff_weight",
+    "named_surface",
     "pi_tire",
     "plot_sweep",
     "point_kernels",
@@ -195,6 +205,8 @@ __all__ = [
     "status_message",
     "summarize_sweep",
     "surface_compliance",
+    "surface_descriptions",
+    "surface_names",
     "sweep",
     "synthetic_measurements",
     "takeoff_air_distance",

@@ -28,9 +28,11 @@ def test_hard_runway_takeoff_closed_form(ac):
 
 
 def test_hard_runway_landing_closed_form(ac):
-    # No lags, no reverse, no aerodynamics: a = -g K mu_b, s = V^2 / (2 g K mu_b).
+    # Eq. 28 braking, no lags, no reverse, no aerodynamics: a = -g K mu_b, s = V^2 / (2 g K mu_b),
+    # K and mu_b those of the hard-runway surface.
     bare = ts.replace(
         ac,
+        torque_braking=0.0,
         cl_ground=0.0,
         cd_ground=0.0,
         cm_ground=0.0,
@@ -39,7 +41,8 @@ def test_hard_runway_landing_closed_form(ac):
         reverse_delay_s=0.0,
     )
     out = ts.landing_ground_roll(bare, None, WEIGHTS, 0.0, 100.0, 60.0)
-    decel = G_FT_S2 * ac.brake_effectiveness * ac.mu_braking
+    hard = ts.named_surface("hard_runway")
+    decel = G_FT_S2 * hard.brake_effectiveness * hard.mu_braking
     v = 100.0 * FT_S_PER_KNOT
     np.testing.assert_allclose(out.distance_ft, v**2 / (2 * decel), rtol=1e-12)
     # A free-rolling lag first: distance grows by about V * lag.
@@ -257,12 +260,19 @@ def test_nested_fallback_agrees_with_joint_newton(ac):
     )
     weight, speed = rng.uniform(60e3, 155e3, m), rng.uniform(0.0, 90.0, m)
     braking = rng.uniform(size=m) < 0.5
-    friction = jnp.where(braking, ac.brake_effectiveness * ac.mu_braking, ac.mu_rolling)
+    # Half the braked lanes brake by Eq. 28 (K mu_b on W - L), half by Eq. 27 (brake torque over
+    # the main tire's loaded radius, capped at K mu_b x the main load): the moment balance then
+    # depends on theta_m and, at the cap, on N.
+    torque = braking & (rng.uniform(size=m) < 0.5)
+    k_mu = 0.55 * 0.8
+    friction = jnp.where(braking & ~torque, k_mu, ac.mu_rolling)
+    tau = jnp.where(torque, ts.landing_braking(ac, 0.55, 0.8)[1][0] * rng.uniform(0.5, 3.0, m), 0.0)
+    grip = jnp.where(torque, k_mu, 0.0)
     thrust = jnp.where(braking, 0.0, ts.thrust_lbf(ac, speed, 1.0))
 
-    def both(soil, w, v, mu, t):
+    def both(soil, w, v, mu, t, tau, grip):
         gears = g._gears(ac, soil, 70.0, True)
-        frame = g._airframe(ac, w, v, 1.0, mu, t, 0.0)
+        frame = g._airframe(ac, w, v, 1.0, mu, t, 0.0, (tau, grip))
         q = dynamic_pressure_psi(gears.path.rho[0], v)
         u0 = g._cold_start(ac, w, v, 1.0, mu, t, 0.0)
         u_j, unl_j, ovl_j, conv_j, bounds, _ = g._newton(
@@ -285,7 +295,7 @@ def test_nested_fallback_agrees_with_joint_newton(ac):
             frame.on_wheels,
         )
 
-    u_j, ok_j, u_n, ok_n, w_on = jax.jit(jax.vmap(both))(soils, weight, speed, friction, thrust)
+    u_j, ok_j, u_n, ok_n, w_on = jax.jit(jax.vmap(both))(soils, weight, speed, friction, thrust, tau, grip)
     ok_j, ok_n = np.asarray(ok_j), np.asarray(ok_n)
     assert ok_j.sum() >= m // 2  # most cases are ordinary splits
     np.testing.assert_array_equal(ok_n[ok_j], True)

@@ -38,6 +38,26 @@ class Range:
         return f"{left}{self.lower:g}, {self.upper:g}{right} (finite)"
 
 
+@dataclasses.dataclass(frozen=True)
+class OneOf:
+    """A choice among a few exact values (a numeric code of a mode), with their names for messages."""
+
+    values: tuple[float, ...]
+    names: tuple[str, ...] = ()
+
+    def ok(self, x, xp=np):
+        good = False
+        for v in self.values:
+            good = good | (x == v)
+        return xp.isfinite(x) & good
+
+    def __str__(self):
+        named = (
+            (f"{v:g} ({n})" for v, n in zip(self.values, self.names)) if self.names else map(str, self.values)
+        )
+        return "one of " + ", ".join(named)
+
+
 POSITIVE = Range(0.0, lower_open=True)
 NON_NEGATIVE = Range(0.0)
 
@@ -106,7 +126,7 @@ def is_concrete(*trees) -> bool:
     return not any(isinstance(leaf, jax.core.Tracer) for leaf in jax.tree_util.tree_leaves(trees))
 
 
-def check_eager(name: str, value, allowed: Range) -> None:
+def check_eager(name: str, value, allowed: Range | OneOf) -> None:
     """Raise ValueError if any element of ``value`` is outside ``allowed``."""
     arr = np.asarray(value, dtype=float)
     bad = ~allowed.ok(arr)

@@ -100,6 +100,14 @@ def _path_state(x, path):
     return theta, dtheta
 
 
+def _path_sin_theta(x, path):
+    """sin(theta) of the flat at path state x (0 before the tire flattens): ``_path_state`` without
+    its arcsin, for the loaded radius r cos(theta) that brake torque acts on (Eq. 27)."""
+    c = 2.0 * path.n + 1.0
+    sin_theta = path.flat_sin_scale * jnp.expm1(c * jnp.clip(x, 0.0, path.x_max))
+    return jnp.where(x > 0.0, jnp.clip(sin_theta, 0.0, 1.0), 0.0)
+
+
 def _flat_shape(n):
     """B(n) = int_0^1 (1 - s^2)^n ds ~ F_flat / (P r b s_flat) for a small flattening arc.
 

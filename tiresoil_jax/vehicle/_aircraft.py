@@ -11,7 +11,7 @@ from typing import Any
 import numpy as np
 
 from .._core.pytree import params_pytree
-from .._core.validate import Range, as_float, check_eager, valid_mask
+from .._core.validate import OneOf, Range, as_float, check_eager, valid_mask
 
 ArrayLike = Any
 
@@ -40,16 +40,19 @@ _SCHEMA = {
     ("main_gear", "width_in"): ("main_width_in", Range(0.0, 40.0, lower_open=True)),
     ("main_gear", "rated_psi"): ("main_rated_psi", Range(0.0, 400.0, lower_open=True)),
     ("main_gear", "rut_following_tires"): ("main_rut_following_tires", Range(0.0, 64.0)),
+    ("main_gear", "braked_tires"): ("main_braked_tires", Range(0.0, 64.0)),
     ("nose_gear", "n_tires"): ("nose_tires", Range(1.0, 8.0)),
     ("nose_gear", "radius_in"): ("nose_radius_in", Range(0.0, 60.0, lower_open=True)),
     ("nose_gear", "width_in"): ("nose_width_in", Range(0.0, 40.0, lower_open=True)),
     ("nose_gear", "rated_psi"): ("nose_rated_psi", Range(0.0, 400.0, lower_open=True)),
     ("tires", "carcass_fraction_of_rated"): ("carcass_fraction_of_rated", Range(0.0, 1.0)),
     ("friction", "mu_rolling"): ("mu_rolling", Range(0.0, 1.0)),
-    ("friction", "mu_braking"): ("mu_braking", Range(0.0, 1.5)),
-    ("friction", "brake_effectiveness"): ("brake_effectiveness", Range(0.0, 1.0)),
     ("friction", "brake_delay_s"): ("brake_delay_s", Range(0.0, 60.0)),
     ("friction", "reverse_delay_s"): ("reverse_delay_s", Range(0.0, 60.0)),
+    # Braking (Eqs. 27/28): the model, and the torque of one braked wheel's brake. The surface's
+    # effectiveness K and friction mu_b are not the aircraft's (``Surface``).
+    ("brakes", "model"): ("torque_braking", OneOf((0.0, 1.0), ("friction", "torque"))),
+    ("brakes", "torque_ft_lb"): ("brake_torque_ft_lb", Range(0.0, 1e6)),
     # Field performance (spec 05): stall speeds from CL_max, speeds as multiples of stall, the
     # airborne drag polar of the climb, the conventional rotation/transition/flare constants.
     ("airborne", "cd0"): ("cd0", Range(0.0, 0.5)),
@@ -75,6 +78,7 @@ _SCHEMA = {
 #: Pairs (a, b) of Aircraft fields that must satisfy a <= b (a weight range, the order of the speeds).
 _ORDERED = (
     ("main_rut_following_tires", "main_tires"),
+    ("main_braked_tires", "main_tires"),
     ("min_operating_weight_lb", "max_takeoff_weight_lb"),
     ("min_operating_weight_lb", "max_landing_weight_lb"),
     ("liftoff_speed_ratio", "transition_speed_ratio"),
@@ -82,6 +86,17 @@ _ORDERED = (
     ("touchdown_speed_ratio", "flare_speed_ratio"),
     ("flare_speed_ratio", "approach_speed_ratio"),
 )
+#: Fields given by name in the TOML file: (section, key) -> {name: the field's numeric code}.
+_CHOICES = {("brakes", "model"): {"friction": 0.0, "torque": 1.0}}
+#: Braking models (``Aircraft.torque_braking``): Eq. 28, K mu_b (W - L) in place of rolling friction;
+#: Eq. 27, the brake torque over the loaded radius, limited by K mu_b x the braked wheels' load.
+FRICTION_BRAKING, TORQUE_BRAKING = 0.0, 1.0
+#: Keys of older aircraft files that are no longer the aircraft's, and where they went.
+_MOVED = {
+    ("friction", key): f"is a property of the surface, not of the aircraft: pass Surface({key}=...) "
+    "or a surface name to the landing functions (tiresoil_jax.Surface, surface_names())"
+    for key in ("mu_braking", "brake_effectiveness")
+}
 #: Where each Aircraft field comes from in the TOML file (for errors that name the file's key).
 _KEY_OF = {field: f"[{section}] {key}" for (section, key), (field, _) in _SCHEMA.items()}
 #: Aircraft field -> allowed range (see _SCHEMA).
@@ -101,6 +116,12 @@ class Aircraft:
     height, k2 = +c.g. height, k3 = -(c.g. ahead of the main gear), k4 =
     +wheelbase. Carcass pressure of each tire p_c = carcass_fraction_of_rated x
     rated pressure, independent of inflation (Smiley & Horne, NASA TR R-64).
+
+    Braking (landing): ``torque_braking`` 1 (file: ``[brakes] model = "torque"``) is Eq. 27, a
+    force K n_b 12 BQ / (r_m cos theta_m) from the brake torque BQ = ``brake_torque_ft_lb`` of
+    each of the n_b = ``main_braked_tires`` wheels over the main tire's loaded radius, at most
+    K mu_b x the braked wheels' load, on top of rolling friction; 0 (``"friction"``) is Eq. 28,
+    K mu_b (W - L) in place of rolling friction. K and mu_b belong to the surface (``Surface``).
 
     Field performance (spec 05): stall speeds V_s = sqrt(2 W / (rho S CL_max)) in the takeoff
     and landing configurations; V_LOF, V_TR, V2, V_A, V_F, V_TD as the ``*_speed_ratio`` multiples
@@ -131,16 +152,17 @@ class Aircraft:
     main_width_in: ArrayLike
     main_rated_psi: ArrayLike
     main_rut_following_tires: ArrayLike
+    main_braked_tires: ArrayLike
     nose_tires: ArrayLike
     nose_radius_in: ArrayLike
     nose_width_in: ArrayLike
     nose_rated_psi: ArrayLike
     carcass_fraction_of_rated: ArrayLike
     mu_rolling: ArrayLike
-    mu_braking: ArrayLike
-    brake_effectiveness: ArrayLike
     brake_delay_s: ArrayLike
     reverse_delay_s: ArrayLike
+    torque_braking: ArrayLike
+    brake_torque_ft_lb: ArrayLike
     cd0: ArrayLike
     induced_drag_factor: ArrayLike
     gear_cd: ArrayLike
@@ -202,6 +224,11 @@ def load_aircraft(name_or_path: str | pathlib.Path) -> Aircraft:
         if section not in doc or key not in doc[section]:
             raise ValueError(f"{where} is missing")
         value = doc[section][key]
+        if (section, key) in _CHOICES:
+            names = _CHOICES[(section, key)]
+            if not isinstance(value, str) or value not in names:
+                raise ValueError(f"{where} = {value!r} is not one of {', '.join(map(repr, names))}")
+            value = names[value]
         if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
             raise ValueError(f"{where} = {value!r} is not a finite number")
         if not rule.ok(value):
@@ -215,9 +242,38 @@ def load_aircraft(name_or_path: str | pathlib.Path) -> Aircraft:
     for section, table in doc.items():
         if isinstance(table, dict):
             for key in table:
+                if (section, key) in _MOVED:
+                    raise ValueError(f"{path.name}: [{section}] {key} {_MOVED[(section, key)]}")
                 if section in _SECTIONS and (section, key) not in _SCHEMA:
                     raise ValueError(f"{path.name}: [{section}] {key} is not a known field")
     return Aircraft(**values)
+
+
+def aircraft_provenance(name_or_path: str | pathlib.Path) -> dict:
+    """What an aircraft name stands for, for manifests and reports: its file, description, braking
+    model and the keys its file marks ``[calibrated]`` (with the calibration they came from)."""
+    path = pathlib.Path(name_or_path)
+    if not path.suffix:
+        path = _data_dir() / f"{name_or_path}.toml"
+    text = path.read_text()
+    doc = tomllib.loads(text)
+    calibrated = []
+    section = None
+    for line in text.splitlines():
+        head = re.fullmatch(r"\[(\w+)\]\s*(#.*)?", line.strip())
+        if head:
+            section = head.group(1)
+        elif "# [calibrated]" in line and "=" in line:
+            calibrated.append(f"[{section}] {line.split('=')[0].strip()}")
+    sources = sorted(set(re.findall(r"# \[calibrated\][^(\n]*\(([^)\n]+)\)", text)))
+    return {
+        "name": str(name_or_path),
+        "file": path.name,
+        "description": doc.get("description", ""),
+        "braking": doc.get("brakes", {}).get("model"),
+        "calibrated": calibrated,
+        "calibration": sources,
+    }
 
 
 def check_aircraft(aircraft: Aircraft) -> None:

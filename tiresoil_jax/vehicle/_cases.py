@@ -40,7 +40,8 @@ from ..model_b._layer import ViscoelasticSoil
 from ..model_b._soiltable import GearTables, gear_tables
 from ._aircraft import Aircraft, aircraft_valid_mask, check_aircraft, load_aircraft
 from ._atmosphere import ALTITUDE_RANGE, ISA_DEVIATION_RANGE
-from ._gear import HardRunway, _gears, _table_gears
+from ._gear import _gears, _hard_runway, _table_gears
+from ._surface import SURFACE_RULES, default_surface_inputs, resolve_surface
 
 #: Headwind components the model covers [kt] (negative: tailwind). Flight manuals chart tailwinds
 #: to 10-15 kt; the wider range leaves room for carrier-style wind over the deck.
@@ -57,13 +58,30 @@ CONDITION_RULES = {
     "slope_pct": Rule(SLOPE_RANGE, 0.0),
 }
 
-Surface = BekkerSoil | ViscoelasticSoil | GearTables | None
+#: The surface's braking (``Surface``): landings use it, takeoffs carry it unused.
+BRAKING_RULES = dict(SURFACE_RULES)
+
+Ground = BekkerSoil | ViscoelasticSoil | GearTables | None
 
 
-def with_defaults(inputs: dict, **defaults) -> dict:
-    """``inputs`` with the conditions left out at the standard day, no wind and a level field (and
-    the other ``defaults`` given, e.g. the screen height): the batched entries' inputs."""
-    return {**{k: 0.0 for k in CONDITION_RULES if k != "inflation_psi"}, **defaults, **inputs}
+def with_defaults(inputs: dict, *, hard_runway: bool, **defaults) -> dict:
+    """``inputs`` with the conditions left out at the standard day, no wind and a level field, the
+    braking of the default surface (``hard_runway`` or ``sand``, ``_surface``) and the other
+    ``defaults`` given (e.g. the screen height): the batched entries' inputs."""
+    day = {k: 0.0 for k in CONDITION_RULES if k != "inflation_psi"}
+    return {**day, **default_surface_inputs(hard_runway), **defaults, **inputs}
+
+
+def given_conditions(conditions: dict) -> dict:
+    """Conditions as entries of an entry point's ``given``: key -> (the caller's name, value); the
+    surface's braking fields are named ``surface.<field>``."""
+    return {k: (f"surface.{k}" if k in SURFACE_RULES else k, v) for k, v in conditions.items()}
+
+
+def landing_surface(surface, soil) -> dict:
+    """The braking conditions of a landing on ``soil`` with ``surface`` (``resolve_surface``)."""
+    s = resolve_surface(surface, hard_runway=soil is None)
+    return {k: getattr(s, k) for k in SURFACE_RULES}
 
 
 def day(screen_height_ft, isa_deviation_c, headwind_kt, slope_pct) -> dict:
@@ -102,7 +120,7 @@ def run_batched(aircraft: Aircraft, soil, inputs: dict, tables=None, *, lane, ru
         ac = jax.tree_util.tree_map(lambda x, s: jnp.where(ac_ok, x, s), ac, safe_ac)
         x = substitute(rules, ok, **inputs)
         if tables is None and soil is None:
-            gears = HardRunway()
+            gears = _hard_runway(ac, x["inflation_psi"])
         elif tables is None:
             gears = _gears(ac, soil, x["inflation_psi"], all_main)
         else:

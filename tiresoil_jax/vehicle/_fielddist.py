@@ -34,7 +34,18 @@ from .._core.units import FT_S_PER_KNOT, G_FT_S2
 from .._core.validate import POSITIVE, Range, Rule, check_bool_option, check_int_option
 from ._aircraft import Aircraft
 from ._atmosphere import SEA_LEVEL_DENSITY_SLUG_FT3, isa
-from ._cases import CONDITION_RULES, Surface, day, finish, prepare, run_batched, with_defaults
+from ._cases import (
+    BRAKING_RULES,
+    CONDITION_RULES,
+    Ground,
+    day,
+    finish,
+    given_conditions,
+    landing_surface,
+    prepare,
+    run_batched,
+    with_defaults,
+)
 from ._gear import thrust_lbf
 from ._groundroll import (
     LAG_STEPS,
@@ -46,6 +57,7 @@ from ._groundroll import (
     roll_conditions,
     with_input_status,
 )
+from ._surface import Surface
 
 #: Screen (obstacle) heights the model covers [ft]: 0 (ground roll + rotation only) to 200 ft.
 SCREEN_HEIGHT_RANGE = Range(0.0, 200.0)
@@ -54,6 +66,7 @@ DISTANCE_RULES = {
     "gross_weight_lb": Rule(POSITIVE, 1e5),
     "screen_height_ft": Rule(SCREEN_HEIGHT_RANGE, 50.0),
     **CONDITION_RULES,
+    **BRAKING_RULES,
 }
 _DISTANCE_RULE_ITEMS = tuple(DISTANCE_RULES.items())
 
@@ -240,7 +253,20 @@ def _landing_lane(ac, gears, x, ok, options):
     v_a, v_f = ac.approach_speed_ratio * v_s, ac.flare_speed_ratio * v_s
     ok, sigma, wind, slope, v_td = roll_conditions(x, ok, ac.touchdown_speed_ratio * v_s)
     roll = with_input_status(
-        _landing_scalar(ac, gears, weight, sigma, v_td, wind, slope, speed_nodes, lag_steps, brakes), ok
+        _landing_scalar(
+            ac,
+            gears,
+            weight,
+            sigma,
+            v_td,
+            wind,
+            slope,
+            speed_nodes,
+            lag_steps,
+            brakes,
+            (x["brake_effectiveness"], x["mu_braking"]),
+        ),
+        ok,
     )
     theta = jnp.deg2rad(ac.glide_angle_deg)
     s_a, s_f, t_air, above = landing_air_distance(
@@ -280,7 +306,7 @@ def distance_batched(
 ):
     """All cases of a batch of distances to the screen height, vmapped and jitted (the sweep's entry);
     ``brakes`` (landing): False for reverse thrust only."""
-    inputs = with_defaults(inputs, screen_height_ft=50.0)
+    inputs = with_defaults(inputs, hard_runway=soil is None and tables is None, screen_height_ft=50.0)
     return run_batched(
         aircraft,
         soil,
@@ -295,6 +321,10 @@ def distance_batched(
 
 def _distance(landing, aircraft, soil, gross_weight_lb, altitude_ft, inflation_psi, conditions, options):
     all_main, speed_nodes, lag_steps, on_error, brakes = options
+    if landing:
+        conditions = dict(conditions)
+        surface = conditions.pop("surface")
+        conditions.update(landing_surface(surface, soil))
     speed_nodes = check_int_option("speed_nodes", speed_nodes, 3, MAX_SPEED_NODES)
     lag_steps = check_int_option("lag_steps", lag_steps, 1, MAX_LAG_STEPS)
     brakes = check_bool_option("brakes", brakes)
@@ -303,7 +333,7 @@ def _distance(landing, aircraft, soil, gross_weight_lb, altitude_ft, inflation_p
         "gross_weight_lb": ("gross_weight_lb", gross_weight_lb),
         "altitude_ft": ("altitude_ft", altitude_ft),
         "inflation_psi": ("inflation_psi", inflation_psi),
-        **{k: (k, v) for k, v in conditions.items()},
+        **given_conditions(conditions),
     }
     ac, soil, inputs, tables, eager = prepare(entry, aircraft, soil, given, DISTANCE_RULES, on_error)
     out = distance_batched(
@@ -322,7 +352,7 @@ def _distance(landing, aircraft, soil, gross_weight_lb, altitude_ft, inflation_p
 
 def takeoff_distance(
     aircraft: Aircraft,
-    soil: Surface,
+    soil: Ground,
     gross_weight_lb: BatchInput,
     altitude_ft: BatchInput,
     inflation_psi: BatchInput,
@@ -365,7 +395,7 @@ def takeoff_distance(
 
 def landing_distance(
     aircraft: Aircraft,
-    soil: Surface,
+    soil: Ground,
     gross_weight_lb: BatchInput,
     altitude_ft: BatchInput,
     inflation_psi: BatchInput,
@@ -379,6 +409,7 @@ def landing_distance(
     lag_steps=LAG_STEPS,
     on_error="raise",
     brakes: bool = True,
+    surface: Surface | str | None = None,
 ) -> LandingDistance:
     """Landing distance from ``screen_height_ft`` to a full stop (spec 05), on soil or a hard runway.
 
@@ -388,8 +419,8 @@ def landing_distance(
     V_TD = touchdown_speed_ratio x V_s (Raymer 17.9; Anderson ch. 6). V_s is the stall speed with
     ``cl_max_landing``. The bundled C-130E uses the military 1.2 / 1.15 / 1.1, n_f = 1.2 and a
     3 degree glide. Arguments as for ``takeoff_distance``; the output is a ``LandingDistance``.
-    ``brakes=False``: reverse thrust only (``landing_ground_roll``).
+    ``brakes=False``: reverse thrust only; ``surface``: the ground's braking (``landing_ground_roll``).
     """
-    conditions = day(screen_height_ft, isa_deviation_c, headwind_kt, slope_pct)
+    conditions = {**day(screen_height_ft, isa_deviation_c, headwind_kt, slope_pct), "surface": surface}
     options = (all_main_tires_drag, speed_nodes, lag_steps, on_error, brakes)
     return _distance(True, aircraft, soil, gross_weight_lb, altitude_ft, inflation_psi, conditions, options)

@@ -41,7 +41,14 @@ from .._core.validate import (
     substitute,
 )
 from ..model_a._bekker import cos_difference
-from ..model_a._equilibrium import _path_forces, _path_state, _tire_path, _TirePath, check_bekker_soil
+from ..model_a._equilibrium import (
+    _path_forces,
+    _path_sin_theta,
+    _path_state,
+    _tire_path,
+    _TirePath,
+    check_bekker_soil,
+)
 from ..model_a._params import BekkerSoil, Tire, default_max_deflection_in
 from ..model_b._soiltable import table_forces
 from ._aircraft import Aircraft, aircraft_valid_mask, check_aircraft
@@ -65,6 +72,7 @@ class GearState(NamedTuple):
     lift_lb: jax.Array
     aero_drag_lb: jax.Array
     thrust_lb: jax.Array
+    brake_lb: jax.Array  #: brake force of Eq. 27 (torque-limited or at K mu_b x braked load); 0 otherwise
     nose_unloaded: jax.Array  #: the moment balance wants a negative nose load (bool)
     status: jax.Array
 
@@ -84,14 +92,21 @@ def thrust_lbf(ac: Aircraft, speed_kt, density_ratio, reverse=False):
 
 
 class HardRunway(NamedTuple):
-    """No soil: no soil drag, so the moment balance (Eq. 26) is linear in the nose load."""
+    """No soil: no soil drag. Without Eq. 27 braking the moment balance (Eq. 26) is linear in the
+    nose load; with it, the brake force depends on the main load (its friction limit) and on the
+    main tire's loaded radius, here the tire flattened on rigid ground at contact pressure
+    P = p_i + p_c: sin(theta_m) = (load per tire) / (2 P r b), Model A's rigid limit."""
+
+    main_flat_lb: jax.Array = 1.0  #: 2 P r b of a main tire [lb]
+    main_tires: jax.Array = 1.0
 
     def step(self, ac, weight_lb, speed_kt, frame, thrust, u0):
-        nose = -frame.moment0 / ac.wheelbase_ft
-        unloaded = jnp.where(nose < 0, -1, jnp.where(nose > frame.on_wheels, 1, 0)).astype(jnp.int32)
+        del speed_kt, u0
+        nose, unloaded, converged = _rigid_split(frame, self, ac.wheelbase_ft, ac.cg_height_ft)
         u = jnp.stack([jnp.zeros_like(nose), jnp.zeros_like(nose), nose])
         nose_load = jnp.clip(nose, 0.0, frame.on_wheels)
         zero = jnp.zeros_like(nose_load)
+        brake = _brake_force(frame, nose_load, _rigid_cos(self, frame.on_wheels - nose_load))
         return _gear_state(
             frame,
             weight_lb,
@@ -100,8 +115,68 @@ class HardRunway(NamedTuple):
             jnp.stack([zero, zero]),
             jnp.stack([zero, zero]),
             unloaded,
-            Status.OK,
+            jnp.where(converged, Status.OK, Status.NOT_CONVERGED),
+            brake,
         ), u
+
+
+def _hard_runway(ac: Aircraft, inflation_psi) -> HardRunway:
+    pressure = inflation_psi + ac.carcass_fraction_of_rated * ac.main_rated_psi
+    flat = 2.0 * pressure * ac.main_radius_in * ac.main_width_in
+    return HardRunway(jnp.asarray(flat, float), jnp.asarray(ac.main_tires, float))
+
+
+#: Largest sin(theta) of the rigid-ground flattening used for the loaded radius (theta = 82 deg): a
+#: main tire loaded past 2 P r b sin(82 deg) keeps that lever arm (far past any deflection limit).
+_RIGID_SIN_MAX = 0.99
+
+
+def _rigid_cos(gears, main_load_lb):
+    """cos(theta_m) of a main tire flattened on rigid ground under the main-gear load [lb]."""
+    s = jnp.clip(main_load_lb / (gears.main_tires * gears.main_flat_lb), 0.0, _RIGID_SIN_MAX)
+    return jnp.sqrt(1.0 - s * s)
+
+
+def _rigid_split(frame, gears, wheelbase, h_cg):
+    """(N, unloaded, converged) of Eq. 26 with the brake force of a rigidly flattened main tire.
+
+    M(N) = wheelbase N + M0 - h_cg min(B_t(N), B_f(N)) = max(M_t(N), M_f(N)), where B_t =
+    tau / cos(theta_m) (torque-limited) and B_f = grip (W - L - N) (friction-limited) both fall as
+    N grows, so M_t and M_f both increase and the root of their maximum is the smaller of their
+    roots: N_f in closed form, N_t by Newton (M_t is close to linear, so 6 steps from the
+    no-brake split reach round-off). IFT gradients through ``implicit_root``.
+    """
+    w_on = frame.on_wheels
+    tau, grip = frame.brake_torque_lb, frame.brake_grip
+    cap = gears.main_tires * gears.main_flat_lb
+
+    def m_t(n):
+        return wheelbase * n + frame.moment0 - h_cg * tau / _rigid_cos(gears, w_on - n)
+
+    def moment(n):
+        return wheelbase * n + frame.moment0 - h_cg * _brake_force(frame, n, _rigid_cos(gears, w_on - n))
+
+    sg = jax.lax.stop_gradient
+    n_free = -sg(frame.moment0) / wheelbase
+    n_f = (sg(h_cg * grip * w_on) + n_free * wheelbase) / (wheelbase + sg(h_cg * grip))
+    n_t = n_free + sg(h_cg * tau / _rigid_cos(gears, w_on - n_free)) / wheelbase
+    for _ in range(6):
+        s = jnp.clip((w_on - n_t) / cap, 0.0, _RIGID_SIN_MAX)
+        c = jnp.sqrt(1.0 - s * s)
+        inside = (w_on - n_t) / cap < _RIGID_SIN_MAX
+        slope = wheelbase + jnp.where(inside, h_cg * tau * s / (cap * c**3), 0.0)
+        n_t = sg(n_t - m_t(n_t) / slope)
+    n_plain = jnp.minimum(n_t, n_f)
+    unloaded = jnp.where(n_plain < 0, -1, jnp.where(n_plain > w_on, 1, 0)).astype(jnp.int32)
+    n_clip = jnp.clip(n_plain, 0.0, w_on)
+    scale = wheelbase * jnp.maximum(w_on, 1.0)
+    res_tol = _tolerances(w_on.dtype)[1]
+    converged = (unloaded != 0) | (jnp.abs(sg(moment(n_clip))) <= res_tol * scale)
+
+    def residual(n):
+        return jnp.where(unloaded < 0, n, jnp.where(unloaded > 0, n - w_on, moment(n) / wheelbase))
+
+    return implicit_root(residual, jnp.where(unloaded != 0, n_clip, n_plain)), unloaded, converged
 
 
 class _Gears(NamedTuple):
@@ -142,13 +217,19 @@ class _Airframe(NamedTuple):
     lift: jax.Array
     drag: jax.Array
     on_wheels: jax.Array  #: W - L (>= 0)
-    net_force: jax.Array  #: T - D - friction - W slope, before soil drag [lb]
-    moment0: jax.Array  #: Eq. 26 residual at N = 0 without soil drag [ft lb]
+    net_force: jax.Array  #: T - D - friction - W slope, before soil drag and Eq. 27 braking [lb]
+    moment0: jax.Array  #: Eq. 26 residual at N = 0 without soil drag and Eq. 27 braking [ft lb]
+    brake_torque_lb: jax.Array  #: tau = K n_b 12 BQ / r_m: Eq. 27's brake force at cos(theta_m) = 1 [lb]
+    brake_grip: jax.Array  #: K mu_b n_b / n_main: its friction limit per lb of main-gear load
 
 
-def _airframe(ac, weight_lb, airspeed_kt, density_ratio, ground_friction, thrust, slope) -> _Airframe:
+def _airframe(
+    ac, weight_lb, airspeed_kt, density_ratio, ground_friction, thrust, slope, brake=(0.0, 0.0)
+) -> _Airframe:
     """``airspeed_kt`` is the true airspeed (ground speed + headwind); negative in a tailwind faster
-    than the aircraft, where the air pushes it forward (signed drag) and the wing lifts nothing."""
+    than the aircraft, where the air pushes it forward (signed drag) and the wing lifts nothing.
+    ``ground_friction`` multiplies W - L (mu_r, or Eq. 28's K mu_b); ``brake`` = (tau, grip) of
+    Eq. 27 (``_brake_force``), zeros without it."""
     v_fts = airspeed_kt * FT_S_PER_KNOT
     q_signed = 0.5 * SEA_LEVEL_DENSITY_SLUG_FT3 * density_ratio * v_fts * jnp.abs(v_fts)
     q_air = jnp.maximum(q_signed, 0.0)
@@ -165,7 +246,22 @@ def _airframe(ac, weight_lb, airspeed_kt, density_ratio, ground_friction, thrust
         + ac.cg_height_ft * d_plus_ma
         + m0
     )
-    return _Airframe(lift, drag, on_wheels, thrust - drag - friction - weight_lb * slope, moment0)
+    tau, grip = (jnp.asarray(b, float) for b in brake)
+    return _Airframe(lift, drag, on_wheels, thrust - drag - friction - weight_lb * slope, moment0, tau, grip)
+
+
+def _brake_force(frame, nose_load, cos_main):
+    """Eq. 27's brake force [lb]: tau / cos(theta_m), at most grip x the main-gear load W - L - N.
+    Zero without Eq. 27 braking (tau = grip = 0)."""
+    main_load = jnp.maximum(frame.on_wheels - nose_load, 0.0)
+    return jnp.minimum(frame.brake_torque_lb / cos_main, frame.brake_grip * main_load)
+
+
+def _main_cos(gears, x_main):
+    """cos(theta_m) of the main tire at its path state (Model A)."""
+    path = jax.tree_util.tree_map(lambda v: v[1], gears.path)
+    s = _path_sin_theta(x_main, path)
+    return jnp.sqrt(1.0 - s * s)
 
 
 def _tire_loads(gears, frame, nose_load):
@@ -175,9 +271,10 @@ def _tire_loads(gears, frame, nose_load):
     return jnp.maximum(loads, floor)
 
 
-def _moment(gears, frame, wheelbase, h_cg, nose_load, drag_per_tire):
-    """Eq. 26 residual [ft lb] at nose load N with the soil drag of each tire (2,)."""
-    return wheelbase * nose_load + frame.moment0 - h_cg * jnp.sum(gears.drag_tires * drag_per_tire)
+def _moment(gears, frame, wheelbase, h_cg, nose_load, drag_per_tire, brake_lb=0.0):
+    """Eq. 26 residual [ft lb] at nose load N with the soil drag of each tire (2,) and the brake force."""
+    retarding = jnp.sum(gears.drag_tires * drag_per_tire) + brake_lb
+    return wheelbase * nose_load + frame.moment0 - h_cg * retarding
 
 
 def _gear_forces(gears, q, x):
@@ -206,7 +303,8 @@ def _residual(gears, frame, q, wheelbase, h_cg, u, unloaded):
     f = _gear_forces(gears, q, x)
     r_tires = jnp.log(f.vertical_lb) - jnp.log(_tire_loads(gears, frame, nose_load))
     w1 = jnp.maximum(frame.on_wheels, 1.0)
-    moment = _moment(gears, frame, wheelbase, h_cg, nose_load, f.drag_lb)
+    brake = _brake_force(frame, nose_load, _main_cos(gears, x[1]))
+    moment = _moment(gears, frame, wheelbase, h_cg, nose_load, f.drag_lb, brake)
     r3 = jnp.where(
         unloaded < 0, nose_load, jnp.where(unloaded > 0, nose_load - frame.on_wheels, moment / wheelbase)
     )
@@ -293,15 +391,24 @@ def _newton(gears, frame, q, wheelbase, h_cg, u0):
         a = jnp.where(jnp.isfinite(a) & (a > 0), a, 1.0)
         # d r / d N: -1/N for the nose tire, +1/(W' - N) for the main tire.
         dr_dn = jnp.stack([-1.0, 1.0]) / (loads * gears.tires)
-        moment = _moment(gears, frame, wheelbase, h_cg, nose_load, f.drag_lb)
+        # Eq. 27 braking: torque-limited it falls with cos(theta_m(x_main)), friction-limited with N.
+        cos_m, dcos_m = jax.jvp(lambda xm: _main_cos(gears, xm), (x[1],), (jnp.ones_like(x[1]),))
+        brake_t = frame.brake_torque_lb / cos_m
+        brake_f = frame.brake_grip * jnp.maximum(w_on - nose_load, 0.0)
+        torque_limited = brake_t <= brake_f
+        brake = jnp.where(torque_limited, brake_t, brake_f)
+        dbrake_dx = jnp.where(torque_limited, -brake_t * dcos_m / cos_m, 0.0)
+        dmoment_dn = wheelbase + jnp.where(torque_limited, 0.0, h_cg * frame.brake_grip)
+        moment = _moment(gears, frame, wheelbase, h_cg, nose_load, f.drag_lb, brake)
         c = h_cg * gears.drag_tires * df.drag_lb  # d(moment)/dx = -c
+        c = c.at[1].add(h_cg * dbrake_dx)
         # dx = (-r - dr_dn dN) / a, then wheelbase dN + sum(c (r + dr_dn dN) / a) = -moment.
         # The moment balance wants N below its range (nose lifts, or the main gear is
         # overloaded) or above it (main gear lifts, or the nose gear is overloaded): N
         # stays at the bound and the step solves the tire equations alone.
         below = (nose_load <= n_lo) & (moment > 0)
         above = (nose_load >= n_hi) & (moment < 0)
-        denom = wheelbase + jnp.sum(c * dr_dn / a)
+        denom = dmoment_dn + jnp.sum(c * dr_dn / a)
         dn = jnp.where(below | above, 0.0, (-moment - jnp.sum(c * r / a)) / denom)
         n_new = jnp.clip(nose_load + dn, n_lo, n_hi)
         dn = n_new - nose_load
@@ -446,7 +553,8 @@ def _nested(gears, frame, q, wheelbase, h_cg, u_newton, f_newton, n_bounds, need
         inside = jnp.isfinite(x_newton) & (x_newton >= x_l) & (x_newton <= x_u)
         x_step = jnp.where(on, x, jnp.where(inside, x_newton, 0.5 * (x_l + x_u)))
         # N step, once both tires carry their share.
-        g = _moment(gears, frame, wheelbase, h_cg, n, f.drag_lb) / scale
+        brake = _brake_force(frame, n, _main_cos(gears, x[1]))
+        g = _moment(gears, frame, wheelbase, h_cg, n, f.drag_lb, brake) / scale
         at_lo, at_hi, falsi = phase == 0, phase == 1, phase == 2
         below = at_lo & (g >= 0)
         above = at_hi & (g <= 0)
@@ -558,9 +666,12 @@ def _known_forces_jvp(primals, tangents):
     return forces, d_forces
 
 
-def _gear_state(frame, weight_lb, thrust, nose_load, drags, sinks, unloaded, status) -> GearState:
-    """GearState from a split: per-gear soil drag and sinkage (2,), and its status (NaN accel if not OK)."""
-    accel = (frame.net_force - jnp.sum(drags)) * G_FT_S2 / weight_lb
+def _gear_state(
+    frame, weight_lb, thrust, nose_load, drags, sinks, unloaded, status, brake_lb=0.0
+) -> GearState:
+    """GearState from a split: per-gear soil drag and sinkage (2,), the Eq. 27 brake force, and its
+    status (NaN accel if not OK)."""
+    accel = (frame.net_force - jnp.sum(drags) - brake_lb) * G_FT_S2 / weight_lb
     accel = jnp.where(status == Status.OK, accel, jnp.nan)
     return GearState(
         accel_ft_s2=accel,
@@ -573,6 +684,7 @@ def _gear_state(frame, weight_lb, thrust, nose_load, drags, sinks, unloaded, sta
         lift_lb=frame.lift,
         aero_drag_lb=frame.drag,
         thrust_lb=thrust,
+        brake_lb=jnp.broadcast_to(jnp.asarray(brake_lb, frame.on_wheels.dtype), frame.on_wheels.shape),
         nose_unloaded=unloaded < 0,
         status=jnp.asarray(status, jnp.int32),
     )
@@ -591,16 +703,30 @@ def _state(
     # The tire equations at the returned state, and the solver's own verdict on the moment balance.
     converged = _tires_converged(gears, frame, f.vertical_lb, u[2]) & converged
     status = status_code(jnp.all(p.ok), ~jnp.any(overloaded), converged)
-    return _gear_state(frame, weight_lb, thrust, nose_load, drags, sinks, unloaded, status)
+    brake = _brake_force(frame, nose_load, _main_cos(gears, u[1]))
+    return _gear_state(frame, weight_lb, thrust, nose_load, drags, sinks, unloaded, status, brake)
 
 
 def _gear_step(
-    ac, gears, weight_lb, speed_kt, density_ratio, *, ground_friction, thrust, slope, u0, headwind_kt=0.0
+    ac,
+    gears,
+    weight_lb,
+    speed_kt,
+    density_ratio,
+    *,
+    ground_friction,
+    thrust,
+    slope,
+    u0,
+    headwind_kt=0.0,
+    brake=(0.0, 0.0),
 ):
     """(GearState, u) at ground speed ``speed_kt`` on the surface ``gears``; ``u0`` is the warm start
     (e.g. the previous speed's u). The air loads see the airspeed ``speed_kt + headwind_kt``, the
-    soil the ground speed."""
-    frame = _airframe(ac, weight_lb, speed_kt + headwind_kt, density_ratio, ground_friction, thrust, slope)
+    soil the ground speed. ``brake``: Eq. 27's (tau, grip), see ``_airframe``."""
+    frame = _airframe(
+        ac, weight_lb, speed_kt + headwind_kt, density_ratio, ground_friction, thrust, slope, brake
+    )
     return gears.step(ac, weight_lb, speed_kt, frame, thrust, u0)
 
 
@@ -671,7 +797,11 @@ def gear_equilibrium(
     kw = {"ground_friction": x["ground_friction"], "thrust": x["thrust"], "slope": x["slope"]}
     w, v, sigma = x["weight_lb"], x["speed_kt"], x["density_ratio"]
     u0 = _cold_start(ac, w, v, sigma, **kw)
-    gears = HardRunway() if soil is None else _gears(ac, soil, x["inflation_psi"], all_main_tires_drag)
+    gears = (
+        _hard_runway(ac, x["inflation_psi"])
+        if soil is None
+        else _gears(ac, soil, x["inflation_psi"], all_main_tires_drag)
+    )
     state, _ = _gear_step(ac, gears, w, v, sigma, u0=u0, **kw)
     status = jnp.where(ok, state.status, Status.INVALID_INPUT).astype(jnp.int32)
     keep = status == Status.OK
@@ -694,6 +824,8 @@ class _TableGears(NamedTuple):
     tires: jax.Array
     drag_tires: jax.Array
     inflation_psi: jax.Array
+    main_flat_lb: jax.Array  #: 2 P r b of a main tire [lb]: its loaded radius for Eq. 27 (``HardRunway``)
+    main_tires: jax.Array
 
     def step(self, ac, weight_lb, speed_kt, frame, thrust, u0):
         del u0  # one scalar equation in N, bracketed: no warm start needed
@@ -703,9 +835,9 @@ class _TableGears(NamedTuple):
 def _table_gears(
     ac: Aircraft, nose_table, main_table, inflation_psi, all_main_tires_drag: bool
 ) -> _TableGears:
-    return _TableGears(
-        nose_table, main_table, *_tire_counts(ac, all_main_tires_drag), jnp.asarray(inflation_psi, float)
-    )
+    inflation = jnp.asarray(inflation_psi, float)
+    rigid = _hard_runway(ac, inflation)
+    return _TableGears(nose_table, main_table, *_tire_counts(ac, all_main_tires_drag), inflation, *rigid)
 
 
 def _table_tire_forces(gears: _TableGears, frame, nose_load, speed_kt):
@@ -724,9 +856,12 @@ def _table_step(ac, gears: _TableGears, weight_lb, speed_kt, frame, thrust):
     wheelbase, h_cg = ac.wheelbase_ft, ac.cg_height_ft
     w_on = frame.on_wheels
 
+    def brake(n):
+        return _brake_force(frame, n, _rigid_cos(gears, w_on - n))
+
     def moment(n):
         drag, _s, _in = _table_tire_forces(gears, frame, n, speed_kt)
-        return _moment(gears, frame, wheelbase, h_cg, n, drag) / wheelbase
+        return _moment(gears, frame, wheelbase, h_cg, n, drag, brake(n)) / wheelbase
 
     m_lo, m_hi = moment(jnp.zeros_like(w_on)), moment(w_on)
     # d(moment)/dN = wheelbase - h_cg d(drag)/dN > 0 while soil drag grows slower than the
@@ -749,9 +884,9 @@ def _table_step(ac, gears: _TableGears, weight_lb, speed_kt, frame, thrust):
     unloaded = jnp.where(m_lo > 0, -1, jnp.where(m_hi < 0, 1, 0)).astype(jnp.int32)
     drag, sink, inside = _table_tire_forces(gears, frame, nose, speed_kt)
     drags = gears.drag_tires * drag
-    residual = _moment(gears, frame, wheelbase, h_cg, nose, drag) / wheelbase  # moment(nose), forces reused
+    residual = _moment(gears, frame, wheelbase, h_cg, nose, drag, brake(nose)) / wheelbase  # forces reused
     converged = (unloaded != 0) | (jnp.abs(residual) <= res_tol * scale)
     yes = jnp.asarray(True)
     status = jnp.where(jnp.all(inside), status_code(yes, yes, converged), Status.OUT_OF_TABLE)
-    state = _gear_state(frame, weight_lb, thrust, nose, drags, sink, unloaded, status)
+    state = _gear_state(frame, weight_lb, thrust, nose, drags, sink, unloaded, status, brake(nose))
     return state, jnp.stack([jnp.zeros_like(nose), jnp.zeros_like(nose), nose])

@@ -28,10 +28,21 @@ from .._core.validate import POSITIVE, Rule, check_bool_option, check_int_option
 from ..model_a._params import BekkerSoil
 from ..model_b._layer import ViscoelasticSoil
 from ..model_b._soiltable import GearTables
-from ._aircraft import Aircraft
+from ._aircraft import TORQUE_BRAKING, Aircraft
 from ._atmosphere import isa
-from ._cases import CONDITION_RULES, finish, prepare, roll_detail, run_batched, with_defaults
+from ._cases import (
+    BRAKING_RULES,
+    CONDITION_RULES,
+    finish,
+    given_conditions,
+    landing_surface,
+    prepare,
+    roll_detail,
+    run_batched,
+    with_defaults,
+)
 from ._gear import _cold_start, _gear_step, thrust_lbf
+from ._surface import Surface
 
 
 @functools.cache
@@ -257,13 +268,43 @@ def _landing_schedule(ac, lag_steps: int, nodes, brakes: bool = True) -> _Stage:
     return jax.tree_util.tree_map(lambda x, y: jnp.concatenate([x, y]), lag, final)
 
 
-def _landing_scalar(ac, gears, weight, sigma, v_td_air, headwind, slope, speed_nodes, lag_steps, brakes=True):
+def landing_braking(ac, brake_effectiveness, mu_braking, brakes: bool = True):
+    """(ground friction coefficient, (tau [lb], grip)) once the brakes are on, on a surface of
+    effectiveness K and friction mu_b (``Surface``).
+
+    Eq. 28 (``ac.torque_braking`` 0): K mu_b (W - L) replaces the rolling friction mu_r (W - L).
+    Eq. 27 (1): rolling friction stays, and the brakes add tau / cos(theta_m), tau = K n_b 12 BQ / r_m
+    (BQ [ft lb] per braked wheel, r_m [in]), at most K mu_b x the braked wheels' share of the main
+    load (``_gear._brake_force``). ``brakes`` False: free rolling, no brake force.
+    """
+    if not brakes:
+        return ac.mu_rolling, (0.0, 0.0)
+    torque = ac.torque_braking == TORQUE_BRAKING
+    k_mu = brake_effectiveness * mu_braking
+    tau = brake_effectiveness * ac.main_braked_tires * 12.0 * ac.brake_torque_ft_lb / ac.main_radius_in
+    grip = k_mu * ac.main_braked_tires / ac.main_tires
+    return jnp.where(torque, ac.mu_rolling, k_mu), (jnp.where(torque, tau, 0.0), jnp.where(torque, grip, 0.0))
+
+
+def _landing_scalar(
+    ac,
+    gears,
+    weight,
+    sigma,
+    v_td_air,
+    headwind,
+    slope,
+    speed_nodes,
+    lag_steps,
+    brakes=True,
+    surface=(1.0, 0.8),
+):
     """Landing roll of one case from the touchdown airspeed ``v_td_air`` [kt TAS] to rest, in a
     ``headwind`` [kt] (touchdown ground speed v_td_air - headwind > 0, checked by the caller).
-    ``brakes`` False: reverse thrust only, the wheels rolling free (mu_r) all the way."""
+    ``brakes`` False: reverse thrust only, the wheels rolling free (mu_r) all the way. ``surface``:
+    (K, mu_b) of the ground (``Surface``)."""
     v_td = v_td_air - headwind
-    # Eq. 28's K mu_b (W - L) replaces the rolling friction mu_r (W - L) once the brakes are on
-    braking = ac.brake_effectiveness * ac.mu_braking if brakes else ac.mu_rolling
+    braking, (tau, grip) = landing_braking(ac, *surface, brakes)
     t2 = jnp.maximum(_brake_delay_s(ac, brakes), ac.reverse_delay_s)
     n = lag_steps
     nodes, matrix, points, w = speed_rule(speed_nodes)
@@ -280,6 +321,7 @@ def _landing_scalar(ac, gears, weight, sigma, v_td_air, headwind, slope, speed_n
             slope=slope,
             u0=u,
             headwind_kt=headwind,
+            brake=(jnp.where(brakes, tau, 0.0), jnp.where(brakes, grip, 0.0)),
         )
 
     # Lag phases by RK4 on (V [kt], s [ft]), then the final phase (brakes and reverse) from v_end
@@ -342,6 +384,7 @@ ROLL_RULES = {
     "gross_weight_lb": Rule(POSITIVE, 1e5),
     "speed_kt": Rule(POSITIVE, 80.0),
     **CONDITION_RULES,
+    **BRAKING_RULES,
 }
 _ROLL_RULE_ITEMS = tuple(ROLL_RULES.items())
 _detail = roll_detail
@@ -364,7 +407,8 @@ def _roll_lane(ac, gears, x, ok, options):
     landing, speed_nodes, lag_steps, brakes = options
     ok, sigma, headwind, slope, speed = roll_conditions(x, ok, x["speed_kt"])
     args = (ac, gears, x["gross_weight_lb"], sigma, speed, headwind, slope, speed_nodes, lag_steps)
-    out = _landing_scalar(*args, brakes) if landing else _takeoff_scalar(*args)
+    braking = (x["brake_effectiveness"], x["mu_braking"])
+    out = _landing_scalar(*args, brakes, braking) if landing else _takeoff_scalar(*args)
     return with_input_status(out, ok)
 
 
@@ -391,7 +435,7 @@ def _ground_roll_batched(
     ``inputs`` is a dict of the ``ROLL_RULES`` names; the conditions left out are the standard
     day, no wind and a level field. ``brakes`` (landing): False for reverse thrust only.
     """
-    inputs = with_defaults(inputs)
+    inputs = with_defaults(inputs, hard_runway=soil is None and tables is None)
     return run_batched(
         aircraft,
         soil,
@@ -418,8 +462,11 @@ def _ground_roll(
     lag_steps,
     on_error,
     brakes=True,
+    surface=None,
 ):
     speed_nodes = check_int_option("speed_nodes", speed_nodes, 3, MAX_SPEED_NODES)
+    if landing:
+        conditions = {**conditions, **landing_surface(surface, soil)}
     lag_steps = check_int_option("lag_steps", lag_steps, 1, MAX_LAG_STEPS)
     brakes = check_bool_option("brakes", brakes)
     speed_name = "touchdown_speed_kt" if landing else "liftoff_speed_kt"
@@ -429,7 +476,7 @@ def _ground_roll(
         "speed_kt": (speed_name, speed_kt),
         "altitude_ft": ("altitude_ft", altitude_ft),
         "inflation_psi": ("inflation_psi", inflation_psi),
-        **{k: (k, v) for k, v in conditions.items()},
+        **given_conditions(conditions),
     }
     ac, soil, inputs, tables, eager = prepare(entry, aircraft, soil, given, ROLL_RULES, on_error)
     out = _ground_roll_batched(
@@ -518,9 +565,13 @@ def landing_ground_roll(
     lag_steps=LAG_STEPS,
     on_error="raise",
     brakes: bool = True,
+    surface: Surface | str | None = None,
 ) -> GroundRoll:
-    """Landing ground roll from touchdown to rest (Eqs. 27/28 with K mu_b braking).
+    """Landing ground roll from touchdown to rest (Eq. 27 brake-torque or Eq. 28 friction braking).
 
+    ``surface``: the braking effectiveness K and friction mu_b of the ground (a ``Surface``, a
+    name of ``surface_names()``, or None: ``"hard_runway"`` with no soil, ``"sand"`` on soil).
+    ``aircraft.torque_braking`` picks the braking model (``landing_braking``).
     Brakes come on after ``aircraft.brake_delay_s`` and reverse thrust after
     ``aircraft.reverse_delay_s`` (idle thrust taken as zero before that); the lag
     phases are integrated in time (RK4), the rest in speed. Arguments as for
@@ -544,4 +595,5 @@ def landing_ground_roll(
         lag_steps,
         on_error,
         brakes,
+        surface,
     )

@@ -39,9 +39,22 @@ from .._core.shapes import BatchInput
 from .._core.status import Status
 from .._core.validate import Range, Rule, check_bool_option, check_int_option, is_concrete
 from ._aircraft import Aircraft
-from ._cases import CONDITION_RULES, WIND_DETAIL, Surface, day, finish, prepare, run_batched, with_defaults
+from ._cases import (
+    BRAKING_RULES,
+    CONDITION_RULES,
+    WIND_DETAIL,
+    Ground,
+    day,
+    finish,
+    given_conditions,
+    landing_surface,
+    prepare,
+    run_batched,
+    with_defaults,
+)
 from ._fielddist import SCREEN_HEIGHT_RANGE, _landing_lane, _takeoff_lane
 from ._groundroll import LAG_STEPS, MAX_LAG_STEPS, MAX_SPEED_NODES, SPEED_NODES
+from ._surface import Surface
 
 
 class LimitedBy(enum.IntEnum):
@@ -74,6 +87,7 @@ MAX_WEIGHT_RULES = {
     "field_length_ft": Rule(FIELD_LENGTH_RANGE, 5000.0),
     "screen_height_ft": Rule(SCREEN_HEIGHT_RANGE, 50.0),
     **CONDITION_RULES,
+    **BRAKING_RULES,
 }
 _RULE_ITEMS = tuple(MAX_WEIGHT_RULES.items())
 
@@ -311,7 +325,7 @@ def max_weight_batched(
 ):
     """All cases of a batch of field-length-limited weights, vmapped and jitted (the sweep's entry);
     ``brakes`` (landing): False for reverse thrust only."""
-    inputs = with_defaults(inputs, screen_height_ft=50.0)
+    inputs = with_defaults(inputs, hard_runway=soil is None and tables is None, screen_height_ft=50.0)
     return run_batched(
         aircraft,
         soil,
@@ -326,6 +340,10 @@ def max_weight_batched(
 
 def _max_weight(landing, aircraft, soil, field_length_ft, altitude_ft, inflation_psi, conditions, options):
     basis, all_main, speed_nodes, lag_steps, on_error, brakes = options
+    if landing:
+        conditions = dict(conditions)
+        surface = conditions.pop("surface")
+        conditions.update(landing_surface(surface, soil))
     if basis not in BASES:
         raise ValueError(f"basis = {basis!r}; allowed: {', '.join(map(repr, BASES))}")
     brakes = check_bool_option("brakes", brakes)
@@ -336,7 +354,7 @@ def _max_weight(landing, aircraft, soil, field_length_ft, altitude_ft, inflation
         "field_length_ft": ("field_length_ft", field_length_ft),
         "altitude_ft": ("altitude_ft", altitude_ft),
         "inflation_psi": ("inflation_psi", inflation_psi),
-        **{k: (k, v) for k, v in conditions.items()},
+        **given_conditions(conditions),
     }
     w_top = aircraft.max_landing_weight_lb if landing else aircraft.max_takeoff_weight_lb
     table_weights = None
@@ -373,7 +391,7 @@ def _detail(code, idx):
 
 def max_takeoff_weight(
     aircraft: Aircraft,
-    soil: Surface,
+    soil: Ground,
     *,
     field_length_ft: BatchInput,
     altitude_ft: BatchInput,
@@ -407,7 +425,7 @@ def max_takeoff_weight(
 
 def max_landing_weight(
     aircraft: Aircraft,
-    soil: Surface,
+    soil: Ground,
     *,
     field_length_ft: BatchInput,
     altitude_ft: BatchInput,
@@ -422,6 +440,7 @@ def max_landing_weight(
     lag_steps=LAG_STEPS,
     on_error="raise",
     brakes: bool = True,
+    surface: Surface | str | None = None,
 ) -> MaxWeight:
     """The heaviest gross weight whose landing fits ``field_length_ft`` (spec 05), per case.
 
@@ -429,8 +448,8 @@ def max_landing_weight(
     fits; ``"ground_roll"``: the roll from touchdown does. Sought between
     ``aircraft.min_operating_weight_lb`` and ``aircraft.max_landing_weight_lb``; otherwise as
     ``max_takeoff_weight`` (``CANNOT_TAKE_OFF`` does not occur: a landing always stops).
-    ``brakes=False``: reverse thrust only (``landing_ground_roll``).
+    ``brakes=False``: reverse thrust only; ``surface``: the ground's braking (``landing_ground_roll``).
     """
     options = (basis, all_main_tires_drag, speed_nodes, lag_steps, on_error, brakes)
-    conditions = day(screen_height_ft, isa_deviation_c, headwind_kt, slope_pct)
+    conditions = {**day(screen_height_ft, isa_deviation_c, headwind_kt, slope_pct), "surface": surface}
     return _max_weight(True, aircraft, soil, field_length_ft, altitude_ft, inflation_psi, conditions, options)
