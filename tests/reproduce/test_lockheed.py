@@ -19,22 +19,32 @@ def test_tables_load_and_conditions_sit_in_the_papers_ranges():
     assert float(L.ground_speed_kt(100.0, 4000.0)) == pytest.approx(100.0 / np.sqrt(0.88809), rel=1e-4)
 
 
-@pytest.mark.parametrize("operation", ["takeoff", "landing"])
+@pytest.mark.parametrize("operation", ["takeoff", "landing_torque", "landing_friction"])
 def test_calibration_recovers_known_parameters(operation):
-    # Synthetic "paper" distances from known values; fit from a perturbed start.
+    # Synthetic "paper" distances from known values; fit from a perturbed start. The friction
+    # model's mu_b is the surface's (the paper's sand with its soil forces left out).
     tables = L.load_tables()
-    truth = ts.load_aircraft("c130e_reference")
+    table = "takeoff" if operation == "takeoff" else "landing"
+    model = {"landing_torque": 1.0, "landing_friction": 0.0}.get(operation, 1.0)
+    truth = ts.replace(ts.load_aircraft("c130e_reference"), torque_braking=model)
+    surface = ts.Surface(0.55, 0.45)
     names = L.CALIBRATED[operation]
-    synthetic = np.asarray(L.ground_rolls(truth, tables, operation).distance_ft)
+    synthetic = np.asarray(L.ground_rolls(truth, tables, table, surface=surface).distance_ft)
     paper = dict(tables.paper_no_soil_ft)
     for i, h in enumerate(tables.altitudes_ft):
-        paper[(operation, h)] = synthetic[i]
+        paper[(table, h)] = synthetic[i]
     tables = L.Tables(**{**tables.__dict__, "paper_no_soil_ft": paper})
-    start = ts.replace(truth, **{n: 0.9 * float(getattr(truth, n)) for n in names})  # inside the bounds
-    _, fitted, residuals = L.calibrate(start, tables, operation)
+
+    def value(thing, n):
+        return float(
+            getattr(surface, n.removeprefix("surface.")) if n.startswith("surface.") else getattr(thing, n)
+        )
+
+    start, start_surface = L._with_values(truth, surface, {n: 0.9 * value(truth, n) for n in names})
+    _, fitted, residuals = L.calibrate(start, tables, operation, surface=start_surface)
     assert np.abs(residuals).max() < 1e-7
     for n in names:
-        assert fitted[n] == pytest.approx(float(getattr(truth, n)), rel=1e-4), n
+        assert fitted[n] == pytest.approx(value(truth, n), rel=1e-4), n
 
 
 def test_reproduce_lockheed_tables_writes_32_cases(tmp_path, capsys):
@@ -71,14 +81,24 @@ def test_stored_calibration_is_what_the_calibration_computes(tmp_path):
 
     _path, fitted, _residuals = L.run_calibration(tmp_path / "cal.toml")
     stored = tomllib.loads((L._data_dir() / L.CALIBRATION_FILE).read_text())
+    assert set(fitted) == set(stored) == {"takeoff", "landing_torque", "landing_friction", "surfaces"}
     for operation, values in fitted.items():
         assert set(values) == set(stored[operation])
         for name, value in values.items():
-            lo, hi = L.CALIBRATED[operation][name]
-            assert lo <= value <= hi
+            if operation != "surfaces":
+                lo, hi = L.CALIBRATED[operation][name]
+                assert lo <= value <= hi
             assert value == pytest.approx(stored[operation][name], rel=1e-6, abs=1e-9), name
     ac = L.calibrated_aircraft()
     assert float(ac.thrust_density_exponent) == pytest.approx(fitted["takeoff"]["thrust_density_exponent"])
+    # the reference file's braking model picks the landing fit applied; the other is reachable
+    assert float(ac.torque_braking) == 1.0
+    assert float(ac.brake_torque_ft_lb) == pytest.approx(fitted["landing_torque"]["brake_torque_ft_lb"])
+    fric = L.calibrated_aircraft("friction")
+    assert float(fric.torque_braking) == 0.0
+    assert float(fric.reverse_thrust_lbf) == pytest.approx(fitted["landing_friction"]["reverse_thrust_lbf"])
+    mu = fitted["landing_friction"]["surface.mu_braking"]
+    assert float(L.calibrated_surface("friction").mu_braking) == pytest.approx(mu)
 
 
 def test_bundled_calibrated_aircraft_is_the_reference_with_the_stored_calibration():
@@ -92,7 +112,8 @@ def test_bundled_calibrated_aircraft_is_the_reference_with_the_stored_calibratio
     a, b = ts.load_aircraft(L.CALIBRATED_AIRCRAFT), L.calibrated_aircraft()
     for name, x, y in zip(a._field_names, jax.tree_util.tree_leaves(a), jax.tree_util.tree_leaves(b)):
         assert float(x) == float(y), name
-    assert float(a.mu_braking) != float(ts.load_aircraft("c130e_reference").mu_braking)  # calibrated
+    ref = ts.load_aircraft("c130e_reference")
+    assert float(a.brake_torque_ft_lb) != float(ref.brake_torque_ft_lb)  # calibrated
     stored = tomllib.loads((L._data_dir() / L.CALIBRATION_FILE).read_text())
     text = (L._data_dir() / f"{L.CALIBRATED_AIRCRAFT}.toml").read_text()
     assert text == L.calibrated_aircraft_toml(stored)
