@@ -455,9 +455,10 @@ def _add_condition_options(p: argparse.ArgumentParser, *, single_case: bool = Tr
     charts of ``tiresoil field`` take --soils and span the aircraft's weights)."""
     p.add_argument(
         "--aircraft",
-        default="c130e_reference",
+        default="c130e_calibrated",
         help="bundled aircraft name (tiresoil aircraft lists them; c130e_calibrated: the reference "
-        "with the stored no-soil calibration) or a .toml file (%(default)s)",
+        "with the stored no-soil calibration; c130e_reference: the data file's estimates) or a .toml "
+        "file (%(default)s)",
     )
     if single_case:
         p.add_argument(
@@ -514,7 +515,12 @@ def _cmd_single(args, landing: bool) -> int:
     ac = _aircraft(args.aircraft)
     fn = landing_distance if landing else takeoff_distance
     w = np.asarray(args.weight_lb, float)
-    out = fn(ac, soil, w, args.altitude_ft, args.inflation_psi, on_error="status", **_conditions(args))
+    extra = {"surface": args.surface} if landing else {}
+    out = fn(
+        ac, soil, w, args.altitude_ft, args.inflation_psi, on_error="status", **_conditions(args), **extra
+    )
+    if landing:
+        label += f", braking on {args.surface or ('hard_runway' if soil is None else 'sand')}"
 
     if landing:
         cols = {
@@ -810,6 +816,17 @@ def build_parser() -> argparse.ArgumentParser:
             "CL_max and speed ratios).",
         )
         _add_condition_options(one)
+        if op == "landing":
+            from .vehicle._surface import surface_descriptions
+
+            one.add_argument(
+                "--surface",
+                choices=list(surface_descriptions()),
+                default=None,
+                help="the ground's braking effectiveness K and friction mu_b (default: hard_runway with "
+                "--soil hard, sand on a soil): "
+                + "; ".join(f"{k}: {v}" for k, v in surface_descriptions().items()),
+            )
         one.set_defaults(func=_cmd_takeoff if op == "takeoff" else _cmd_landing)
 
     field = sub.add_parser(

@@ -35,7 +35,7 @@ from ..model_a._params import BekkerSoil
 from ..model_a._presets import bekker_soil
 from ..model_b._layer import VISCOELASTIC_SOILS, ViscoelasticSoil, viscoelastic_soil
 from ..model_b._soiltable import aircraft_spring_tires, gear_grid, gear_tables, gear_tables_on_grid
-from ..vehicle._aircraft import Aircraft, bundled_aircraft_names, load_aircraft
+from ..vehicle._aircraft import Aircraft, aircraft_provenance, bundled_aircraft_names, load_aircraft
 from ..vehicle._atmosphere import ground_speed_kt
 from ..vehicle._cases import CONDITION_RULES
 from ..vehicle._groundroll import landing_ground_roll, takeoff_ground_roll
@@ -192,7 +192,7 @@ def synthetic_measurements(
     *,
     seed: int = 0,
     noise: float = 0.0,
-    aircraft: str = "c130e_reference",
+    aircraft: str = "c130e_calibrated",
     inflation_psi=None,
 ):
     """Synthetic flight tests on ``soil``: a measurements DataFrame computed with the toolkit.
@@ -351,6 +351,13 @@ class CalibrationResult:
             "condition_number": self.condition_number,
             "correlation": np.asarray(self.correlation).tolist(),
             "soil": {f.name: float(getattr(self.soil, f.name)) for f in dataclasses.fields(self.soil)},
+            # what each aircraft name of the runs stood for: its file, braking model and calibration
+            "aircraft": {
+                str(a): aircraft_provenance(a)
+                for a in dict.fromkeys(
+                    self.residuals["aircraft"] if "aircraft" in self.residuals.columns else []
+                )
+            },
             "residuals": self.residuals.to_dict(orient="records"),
             "history": [float(x) for x in self.history],
             "iterations": self.iterations,

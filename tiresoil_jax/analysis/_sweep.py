@@ -39,7 +39,7 @@ from ..model_a._params import BekkerSoil
 from ..model_a._presets import BEKKER_SOILS, bekker_soil
 from ..model_b._soiltable import SPEED_RATIO_NODES, gear_grid
 from ..model_b._strength import soil_from_cbr
-from ..vehicle._aircraft import bundled_aircraft_names, load_aircraft
+from ..vehicle._aircraft import aircraft_provenance, bundled_aircraft_names, load_aircraft
 from ..vehicle._atmosphere import SEA_LEVEL_DENSITY_SLUG_FT3, ground_speed_kt
 from ..vehicle._fielddist import distance_batched
 from ..vehicle._groundroll import LAG_STEPS, SPEED_NODES, _ground_roll_batched
@@ -49,7 +49,7 @@ from ._tablecache import cached_gear_tables
 #: The bundled default sweep (``tiresoil sweep`` without a config): 59,892 cases.
 DEFAULT_SWEEP = {
     "kind": "distance",
-    "aircraft": ["c130e_reference"],
+    "aircraft": ["c130e_calibrated"],  # the paper's aircraft with its no-soil calibration
     "operation": ["takeoff", "landing"],
     "gross_weight_lb": {"min": 100000.0, "max": 155000.0, "step": 2500.0},
     "altitude_ft": {"min": 0.0, "max": 6000.0, "step": 200.0},
@@ -734,6 +734,8 @@ class _Store:
         records = {i: r for i, r in records.items() if i in files and _part_ok(files[i], r)}
         manifest = {
             "config": cfg,
+            # what each aircraft name stood for: its file, braking model and calibrated keys
+            "aircraft": {a: aircraft_provenance(a) for a in cfg["aircraft"]},
             "inputs": inputs,
             "config_hash": digest,
             "tiresoil_jax_version": __version__,
