@@ -162,7 +162,8 @@ def test_takeoff_and_landing_print_one_case_each_with_units(capsys):
 
     assert main(["takeoff", "--soil", "hard", "--weight-lb", "120000", "--altitude-ft", "2000"]) == 0
     text = capsys.readouterr().out
-    want = ts.takeoff_distance(ts.load_aircraft("c130e_reference"), None, 120e3, 2000.0, 60.0)
+    # the CLI's default aircraft is the calibrated reference (issue 21 item 4)
+    want = ts.takeoff_distance(ts.load_aircraft("c130e_calibrated"), None, 120e3, 2000.0, 60.0)
     assert "distance_ft" in text and "hard runway" in text and f"{float(want.distance_ft):.1f}" in text
     assert main(["landing", "--soil", "hard", "--weight-lb", "120000", "--headwind-kt", "10"]) == 0
     text = capsys.readouterr().out
@@ -186,6 +187,24 @@ def test_field_writes_both_charts_and_names_bad_soils(tmp_path, capsys):
     assert "cbr:N with N in [2, 6]" in capsys.readouterr().err
     assert main(["takeoff", "--soil", "peat"]) == 2
     assert "unknown soil 'peat'" in capsys.readouterr().err
+
+
+def test_bfl_writes_go_and_stop_curves_and_the_balanced_field(tmp_path, capsys):
+    out = tmp_path / "bfl"
+    # The hard runway keeps it quick: the soils' physics is tested in tests/vehicle/test_enginefail.py.
+    args = ["bfl", "--soils", "hard", "--weight-lb", "150000", "--points", "6", "--out", str(out)]
+    assert main(args) == 0
+    curves = pd.read_csv(out / "go_stop.csv")
+    answer = pd.read_csv(out / "balanced_field_length.csv")
+    assert len(curves) == 6 and (curves.status == "ok").all() and len(answer) == 1
+    assert (curves.go_distance_ft.diff().dropna() < 0).all() and (
+        curves.stop_distance_ft.diff().dropna() > 0
+    ).all()
+    a = answer.iloc[0]
+    assert curves.go_distance_ft.min() <= a.balanced_field_length_ft <= curves.stop_distance_ft.max()
+    assert a.dominated == "none" and not a.clamped
+    assert (out / "balanced_field.png").stat().st_size > 20_000
+    assert "balanced_field_length_ft" in capsys.readouterr().out
 
 
 def test_soils_lists_both_models(capsys):

@@ -100,6 +100,13 @@ from .model_b._strength import (
 )
 from .vehicle._aircraft import Aircraft, bundled_aircraft_names, load_aircraft
 from .vehicle._atmosphere import Atmosphere, isa
+from .vehicle._enginefail import (
+    Dominated,
+    EngineFailure,
+    accelerate_go,
+    accelerate_stop,
+    balanced_field_length,
+)
 from .vehicle._fielddist import (
     LandingDistance,
     TakeoffDistance,
@@ -131,6 +138,8 @@ __all__ = [
     "Atmosphere",
     "BekkerSoil",
     "CalibrationResult",
+    "Dominated",
+    "EngineFailure",
     "ForceTable",
     "GearState",
     "GearTables",
@@ -156,8 +165,11 @@ __all__ = [
     "TireEquilibrium",
     "ViscoelasticSoil",
     "__version__",
+    "accelerate_go",
+    "accelerate_stop",
     "aircraft_spring_tires",
     "arc_from_flat",
+    "balanced_field_length",
     "bekker_integral",
     "bekker_soil",
     "bundled_aircraft_names",

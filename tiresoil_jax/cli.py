@@ -569,6 +569,79 @@ def _cmd_landing(args) -> int:
     return _cmd_single(args, landing=True)
 
 
+def _cmd_bfl(args) -> int:
+    """Engine failure: go and stop distances vs V_EF per soil, and the balanced field length (CSV + PNG)."""
+    import pandas as pd
+
+    from .plots import subplots
+    from .vehicle._enginefail import Dominated, accelerate_stop, balanced_field_length
+
+    ac = _aircraft(args.aircraft)
+    grounds = [_surface(s) for s in args.soils.split(",") if s.strip()]
+    out = pathlib.Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    cond = _conditions(args)
+    w = float(args.weight_lb)
+    curves, answers = [], []
+    for label, soil in grounds:
+        print(f"  {label} ...", file=sys.stderr, flush=True)
+        kw = {"on_error": "status", "surface": args.surface, **cond}
+        b = balanced_field_length(ac, soil, w, args.altitude_ft, args.inflation_psi, **kw)
+        v_lof = float(b.liftoff_speed_kt) if np.isfinite(float(b.liftoff_speed_kt)) else 100.0
+        v_ef = np.linspace(max(args.headwind_kt, 0.0), v_lof, args.points)
+        e = accelerate_stop(
+            ac, soil, w, args.altitude_ft, args.inflation_psi, engine_failure_speed_kt=v_ef, **kw
+        )
+        curves.append(
+            pd.DataFrame(
+                {
+                    "soil": label,
+                    "engine_failure_speed_kt": v_ef,
+                    "v1_kt": np.asarray(e.v1_kt),
+                    "go_distance_ft": np.asarray(e.go_distance_ft),
+                    "stop_distance_ft": np.asarray(e.stop_distance_ft),
+                    "status": [str(m) for m in np.atleast_1d(status_message(e.status))],
+                }
+            )
+        )
+        answers.append(
+            {
+                "soil": label,
+                "gross_weight_lb": w,
+                "balanced_field_length_ft": float(b.distance_ft),
+                "v1_kt": float(b.v1_kt),
+                "engine_failure_speed_kt": float(b.engine_failure_speed_kt),
+                "liftoff_speed_kt": float(b.liftoff_speed_kt),
+                "min_control_speed_kt": float(b.min_control_speed_kt),
+                "clamped": bool(b.clamped),
+                "dominated": Dominated(int(b.dominated)).name.lower(),
+                "status": str(status_message(b.status)),
+            }
+        )
+    curves, answers = pd.concat(curves, ignore_index=True), pd.DataFrame(answers)
+    curves.to_csv(out / "go_stop.csv", index=False)
+    answers.to_csv(out / "balanced_field_length.csv", index=False)
+    fig, ax = subplots(figsize=(8, 5.5))
+    for i, (label, _soil) in enumerate(grounds):
+        c = curves[curves.soil == label]
+        ax.plot(c.v1_kt, c.go_distance_ft, color=f"C{i}", label=f"{label}: go")
+        ax.plot(c.v1_kt, c.stop_distance_ft, "--", color=f"C{i}", label=f"{label}: stop")
+        a = answers[answers.soil == label].iloc[0]
+        ax.plot([a.v1_kt], [a.balanced_field_length_ft], "o", color=f"C{i}", ms=8)
+    ax.set_xlabel("V1 [kt TAS] (the engine fails one recognition interval earlier)")
+    ax.set_ylabel(f"distance [ft] (go: to {args.screen_height_ft:g} ft; stop: to rest)")
+    title = f"{ac_label(args.aircraft)} engine failure at {w:,.0f} lb, {_conditions_text(args)}"
+    ax.set_title(title + "\n(o: balanced field length)", fontsize=9)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(out / "balanced_field.png", dpi=120)
+    print(title)
+    print(answers.to_string(index=False, float_format=lambda x: f"{x:9.1f}"))
+    print(f"wrote {out / 'go_stop.csv'}, {out / 'balanced_field_length.csv'}, {out / 'balanced_field.png'}")
+    return 0 if (answers.status == "ok").all() else 1
+
+
 def _cmd_field(args) -> int:
     """The two flight-manual charts: field length required vs weight, and max takeoff weight vs field."""
     import pandas as pd
@@ -849,6 +922,29 @@ def build_parser() -> argparse.ArgumentParser:
     field.add_argument("--max-field-ft", type=float, default=9000.0, help="longest field [ft] (%(default)s)")
     field.add_argument("--out", default="out/field", help="output folder (%(default)s)")
     field.set_defaults(func=_cmd_field)
+
+    bfl = sub.add_parser(
+        "bfl",
+        help="engine failure: accelerate-go / accelerate-stop vs V1 and the balanced field length (CSV + PNG)",
+        description="For one aircraft, weight and day: the accelerate-go distance (to the screen height on "
+        "n - 1 engines) and the accelerate-stop distance (brakes and reverse on n - 1 engines) against V1, "
+        "one pair of curves per soil, with the balanced field length marked.",
+    )
+    _add_condition_options(bfl, single_case=False)
+    bfl.add_argument("--weight-lb", type=float, default=140000.0, help="gross weight [lb] (%(default)s)")
+    bfl.add_argument(
+        "--soils",
+        default="hard,paper_sand,cbr:3",
+        help="comma-separated soils, as --soil of 'tiresoil takeoff' (%(default)s)",
+    )
+    bfl.add_argument(
+        "--surface",
+        default=None,
+        help="braking surface of the stops (hard_runway, sand, sod_clay; default: by soil)",
+    )
+    bfl.add_argument("--points", type=int, default=21, help="engine-failure speeds per curve (%(default)s)")
+    bfl.add_argument("--out", default="out/bfl", help="output folder (%(default)s)")
+    bfl.set_defaults(func=_cmd_bfl)
 
     soils = sub.add_parser(
         "soils",

@@ -53,6 +53,9 @@ _SCHEMA = {
     # effectiveness K and friction mu_b are not the aircraft's (``Surface``).
     ("brakes", "model"): ("torque_braking", OneOf((0.0, 1.0), ("friction", "torque"))),
     ("brakes", "torque_ft_lb"): ("brake_torque_ft_lb", Range(0.0, 1e6)),
+    # Engine failure (spec 05): V_EF to V1, and the minimum control speed on the ground.
+    ("engine_failure", "recognition_time_s"): ("recognition_time_s", Range(0.0, 10.0)),
+    ("engine_failure", "min_control_speed_kt_eas"): ("min_control_speed_kt_eas", Range(0.0, 300.0)),
     # Field performance (spec 05): stall speeds from CL_max, speeds as multiples of stall, the
     # airborne drag polar of the climb, the conventional rotation/transition/flare constants.
     ("airborne", "cd0"): ("cd0", Range(0.0, 0.5)),
@@ -123,6 +126,10 @@ class Aircraft:
     K mu_b x the braked wheels' load, on top of rolling friction; 0 (``"friction"``) is Eq. 28,
     K mu_b (W - L) in place of rolling friction. K and mu_b belong to the surface (``Surface``).
 
+    Engine failure (spec 05): ``recognition_time_s`` from the failure at V_EF to the first action
+    to stop at V1 (the n - 1 engines still at takeoff power), and V1 >= V_mcg =
+    ``min_control_speed_kt_eas`` (equivalent airspeed) in the balanced field length.
+
     Field performance (spec 05): stall speeds V_s = sqrt(2 W / (rho S CL_max)) in the takeoff
     and landing configurations; V_LOF, V_TR, V2, V_A, V_F, V_TD as the ``*_speed_ratio`` multiples
     of them; the airborne drag polar CD = cd0 + gear_cd + takeoff_flap_cd + K CL^2 of the climb;
@@ -163,6 +170,8 @@ class Aircraft:
     reverse_delay_s: ArrayLike
     torque_braking: ArrayLike
     brake_torque_ft_lb: ArrayLike
+    recognition_time_s: ArrayLike
+    min_control_speed_kt_eas: ArrayLike
     cd0: ArrayLike
     induced_drag_factor: ArrayLike
     gear_cd: ArrayLike

@@ -122,9 +122,11 @@ MAX_SPEED_NODES = 129
 MAX_LAG_STEPS = 64
 
 
-def _speed_sweep(ac, gears, weight, sigma, speeds, u0, *, ground_friction, thrust_fn, slope, headwind):
+def _speed_sweep(
+    ac, gears, weight, sigma, speeds, u0, *, ground_friction, thrust_fn, slope, headwind, brake=(0.0, 0.0)
+):
     """Gear states at ground speeds ``speeds`` (in the order given), each solve warm-started by
-    linear extrapolation from the two before it."""
+    linear extrapolation from the two before it. ``brake``: Eq. 27's (tau, grip) (``_gear._airframe``)."""
 
     def body(carry, v):
         u1, u0, v1, v0 = carry
@@ -140,6 +142,7 @@ def _speed_sweep(ac, gears, weight, sigma, speeds, u0, *, ground_friction, thrus
             slope=slope,
             u0=u1 + (u1 - u0) * ratio,
             headwind_kt=headwind,
+            brake=brake,
         )
         # After its first failed solve a roll's answer is settled (``_first_failure``): a NaN
         # warm start makes the later solves of that lane free (no iterations).
