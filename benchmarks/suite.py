@@ -396,6 +396,33 @@ def bench_takeoff_distance(quick: bool) -> dict:
     return row
 
 
+def bench_balanced_field_length(quick: bool) -> dict:
+    """Balanced field lengths on the paper's sand (issue 19 target: 10^4 under 30 s after compile).
+    Full mode only: the three-sweep program compiles in about 30-40 s, which the CI run skips."""
+    from tiresoil_jax.vehicle._enginefail import engine_failure_batched
+    from tiresoil_jax.vehicle._groundroll import SPEED_NODES
+
+    if quick:
+        return {"name": "balanced_field_length", "skipped": "full mode only (compile about 30-40 s)"}
+    n_cases = 10_000
+    ac, sand = ts.load_aircraft("c130e_calibrated"), ts.bekker_soil("paper_sand")
+    as_array = lambda t: jax.tree_util.tree_map(lambda x: jnp.asarray(x, dtype=float), t)
+    x = _field_inputs(n_cases)
+    kw = {"mode": "bfl", "all_main": True, "speed_nodes": SPEED_NODES}
+    out, c_s, r_s, costs = _timed(engine_failure_batched, (as_array(ac), as_array(sand), x), 3, kw)
+    ok = out.status == 0
+    return _row(
+        "balanced_field_length",
+        n_cases,
+        c_s,
+        r_s,
+        costs,
+        note=f"paper's sand, calibrated C-130E, random weight/altitude/inflation; {int(jnp.sum(ok))} of "
+        f"{n_cases} OK, {int(jnp.sum(ok & out.clamped))} with V1 clamped; 3 x {SPEED_NODES} gear solves per "
+        "case (target: 10^4 under 30 s); no SciPy baseline of a BFL (its ground rolls have theirs)",
+    )
+
+
 def bench_max_takeoff_weight(quick: bool) -> dict:
     """Field-length-limited weights on the paper's sand: random fields 2,000-12,000 ft, altitudes, inflations."""
     from tiresoil_jax.vehicle._groundroll import LAG_STEPS, SPEED_NODES
@@ -646,6 +673,7 @@ BENCHMARKS = {
     "landing_ground_roll": bench_landing,
     "takeoff_distance": bench_takeoff_distance,
     "max_takeoff_weight": bench_max_takeoff_weight,
+    "balanced_field_length": bench_balanced_field_length,
     "calibration_fit": bench_calibration,
     "calibration_fit_model_b": bench_calibration_model_b,
     "model_b_kernels": bench_model_b_kernels,

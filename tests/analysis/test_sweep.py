@@ -19,6 +19,8 @@ from tiresoil_jax.analysis._sweep import case_count, case_table, soil_label
 ROOT = pathlib.Path(__file__).resolve().parents[2]
 
 # 2 soils x 2 operations x 3 weights x 2 altitudes x 1 inflation = 24 cases, 6 chunks of 4
+#: The aircraft a config that names none sweeps (the default sweep's: the calibrated reference).
+DEFAULT_AIRCRAFT = ts.DEFAULT_SWEEP["aircraft"][0]
 SMALL = {
     "gross_weight_lb": {"min": 105000.0, "max": 125000.0, "step": 10000.0},
     "altitude_ft": [0.0, 4000.0],
@@ -160,7 +162,7 @@ def test_sweep_with_model_b_soil_matches_the_ground_roll_api():
     }
     frame = ts.sweep(cfg)
     assert len(frame) == 6 and (frame["soil_model"] == "viscoelastic").all() and (frame["status"] == 0).all()
-    ac = ts.load_aircraft("c130e_reference")
+    ac = ts.load_aircraft(DEFAULT_AIRCRAFT)
     tables = ts.gear_tables(
         ac, ts.soil_from_cbr(5.0), gross_weight_lb=[110000.0, 130000.0], inflation_psi=[70.0]
     )
@@ -546,7 +548,7 @@ def test_aircraft_speed_rule_adds_the_distances_to_the_screen_height(tmp_path):
     ts.sweep(cfg, tmp_path / "s")
     frame = ts.read_sweep(tmp_path / "s")
     assert {"screen_distance_ft", "air_distance_ft", "screen_time_s"} <= set(frame.columns)
-    ac, sand = ts.load_aircraft("c130e_reference"), ts.bekker_soil("paper_sand")
+    ac, sand = ts.load_aircraft(DEFAULT_AIRCRAFT), ts.bekker_soil("paper_sand")
     for op, fn in (("takeoff", ts.takeoff_distance), ("landing", ts.landing_distance)):
         rows = frame[frame.operation == op]
         want = fn(
@@ -583,6 +585,8 @@ def test_max_weight_sweep_equals_the_api_and_summarises_what_limits_each_weight(
         "basis": "ground_roll",
         "soil": {"bekker": ["paper_sand"]},
         "run": {"chunk_size": 4},
+        # the uncalibrated estimates: their thrust leaves no weight that rolls to lift-off in 1,000 ft
+        "aircraft": ["c130e_reference"],
     }
     assert case_count(ts.load_config(cfg)) == 10
     frame = ts.sweep(cfg, tmp_path / "mw")
@@ -641,7 +645,7 @@ def test_max_weight_sweep_on_model_b_soil_spans_the_aircraft_weights_in_its_tabl
     }
     frame = ts.sweep(cfg)
     assert (frame["status"] == 0).all() and frame["fits"].all()
-    ac = ts.load_aircraft("c130e_reference")
+    ac = ts.load_aircraft(DEFAULT_AIRCRAFT)
     tables = ts.gear_tables(
         ac,
         ts.soil_from_cbr(5.0),

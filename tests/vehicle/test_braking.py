@@ -106,9 +106,11 @@ def test_torque_limit_switches_to_the_friction_limit_at_the_right_load(ac):
     assert abs(brake[2] - brake[1]) < 4 * eps * brake[1]
 
 
-def _accel_at_speeds(ac, soil, surface, speeds, weight=120e3):
-    """GearState of the braked, reversed landing configuration at ground speeds ``speeds`` (Model A)."""
-    friction, (tau, grip) = ts.landing_braking(ac, surface.brake_effectiveness, surface.mu_braking)
+@jax.jit
+def _braked_states(ac, soil, k, mu_b, speeds, weight=120e3):
+    """GearState of the braked, reversed landing configuration at ground speeds ``speeds`` (Model A),
+    each solve from a cold start (one compiled program for every call of the same shapes)."""
+    friction, (tau, grip) = ts.landing_braking(ac, k, mu_b)
 
     def one(v):
         gears = g._gears(ac, soil, 60.0, True)
@@ -117,7 +119,15 @@ def _accel_at_speeds(ac, soil, surface, speeds, weight=120e3):
         u0 = g._cold_start(ac, weight, v, 1.0, **kw)
         return g._gear_step(ac, gears, weight, v, 1.0, u0=u0, brake=(tau, grip), **kw)[0]
 
-    return jax.jit(jax.vmap(one))(jnp.asarray(speeds))
+    return jax.vmap(one)(speeds)
+
+
+def _accel_at_speeds(ac, soil, surface, speeds):
+    floats = lambda t: jax.tree_util.tree_map(lambda x: jnp.asarray(x, float), t)
+    speeds = jnp.asarray(speeds, float)
+    padded = jnp.concatenate([speeds, jnp.full(4 - len(speeds), speeds[-1])])  # one shape: (4,)
+    out = _braked_states(floats(ac), floats(soil), surface.brake_effectiveness, surface.mu_braking, padded)
+    return jax.tree_util.tree_map(lambda x: x[: len(speeds)], out)
 
 
 def test_acceleration_is_continuous_where_torque_braking_meets_the_friction_cap(ac, sand):

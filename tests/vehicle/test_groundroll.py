@@ -204,7 +204,8 @@ def test_batched_equals_scalar_and_gradients(ac, sand):
 
 
 def test_landing_on_sand(ac, sand):
-    hard = ts.landing_ground_roll(ac, None, WEIGHTS, 0.0, 100.0, 60.0)
+    # the same braking surface (the paper's sand, K = 0.55) with and without its soil forces
+    hard = ts.landing_ground_roll(ac, None, WEIGHTS, 0.0, 100.0, 60.0, surface="sand")
     soft = ts.landing_ground_roll(ac, sand, WEIGHTS, 0.0, 100.0, 60.0)
     assert bool(jnp.all(soft.status == 0)) and bool(jnp.all(jnp.isfinite(soft.distance_ft)))
     # Soil drag adds to braking and reverse thrust: a shorter roll on this soil.

@@ -192,7 +192,7 @@ def synthetic_measurements(
     *,
     seed: int = 0,
     noise: float = 0.0,
-    aircraft: str = "c130e_calibrated",
+    aircraft: str = "c130e_reference",
     inflation_psi=None,
 ):
     """Synthetic flight tests on ``soil``: a measurements DataFrame computed with the toolkit.
