@@ -39,7 +39,7 @@ from .._core.roots import implicit_root
 from .._core.shapes import BatchInput
 from .._core.status import Status
 from .._core.units import FT_S_PER_KNOT, G_FT_S2
-from .._core.validate import NON_NEGATIVE, POSITIVE, Rule, check_int_option
+from .._core.validate import NON_NEGATIVE, POSITIVE, Rule, check_int_option, is_concrete
 from ._aircraft import Aircraft
 from ._cases import (
     BRAKING_RULES,
@@ -392,7 +392,11 @@ def _engine_failure(
     entry = {"go": "accelerate_go", "stop": "accelerate_stop", "bfl": "balanced_field_length"}[mode]
     if not isinstance(aircraft, Aircraft):
         raise TypeError(f"aircraft must be an Aircraft (see load_aircraft), got {type(aircraft).__name__}")
-    if on_error == "raise" and np.any(np.asarray(aircraft.n_engines, float) < 2):
+    if (
+        on_error == "raise"
+        and is_concrete(aircraft.n_engines)
+        and np.any(np.asarray(aircraft.n_engines, float) < 2)
+    ):
         raise ValueError(
             f"aircraft.n_engines = {aircraft.n_engines!r}: an engine failure needs at least 2 engines "
             f"({entry} flies the remaining n - 1)"

@@ -147,6 +147,10 @@ def _rigid_split(frame, gears, wheelbase, h_cg):
     no-brake split reach round-off). IFT gradients through ``implicit_root``.
     """
     w_on = frame.on_wheels
+    if frame.brake_torque_lb is None:  # no Eq. 27 braking: linear in N
+        nose = -frame.moment0 / wheelbase
+        unloaded = jnp.where(nose < 0, -1, jnp.where(nose > w_on, 1, 0)).astype(jnp.int32)
+        return nose, unloaded, jnp.asarray(True)
     tau, grip = frame.brake_torque_lb, frame.brake_grip
     cap = gears.main_tires * gears.main_flat_lb
 
@@ -224,12 +228,12 @@ class _Airframe(NamedTuple):
 
 
 def _airframe(
-    ac, weight_lb, airspeed_kt, density_ratio, ground_friction, thrust, slope, brake=(0.0, 0.0)
+    ac, weight_lb, airspeed_kt, density_ratio, ground_friction, thrust, slope, brake=None
 ) -> _Airframe:
     """``airspeed_kt`` is the true airspeed (ground speed + headwind); negative in a tailwind faster
     than the aircraft, where the air pushes it forward (signed drag) and the wing lifts nothing.
     ``ground_friction`` multiplies W - L (mu_r, or Eq. 28's K mu_b); ``brake`` = (tau, grip) of
-    Eq. 27 (``_brake_force``), zeros without it."""
+    Eq. 27 (``_brake_force``); None (static) without it: the solves then skip the brake terms."""
     v_fts = airspeed_kt * FT_S_PER_KNOT
     q_signed = 0.5 * SEA_LEVEL_DENSITY_SLUG_FT3 * density_ratio * v_fts * jnp.abs(v_fts)
     q_air = jnp.maximum(q_signed, 0.0)
@@ -246,13 +250,15 @@ def _airframe(
         + ac.cg_height_ft * d_plus_ma
         + m0
     )
-    tau, grip = (jnp.asarray(b, float) for b in brake)
+    tau, grip = (None, None) if brake is None else (jnp.asarray(b, float) for b in brake)
     return _Airframe(lift, drag, on_wheels, thrust - drag - friction - weight_lb * slope, moment0, tau, grip)
 
 
 def _brake_force(frame, nose_load, cos_main):
     """Eq. 27's brake force [lb]: tau / cos(theta_m), at most grip x the main-gear load W - L - N.
     Zero without Eq. 27 braking (tau = grip = 0)."""
+    if frame.brake_torque_lb is None:
+        return jnp.zeros_like(frame.on_wheels)
     main_load = jnp.maximum(frame.on_wheels - nose_load, 0.0)
     return jnp.minimum(frame.brake_torque_lb / cos_main, frame.brake_grip * main_load)
 
@@ -392,13 +398,16 @@ def _newton(gears, frame, q, wheelbase, h_cg, u0):
         # d r / d N: -1/N for the nose tire, +1/(W' - N) for the main tire.
         dr_dn = jnp.stack([-1.0, 1.0]) / (loads * gears.tires)
         # Eq. 27 braking: torque-limited it falls with cos(theta_m(x_main)), friction-limited with N.
-        cos_m, dcos_m = jax.jvp(lambda xm: _main_cos(gears, xm), (x[1],), (jnp.ones_like(x[1]),))
-        brake_t = frame.brake_torque_lb / cos_m
-        brake_f = frame.brake_grip * jnp.maximum(w_on - nose_load, 0.0)
-        torque_limited = brake_t <= brake_f
-        brake = jnp.where(torque_limited, brake_t, brake_f)
-        dbrake_dx = jnp.where(torque_limited, -brake_t * dcos_m / cos_m, 0.0)
-        dmoment_dn = wheelbase + jnp.where(torque_limited, 0.0, h_cg * frame.brake_grip)
+        if frame.brake_torque_lb is None:  # no Eq. 27 braking (static): none of its terms
+            brake, dbrake_dx, dmoment_dn = 0.0, 0.0, wheelbase
+        else:
+            cos_m, dcos_m = jax.jvp(lambda xm: _main_cos(gears, xm), (x[1],), (jnp.ones_like(x[1]),))
+            brake_t = frame.brake_torque_lb / cos_m
+            brake_f = frame.brake_grip * jnp.maximum(w_on - nose_load, 0.0)
+            torque_limited = brake_t <= brake_f
+            brake = jnp.where(torque_limited, brake_t, brake_f)
+            dbrake_dx = jnp.where(torque_limited, -brake_t * dcos_m / cos_m, 0.0)
+            dmoment_dn = wheelbase + jnp.where(torque_limited, 0.0, h_cg * frame.brake_grip)
         moment = _moment(gears, frame, wheelbase, h_cg, nose_load, f.drag_lb, brake)
         c = h_cg * gears.drag_tires * df.drag_lb  # d(moment)/dx = -c
         c = c.at[1].add(h_cg * dbrake_dx)
@@ -719,7 +728,7 @@ def _gear_step(
     slope,
     u0,
     headwind_kt=0.0,
-    brake=(0.0, 0.0),
+    brake=None,
 ):
     """(GearState, u) at ground speed ``speed_kt`` on the surface ``gears``; ``u0`` is the warm start
     (e.g. the previous speed's u). The air loads see the airspeed ``speed_kt + headwind_kt``, the

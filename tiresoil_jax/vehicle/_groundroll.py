@@ -123,7 +123,7 @@ MAX_LAG_STEPS = 64
 
 
 def _speed_sweep(
-    ac, gears, weight, sigma, speeds, u0, *, ground_friction, thrust_fn, slope, headwind, brake=(0.0, 0.0)
+    ac, gears, weight, sigma, speeds, u0, *, ground_friction, thrust_fn, slope, headwind, brake=None
 ):
     """Gear states at ground speeds ``speeds`` (in the order given), each solve warm-started by
     linear extrapolation from the two before it. ``brake``: Eq. 27's (tau, grip) (``_gear._airframe``)."""
