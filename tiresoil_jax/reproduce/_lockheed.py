@@ -17,7 +17,7 @@ import numpy as np
 from .._core.fit import levenberg_marquardt
 from .._core.pytree import replace
 from ..model_a._presets import bekker_soil
-from ..vehicle._aircraft import Aircraft, _data_dir, load_aircraft
+from ..vehicle._aircraft import _CHOICES, Aircraft, _data_dir, load_aircraft
 from ..vehicle._atmosphere import ground_speed_kt
 from ..vehicle._groundroll import landing_ground_roll, takeoff_ground_roll
 from ..vehicle._surface import Surface, named_surface
@@ -42,6 +42,8 @@ CALIBRATED = {
         "reverse_thrust_lbf": (0.0, 13000.0),
     },
 }
+#: The numeric code of each braking model's name (the aircraft file's ``[brakes] model``).
+_BRAKING_CODES = _CHOICES[("brakes", "model")]
 #: The landing fit of each braking model (``Aircraft.torque_braking``).
 LANDING_FIT = {1.0: "landing_torque", 0.0: "landing_friction"}
 #: The surface of the paper's no-soil column: "on that sand, WITHOUT soil retarding forces" (spec 02),
@@ -310,7 +312,7 @@ def calibrated_aircraft(braking: str | None = None) -> Aircraft:
     ``braking``: "torque" or "friction" picks that model's landing fit (None: the reference file's
     model). The friction fit's mu_b is a surface value: ``calibrated_surface("friction")``."""
     ac = load_aircraft("c130e_reference")
-    model = None if braking is None else {"friction": 0.0, "torque": 1.0}[braking]
+    model = None if braking is None else _BRAKING_CODES[braking]
     path = _data_dir() / CALIBRATION_FILE
     if path.is_file():
         doc = tomllib.loads(path.read_text())
@@ -325,8 +327,10 @@ def calibrated_surface(braking: str) -> Surface:
     """The surface of the no-soil column (the paper's "sand") as the ``braking`` model's fit left it."""
     surface = named_surface(NO_SOIL_SURFACE)
     doc = tomllib.loads((_data_dir() / CALIBRATION_FILE).read_text())
-    table = doc.get(LANDING_FIT[{"friction": 0.0, "torque": 1.0}[braking]], {})
-    return _with_values(load_aircraft("c130e_reference"), surface, table)[1]
+    table = doc.get(LANDING_FIT[_BRAKING_CODES[braking]], {})
+    return replace(
+        surface, **{k.removeprefix("surface."): v for k, v in table.items() if k.startswith("surface.")}
+    )
 
 
 TABLE_COLUMNS = [

@@ -15,6 +15,12 @@ from .._core.validate import OneOf, Range, as_float, check_eager, valid_mask
 
 ArrayLike = Any
 
+#: Braking models (``Aircraft.torque_braking``): Eq. 28, K mu_b (W - L) in place of rolling friction;
+#: Eq. 27, the brake torque over the loaded radius, limited by K mu_b x the braked wheels' load.
+FRICTION_BRAKING, TORQUE_BRAKING = 0.0, 1.0
+#: Fields given by name in the TOML file: (section, key) -> {name: the field's numeric code}.
+_CHOICES = {("brakes", "model"): {"friction": FRICTION_BRAKING, "torque": TORQUE_BRAKING}}
+
 # (section, key) of the TOML file -> (Aircraft field, allowed range). One table serves the
 # file loader (errors naming file, section and key), the ground rolls' eager errors
 # ("aircraft.<field>") and their in-jit INVALID_INPUT status. The upper bounds are the
@@ -51,7 +57,10 @@ _SCHEMA = {
     ("friction", "reverse_delay_s"): ("reverse_delay_s", Range(0.0, 60.0)),
     # Braking (Eqs. 27/28): the model, and the torque of one braked wheel's brake. The surface's
     # effectiveness K and friction mu_b are not the aircraft's (``Surface``).
-    ("brakes", "model"): ("torque_braking", OneOf((0.0, 1.0), ("friction", "torque"))),
+    ("brakes", "model"): (
+        "torque_braking",
+        OneOf(tuple(_CHOICES["brakes", "model"].values()), tuple(_CHOICES["brakes", "model"])),
+    ),
     ("brakes", "torque_ft_lb"): ("brake_torque_ft_lb", Range(0.0, 1e6)),
     # Engine failure (spec 05): V_EF to V1, and the minimum control speed on the ground.
     ("engine_failure", "recognition_time_s"): ("recognition_time_s", Range(0.0, 10.0)),
@@ -89,11 +98,6 @@ _ORDERED = (
     ("touchdown_speed_ratio", "flare_speed_ratio"),
     ("flare_speed_ratio", "approach_speed_ratio"),
 )
-#: Fields given by name in the TOML file: (section, key) -> {name: the field's numeric code}.
-_CHOICES = {("brakes", "model"): {"friction": 0.0, "torque": 1.0}}
-#: Braking models (``Aircraft.torque_braking``): Eq. 28, K mu_b (W - L) in place of rolling friction;
-#: Eq. 27, the brake torque over the loaded radius, limited by K mu_b x the braked wheels' load.
-FRICTION_BRAKING, TORQUE_BRAKING = 0.0, 1.0
 #: Keys of older aircraft files that are no longer the aircraft's, and where they went.
 _MOVED = {
     ("friction", key): f"is a property of the surface, not of the aircraft: pass Surface({key}=...) "

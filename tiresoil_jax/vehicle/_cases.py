@@ -58,9 +58,6 @@ CONDITION_RULES = {
     "slope_pct": Rule(SLOPE_RANGE, 0.0),
 }
 
-#: The surface's braking (``Surface``): landings use it, takeoffs carry it unused.
-BRAKING_RULES = dict(SURFACE_RULES)
-
 Ground = BekkerSoil | ViscoelasticSoil | GearTables | None
 
 

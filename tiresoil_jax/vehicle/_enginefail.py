@@ -35,14 +35,13 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._core.numerics import chebyshev_lobatto, composite_gauss_legendre, lobatto_weights
-from .._core.roots import implicit_root
+from .._core.roots import bisect, implicit_root
 from .._core.shapes import BatchInput
 from .._core.status import Status
 from .._core.units import FT_S_PER_KNOT, G_FT_S2
 from .._core.validate import NON_NEGATIVE, POSITIVE, Rule, check_int_option, is_concrete
 from ._aircraft import Aircraft
 from ._cases import (
-    BRAKING_RULES,
     CONDITION_RULES,
     WIND_DETAIL,
     Ground,
@@ -51,6 +50,7 @@ from ._cases import (
     given_conditions,
     landing_surface,
     prepare,
+    roll_detail,
     run_batched,
     with_defaults,
 )
@@ -60,11 +60,12 @@ from ._groundroll import (
     MAX_SPEED_NODES,
     SPEED_NODES,
     _first_failure,
+    _roll_integrals,
     _speed_sweep,
     landing_braking,
     roll_conditions,
 )
-from ._surface import Surface
+from ._surface import SURFACE_RULES, Surface
 
 #: Bisection steps of the BFL and V1-clamp roots on the interpolants (no gear solves): 2^-52 of V_LOF.
 _ROOT_STEPS = 52
@@ -108,7 +109,7 @@ ENGINE_FAILURE_RULES = {
     "screen_height_ft": Rule(SCREEN_HEIGHT_RANGE, 50.0),
     "engine_failure_speed_kt": Rule(NON_NEGATIVE, 0.0),
     **CONDITION_RULES,
-    **BRAKING_RULES,
+    **SURFACE_RULES,  # the surface's braking: landings and stops use it, takeoffs carry it
 }
 _RULE_ITEMS = tuple(ENGINE_FAILURE_RULES.items())
 
@@ -126,8 +127,6 @@ class _Curve(NamedTuple):
     v_top: jax.Array
     accel: jax.Array  #: (nodes,) [ft/s^2]
     status: jax.Array
-    sinkage: jax.Array
-    drag: jax.Array
 
 
 def _sweep(ac, gears, weight, sigma, v_top, wind, slope, speed_nodes, *, thrust_fn, friction, brake):
@@ -147,13 +146,7 @@ def _sweep(ac, gears, weight, sigma, v_top, wind, slope, speed_nodes, *, thrust_
         headwind=wind,
         brake=brake,
     )
-    return _Curve(
-        v_top,
-        st.accel_ft_s2,
-        _first_failure(st.status),
-        jnp.max(st.main_sinkage_in),
-        jnp.max(st.nose_soil_drag_lb + st.main_soil_drag_lb),
-    )
+    return _Curve(v_top, st.accel_ft_s2, _first_failure(st.status))
 
 
 def _interp(curve: _Curve, speed_kt, speed_nodes):
@@ -172,13 +165,10 @@ def _roll(curve: _Curve, v_a, v_b, speed_nodes, braking=False):
     """(distance [ft], time [s], finite) over ground speeds v_a..v_b [kt] on the curve: int V / |a| dV.
     Not finite where a(V) <= 0 accelerating (>= 0 braking) at a point of the rule."""
     _, _, points, weights = _rule(speed_nodes)
-    v = v_a + (v_b - v_a) * jnp.asarray(points)
-    a = _interp(curve, v, speed_nodes)
+    a = _interp(curve, v_a + (v_b - v_a) * jnp.asarray(points), speed_nodes)
     a = -a if braking else a
-    finite = jnp.all(a > 0)
-    a_safe = jnp.where(a > 0, a, 1.0)
-    dv = (v_b - v_a) * FT_S_PER_KNOT * jnp.asarray(weights)
-    return jnp.sum(dv * v * FT_S_PER_KNOT / a_safe), jnp.sum(dv / a_safe), finite
+    distance, time = _roll_integrals(jnp.where(a > 0, a, 1.0), v_b, points, weights, v_start_kt=v_a)
+    return distance, time, jnp.all(a > 0)
 
 
 def _recognition(curve: _Curve, v_ef, t_rec, speed_nodes):
@@ -204,14 +194,7 @@ def _recognition(curve: _Curve, v_ef, t_rec, speed_nodes):
 
 def _bisect(f, lo, hi):
     """Root of a decreasing f on [lo, hi] by bisection (f(lo) > 0 > f(hi) assumed; inf allowed)."""
-
-    def body(_, b):
-        a, c = b
-        m = 0.5 * (a + c)
-        above = f(m) > 0
-        return jnp.where(above, m, a), jnp.where(above, c, m)
-
-    a, c = jax.lax.fori_loop(0, _ROOT_STEPS, body, (lo, hi))
+    a, c = bisect(lambda m: f(m) > 0, lo, hi, _ROOT_STEPS)
     return 0.5 * (a + c)
 
 
@@ -271,8 +254,7 @@ def _engine_failure_lane(ac, gears, x, ok, options):
     curves = jax.vmap(one)(*(c[:n_curves] for c in configs))
     all_eng, out_eng = (jax.tree_util.tree_map(lambda v, i=i: v[i], curves) for i in range(2))
     braked = jax.tree_util.tree_map(lambda v: v[-1], curves)
-    bad = curves.status != Status.OK
-    status = jnp.where(jnp.any(bad), curves.status[jnp.argmax(bad)], Status.OK)
+    status = _first_failure(curves.status)
 
     # The air distances: rotation at V_LOF, transition and climb on n - 1 engines (to the screen).
     v_tr = ac.transition_speed_ratio * v_s
@@ -290,23 +272,22 @@ def _engine_failure_lane(ac, gears, x, ok, options):
         finite = f_a & f_b & (sin_gamma > 0)
         return jnp.where(finite, s_a + s_b + air, jnp.inf)
 
-    def v1_and_recognition(v_ef):
-        return _recognition(out_eng, v_ef, t_rec, speed_nodes)
+    def v1_of(v_ef):
+        return _recognition(out_eng, v_ef, t_rec, speed_nodes)[0]
 
-    def stop(v_ef):
+    def stop_and_v1(v_ef):
         s_a, _, f_a = _roll(all_eng, 0.0, v_ef, speed_nodes)
-        v1, s_r = v1_and_recognition(v_ef)
+        v1, s_r = _recognition(out_eng, v_ef, t_rec, speed_nodes)
         s_b, _, f_b = _roll(braked, 0.0, jnp.clip(v1, 0.0, v_top), speed_nodes, braking=True)
-        return jnp.where(f_a & f_b, s_a + s_r + s_b, jnp.inf)
+        return jnp.where(f_a & f_b, s_a + s_r + s_b, jnp.inf), v1
 
     v_mcg = ac.min_control_speed_kt_eas / jnp.sqrt(sigma) - wind  # EAS -> ground speed
     if mode == "bfl":
         lo_v1 = jnp.clip(v_mcg, 0.0, v_lof)  # V_mcg above V_LOF: held at V_LOF
         # V_EF range whose V1 lies in [V_mcg, V_LOF]: V1(V_EF) increases with V_EF.
-        v1_of = lambda v: v1_and_recognition(v)[0]
         ef_lo = jnp.where(v1_of(0.0) >= lo_v1, 0.0, _bisect(lambda v: lo_v1 - v1_of(v), 0.0, v_lof))
         ef_hi = jnp.where(v1_of(0.0) >= v_lof, 0.0, _bisect(lambda v: v_lof - v1_of(v), 0.0, v_lof))
-        balance = lambda v: go(v) - stop(v)
+        balance = lambda v: go(v) - stop_and_v1(v)[0]
         g_lo, g_hi = balance(ef_lo), balance(ef_hi)
         stop_wins = g_lo <= 0  # stop longer even at the lowest V1 allowed
         go_wins = g_hi >= 0
@@ -326,8 +307,7 @@ def _engine_failure_lane(ac, gears, x, ok, options):
         clamped, dominated = jnp.asarray(False), jnp.asarray(Dominated.NONE)
 
     d_go = go(v_ef)
-    d_stop = stop(v_ef) if mode != "go" else jnp.asarray(jnp.nan)
-    v1 = v1_and_recognition(v_ef)[0] if mode != "go" else jnp.asarray(jnp.nan)
+    d_stop, v1 = stop_and_v1(v_ef) if mode != "go" else (jnp.asarray(jnp.nan), jnp.asarray(jnp.nan))
     answer = {"go": d_go, "stop": d_stop, "bfl": jnp.maximum(d_go, d_stop)}[mode]
     status = jnp.where(ok, status, Status.INVALID_INPUT).astype(jnp.int32)
     good = status == Status.OK
@@ -372,16 +352,13 @@ def engine_failure_batched(aircraft, soil, inputs, tables=None, *, mode, all_mai
 
 
 def _detail(code, idx):
+    """What a bad engine-failure case means: the ground roll's details, and its own V_EF range."""
     if code == Status.INVALID_INPUT:
         return (
             "engine_failure_speed_kt is above this case's lift-off speed V_LOF (or below the headwind), "
             f"or {WIND_DETAIL}"
         )
-    return {
-        Status.OUT_OF_TABLE: "needs Model B soil forces outside its force tables",
-        Status.OVERLOAD: "a tire is overloaded on this soil",
-        Status.NOT_CONVERGED: "the gear solve did not converge",
-    }.get(code)
+    return roll_detail(code, idx)
 
 
 def _engine_failure(

@@ -35,7 +35,6 @@ from .._core.validate import POSITIVE, Range, Rule, check_bool_option, check_int
 from ._aircraft import Aircraft
 from ._atmosphere import SEA_LEVEL_DENSITY_SLUG_FT3, isa
 from ._cases import (
-    BRAKING_RULES,
     CONDITION_RULES,
     Ground,
     day,
@@ -57,7 +56,7 @@ from ._groundroll import (
     roll_conditions,
     with_input_status,
 )
-from ._surface import Surface
+from ._surface import SURFACE_RULES, Surface
 
 #: Screen (obstacle) heights the model covers [ft]: 0 (ground roll + rotation only) to 200 ft.
 SCREEN_HEIGHT_RANGE = Range(0.0, 200.0)
@@ -66,7 +65,7 @@ DISTANCE_RULES = {
     "gross_weight_lb": Rule(POSITIVE, 1e5),
     "screen_height_ft": Rule(SCREEN_HEIGHT_RANGE, 50.0),
     **CONDITION_RULES,
-    **BRAKING_RULES,
+    **SURFACE_RULES,  # the surface's braking: landings and stops use it, takeoffs carry it
 }
 _DISTANCE_RULE_ITEMS = tuple(DISTANCE_RULES.items())
 
@@ -321,10 +320,6 @@ def distance_batched(
 
 def _distance(landing, aircraft, soil, gross_weight_lb, altitude_ft, inflation_psi, conditions, options):
     all_main, speed_nodes, lag_steps, on_error, brakes = options
-    if landing:
-        conditions = dict(conditions)
-        surface = conditions.pop("surface")
-        conditions.update(landing_surface(surface, soil))
     speed_nodes = check_int_option("speed_nodes", speed_nodes, 3, MAX_SPEED_NODES)
     lag_steps = check_int_option("lag_steps", lag_steps, 1, MAX_LAG_STEPS)
     brakes = check_bool_option("brakes", brakes)
@@ -421,6 +416,9 @@ def landing_distance(
     3 degree glide. Arguments as for ``takeoff_distance``; the output is a ``LandingDistance``.
     ``brakes=False``: reverse thrust only; ``surface``: the ground's braking (``landing_ground_roll``).
     """
-    conditions = {**day(screen_height_ft, isa_deviation_c, headwind_kt, slope_pct), "surface": surface}
+    conditions = {
+        **day(screen_height_ft, isa_deviation_c, headwind_kt, slope_pct),
+        **landing_surface(surface, soil),
+    }
     options = (all_main_tires_drag, speed_nodes, lag_steps, on_error, brakes)
     return _distance(True, aircraft, soil, gross_weight_lb, altitude_ft, inflation_psi, conditions, options)

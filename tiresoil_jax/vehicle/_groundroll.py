@@ -31,7 +31,6 @@ from ..model_b._soiltable import GearTables
 from ._aircraft import TORQUE_BRAKING, Aircraft
 from ._atmosphere import isa
 from ._cases import (
-    BRAKING_RULES,
     CONDITION_RULES,
     finish,
     given_conditions,
@@ -42,7 +41,7 @@ from ._cases import (
     with_defaults,
 )
 from ._gear import _cold_start, _gear_step, thrust_lbf
-from ._surface import Surface
+from ._surface import SURFACE_RULES, Surface
 
 
 @functools.cache
@@ -108,11 +107,13 @@ def _first_failure(statuses):
     return jnp.where(jnp.any(bad), statuses[jnp.argmax(bad)], Status.OK).astype(jnp.int32)
 
 
-def _roll_integrals(accel_magnitude, v_top_kt, points, weights):
-    """(s [ft], t [s]) = (int V / |a| dV, int dV / |a|) over [0, v_top] from |a| at the rule's points."""
-    v_fts = v_top_kt * FT_S_PER_KNOT
-    distance = jnp.sum(weights * v_fts * (v_fts * jnp.asarray(points)) / accel_magnitude)
-    time = jnp.sum(weights * v_fts / accel_magnitude)
+def _roll_integrals(accel_magnitude, v_top_kt, points, weights, v_start_kt=0.0):
+    """(s [ft], t [s]) = (int V / |a| dV, int dV / |a|) over [v_start, v_top] from |a| at the rule's
+    points (on [0, 1], mapped to the interval)."""
+    span_fts = (v_top_kt - v_start_kt) * FT_S_PER_KNOT
+    speed_fts = v_start_kt * FT_S_PER_KNOT + span_fts * jnp.asarray(points)
+    distance = jnp.sum(weights * span_fts * speed_fts / accel_magnitude)
+    time = jnp.sum(weights * span_fts / accel_magnitude)
     return distance, time
 
 
@@ -387,7 +388,7 @@ ROLL_RULES = {
     "gross_weight_lb": Rule(POSITIVE, 1e5),
     "speed_kt": Rule(POSITIVE, 80.0),
     **CONDITION_RULES,
-    **BRAKING_RULES,
+    **SURFACE_RULES,  # the surface's braking: landings and stops use it, takeoffs carry it
 }
 _ROLL_RULE_ITEMS = tuple(ROLL_RULES.items())
 _detail = roll_detail
@@ -465,11 +466,8 @@ def _ground_roll(
     lag_steps,
     on_error,
     brakes=True,
-    surface=None,
 ):
     speed_nodes = check_int_option("speed_nodes", speed_nodes, 3, MAX_SPEED_NODES)
-    if landing:
-        conditions = {**conditions, **landing_surface(surface, soil)}
     lag_steps = check_int_option("lag_steps", lag_steps, 1, MAX_LAG_STEPS)
     brakes = check_bool_option("brakes", brakes)
     speed_name = "touchdown_speed_kt" if landing else "liftoff_speed_kt"
@@ -592,11 +590,15 @@ def landing_ground_roll(
         altitude_ft,
         touchdown_speed_kt,
         inflation_psi,
-        {"isa_deviation_c": isa_deviation_c, "headwind_kt": headwind_kt, "slope_pct": slope_pct},
+        {
+            "isa_deviation_c": isa_deviation_c,
+            "headwind_kt": headwind_kt,
+            "slope_pct": slope_pct,
+            **landing_surface(surface, soil),
+        },
         all_main_tires_drag,
         speed_nodes,
         lag_steps,
         on_error,
         brakes,
-        surface,
     )

@@ -40,7 +40,6 @@ from .._core.status import Status
 from .._core.validate import Range, Rule, check_bool_option, check_int_option, is_concrete
 from ._aircraft import Aircraft
 from ._cases import (
-    BRAKING_RULES,
     CONDITION_RULES,
     WIND_DETAIL,
     Ground,
@@ -54,7 +53,7 @@ from ._cases import (
 )
 from ._fielddist import SCREEN_HEIGHT_RANGE, _landing_lane, _takeoff_lane
 from ._groundroll import LAG_STEPS, MAX_LAG_STEPS, MAX_SPEED_NODES, SPEED_NODES
-from ._surface import Surface
+from ._surface import SURFACE_RULES, Surface
 
 
 class LimitedBy(enum.IntEnum):
@@ -87,7 +86,7 @@ MAX_WEIGHT_RULES = {
     "field_length_ft": Rule(FIELD_LENGTH_RANGE, 5000.0),
     "screen_height_ft": Rule(SCREEN_HEIGHT_RANGE, 50.0),
     **CONDITION_RULES,
-    **BRAKING_RULES,
+    **SURFACE_RULES,  # the surface's braking: landings and stops use it, takeoffs carry it
 }
 _RULE_ITEMS = tuple(MAX_WEIGHT_RULES.items())
 
@@ -340,10 +339,6 @@ def max_weight_batched(
 
 def _max_weight(landing, aircraft, soil, field_length_ft, altitude_ft, inflation_psi, conditions, options):
     basis, all_main, speed_nodes, lag_steps, on_error, brakes = options
-    if landing:
-        conditions = dict(conditions)
-        surface = conditions.pop("surface")
-        conditions.update(landing_surface(surface, soil))
     if basis not in BASES:
         raise ValueError(f"basis = {basis!r}; allowed: {', '.join(map(repr, BASES))}")
     brakes = check_bool_option("brakes", brakes)
@@ -451,5 +446,8 @@ def max_landing_weight(
     ``brakes=False``: reverse thrust only; ``surface``: the ground's braking (``landing_ground_roll``).
     """
     options = (basis, all_main_tires_drag, speed_nodes, lag_steps, on_error, brakes)
-    conditions = {**day(screen_height_ft, isa_deviation_c, headwind_kt, slope_pct), "surface": surface}
+    conditions = {
+        **day(screen_height_ft, isa_deviation_c, headwind_kt, slope_pct),
+        **landing_surface(surface, soil),
+    }
     return _max_weight(True, aircraft, soil, field_length_ft, altitude_ft, inflation_psi, conditions, options)

@@ -15,7 +15,7 @@ import tomllib
 from typing import Any
 
 from .._core.pytree import params_pytree
-from .._core.validate import Range, Rule, as_float, floats
+from .._core.validate import Range, Rule, floats
 from ._aircraft import _data_dir
 
 ArrayLike = Any
@@ -110,11 +110,6 @@ def resolve_surface(surface, hard_runway: bool) -> Surface:
             f"surface must be a Surface, one of the names {surface_names()} or None, got {type(surface).__name__}"
         )
     return floats("surface", surface)
-
-
-def surface_given(surface: Surface) -> dict:
-    """The surface's fields as entries of an entry point's ``given`` (key -> (caller's name, value))."""
-    return {f: (f"surface.{f}", as_float(f"surface.{f}", getattr(surface, f))) for f in SURFACE_RULES}
 
 
 def default_surface_inputs(hard_runway: bool) -> dict:
