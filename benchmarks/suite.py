@@ -423,6 +423,49 @@ def bench_balanced_field_length(quick: bool) -> dict:
     )
 
 
+def bench_optimal_inflation(quick: bool) -> dict:
+    """Best inflations on the paper's sand (issue 19 target: 10^3 under 30 s after compile). Full
+    mode only: its program compiles in about 80 s, which the CI run skips."""
+    from tiresoil_jax.vehicle._groundroll import LAG_STEPS, SPEED_NODES
+    from tiresoil_jax.vehicle._inflation import SEARCH_STEPS, optimal_inflation_batched
+
+    if quick:
+        return {"name": "optimal_inflation", "skipped": "full mode only (compile about 80 s)"}
+    n_cases = 1000
+    ac, sand = ts.load_aircraft("c130e_calibrated"), ts.bekker_soil("paper_sand")
+    as_array = lambda t: jax.tree_util.tree_map(lambda x: jnp.asarray(x, dtype=float), t)
+    x = _field_inputs(n_cases)
+    lo, hi = (float(v) for v in ts.tire_inflation_range(ac, "both"))
+    x["inflation_min_psi"] = jnp.full(n_cases, lo)
+    x["inflation_max_psi"] = jnp.full(n_cases, hi)
+    kw = {
+        "objective": "takeoff_distance",
+        "tires": "both",
+        "basis": "screen",
+        "all_main": True,
+        "speed_nodes": SPEED_NODES,
+        "lag_steps": LAG_STEPS,
+    }
+    out, c_s, r_s, costs = _timed(optimal_inflation_batched, (as_array(ac), as_array(sand), x), 1, kw)
+    ok = np.asarray(out.status) == 0
+    codes = np.bincount(np.asarray(out.limited_by)[ok], minlength=len(ts.InflationLimit))
+    names = "/".join(c.name.lower() for c in ts.InflationLimit)
+    row = _row(
+        "optimal_inflation",
+        n_cases,
+        c_s,
+        r_s,
+        costs,
+        note=f"paper's sand, calibrated C-130E, random weight/altitude/nominal inflation, the tire's "
+        f"{lo:g}-{hi:g} psi; {int(ok.sum())} of {n_cases} OK; limited by {names}: "
+        f"{'/'.join(str(int(c)) for c in codes)}; {SEARCH_STEPS} takeoff distances with their slopes "
+        "per case (target: 10^3 under 30 s); no SciPy baseline (a bounded scalar minimisation over "
+        "the reference takeoff roll costs about 20 rolls of 9 s each per case)",
+    )
+    row["evaluations_per_case"] = SEARCH_STEPS
+    return row
+
+
 def bench_max_takeoff_weight(quick: bool) -> dict:
     """Field-length-limited weights on the paper's sand: random fields 2,000-12,000 ft, altitudes, inflations."""
     from tiresoil_jax.vehicle._groundroll import LAG_STEPS, SPEED_NODES
@@ -674,6 +717,7 @@ BENCHMARKS = {
     "takeoff_distance": bench_takeoff_distance,
     "max_takeoff_weight": bench_max_takeoff_weight,
     "balanced_field_length": bench_balanced_field_length,
+    "optimal_inflation": bench_optimal_inflation,
     "calibration_fit": bench_calibration,
     "calibration_fit_model_b": bench_calibration_model_b,
     "model_b_kernels": bench_model_b_kernels,

@@ -207,6 +207,27 @@ def test_bfl_writes_go_and_stop_curves_and_the_balanced_field(tmp_path, capsys):
     assert "balanced_field_length_ft" in capsys.readouterr().out
 
 
+def test_inflation_writes_the_curve_and_the_optimum(tmp_path, capsys):
+    """tiresoil inflation on the paper's sand: the optimum is the curve's lowest feasible pressure
+    region (below the first curve point that is OK, the tire overloads), no longer than any point."""
+    out = tmp_path / "inflation"
+    args = ["inflation", "--soils", "paper_sand", "--weight-lb", "110000", "--points", "8", "--out", str(out)]
+    assert main(args) == 0
+    curve = pd.read_csv(out / "inflation_curve.csv")
+    answer = pd.read_csv(out / "optimal_inflation.csv").iloc[0]
+    assert len(curve) == 8 and answer.status == "ok" and answer.limited_by == "deflection"
+    ok = curve[curve.status == "ok"]
+    assert (curve.status != "ok").any() and (ok.takeoff_distance.diff().dropna() > 0).all()
+    assert (
+        curve.inflation_psi[curve.status != "ok"].max()
+        < answer.optimal_inflation_psi
+        < ok.inflation_psi.min()
+    )
+    assert answer.optimum < ok.takeoff_distance.min() and answer.gain > 0
+    assert (out / "inflation.png").stat().st_size > 20_000
+    assert "optimal_inflation_psi" in capsys.readouterr().out
+
+
 def test_soils_lists_both_models(capsys):
     assert main(["soils"]) == 0
     text = capsys.readouterr().out

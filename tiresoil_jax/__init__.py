@@ -125,6 +125,7 @@ from .vehicle._groundroll import (
     landing_ground_roll,
     takeoff_ground_roll,
 )
+from .vehicle._inflation import InflationLimit, OptimalInflation, optimal_inflation, tire_inflation_range
 from .vehicle._maxweight import LimitedBy, MaxWeight, max_landing_weight, max_takeoff_weight
 from .vehicle._surface import Surface, named_surface, surface_descriptions, surface_names
 
@@ -144,12 +145,14 @@ __all__ = [
     "GearState",
     "GearTables",
     "GroundRoll",
+    "InflationLimit",
     "InvalidInputError",
     "LandingDistance",
     "LimitedBy",
     "MaxWeight",
     "MeasurementError",
     "NotConvergedError",
+    "OptimalInflation",
     "OutOfTableError",
     "OverloadError",
     "RollingContact",
@@ -199,6 +202,7 @@ __all__ = [
     "max_landing_weight",
     "max_takeoff_weight",
     "named_surface",
+    "optimal_inflation",
     "pi_tire",
     "plot_sweep",
     "point_kernels",
@@ -227,5 +231,6 @@ __all__ = [
     "thickness_from_cone_index",
     "thrust_lbf",
     "tire_equilibrium",
+    "tire_inflation_range",
     "viscoelastic_soil",
 ]

@@ -642,6 +642,124 @@ def _cmd_bfl(args) -> int:
     return 0 if (answers.status == "ok").all() else 1
 
 
+def _cmd_inflation(args) -> int:
+    """The best tire pressure per soil: the objective vs inflation, with the optimum marked (CSV + PNG)."""
+    import pandas as pd
+
+    from .plots import subplots
+    from .vehicle._fielddist import takeoff_distance
+    from .vehicle._inflation import limit_names, optimal_inflation, tire_inflation_range
+    from .vehicle._maxweight import max_takeoff_weight
+
+    ac = _aircraft(args.aircraft)
+    grounds = [_surface(s) for s in args.soils.split(",") if s.strip()]
+    out = pathlib.Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    cond = _conditions(args)
+    weight_obj = args.objective == "max_takeoff_weight"
+    t_lo, t_hi = (float(v) for v in tire_inflation_range(ac, args.tires))
+    lo = t_lo if args.min_psi is None else args.min_psi
+    hi = t_hi if args.max_psi is None else args.max_psi
+    pressures = np.linspace(lo, hi, args.points)
+    case = {"field_length_ft": args.field_ft} if weight_obj else {"gross_weight_lb": args.weight_lb}
+    curves, answers = [], []
+    for label, soil in grounds:
+        print(f"  {label} ...", file=sys.stderr, flush=True)
+        best = optimal_inflation(
+            ac,
+            soil,
+            altitude_ft=args.altitude_ft,
+            inflation_psi=args.inflation_psi,
+            objective=args.objective,
+            inflation_range_psi=(lo, hi),
+            tires=args.tires,
+            on_error="status",
+            **case,
+            **cond,
+        )
+        if args.tires == "both":  # the curve (one pressure for every tire, as the other entry points)
+            if weight_obj:
+                c = max_takeoff_weight(
+                    ac,
+                    soil,
+                    field_length_ft=args.field_ft,
+                    altitude_ft=args.altitude_ft,
+                    inflation_psi=pressures,
+                    on_error="status",
+                    **cond,
+                )
+                value = np.where(np.asarray(c.status) == 0, np.asarray(c.gross_weight_lb), np.nan)
+            else:
+                c = takeoff_distance(
+                    ac, soil, args.weight_lb, args.altitude_ft, pressures, on_error="status", **cond
+                )
+                value = np.where(np.asarray(c.status) == 0, np.asarray(c.distance_ft), np.nan)
+            curves.append(
+                pd.DataFrame(
+                    {
+                        "soil": label,
+                        "inflation_psi": pressures,
+                        args.objective: value,
+                        "status": [str(m) for m in np.atleast_1d(status_message(c.status))],
+                    }
+                )
+            )
+        answers.append(
+            {
+                "soil": label,
+                "objective": args.objective,
+                "tires": args.tires,
+                "optimal_inflation_psi": float(best.inflation_psi),
+                "optimum": float(best.objective),
+                "nominal_inflation_psi": args.inflation_psi,
+                "at_nominal": float(best.nominal_objective),
+                "gain": float(best.gain),
+                "slope_per_psi": float(best.slope),
+                "limited_by": str(limit_names(best.limited_by)),
+                "range_low_psi": float(best.range_low_psi),
+                "range_high_psi": float(best.range_high_psi),
+                "evaluations": int(best.evaluations),
+                "status": str(status_message(best.status)),
+            }
+        )
+    answers = pd.DataFrame(answers)
+    answers.to_csv(out / "optimal_inflation.csv", index=False)
+    written = [out / "optimal_inflation.csv"]
+    unit = "lb" if weight_obj else "ft"
+    what = (
+        f"max takeoff weight in {args.field_ft:,.0f} ft"
+        if weight_obj
+        else f"takeoff distance at {args.weight_lb:,.0f} lb"
+    )
+    if curves:
+        curves = pd.concat(curves, ignore_index=True)
+        curves.to_csv(out / "inflation_curve.csv", index=False)
+        fig, ax = subplots(figsize=(8, 5.5))
+        for i, (label, _soil) in enumerate(grounds):
+            c = curves[curves.soil == label]
+            ax.plot(c.inflation_psi, c[args.objective], color=f"C{i}", label=label)
+            a = answers[answers.soil == label].iloc[0]
+            ax.plot([a.optimal_inflation_psi], [a.optimum], "o", color=f"C{i}", ms=8)
+        ax.axvline(args.inflation_psi, color="0.5", lw=0.8, ls=":")
+        ax.set_xlabel("inflation of every tire [psi] (dotted: nominal)")
+        ax.set_ylabel(f"{what} [{unit}]")
+        title = f"{ac_label(args.aircraft)} {what}, {_conditions_text(args)}"
+        ax.set_title(title + "\n(o: the best inflation; a gap: a tire overloads there)", fontsize=9)
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8)
+        fig.tight_layout()
+        fig.savefig(out / "inflation.png", dpi=120)
+        written += [out / "inflation_curve.csv", out / "inflation.png"]
+    print(f"{ac_label(args.aircraft)}: best inflation for the {what}, {_conditions_text(args)}")
+    print(
+        answers.drop(columns=["objective", "tires"]).to_string(
+            index=False, float_format=lambda x: f"{x:9.1f}"
+        )
+    )
+    print("wrote " + ", ".join(str(w) for w in written))
+    return 0 if (answers.status == "ok").all() else 1
+
+
 def _cmd_field(args) -> int:
     """The two flight-manual charts: field length required vs weight, and max takeoff weight vs field."""
     import pandas as pd
@@ -945,6 +1063,39 @@ def build_parser() -> argparse.ArgumentParser:
     bfl.add_argument("--points", type=int, default=21, help="engine-failure speeds per curve (%(default)s)")
     bfl.add_argument("--out", default="out/bfl", help="output folder (%(default)s)")
     bfl.set_defaults(func=_cmd_bfl)
+
+    infl = sub.add_parser(
+        "inflation",
+        help="the best tire pressure per soil: takeoff distance (or max weight) vs inflation (CSV + PNG)",
+        description="For one aircraft and day: the inflation within the tire's allowed range that "
+        "minimises the takeoff distance to the screen height (or maximises the field-length-limited "
+        "takeoff weight), per soil, found by gradient, with the objective against inflation and the "
+        "optimum marked.",
+    )
+    _add_condition_options(infl, single_case=False)
+    infl.add_argument("--weight-lb", type=float, default=140000.0, help="gross weight [lb] (%(default)s)")
+    infl.add_argument(
+        "--objective",
+        choices=("takeoff_distance", "max_takeoff_weight"),
+        default="takeoff_distance",
+        help="minimise the distance at --weight-lb, or maximise the weight that fits --field-ft (%(default)s)",
+    )
+    infl.add_argument(
+        "--field-ft", type=float, default=4000.0, help="field length of max_takeoff_weight [ft] (%(default)s)"
+    )
+    infl.add_argument(
+        "--tires", choices=("both", "main", "nose"), default="both", help="tires set (%(default)s)"
+    )
+    infl.add_argument(
+        "--soils",
+        default="paper_sand,lete_sand,clay_thailand_38",
+        help="comma-separated soils, as --soil of 'tiresoil takeoff' (%(default)s)",
+    )
+    infl.add_argument("--min-psi", type=float, default=None, help="lowest inflation (default: the tire's)")
+    infl.add_argument("--max-psi", type=float, default=None, help="highest inflation (default: the tire's)")
+    infl.add_argument("--points", type=int, default=35, help="pressures of the curve (%(default)s)")
+    infl.add_argument("--out", default="out/inflation", help="output folder (%(default)s)")
+    infl.set_defaults(func=_cmd_inflation)
 
     soils = sub.add_parser(
         "soils",

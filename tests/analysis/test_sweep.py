@@ -573,6 +573,44 @@ def test_aircraft_speed_rule_adds_the_distances_to_the_screen_height(tmp_path):
         ts.load_config({"speed": {"rule": "aircraft", "screen_height_ft": 500.0}})
 
 
+def test_takeoff_answers_add_the_balanced_field_and_the_best_inflation(tmp_path):
+    """takeoff_answers: each takeoff row gets its balanced field length and V1 and its best
+    inflation, as balanced_field_length and optimal_inflation give them; the config is checked."""
+    cfg = {
+        "operation": ["takeoff"],
+        "gross_weight_lb": [110000.0, 150000.0],
+        "altitude_ft": [0.0],
+        "inflation_psi": [70.0],
+        "soil": {"bekker": ["paper_sand"]},
+        "speed": {"rule": "aircraft"},
+        "takeoff_answers": ["optimal_inflation", "balanced_field_length"],
+        "run": {"chunk_size": 2},
+    }
+    frame = ts.sweep(cfg, tmp_path / "s")
+    ac, sand = ts.load_aircraft(DEFAULT_AIRCRAFT), ts.bekker_soil("paper_sand")
+    w = frame.gross_weight_lb.to_numpy()
+    bfl = ts.balanced_field_length(ac, sand, w, 0.0, 70.0)
+    np.testing.assert_allclose(frame.balanced_field_length_ft, bfl.distance_ft, rtol=1e-12)
+    np.testing.assert_allclose(frame.v1_kt, bfl.v1_kt, rtol=1e-12)
+    best = ts.optimal_inflation(ac, sand, altitude_ft=0.0, inflation_psi=70.0, gross_weight_lb=w)
+    np.testing.assert_allclose(frame.optimal_inflation_psi, best.inflation_psi, rtol=1e-12)
+    np.testing.assert_allclose(frame.optimal_distance_ft, best.objective, rtol=1e-12)
+    assert (frame.inflation_limited_by == "deflection").all()
+    assert (frame.bfl_status == 0).all() and (frame.inflation_status == 0).all()
+    with pytest.raises(ts.SweepConfigError, match="takeoff_answers.*speed.rule"):
+        ts.load_config({"takeoff_answers": ["balanced_field_length"]})
+    with pytest.raises(ts.SweepConfigError, match="takeoff_answers.*unknown"):
+        ts.load_config({"speed": {"rule": "aircraft"}, "takeoff_answers": ["v2"]})
+    with pytest.raises(ts.SweepConfigError, match="takeoff_answers.*takeoff"):
+        ts.load_config(
+            {
+                "operation": ["landing"],
+                "speed": {"rule": "aircraft"},
+                "takeoff_answers": ["optimal_inflation"],
+            }
+        )
+
+
 def test_max_weight_sweep_equals_the_api_and_summarises_what_limits_each_weight(tmp_path):
     """kind = "max_weight": the field-length-limited weight of every (soil, field, altitude) case, as
     max_takeoff_weight gives it, with its limit by name, a summary and a chart."""

@@ -64,6 +64,7 @@ DEFAULT_SWEEP = {
     },
     "soil": {"cbr": [2.0, 3.0, 4.0, 5.0, 6.0], "bekker": ["paper_sand"]},
     "run": {"chunk_size": 1024},  # small batches: fewer vmapped lanes wait on the slowest case
+    "takeoff_answers": [],  # none: the default sweep is the distances only
 }
 
 _AXES = {"gross_weight_lb": (1.0, 1e7), "altitude_ft": (-2000.0, 36089.0), "inflation_psi": (1.0, 1000.0)}
@@ -72,7 +73,30 @@ _AXES = {"gross_weight_lb": (1.0, 1e7), "altitude_ft": (-2000.0, 36089.0), "infl
 KINDS = ("distance", "max_weight")
 #: Field lengths of a max-weight sweep [ft] (the model's FIELD_LENGTH_RANGE: > 0).
 FIELD_LENGTH_FT = (1.0, 1e5)
-_TOP = {"aircraft", "operation", "speed", "soil", "run", "kind", "field_length_ft", "basis", *_AXES}
+_TOP = {
+    "aircraft",
+    "operation",
+    "speed",
+    "soil",
+    "run",
+    "kind",
+    "field_length_ft",
+    "basis",
+    "takeoff_answers",
+    *_AXES,
+}
+#: Optional answers a takeoff row of a distance sweep (speed.rule = "aircraft") can add, and their
+#: columns: the balanced field length on n - 1 engines and its V1; the best inflation of every tire
+#: for the distance to the screen height (within the tire's allowed range and Model B's tables).
+TAKEOFF_ANSWERS = {
+    "balanced_field_length": ["balanced_field_length_ft", "v1_kt", "bfl_status"],
+    "optimal_inflation": [
+        "optimal_inflation_psi",
+        "optimal_distance_ft",
+        "inflation_limited_by",
+        "inflation_status",
+    ],
+}
 _UNITLESS = {
     "gross_weight": "gross_weight_lb",
     "weight": "gross_weight_lb",
@@ -200,6 +224,14 @@ _KEY_DOCS = {
         "soils. cbr: California Bearing Ratios, in [2, 6] (Model B, viscoelastic layer from CBR);\n"
         "# bekker: named Bekker soils (Model A; `tiresoil soils` lists them). One of them may be []."
     ),
+    "takeoff_answers": (
+        'extra answers of each takeoff row, with speed.rule = "aircraft": "balanced_field_length"\n'
+        '# (columns balanced_field_length_ft, v1_kt, bfl_status) and/or "optimal_inflation" (the best\n'
+        "# inflation of every tire for the distance to the screen height: optimal_inflation_psi,\n"
+        "# optimal_distance_ft, inflation_limited_by, inflation_status; the same for every inflation of\n"
+        "# the axis); the status columns are codes as status, -1 on landing rows. Each costs several\n"
+        "# ground rolls per case (the BFL 3 speed sweeps, the inflation 26 rolls with their slopes)."
+    ),
     "run": (
         "chunk_size: cases per chunk, in [1, {max_chunk}] (part of the sweep's identity: a resume\n"
         "# needs the same value); max_cases: a sweep with more cases is refused (a mistyped range guard)."
@@ -264,7 +296,25 @@ def load_config(config=None) -> dict:
             f"(the default of this kind), got {cfg['speed']['rule']!r}",
         )
     _check_run(cfg)
+    cfg["takeoff_answers"] = _checked_takeoff_answers(cfg)
     return cfg
+
+
+def _checked_takeoff_answers(cfg: dict) -> list[str]:
+    value = cfg.get("takeoff_answers", [])
+    if not isinstance(value, list) or not all(isinstance(v, str) for v in value):
+        _fail("takeoff_answers", f"expected a list of names, got {value!r}")
+    unknown = [v for v in value if v not in TAKEOFF_ANSWERS]
+    if unknown:
+        _fail("takeoff_answers", f"unknown {unknown}; allowed: {sorted(TAKEOFF_ANSWERS)}")
+    if value and (cfg["kind"] != "distance" or cfg["speed"]["rule"] != "aircraft"):
+        _fail(
+            "takeoff_answers",
+            'needs kind = "distance" and speed.rule = "aircraft" (they fly the aircraft\'s own speeds)',
+        )
+    if value and "takeoff" not in cfg["operation"]:
+        _fail("takeoff_answers", 'needs the "takeoff" operation')
+    return sorted(set(value), key=list(TAKEOFF_ANSWERS).index)
 
 
 def _checked_kind(cfg: dict, raw: dict) -> None:
@@ -523,7 +573,8 @@ def output_columns(cfg: dict) -> list[str]:
     ``MAX_WEIGHT_COLUMNS`` for a max-weight sweep)."""
     if cfg.get("kind") == "max_weight":
         return list(MAX_WEIGHT_COLUMNS)
-    return OUTPUT_COLUMNS + (SCREEN_COLUMNS if cfg["speed"]["rule"] == "aircraft" else [])
+    extra = [c for a in cfg.get("takeoff_answers", []) for c in TAKEOFF_ANSWERS[a]]
+    return OUTPUT_COLUMNS + (SCREEN_COLUMNS if cfg["speed"]["rule"] == "aircraft" else []) + extra
 
 
 def case_table(cfg: dict) -> pd.DataFrame:
@@ -566,13 +617,15 @@ def run_chunk(
     padded_size=None,
     screen_height_ft=None,
     basis=None,
+    takeoff_answers=(),
 ):
     """Ground rolls of one chunk (one group) as a dict of numpy output columns; one jitted, sharded call.
 
     With ``screen_height_ft``, the distances to the screen height too (``SCREEN_COLUMNS``): the
     chunk's speeds must then be the aircraft's own (speed.rule = "aircraft"). With ``basis``
     ("screen" or "ground_roll"), the chunk is a max-weight sweep's (a field_length_ft column, no
-    weights or speeds): the field-length-limited weights (``MAX_WEIGHT_COLUMNS``).
+    weights or speeds): the field-length-limited weights (``MAX_WEIGHT_COLUMNS``). ``takeoff_answers``
+    (with ``screen_height_ft``): the ``TAKEOFF_ANSWERS`` columns, NaN (status "") on landing rows.
 
     The chunk is padded to ``padded_size`` cases (a multiple of the device count), so that every
     chunk of a sweep has the same shape and compiles once.
@@ -644,7 +697,63 @@ def run_chunk(
         "air_distance_ft": out.air_distance_ft,
         "screen_time_s": out.time_s,
     }
+    cols |= _takeoff_answers(takeoff_answers, landing, aircraft, ac, soil, inputs, tabs, column, padded)
     return {k: np.asarray(v)[:n] for k, v in cols.items()}
+
+
+def _takeoff_answers(names, landing, aircraft, ac, soil, inputs, tabs, column, padded) -> dict:
+    """The ``TAKEOFF_ANSWERS`` columns of a chunk (NaN and status "" on a landing chunk)."""
+    from ..vehicle._enginefail import engine_failure_batched
+    from ..vehicle._inflation import limit_names, optimal_inflation_batched, tire_inflation_range
+
+    cols = {}
+    if landing:
+        for name in names:
+            for c in TAKEOFF_ANSWERS[name]:
+                if c.endswith("status"):  # -1: not computed (a landing row)
+                    cols[c] = np.full(padded, -1, dtype=np.int32)
+                elif c == "inflation_limited_by":
+                    cols[c] = np.full(padded, "", dtype=object)
+                else:
+                    cols[c] = np.full(padded, np.nan)
+        return cols
+    if "balanced_field_length" in names:
+        b = gather(
+            engine_failure_batched(ac, soil, inputs, tabs, mode="bfl", all_main=True, speed_nodes=SPEED_NODES)
+        )
+        cols |= {
+            "balanced_field_length_ft": b.distance_ft,
+            "v1_kt": b.v1_kt,
+            "bfl_status": b.status,
+        }
+    if "optimal_inflation" in names:
+        lo, hi = (float(v) for v in tire_inflation_range(aircraft, "both"))
+        ranged = {
+            **inputs,
+            "inflation_min_psi": column(np.full(padded, lo), lo),
+            "inflation_max_psi": column(np.full(padded, hi), hi),
+        }
+        r = gather(
+            optimal_inflation_batched(
+                ac,
+                soil,
+                ranged,
+                tabs,
+                objective="takeoff_distance",
+                tires="both",
+                basis="screen",
+                all_main=True,
+                speed_nodes=SPEED_NODES,
+                lag_steps=LAG_STEPS,
+            )
+        )
+        cols |= {
+            "optimal_inflation_psi": r.inflation_psi,
+            "optimal_distance_ft": r.objective,
+            "inflation_limited_by": limit_names(r.limited_by),
+            "inflation_status": r.status,
+        }
+    return cols
 
 
 def _cbr_tables(aircraft, name, cfg, cache_dir=None, progress=None):
@@ -1129,6 +1238,7 @@ def _run_chunks(cfg, plan, todo, store, progress, max_chunks, table_cache, keep)
             if cfg["speed"]["rule"] == "aircraft"
             else None,
             basis=cfg.get("basis"),
+            takeoff_answers=tuple(cfg.get("takeoff_answers", ())),
         )
         frame = chunk.assign(**cols, version=__version__)
         if store is not None:

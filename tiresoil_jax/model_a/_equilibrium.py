@@ -176,6 +176,9 @@ def _tire_path(tire: Tire, soil: BekkerSoil):
     return _TirePath(r, b, P, k, n, rho, z0, s_flat, flat_sin_scale, x_min, x_max, P * r * b, ok)
 
 
+# jitted: the gear solves call it about 7 times per step; traced once, the calls share its jaxpr
+# (tracing the capped forces takes about 1.2 s a copy; XLA inlines the calls, nothing else changes).
+@jax.jit
 def _path_forces(path: _TirePath, q, x):
     """Capped soil forces of the path state x at dynamic pressure q [psi]."""
     theta, dtheta = _path_state(x, path)

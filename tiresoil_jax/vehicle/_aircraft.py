@@ -47,10 +47,15 @@ _SCHEMA = {
     ("main_gear", "rated_psi"): ("main_rated_psi", Range(0.0, 400.0, lower_open=True)),
     ("main_gear", "rut_following_tires"): ("main_rut_following_tires", Range(0.0, 64.0)),
     ("main_gear", "braked_tires"): ("main_braked_tires", Range(0.0, 64.0)),
+    # The tire's allowed inflation range (optimal_inflation searches inside it).
+    ("main_gear", "min_inflation_psi"): ("main_min_inflation_psi", Range(0.0, 400.0, lower_open=True)),
+    ("main_gear", "max_inflation_psi"): ("main_max_inflation_psi", Range(0.0, 400.0, lower_open=True)),
     ("nose_gear", "n_tires"): ("nose_tires", Range(1.0, 8.0)),
     ("nose_gear", "radius_in"): ("nose_radius_in", Range(0.0, 60.0, lower_open=True)),
     ("nose_gear", "width_in"): ("nose_width_in", Range(0.0, 40.0, lower_open=True)),
     ("nose_gear", "rated_psi"): ("nose_rated_psi", Range(0.0, 400.0, lower_open=True)),
+    ("nose_gear", "min_inflation_psi"): ("nose_min_inflation_psi", Range(0.0, 400.0, lower_open=True)),
+    ("nose_gear", "max_inflation_psi"): ("nose_max_inflation_psi", Range(0.0, 400.0, lower_open=True)),
     ("tires", "carcass_fraction_of_rated"): ("carcass_fraction_of_rated", Range(0.0, 1.0)),
     ("friction", "mu_rolling"): ("mu_rolling", Range(0.0, 1.0)),
     ("friction", "brake_delay_s"): ("brake_delay_s", Range(0.0, 60.0)),
@@ -91,6 +96,8 @@ _SCHEMA = {
 _ORDERED = (
     ("main_rut_following_tires", "main_tires"),
     ("main_braked_tires", "main_tires"),
+    ("main_min_inflation_psi", "main_max_inflation_psi"),
+    ("nose_min_inflation_psi", "nose_max_inflation_psi"),
     ("min_operating_weight_lb", "max_takeoff_weight_lb"),
     ("min_operating_weight_lb", "max_landing_weight_lb"),
     ("liftoff_speed_ratio", "transition_speed_ratio"),
@@ -122,7 +129,9 @@ class Aircraft:
     about the main-gear ground contact, nose-up positive: k1 = -thrust line
     height, k2 = +c.g. height, k3 = -(c.g. ahead of the main gear), k4 =
     +wheelbase. Carcass pressure of each tire p_c = carcass_fraction_of_rated x
-    rated pressure, independent of inflation (Smiley & Horne, NASA TR R-64).
+    rated pressure, independent of inflation (Smiley & Horne, NASA TR R-64). Each gear's tires
+    have an allowed inflation range [``*_min_inflation_psi``, ``*_max_inflation_psi``], the
+    bounds of ``optimal_inflation`` (the ground rolls take any positive inflation).
 
     Braking (landing): ``torque_braking`` 1 (file: ``[brakes] model = "torque"``) is Eq. 27, a
     force K n_b 12 BQ / (r_m cos theta_m) from the brake torque BQ = ``brake_torque_ft_lb`` of
@@ -164,10 +173,14 @@ class Aircraft:
     main_rated_psi: ArrayLike
     main_rut_following_tires: ArrayLike
     main_braked_tires: ArrayLike
+    main_min_inflation_psi: ArrayLike
+    main_max_inflation_psi: ArrayLike
     nose_tires: ArrayLike
     nose_radius_in: ArrayLike
     nose_width_in: ArrayLike
     nose_rated_psi: ArrayLike
+    nose_min_inflation_psi: ArrayLike
+    nose_max_inflation_psi: ArrayLike
     carcass_fraction_of_rated: ArrayLike
     mu_rolling: ArrayLike
     brake_delay_s: ArrayLike

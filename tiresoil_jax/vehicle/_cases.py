@@ -97,15 +97,20 @@ def _safe_aircraft():
     return jax.tree_util.tree_map(float, load_aircraft("c130e_reference"))
 
 
-@functools.partial(jax.jit, static_argnames=("lane", "rules", "all_main", "options"))
-def run_batched(aircraft: Aircraft, soil, inputs: dict, tables=None, *, lane, rules, all_main, options):
+@functools.partial(jax.jit, static_argnames=("lane", "rules", "all_main", "options", "builds_gears"))
+def run_batched(
+    aircraft: Aircraft, soil, inputs: dict, tables=None, *, lane, rules, all_main, options, builds_gears=False
+):
     """``lane`` on every case of the broadcast of ``aircraft``, ``soil`` and ``inputs``, vmapped.
 
     ``rules`` is a tuple of (name, Rule) pairs naming every key of ``inputs``. The surface is
     ``soil`` None (hard runway), a ``BekkerSoil`` (Model A) or, with ``tables`` = (nose, main)
     ``ForceTable``s with a leading soil axis K, an int32 index per case into them (Model B).
     ``lane(ac, gears, x, ok, options)`` gets the case's aircraft, surface, safe inputs (``x``,
-    valid values everywhere) and validity ``ok``, and returns its (masked) result.
+    valid values everywhere) and validity ``ok``, and returns its (masked) result. With
+    ``builds_gears`` the lane gets, in place of the surface at ``x["inflation_psi"]``, the function
+    inflation -> surface (one pressure for both gears, or (2,) nose and main [psi]; ``frozen=True``:
+    differentiable in the inflation only): for a lane that varies the inflation itself.
     """
     rules = dict(rules)
     safe_ac = _safe_aircraft()
@@ -116,14 +121,29 @@ def run_batched(aircraft: Aircraft, soil, inputs: dict, tables=None, *, lane, ru
         ok = ok & ac_ok
         ac = jax.tree_util.tree_map(lambda x, s: jnp.where(ac_ok, x, s), ac, safe_ac)
         x = substitute(rules, ok, **inputs)
-        if tables is None and soil is None:
-            gears = _hard_runway(ac, x["inflation_psi"])
-        elif tables is None:
-            gears = _gears(ac, soil, x["inflation_psi"], all_main)
-        else:
-            nose, main = (jax.tree_util.tree_map(lambda v: v[soil], t) for t in tables)
-            infl = jnp.where(ok, inputs["inflation_psi"], main.inflation_nodes_psi[0])
-            gears = _table_gears(ac, nose, main, infl, all_main)
+
+        def surface_at(inflation_psi, frozen=False):
+            # frozen: no gradients but the inflation's (a lane's search over the inflation)
+            a, s, t = (
+                jax.tree_util.tree_map(jax.lax.stop_gradient, (ac, soil, tables))
+                if frozen
+                else (ac, soil, tables)
+            )
+            if t is None and s is None:
+                main_psi = jnp.broadcast_to(inflation_psi, (2,))[1]
+                return _hard_runway(a, main_psi)
+            if t is None:
+                return _gears(a, s, inflation_psi, all_main)
+            nose, main = (jax.tree_util.tree_map(lambda v: v[s], tab) for tab in t)
+            return _table_gears(a, nose, main, inflation_psi, all_main)
+
+        if builds_gears:
+            return lane(ac, surface_at, x, ok, options)
+        if tables is None:
+            gears = surface_at(x["inflation_psi"])
+        else:  # an invalid lane reads its tables at a node (the substitute may lie outside them)
+            first_node = tables[1].inflation_nodes_psi[soil, 0]
+            gears = surface_at(jnp.where(ok, inputs["inflation_psi"], first_node))
         return lane(ac, gears, x, ok, options)
 
     return broadcast_batch(jax.vmap(one), aircraft, soil, inputs)

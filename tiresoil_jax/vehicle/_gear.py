@@ -199,6 +199,7 @@ class _Gears(NamedTuple):
 
 
 def _gears(ac: Aircraft, soil: BekkerSoil, inflation_psi, all_main_tires_drag: bool) -> _Gears:
+    """Model A on both gears; ``inflation_psi``: one pressure for both, or (2,) nose and main [psi]."""
     r = jnp.stack([ac.nose_radius_in, ac.main_radius_in])
     b = jnp.stack([ac.nose_width_in, ac.main_width_in])
     p_c = ac.carcass_fraction_of_rated * jnp.stack([ac.nose_rated_psi, ac.main_rated_psi])
@@ -832,7 +833,7 @@ class _TableGears(NamedTuple):
     main: object  #: ForceTable
     tires: jax.Array
     drag_tires: jax.Array
-    inflation_psi: jax.Array
+    inflation_psi: jax.Array  #: (2,): nose, main [psi]
     main_flat_lb: jax.Array  #: 2 P r b of a main tire [lb]: its loaded radius for Eq. 27 (``HardRunway``)
     main_tires: jax.Array
 
@@ -844,8 +845,9 @@ class _TableGears(NamedTuple):
 def _table_gears(
     ac: Aircraft, nose_table, main_table, inflation_psi, all_main_tires_drag: bool
 ) -> _TableGears:
-    inflation = jnp.asarray(inflation_psi, float)
-    rigid = _hard_runway(ac, inflation)
+    """``inflation_psi``: one pressure for both gears, or (2,) nose and main [psi]."""
+    inflation = jnp.broadcast_to(jnp.asarray(inflation_psi, float), (2,))
+    rigid = _hard_runway(ac, inflation[1])
     return _TableGears(nose_table, main_table, *_tire_counts(ac, all_main_tires_drag), inflation, *rigid)
 
 
@@ -854,7 +856,7 @@ def _table_tire_forces(gears: _TableGears, frame, nose_load, speed_kt):
     loads = jnp.stack([nose_load, frame.on_wheels - nose_load]) / gears.tires
     loads = jnp.maximum(loads, 0.0)
     out = [
-        table_forces(t, loads[i], speed_kt, gears.inflation_psi)
+        table_forces(t, loads[i], speed_kt, gears.inflation_psi[i])
         for i, t in enumerate((gears.nose, gears.main))
     ]
     return tuple(jnp.stack(v) for v in zip(*out))
