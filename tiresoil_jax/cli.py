@@ -569,6 +569,15 @@ def _cmd_landing(args) -> int:
     return _cmd_single(args, landing=True)
 
 
+def _chart_setup(args):
+    """(aircraft, [(label, soil)] of --soils, the output folder (made), the day's conditions) of a
+    per-soil chart command."""
+    out = pathlib.Path(args.out)
+    grounds = [_surface(s) for s in args.soils.split(",") if s.strip()]
+    out.mkdir(parents=True, exist_ok=True)
+    return _aircraft(args.aircraft), grounds, out, _conditions(args)
+
+
 def _cmd_bfl(args) -> int:
     """Engine failure: go and stop distances vs V_EF per soil, and the balanced field length (CSV + PNG)."""
     import pandas as pd
@@ -576,11 +585,7 @@ def _cmd_bfl(args) -> int:
     from .plots import subplots
     from .vehicle._enginefail import Dominated, accelerate_stop, balanced_field_length
 
-    ac = _aircraft(args.aircraft)
-    grounds = [_surface(s) for s in args.soils.split(",") if s.strip()]
-    out = pathlib.Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    cond = _conditions(args)
+    ac, grounds, out, cond = _chart_setup(args)
     w = float(args.weight_lb)
     curves, answers = [], []
     for label, soil in grounds:
@@ -651,11 +656,7 @@ def _cmd_inflation(args) -> int:
     from .vehicle._inflation import limit_names, optimal_inflation, tire_inflation_range
     from .vehicle._maxweight import max_takeoff_weight
 
-    ac = _aircraft(args.aircraft)
-    grounds = [_surface(s) for s in args.soils.split(",") if s.strip()]
-    out = pathlib.Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    cond = _conditions(args)
+    ac, grounds, out, cond = _chart_setup(args)
     weight_obj = args.objective == "max_takeoff_weight"
     t_lo, t_hi = (float(v) for v in tire_inflation_range(ac, args.tires))
     lo = t_lo if args.min_psi is None else args.min_psi
