@@ -246,6 +246,8 @@ class _Search(NamedTuple):
     b: jax.Array
     gb: jax.Array
     last: jax.Array
+    slope_a: jax.Array  #: the slopes at a and b as evaluated (Illinois halves ga, gb)
+    slope_b: jax.Array
     best_p: jax.Array  #: the answer so far: pressure, f, g, InflationLimit code
     best_f: jax.Array
     best_g: jax.Array
@@ -285,6 +287,8 @@ def _start(nodes):
         z,
         z,
         z,
+        z,
+        z,
         i0,
         i0,
     )
@@ -303,6 +307,8 @@ def _after_bracket(st: _Search, p_k, f_k, g_k, end, f_e, g_e, end_code):
         b=end,
         gb=g_e,
         last=jnp.zeros_like(st.last),
+        slope_a=g_k,
+        slope_b=g_e,
         best_p=jnp.where(at_end, end, p_k),
         best_f=jnp.where(at_end, f_e, f_k),
         best_g=jnp.where(at_end, g_e, g_k),
@@ -406,6 +412,8 @@ def _search_step(i, st: _Search, nodes, p_nominal, lo_code, hi_code, with_slope)
         b=jnp.where(use & ~same_as_a, p, st.b),
         gb=jnp.where(use, jnp.where(same_as_a, jnp.where(st.last == -1, 0.5 * st.gb, st.gb), g), st.gb),
         last=jnp.where(use, jnp.where(same_as_a, -1, 1), st.last).astype(jnp.int32),
+        slope_a=jnp.where(use & same_as_a, g, st.slope_a),
+        slope_b=jnp.where(use & ~same_as_a, g, st.slope_b),
         best_p=jnp.where(better, p, st.best_p),
         best_f=jnp.where(better, f, st.best_f),
         best_g=jnp.where(better, g, st.best_g),
@@ -434,7 +442,10 @@ def _finish(st: _Search, evaluate, objective, ok, lo, hi, nominal, nodes, lo_cod
     p_star, f_star, g_star, limited = st.best_p, st.best_f, st.best_g, st.code
     # an interior answer whose slope did not vanish is a corner of the objective
     flat_tol = 1e-3 * jnp.maximum(jnp.abs(f_star), 1.0) / jnp.maximum(s_hi - s_lo, 1e-12)
-    corner = (limited == InflationLimit.NONE) & ~(jnp.abs(g_star) <= flat_tol)
+    # (or whose refinement ended on a sign change with a slope that stays large: a tire-limited
+    # weight reports no slope, so its side of the corner shows 0 and the other side does not)
+    kink = (st.mode == _REFINE) & (jnp.maximum(jnp.abs(st.slope_a), jnp.abs(st.slope_b)) > flat_tol)
+    corner = (limited == InflationLimit.NONE) & (~(jnp.abs(g_star) <= flat_tol) | kink)
     limited = jnp.where(corner, InflationLimit.CORNER, limited).astype(jnp.int32)
     # The nominal pressure, when it is as good (a flat objective: the hard runway), is the answer;
     # strictly better, the objective is not unimodal and the search missed it (slope unknown).
