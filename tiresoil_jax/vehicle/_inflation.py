@@ -60,7 +60,7 @@ from ._cases import CONDITION_RULES, Ground, day, finish, prepare, roll_detail, 
 from ._fielddist import SCREEN_HEIGHT_RANGE, _takeoff_lane
 from ._gear import _TableGears
 from ._groundroll import LAG_STEPS, MAX_LAG_STEPS, MAX_SPEED_NODES, SPEED_NODES
-from ._maxweight import BASES, _max_weight_lane
+from ._maxweight import BASES, _max_weight_lane, code_names
 from ._surface import SURFACE_RULES
 
 #: Objectives: the distance to the screen height (minimised, ft) or the field-length-limited
@@ -97,10 +97,7 @@ class InflationLimit(enum.IntEnum):
 
 #: The names of the InflationLimit codes, for tables and the CLI.
 def limit_names(codes) -> np.ndarray:
-    names = {int(c): c.name.lower() for c in InflationLimit}
-    return np.array([names.get(int(c), "not ok") for c in np.ravel(np.asarray(codes))], dtype=object).reshape(
-        np.shape(codes)
-    )
+    return code_names(InflationLimit, codes, "not ok")
 
 
 class OptimalInflation(NamedTuple):

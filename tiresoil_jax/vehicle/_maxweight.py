@@ -71,11 +71,16 @@ class LimitedBy(enum.IntEnum):
     TIRE = 3
 
 
-def limited_by_names(codes, not_ok: str = "") -> np.ndarray:
-    """``LimitedBy`` codes (any shape) as their lower-case names (field_length, max_weight,
-    cannot_take_off, tire); ``not_ok`` where the code is -1 (the case's status is not OK)."""
-    names = np.array([not_ok, *(c.name.lower() for c in LimitedBy)], dtype=object)
+def code_names(kind: type[enum.IntEnum], codes, not_ok: str = "") -> np.ndarray:
+    """Codes 0, 1, ... of ``kind`` (any shape) as their lower-case names; ``not_ok`` where the code
+    is -1 (the case's status is not OK)."""
+    names = np.array([not_ok, *(c.name.lower() for c in kind)], dtype=object)
     return names[np.asarray(codes) + 1]
+
+
+def limited_by_names(codes, not_ok: str = "") -> np.ndarray:
+    """``LimitedBy`` codes as their names (field_length, max_weight, cannot_take_off, tire)."""
+    return code_names(LimitedBy, codes, not_ok)
 
 
 BASES = ("screen", "ground_roll")
