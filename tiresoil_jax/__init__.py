@@ -60,6 +60,7 @@ from .analysis._sweep import (
     summarize_sweep,
     sweep,
 )
+from .analysis._uncertainty import LinearCheck, Propagation, SoilDistribution, propagate
 from .model_a._bekker import (
     SoilForces,
     arc_from_flat,
@@ -149,13 +150,16 @@ __all__ = [
     "InvalidInputError",
     "LandingDistance",
     "LimitedBy",
+    "LinearCheck",
     "MaxWeight",
     "MeasurementError",
     "NotConvergedError",
     "OptimalInflation",
     "OutOfTableError",
     "OverloadError",
+    "Propagation",
     "RollingContact",
+    "SoilDistribution",
     "SoilForces",
     "SpringTire",
     "Status",
@@ -207,6 +211,7 @@ __all__ = [
     "plot_sweep",
     "point_kernels",
     "pressure_area_tire",
+    "propagate",
     "read_sweep",
     "replace",
     "rigid_load_lb",

@@ -328,6 +328,11 @@ class CalibrationResult:
     message: str
     #: (a, b, r): pairs whose estimates correlate beyond IDENTIFIABILITY_CORRELATION
     correlated: list = dataclasses.field(default_factory=list)
+    #: {parameter: "log" | "logit2" | "logit_half"}: the transform u = t(p) the fit moved in
+    transforms: dict = dataclasses.field(default_factory=dict)
+    #: Gauss-Newton covariance of the transformed parameters u (params' order); std_errors and
+    #: correlation are its first-order image in physical units (``SoilDistribution.from_calibration``)
+    transformed_covariance: np.ndarray | None = None
 
     @property
     def headline(self) -> str:
@@ -364,6 +369,12 @@ class CalibrationResult:
             "converged": self.converged,
             "message": self.message,
             "correlated": [list(c) for c in self.correlated],
+            "transforms": self.transforms,
+            "transformed_covariance": (
+                None
+                if self.transformed_covariance is None
+                else np.asarray(self.transformed_covariance).tolist()
+            ),
         }
 
     def to_json(self, path) -> pathlib.Path:
@@ -678,6 +689,8 @@ def calibrate(
         fit.converged,
         message,
         errors.correlated,
+        dict(zip(params, kinds)),
+        errors.covariance_u,
     )
 
 
@@ -740,6 +753,7 @@ class _Errors(NamedTuple):
     condition: float
     correlated: list  #: (p, q, r) pairs with |r| above IDENTIFIABILITY_CORRELATION
     reasons: list  #: why a parameter is not identifiable, for the warning
+    covariance_u: np.ndarray  #: of the transformed parameters
 
 
 def _uncertainty(r, jac, weights, u, params, kinds, values) -> _Errors:
@@ -783,7 +797,7 @@ def _uncertainty(r, jac, weights, u, params, kinds, values) -> _Errors:
     for p in singular:
         identifiable[p] = False
     std_errors = {p: (float(sd[i]) if p not in singular else math.nan) for i, p in enumerate(params)}
-    return _Errors(std_errors, corr, identifiable, cond, correlated, reasons)
+    return _Errors(std_errors, corr, identifiable, cond, correlated, reasons, cov_u)
 
 
 def _fitted_soil(soil0, values):
