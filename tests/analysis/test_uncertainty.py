@@ -90,6 +90,10 @@ def test_near_the_cliff_monte_carlo_gives_the_probability_and_linear_declines(ca
     assert np.all(np.diff(mc.p_fits, axis=0) >= 0) and np.all(np.diff(mc.p_fits, axis=1) <= 0)
     assert np.all(mc.p_fits <= p)
     np.testing.assert_array_equal(mc.status, Status.OK)
+    again, other = _mc(cal, dist, field_length_ft=field), _mc(cal, dist, field_length_ft=field, seed=1)
+    for name in ("mean", "std", "p_can_take_off", "p_fits"):  # a seed reproduces the result exactly
+        np.testing.assert_array_equal(getattr(again, name), getattr(mc, name))
+    assert not np.array_equal(other.mean, mc.mean)
     lin = ts.propagate("distance", dist, aircraft=cal, method="linear", field_length_ft=field, **BASE)
     assert lin.linear_check[1] == ts.LinearCheck.CLIFF
     assert lin.linear_check[2] == ts.LinearCheck.MEDIAN_FAILED
@@ -206,8 +210,9 @@ def test_from_calibration_refuses_an_unidentifiable_fit_and_keeps_the_fit_covari
     rel=st.floats(0.0, 0.5),
     n_std=st.floats(0.0, 0.2),
     rho=st.floats(-0.9, 0.9),
+    sampler=st.sampled_from(["random", "sobol"]),
 )
-def test_samples_are_physical_and_follow_the_covariance(k_phi, n, rel, n_std, rho):
+def test_samples_are_physical_and_follow_the_covariance(k_phi, n, rel, n_std, rho, sampler):
     """Any valid median and scatter: every sample soil is physical (k_phi > 0, 0 < n < 2), the
     samples' transformed mean and covariance match the distribution's (4,096 draws), and the
     median soil is the transformed centre."""
@@ -215,7 +220,8 @@ def test_samples_are_physical_and_follow_the_covariance(k_phi, n, rel, n_std, rh
     dist = ts.SoilDistribution.from_std(
         soil, {"k_phi": rel * k_phi, "n": n_std}, correlation=[[1.0, rho], [rho, 1.0]]
     )
-    u = dist.sample_u(4096, seed=3)
+    u = dist.sample_u(4096, seed=3, sampler=sampler)
+    np.testing.assert_array_equal(dist.sample_u(4096, seed=3, sampler=sampler), u)
     soils = dist.soil_at(u)
     k, nn = np.asarray(soils.k_phi), np.asarray(soils.n)
     assert np.all(k > 0) and np.all((nn > 0) & (nn < 2))
