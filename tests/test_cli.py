@@ -4,9 +4,11 @@ import os
 import subprocess
 import sys
 
+import numpy as np
 import pandas as pd
 import pytest
 
+import tiresoil_jax as ts
 from tiresoil_jax.cli import main
 
 
@@ -226,6 +228,42 @@ def test_inflation_writes_the_curve_and_the_optimum(tmp_path, capsys):
     assert answer.optimum < ok.takeoff_distance.min() and answer.gain > 0
     assert (out / "inflation.png").stat().st_size > 20_000
     assert "optimal_inflation_psi" in capsys.readouterr().out
+
+
+def test_risk_writes_the_probability_curve_and_the_weight_at_confidence(tmp_path, capsys):
+    """tiresoil risk on the paper's sand: the curve is propagate's Monte Carlo (same samples), P(fits)
+    falls with weight, and the weight that fits with 90 % confidence lies where the curve crosses 0.9
+    (between the weights it brackets) and below the median soil's maximum weight."""
+    out = tmp_path / "risk"
+    args = ["risk", "--soils", "paper_sand", "--std", "k_phi=4,n=0.05", "--field-ft", "3000"]
+    args += ["--min-weight-lb", "110000", "--max-weight-lb", "150000", "--points", "3", "--samples", "64"]
+    assert main([*args, "--out", str(out)]) == 0
+    curve = pd.read_csv(out / "risk_curve.csv")
+    answer = pd.read_csv(out / "weight_at_confidence.csv").iloc[0]
+    sand = ts.bekker_soil("paper_sand")
+    mc = ts.propagate(
+        "distance",
+        ts.SoilDistribution.from_std(sand, {"k_phi": 4.0, "n": 0.05}),
+        aircraft=ts.load_aircraft("c130e_calibrated"),
+        gross_weight_lb=np.array([110e3, 130e3, 150e3]),
+        altitude_ft=0.0,
+        inflation_psi=60.0,
+        field_length_ft=3000.0,
+        samples=64,
+    )
+    np.testing.assert_array_equal(curve.p_fits, mc.p_fits)
+    np.testing.assert_array_equal(curve.median_soil_distance_ft, mc.deterministic)
+    assert (curve.p_fits.diff().dropna() <= 0).all() and curve.p_fits.iloc[0] == 1.0
+    assert curve.p_fits.iloc[-1] == 0.0 and (curve.status == "ok").all()
+    assert 110e3 < answer.weight_at_confidence_lb < answer.median_soil_max_weight_lb < 150e3
+    assert answer.status == "ok" and (out / "risk.png").stat().st_size > 20_000
+    assert "weight_at_confidence_lb" in capsys.readouterr().out
+    assert main(["risk", "--soils", "cbr:3", "--out", str(out)]) == 2
+    assert "not a Bekker soil" in capsys.readouterr().err
+    assert main(["risk", "--soils", "paper_sand", "--std", "k_phi:4", "--out", str(out)]) == 2
+    assert "write field=std" in capsys.readouterr().err
+    assert main(["risk", "--soils", "paper_sand", "--std", "k_c=10%", "--out", str(out)]) == 2
+    assert "soil.k_c = 0.0 cannot scatter" in capsys.readouterr().err
 
 
 def test_soils_lists_both_models(capsys):

@@ -761,6 +761,141 @@ def _cmd_inflation(args) -> int:
     return 0 if (answers.status == "ok").all() else 1
 
 
+def _scatter(text: str, soil, label: str) -> dict:
+    """{field: std} of --std 'k_phi=25%,n=0.05' for one soil: a trailing % is relative to that
+    soil's value (a coefficient of variation), a plain number is in the field's units."""
+    std = {}
+    for item in text.split(","):
+        if not item.strip():
+            continue
+        name, sep, value = item.partition("=")
+        name, value = name.strip(), value.strip()
+        relative = value.endswith("%")
+        try:
+            number = float(value[:-1] if relative else value)
+        except ValueError:
+            number = None
+        if not sep or not name or number is None:
+            raise ValueError(
+                f"--std item {item.strip()!r}: write field=std or field=P% (e.g. k_phi=25%,n=0.05)"
+            )
+        std[name] = number / 100.0 * float(getattr(soil, name, np.nan)) if relative else number
+        if relative and not np.isfinite(std[name]):
+            raise ValueError(f"--std {name}={value}: {label} has no field {name!r}")
+    return std
+
+
+def _cmd_risk(args) -> int:
+    """P(the takeoff fits the field) vs gross weight per soil under soil scatter, and the weight that
+    fits with the given confidence (CSV + PNG)."""
+    import pandas as pd
+
+    from .analysis._uncertainty import SoilDistribution, propagate
+    from .model_a._params import BekkerSoil
+    from .plots import subplots
+
+    ac, grounds, out, cond = _chart_setup(args)
+    for label, soil in grounds:
+        if not isinstance(soil, BekkerSoil):
+            raise NotImplementedError(
+                f"tiresoil risk: {label} is not a Bekker soil; soil uncertainty is propagated on Model A "
+                "(Bekker) soils only for now"
+            )
+    w_lo = float(ac.min_operating_weight_lb) if args.min_weight_lb is None else args.min_weight_lb
+    w_hi = float(ac.max_takeoff_weight_lb) if args.max_weight_lb is None else args.max_weight_lb
+    weights = np.linspace(w_lo, w_hi, args.points)
+    mc = {"samples": args.samples, "seed": args.seed, "sampler": args.sampler, "confidence": args.confidence}
+    day = {"altitude_ft": args.altitude_ft, "inflation_psi": args.inflation_psi, **cond}
+    curves, answers = [], []
+    for label, soil in grounds:
+        print(f"  {label} ...", file=sys.stderr, flush=True)
+        dist = SoilDistribution.from_std(soil, _scatter(args.std, soil, label))
+        d = propagate(
+            "distance",
+            dist,
+            aircraft=ac,
+            gross_weight_lb=weights,
+            field_length_ft=args.field_ft,
+            **mc,
+            **day,
+        )
+        curves.append(
+            pd.DataFrame(
+                {
+                    "soil": label,
+                    "gross_weight_lb": weights,
+                    "p_fits": d.p_fits,
+                    "p_fits_se": d.p_fits_se,
+                    "p_can_take_off": d.p_can_take_off,
+                    "median_soil_distance_ft": d.deterministic,
+                    "mean_distance_ft": d.mean,
+                    "std_distance_ft": d.std,
+                    "p50_distance_ft": d.percentiles[50.0],
+                    "p90_distance_ft": d.percentiles[90.0],
+                    "p99_distance_ft": d.percentiles[99.0],
+                    "status": [str(m) for m in np.atleast_1d(status_message(d.status))],
+                }
+            )
+        )
+        row = {"soil": label, "std": ", ".join(f"{k}={v:.4g}" for k, v in dist.std.items())}
+        if args.weight_at_confidence:
+            w = propagate("max_takeoff_weight", dist, aircraft=ac, field_length_ft=args.field_ft, **mc, **day)
+            row.update(
+                {
+                    "field_length_ft": args.field_ft,
+                    "confidence": args.confidence,
+                    "weight_at_confidence_lb": float(w.at_confidence),
+                    "median_soil_max_weight_lb": float(w.deterministic),
+                    "p50_max_weight_lb": float(w.percentiles[50.0]),
+                    "status": str(status_message(w.status)),
+                }
+            )
+        answers.append(row)
+    curves, answers = pd.concat(curves, ignore_index=True), pd.DataFrame(answers)
+    curves.to_csv(out / "risk_curve.csv", index=False)
+    written = [out / "risk_curve.csv"]
+    if args.weight_at_confidence:
+        answers.to_csv(out / "weight_at_confidence.csv", index=False)
+        written.append(out / "weight_at_confidence.csv")
+    fig, ax = subplots(figsize=(8, 5.5))
+    for i, (label, _soil) in enumerate(grounds):
+        c = curves[curves.soil == label]
+        ax.plot(c.gross_weight_lb, c.p_fits, "-o", ms=3, color=f"C{i}", label=label)
+        lo, hi = np.clip(c.p_fits - 2 * c.p_fits_se, 0, 1), np.clip(c.p_fits + 2 * c.p_fits_se, 0, 1)
+        ax.fill_between(c.gross_weight_lb, lo, hi, color=f"C{i}", alpha=0.15, lw=0)
+        if args.weight_at_confidence:
+            a = answers[answers.soil == label].iloc[0]
+            ax.plot([a.weight_at_confidence_lb], [args.confidence], "D", color=f"C{i}", ms=7)
+    ax.axhline(args.confidence, color="0.5", lw=0.8, ls=":")
+    ax.set_ylim(-0.02, 1.02)
+    ax.set_xlabel("gross weight [lb]")
+    ax.set_ylabel(f"P(takeoff distance to {args.screen_height_ft:g} ft <= {args.field_ft:,.0f} ft)")
+    title = (
+        f"{ac_label(args.aircraft)} on uncertain soil ({args.std}), {args.samples} {args.sampler} samples"
+        f"\n{_conditions_text(args)}"
+    )
+    note = "band: +-2 Monte Carlo standard errors"
+    if args.weight_at_confidence:
+        note += f"; diamond: the weight that fits with {args.confidence:.0%} confidence"
+    ax.set_title(f"{title}\n({note})", fontsize=9)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(out / "risk.png", dpi=120)
+    written.append(out / "risk.png")
+    print(title)
+    print(
+        curves[
+            ["soil", "gross_weight_lb", "p_fits", "p_fits_se", "p_can_take_off", "p90_distance_ft"]
+        ].to_string(index=False, float_format=lambda x: f"{x:9.3f}")
+    )
+    if args.weight_at_confidence:
+        print(answers.to_string(index=False, float_format=lambda x: f"{x:11.1f}"))
+    print("wrote " + ", ".join(str(w) for w in written))
+    statuses = list(curves.status) + (list(answers.status) if args.weight_at_confidence else [])
+    return 0 if all(s == "ok" for s in statuses) else 1
+
+
 def _cmd_field(args) -> int:
     """The two flight-manual charts: field length required vs weight, and max takeoff weight vs field."""
     import pandas as pd
@@ -1097,6 +1232,49 @@ def build_parser() -> argparse.ArgumentParser:
     infl.add_argument("--points", type=int, default=35, help="pressures of the curve (%(default)s)")
     infl.add_argument("--out", default="out/inflation", help="output folder (%(default)s)")
     infl.set_defaults(func=_cmd_inflation)
+
+    risk = sub.add_parser(
+        "risk",
+        help="soil uncertainty: P(takeoff fits the field) vs gross weight per soil, Monte Carlo (CSV + PNG)",
+        description="For one aircraft, field length and day: the probability that the takeoff distance "
+        "to the screen height fits the field when the soil's Bekker parameters scatter (lognormal, "
+        "logit-normal for n) about each named soil, against gross weight, one curve per soil, and the "
+        "heaviest weight that fits with the given confidence. Model A (Bekker) soils only.",
+    )
+    _add_condition_options(risk, single_case=False)
+    risk.add_argument("--field-ft", type=float, default=3000.0, help="field length [ft] (%(default)s)")
+    risk.add_argument(
+        "--soils",
+        default="paper_sand,lete_sand",
+        help="comma-separated Bekker soils (tiresoil soils) (%(default)s)",
+    )
+    risk.add_argument(
+        "--std",
+        default="k_phi=25%,n=0.05",
+        help="scatter of each soil: field=std in the field's units, or field=P%% of the soil's value "
+        "(an assumed coefficient of variation; give your site's) (%(default)s)",
+    )
+    risk.add_argument(
+        "--min-weight-lb", type=float, default=None, help="lightest weight (default: the aircraft's)"
+    )
+    risk.add_argument(
+        "--max-weight-lb", type=float, default=None, help="heaviest weight (default: the aircraft's)"
+    )
+    risk.add_argument("--points", type=int, default=9, help="weights of the curve (%(default)s)")
+    risk.add_argument("--samples", type=int, default=1024, help="Monte Carlo soils (%(default)s)")
+    risk.add_argument("--sampler", choices=("random", "sobol"), default="random", help="(%(default)s)")
+    risk.add_argument("--seed", type=int, default=0, help="random seed (%(default)s)")
+    risk.add_argument(
+        "--confidence", type=float, default=0.9, help="confidence of the weight that fits (%(default)s)"
+    )
+    risk.add_argument(
+        "--weight-at-confidence",
+        action=argparse.BooleanOptionalAction,
+        default=True,
+        help="also find the weight that fits with --confidence: a max-weight search per sample (%(default)s)",
+    )
+    risk.add_argument("--out", default="out/risk", help="output folder (%(default)s)")
+    risk.set_defaults(func=_cmd_risk)
 
     soils = sub.add_parser(
         "soils",
