@@ -708,6 +708,70 @@ def bench_default_sweep(quick: bool) -> dict:
     return row
 
 
+def _wall(fn):
+    """(output, seconds) of one host-level call (compiled programs inside are jit-cached)."""
+    t0 = time.perf_counter()
+    out = fn()
+    return out, time.perf_counter() - t0
+
+
+def bench_propagate_monte_carlo(quick: bool) -> dict:
+    """Monte Carlo of the takeoff distance over soil scatter on the paper's sand (issue 20 target:
+    10^4 samples x 100 conditions = 10^6 takeoffs under 5 min). Full mode only: 1,024 samples x 100
+    conditions, timed end to end through ``propagate`` (chunks, statistics); the first call's extra
+    time is the compile."""
+    if quick:
+        return {"name": "propagate_monte_carlo", "skipped": "full mode only (compile about 60 s)"}
+    samples, n_cond = 1024, 100
+    ac, sand = ts.load_aircraft("c130e_calibrated"), ts.bekker_soil("paper_sand")
+    dist = ts.SoilDistribution.from_std(sand, {"k_phi": 4.0, "n": 0.05})
+    x = {k: np.asarray(v) for k, v in _field_inputs(n_cond).items()}
+    call = lambda: ts.propagate(
+        "distance", dist, aircraft=ac, field_length_ft=4000.0, samples=samples, seed=1, **x
+    )
+    _, first = _wall(call)
+    out, run_s = _wall(call)
+    ok = int(np.sum(out.status == 0))
+    row = _row(
+        "propagate_monte_carlo",
+        samples * n_cond,
+        first - run_s,
+        run_s,
+        {},
+        note=f"takeoff distances to 50 ft: {samples} soils (k_phi +- 4, n +- 0.05) x {n_cond} random "
+        f"weight/altitude/inflation conditions; {ok} of {n_cond} conditions all-OK; 10^6 takeoffs "
+        f"extrapolate to {1e6 * run_s / (samples * n_cond):.0f} s (target 300 s); no SciPy baseline (the "
+        "ground roll has its own)",
+    )
+    row["extrapolated_1e6_s"] = 1e6 * run_s / (samples * n_cond)
+    return row
+
+
+def bench_propagate_linear(quick: bool) -> dict:
+    """The delta method for 10^4 conditions on the paper's sand (issue 20 target: under 10 s after
+    compile): two forward-mode passes of max(k, 2) soils per condition (k = 2 parameters)."""
+    if quick:
+        return {"name": "propagate_linear", "skipped": "full mode only (compile about 70 s)"}
+    n_cond = 10_000
+    ac, sand = ts.load_aircraft("c130e_calibrated"), ts.bekker_soil("paper_sand")
+    dist = ts.SoilDistribution.from_std(sand, {"k_phi": 4.0, "n": 0.05})
+    x = {k: np.asarray(v) for k, v in _field_inputs(n_cond).items()}
+    call = lambda: ts.propagate("distance", dist, aircraft=ac, method="linear", field_length_ft=4000.0, **x)
+    _, first = _wall(call)
+    out, run_s = _wall(call)
+    codes = np.bincount(np.asarray(out.linear_check).ravel(), minlength=len(ts.LinearCheck))
+    return _row(
+        "propagate_linear",
+        n_cond,
+        first - run_s,
+        run_s,
+        {},
+        note=f"takeoff distances to 50 ft, k_phi +- 4, n +- 0.05, random weight/altitude/inflation; "
+        f"linear_check ok/median_failed/cliff/nonlinear: {'/'.join(str(int(c)) for c in codes)}; "
+        "2 x 2 tangent distances per condition (target: 10 s after compile)",
+    )
+
+
 BENCHMARKS = {
     "bekker_integral": bench_bekker_integral,
     "soil_forces": bench_soil_forces,
@@ -718,6 +782,8 @@ BENCHMARKS = {
     "max_takeoff_weight": bench_max_takeoff_weight,
     "balanced_field_length": bench_balanced_field_length,
     "optimal_inflation": bench_optimal_inflation,
+    "propagate_monte_carlo": bench_propagate_monte_carlo,
+    "propagate_linear": bench_propagate_linear,
     "calibration_fit": bench_calibration,
     "calibration_fit_model_b": bench_calibration_model_b,
     "model_b_kernels": bench_model_b_kernels,
