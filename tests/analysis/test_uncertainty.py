@@ -139,6 +139,49 @@ def test_weight_at_confidence_fits_with_that_confidence(cal, sand):
     assert p[0] >= 0.9 and abs(p[1] - 0.5) <= 1.5 / SAMPLES and p[2] <= 0.01 + 1.5 / SAMPLES
 
 
+def test_linear_checks_classify_zero_gradients_and_boundaries(cal, sand, monkeypatch):
+    """The delta method's checks on answers of known shape (the compiled tangent replaced by closed
+    forms f = A (u - u0) + Q |u - u0|^2 per case): a linear answer is OK with std sqrt(A Sigma A); a
+    zero gradient is checked along the covariance's principal axis (flat: OK with std 0, as a weight
+    at the aircraft's maximum; curved: NONLINEAR); an answer on a boundary whose sensitivity is not
+    computed (a tire-limited weight) is NO_GRADIENT; all but OK give NaN. (By hand on the paper's
+    sand: a 3,000-ft field OK, a 20,000-ft field at the aircraft maximum OK with std 0, and at
+    20 psi tire-limited NO_GRADIENT.)"""
+    import tiresoil_jax.analysis._uncertainty as unc
+
+    dist = ts.SoilDistribution.from_std(sand, {"k_phi": 4.0, "n": 0.05}, correlation=[[1, 0.3], [0.3, 1]])
+    u0 = dist.center
+    a = np.array([[100.0, 50.0], [0.0, 0.0], [0.0, 0.0], [100.0, 50.0]])
+    q = np.array([0.0, 0.0, 1e3, 0.0])
+    exact = np.array([True, True, True, False])
+
+    def tangent(ac, soil, u, direction, inputs, **statics):
+        du = np.asarray(u) - u0
+        v = 1e5 + np.einsum("ck,rck->rc", a, du) + q * np.sum(du**2, axis=-1)
+        dv = np.einsum("ck,rck->rc", a, np.asarray(direction)) + 2 * q * np.sum(
+            du * np.asarray(direction), -1
+        )
+        ones = np.ones(v.shape, bool)
+        return v, dv, ones, np.zeros(v.shape, np.int32), np.broadcast_to(exact, v.shape)
+
+    monkeypatch.setattr(unc, "_tangent", tangent)
+    lin = ts.propagate(
+        "max_takeoff_weight",
+        dist,
+        aircraft=cal,
+        altitude_ft=0.0,
+        inflation_psi=60.0,
+        field_length_ft=np.full(4, 3000.0),
+        method="linear",
+    )
+    check = ts.LinearCheck
+    np.testing.assert_array_equal(lin.linear_check, [check.OK, check.OK, check.NONLINEAR, check.NO_GRADIENT])
+    np.testing.assert_allclose(lin.std[0], np.sqrt(a[0] @ dist.covariance @ a[0]), rtol=1e-12)
+    assert lin.std[1] == 0.0 and lin.mean[1] == 1e5 and np.isinf(lin.nonlinearity[2])
+    assert np.all(np.isnan(lin.std[2:])) and np.all(np.isnan(lin.sensitivities["k_phi"][3]))
+    np.testing.assert_allclose(lin.at_confidence[0], 1e5 - 1.2815515655446004 * lin.std[0], rtol=1e-12)
+
+
 def test_bad_input_is_named_eagerly(cal, sand):
     dist = ts.SoilDistribution.from_std(sand, {"k_phi": 4.0})
     with pytest.raises(ValueError, match="unknown field 'k_x'"):

@@ -31,7 +31,7 @@ from ..model_a._params import BekkerSoil
 from ..vehicle._cases import day, given_conditions, prepare
 from ..vehicle._fielddist import DISTANCE_RULES, distance_batched
 from ..vehicle._groundroll import LAG_STEPS, ROLL_RULES, SPEED_NODES, _ground_roll_batched
-from ..vehicle._maxweight import BASES, MAX_WEIGHT_RULES, max_weight_batched
+from ..vehicle._maxweight import BASES, MAX_WEIGHT_RULES, LimitedBy, max_weight_batched
 from ._calibrate import BEKKER_PARAMETERS, CalibrationResult, _dforward, _forward, _in_range, _inverse
 
 QUANTITIES = ("ground_roll", "distance", "can_take_off", "max_takeoff_weight")
@@ -240,8 +240,10 @@ def _soil_at(soil, params, kinds, u):
 
 
 def _answer(quantity, with_speed, options, ac, soil, inputs):
-    """(value, can take off, status) of every case: value = distance [ft] (inf when it cannot take
-    off) or the field-length-limited weight [lb]."""
+    """(value, can take off, status, exact gradient) of every case: value = distance [ft] (inf when
+    it cannot take off) or the field-length-limited weight [lb]; exact gradient False where the
+    value sits on a boundary whose sensitivity the solve does not compute (a weight limited by a
+    tire or by the roll no longer reaching lift-off: its gradient reads 0)."""
     all_main, speed_nodes, lag_steps, basis = options
     if quantity == "max_takeoff_weight":
         out = max_weight_batched(
@@ -255,7 +257,8 @@ def _answer(quantity, with_speed, options, ac, soil, inputs):
             speed_nodes=speed_nodes,
             lag_steps=lag_steps,
         )
-        return out.gross_weight_lb, out.fits, out.status
+        exact = (out.limited_by == LimitedBy.FIELD_LENGTH) | (out.limited_by == LimitedBy.MAX_WEIGHT)
+        return out.gross_weight_lb, out.fits, out.status, exact
     if quantity == "ground_roll" or (quantity == "can_take_off" and with_speed):
         out = _ground_roll_batched(
             ac,
@@ -278,7 +281,7 @@ def _answer(quantity, with_speed, options, ac, soil, inputs):
             speed_nodes=speed_nodes,
             lag_steps=lag_steps,
         )
-    return out.distance_ft, out.can_take_off, out.status
+    return out.distance_ft, out.can_take_off, out.status, jnp.ones_like(out.can_take_off)
 
 
 def _rows(soil, ndim):
@@ -291,7 +294,7 @@ def _sampled(ac, soil, u, inputs, *, names, kinds, quantity, with_speed, options
     """The answers at the soils u (R, k), for every condition: leaves (R,) + the conditions' shape."""
     ndim = max((jnp.ndim(v) for v in jax.tree_util.tree_leaves(inputs)), default=0)
     soils = _rows(_soil_at(soil, names, kinds, u), ndim)
-    return _answer(quantity, with_speed, options, ac, soils, inputs)
+    return _answer(quantity, with_speed, options, ac, soils, inputs)[:3]
 
 
 @functools.partial(jax.jit, static_argnames=("names", "kinds", "quantity", "with_speed", "options"))
@@ -300,13 +303,13 @@ def _tangent(ac, soil, u, direction, inputs, *, names, kinds, quantity, with_spe
     conditions' shape + (k,)): forward mode through every gear solve (implicit function theorem)."""
 
     def value(t):
-        v, can, status = _answer(
+        v, can, status, exact = _answer(
             quantity, with_speed, options, ac, _soil_at(soil, names, kinds, u + t * direction), inputs
         )
-        return v, (can, status)
+        return v, (can, status, exact)
 
-    v, dv, (can, status) = jax.jvp(value, (jnp.asarray(0.0),), (jnp.asarray(1.0),), has_aux=True)
-    return v, dv, can, status
+    v, dv, (can, status, exact) = jax.jvp(value, (jnp.asarray(0.0),), (jnp.asarray(1.0),), has_aux=True)
+    return v, dv, can, status, exact
 
 
 # -- the result ----------------------------------------------------------------------------------
@@ -319,6 +322,9 @@ class LinearCheck(enum.IntEnum):
     MEDIAN_FAILED = 1  #: the median soil itself has no answer (its status is not OK, or it cannot take off)
     CLIFF = 2  #: a soil 3 sigma along the gradient cannot take off (or has no answer): use Monte Carlo
     NONLINEAR = 3  #: the answer at +-3 sigma departs from the linear one by more than LINEAR_TOLERANCE
+    #: the median's answer sits on a boundary whose sensitivity is not computed (a maximum weight
+    #: limited by a tire or by the roll no longer reaching lift-off): use Monte Carlo
+    NO_GRADIENT = 4
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -435,7 +441,9 @@ def propagate(
             ``"sobol"``), the same for every condition (common random numbers); ``"linear"``: the
             delta method, mean = the answer at the median soil, variance g^T Sigma g with g the
             exact forward-mode gradient in the transformed parameters, checked at the soils
-            +-3 sigma along the gradient (``linear_check``; NaN answers where it fails).
+            +-3 sigma along the gradient, or along the covariance's principal axis where the
+            gradient is zero (``linear_check``: NaN answers where it fails; ``NO_GRADIENT`` for a
+            maximum weight limited by a tire or by lift-off, whose sensitivity is not computed).
 
     Inputs are checked eagerly (a ValueError naming the field, the value and its range). Every
     sample soil is physical by construction; a sample whose gear solve fails is counted in
@@ -601,10 +609,10 @@ def _linear(dist, ac, soil, inputs, statics, shape, field, common):
         return jnp.asarray(np.broadcast_to(x, (rows,) + shape + (k,)))
 
     eye = np.eye(k)[[min(i, k - 1) for i in range(rows)]]
-    v, dv, can, status = (
+    v, dv, can, status, exact = (
         np.asarray(x) for x in _tangent(ac, soil, full(np.tile(u0, (rows, 1))), full(eye), inputs, **statics)
     )
-    f0, can0, st0 = v[0], can[0], status[0]
+    f0, can0, st0, exact0 = v[0], can[0], status[0], exact[0]
     g = np.moveaxis(dv[:k], 0, -1)  # shape + (k,): d answer / d u
     with np.errstate(invalid="ignore"):
         var = np.einsum("...i,ij,...j->...", g, cov, g)
@@ -612,10 +620,15 @@ def _linear(dist, ac, soil, inputs, statics, shape, field, common):
     safe = np.where(sigma > 0, sigma, 1.0)[..., None]
     shift = CHECK_SIGMAS * np.einsum("ij,...j->...i", cov, g) / safe
     shift = np.where(np.isfinite(shift), shift, 0.0)
+    # A zero gradient (a weight at the aircraft's maximum) has no direction to check along: check
+    # along the covariance's principal axis instead, where any change at all is a departure.
+    eig, vec = np.linalg.eigh(cov)
+    principal = CHECK_SIGMAS * np.sqrt(max(float(eig[-1]), 0.0)) * vec[:, -1]
+    shift = np.where((sigma > 0)[..., None], shift, principal)
     checks = np.broadcast_to(u0, (rows,) + shape + (k,)).copy()
     checks[0] = u0 + shift
     checks[1] = u0 - shift
-    v2, _, can2, st2 = (
+    v2, _, can2, st2, _ = (
         np.asarray(x)
         for x in _tangent(ac, soil, jnp.asarray(checks), jnp.zeros_like(checks), inputs, **statics)
     )
@@ -625,15 +638,14 @@ def _linear(dist, ac, soil, inputs, statics, shape, field, common):
     with np.errstate(invalid="ignore", divide="ignore"):
         expected = np.stack([f0 + CHECK_SIGMAS * sigma, f0 - CHECK_SIGMAS * sigma])
         departure = np.max(np.abs(v2[:2] - expected), axis=0)
-        nonlinearity = np.where(sigma > 0, departure / (CHECK_SIGMAS * safe[..., 0]), 0.0)
-    check = np.where(
-        ~center_ok,
-        LinearCheck.MEDIAN_FAILED,
-        np.where(
-            ~ends_ok,
-            LinearCheck.CLIFF,
-            np.where(nonlinearity > LINEAR_TOLERANCE, LinearCheck.NONLINEAR, LinearCheck.OK),
-        ),
+        flat = departure <= 1e-9 * np.maximum(np.abs(f0), 1.0)
+        nonlinearity = np.where(
+            sigma > 0, departure / (CHECK_SIGMAS * safe[..., 0]), np.where(flat, 0.0, np.inf)
+        )
+    check = np.select(
+        [~center_ok, ~exact0, ~ends_ok, nonlinearity > LINEAR_TOLERANCE],
+        [LinearCheck.MEDIAN_FAILED, LinearCheck.NO_GRADIENT, LinearCheck.CLIFF, LinearCheck.NONLINEAR],
+        LinearCheck.OK,
     ).astype(np.int32)
     good = check == LinearCheck.OK
     nan = np.full(shape, np.nan)
@@ -656,7 +668,9 @@ def _linear(dist, ac, soil, inputs, statics, shape, field, common):
             z = np.where(sigma > 0, (field - f0) / safe[..., 0], np.where(field >= f0, np.inf, -np.inf))
         p_fits = given(_normal_cdf(z))
     dpdu = np.array([float(_dforward(kind, u0[i])) for i, kind in enumerate(dist.transforms)])
-    sensitivities = {p: np.where(center_ok, g[..., i] / dpdu[i], np.nan) for i, p in enumerate(dist.params)}
+    sensitivities = {
+        p: np.where(center_ok & exact0, g[..., i] / dpdu[i], np.nan) for i, p in enumerate(dist.params)
+    }
     return Propagation(
         method="linear",
         samples=0,
