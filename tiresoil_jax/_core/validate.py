@@ -161,6 +161,13 @@ def check_int_option(name: str, value, lower: int, upper: int) -> int:
     return int(value)
 
 
+def check_choice(name: str, value, allowed) -> None:
+    """A static option naming one of ``allowed``: else a ValueError naming the option, the value and
+    the choices."""
+    if value not in allowed:
+        raise ValueError(f"{name} = {value!r}; allowed: {', '.join(map(repr, allowed))}")
+
+
 def check_bool_option(name: str, value) -> bool:
     """A static on/off option: True or False (a numpy bool too), else a TypeError naming it."""
     if not isinstance(value, (bool, np.bool_)):

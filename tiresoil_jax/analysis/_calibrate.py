@@ -30,7 +30,7 @@ import numpy as np
 from .._core.fit import lbfgs, levenberg_marquardt
 from .._core.pytree import replace
 from .._core.status import status_message
-from .._core.validate import Range, as_float, check_eager, check_int_option
+from .._core.validate import Range, as_float, check_choice, check_eager, check_int_option
 from ..model_a._params import BekkerSoil
 from ..model_a._presets import bekker_soil
 from ..model_b._layer import VISCOELASTIC_SOILS, ViscoelasticSoil, viscoelastic_soil
@@ -601,8 +601,7 @@ def calibrate(
     max_iterations = check_int_option("max_iterations", max_iterations, 0, 100_000)
     memory_size = check_int_option("memory_size", memory_size, 1, 1000)
     check_eager("tolerance", as_float("tolerance", tolerance), Range(0.0, 1.0))
-    if method not in FIT_METHODS:
-        raise ValueError(f"method = {method!r}; allowed: {list(FIT_METHODS)}")
+    check_choice("method", method, FIT_METHODS)
     frame = load_measurements(measurements)
     soil_model = _resolve_soil_model(frame, soil_model)
     params, kinds = _checked_params(soil_model, params)
@@ -704,8 +703,7 @@ def _resolve_soil_model(frame, soil_model):
                 "or pass soil_model="
             )
         soil_model = str(column[0]) if len(column) else "bekker"
-    if soil_model not in SOIL_MODELS:
-        raise ValueError(f"soil_model = {soil_model!r}; allowed: {list(SOIL_MODELS)}")
+    check_choice("soil_model", soil_model, SOIL_MODELS)
     if "soil_model" in frame.columns:
         other = frame["soil_model"].notna() & (frame["soil_model"] != soil_model)
         if other.any():

@@ -26,7 +26,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._core.status import Status
-from .._core.validate import Range, as_float, check_eager, check_int_option
+from .._core.validate import Range, as_float, check_choice, check_eager, check_int_option
 from ..model_a._params import BekkerSoil
 from ..vehicle._cases import day, given_conditions, prepare
 from ..vehicle._fielddist import DISTANCE_RULES, distance_batched
@@ -125,8 +125,7 @@ class SoilDistribution:
         """
         samples = check_int_option("samples", samples, 1, MAX_SAMPLES)
         seed = check_int_option("seed", seed, 0, 2**63 - 1)
-        if sampler not in SAMPLERS:
-            raise ValueError(f"sampler = {sampler!r}; allowed: {list(SAMPLERS)}")
+        check_choice("sampler", sampler, SAMPLERS)
         k = len(self.params)
         if sampler == "random":
             z = np.asarray(jax.random.normal(jax.random.PRNGKey(seed), (samples, k), dtype=jnp.float64))
@@ -259,28 +258,18 @@ def _answer(quantity, with_speed, options, ac, soil, inputs):
         )
         exact = (out.limited_by == LimitedBy.FIELD_LENGTH) | (out.limited_by == LimitedBy.MAX_WEIGHT)
         return out.gross_weight_lb, out.fits, out.status, exact
-    if quantity == "ground_roll" or (quantity == "can_take_off" and with_speed):
-        out = _ground_roll_batched(
-            ac,
-            soil,
-            inputs,
-            None,
-            landing=False,
-            all_main=all_main,
-            speed_nodes=speed_nodes,
-            lag_steps=lag_steps,
-        )
-    else:
-        out = distance_batched(
-            ac,
-            soil,
-            inputs,
-            None,
-            landing=False,
-            all_main=all_main,
-            speed_nodes=speed_nodes,
-            lag_steps=lag_steps,
-        )
+    # to lift-off at the given speed, or to the screen height at the aircraft's own speeds
+    roll = quantity == "ground_roll" or (quantity == "can_take_off" and with_speed)
+    out = (_ground_roll_batched if roll else distance_batched)(
+        ac,
+        soil,
+        inputs,
+        None,
+        landing=False,
+        all_main=all_main,
+        speed_nodes=speed_nodes,
+        lag_steps=lag_steps,
+    )
     return out.distance_ft, out.can_take_off, out.status, jnp.ones_like(out.can_take_off)
 
 
@@ -449,14 +438,11 @@ def propagate(
     sample soil is physical by construction; a sample whose gear solve fails is counted in
     ``status``, one whose tire is overloaded in ``p_overload`` (it cannot take off).
     """
-    if quantity not in QUANTITIES:
-        raise ValueError(f"quantity = {quantity!r}; allowed: {list(QUANTITIES)}")
-    if method not in METHODS:
-        raise ValueError(f"method = {method!r}; allowed: {list(METHODS)}")
+    check_choice("quantity", quantity, QUANTITIES)
+    check_choice("method", method, METHODS)
     if not isinstance(distribution, SoilDistribution):
         raise TypeError(f"distribution must be a SoilDistribution, got {type(distribution).__name__}")
-    if basis not in BASES:
-        raise ValueError(f"basis = {basis!r}; allowed: {list(BASES)}")
+    check_choice("basis", basis, BASES)
     confidence = float(np.asarray(as_float("confidence", confidence)))
     check_eager("confidence", confidence, Range(0.0, 1.0, lower_open=True, upper_open=True))
     speed_nodes = check_int_option("speed_nodes", speed_nodes, 3, 200)

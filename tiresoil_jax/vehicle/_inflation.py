@@ -52,7 +52,7 @@ import numpy as np
 from .._core.roots import implicit_root
 from .._core.shapes import BatchInput
 from .._core.status import Status
-from .._core.validate import POSITIVE, Rule, check_int_option, is_concrete
+from .._core.validate import POSITIVE, Rule, check_choice, check_int_option, is_concrete
 from ..model_b._layer import ViscoelasticSoil
 from ..model_b._soiltable import gear_tables, inflation_nodes
 from ._aircraft import Aircraft
@@ -588,12 +588,9 @@ def optimal_inflation(
     optimum of the model, found by gradient (module notes); ``evaluations`` counts the ground rolls
     (distance) or weight searches (weight) it cost.
     """
-    if objective not in OBJECTIVES:
-        raise ValueError(f"objective = {objective!r}; allowed: {', '.join(map(repr, OBJECTIVES))}")
-    if tires not in TIRES:
-        raise ValueError(f"tires = {tires!r}; allowed: {', '.join(map(repr, TIRES))}")
-    if basis not in BASES:
-        raise ValueError(f"basis = {basis!r}; allowed: {', '.join(map(repr, BASES))}")
+    check_choice("objective", objective, OBJECTIVES)
+    check_choice("tires", tires, TIRES)
+    check_choice("basis", basis, BASES)
     if not isinstance(aircraft, Aircraft):
         raise TypeError(f"aircraft must be an Aircraft (see load_aircraft), got {type(aircraft).__name__}")
     speed_nodes = check_int_option("speed_nodes", speed_nodes, 3, MAX_SPEED_NODES)

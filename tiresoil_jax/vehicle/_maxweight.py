@@ -37,7 +37,7 @@ import numpy as np
 from .._core.roots import implicit_root
 from .._core.shapes import BatchInput
 from .._core.status import Status
-from .._core.validate import Range, Rule, check_bool_option, check_int_option, is_concrete
+from .._core.validate import Range, Rule, check_bool_option, check_choice, check_int_option, is_concrete
 from ._aircraft import Aircraft
 from ._cases import (
     CONDITION_RULES,
@@ -344,8 +344,7 @@ def max_weight_batched(
 
 def _max_weight(landing, aircraft, soil, field_length_ft, altitude_ft, inflation_psi, conditions, options):
     basis, all_main, speed_nodes, lag_steps, on_error, brakes = options
-    if basis not in BASES:
-        raise ValueError(f"basis = {basis!r}; allowed: {', '.join(map(repr, BASES))}")
+    check_choice("basis", basis, BASES)
     brakes = check_bool_option("brakes", brakes)
     speed_nodes = check_int_option("speed_nodes", speed_nodes, 3, MAX_SPEED_NODES)
     lag_steps = check_int_option("lag_steps", lag_steps, 1, MAX_LAG_STEPS)
