@@ -94,6 +94,8 @@ def test_near_the_cliff_monte_carlo_gives_the_probability_and_linear_declines(ca
     for name in ("mean", "std", "p_can_take_off", "p_fits"):  # a seed reproduces the result exactly
         np.testing.assert_array_equal(getattr(again, name), getattr(mc, name))
     assert not np.array_equal(other.mean, mc.mean)
+    frame = mc.to_frame()  # the (3, 1) fields broadcast against the (3,) weights: 9 rows
+    assert len(frame) == 9 and np.array_equal(frame.p_fits, mc.p_fits.ravel())
     lin = ts.propagate("distance", dist, aircraft=cal, method="linear", field_length_ft=field, **BASE)
     assert lin.linear_check[1] == ts.LinearCheck.CLIFF
     assert lin.linear_check[2] == ts.LinearCheck.MEDIAN_FAILED
@@ -180,6 +182,10 @@ def test_linear_checks_classify_zero_gradients_and_boundaries(cal, sand, monkeyp
     assert lin.std[1] == 0.0 and lin.mean[1] == 1e5 and np.isinf(lin.nonlinearity[2])
     assert np.all(np.isnan(lin.std[2:])) and np.all(np.isnan(lin.sensitivities["k_phi"][3]))
     np.testing.assert_allclose(lin.at_confidence[0], 1e5 - 1.2815515655446004 * lin.std[0], rtol=1e-12)
+    frame = lin.to_frame()  # one row per case, units in the names
+    assert len(frame) == 4 and list(frame.linear_check) == list(lin.linear_check)
+    np.testing.assert_array_equal(frame.std_lb, lin.std)
+    np.testing.assert_array_equal(frame.d_d_k_phi, lin.sensitivities["k_phi"])
 
 
 def test_bad_input_is_named_eagerly(cal, sand):

@@ -350,6 +350,33 @@ class Propagation:
     linear_check: np.ndarray | None = None  #: linear: ``LinearCheck`` codes
     nonlinearity: np.ndarray | None = None  #: linear: departure from the linearisation at +-3 sigma / 3 sigma
 
+    def to_frame(self):
+        """One row per case (the arrays broadcast together, flattened in C order): a pandas DataFrame
+        with the answer's unit in the value columns' names (``mean_ft``, ``p90_lb``, ...)."""
+        import pandas as pd
+
+        u = {"ft": "_ft", "lb": "_lb"}.get(self.units, "")
+        columns = {
+            f"deterministic{u}": self.deterministic,
+            f"mean{u}": self.mean,
+            f"std{u}": self.std,
+            f"mean_se{u}": self.mean_se,
+            **{f"p{q:g}{u}": v for q, v in self.percentiles.items()},
+            f"at_confidence{u}": self.at_confidence,
+            "p_can_take_off": self.p_can_take_off,
+            "p_can_take_off_se": self.p_can_take_off_se,
+            "p_fits": self.p_fits,
+            "p_fits_se": self.p_fits_se,
+            "p_overload": self.p_overload,
+            "status": self.status,
+        }
+        if self.linear_check is not None:
+            columns["linear_check"] = self.linear_check
+            columns["nonlinearity"] = self.nonlinearity
+            columns.update({f"d_d_{p}": v for p, v in (self.sensitivities or {}).items()})
+        arrays = np.broadcast_arrays(*(np.asarray(v) for v in columns.values()))
+        return pd.DataFrame({k: a.ravel() for k, a in zip(columns, arrays)})
+
 
 def _quantile_normal(q):
     from jax.scipy.special import ndtri
