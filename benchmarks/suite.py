@@ -767,7 +767,8 @@ def bench_propagate_linear(quick: bool) -> dict:
         run_s,
         {},
         note=f"takeoff distances to 50 ft, k_phi +- 4, n +- 0.05, random weight/altitude/inflation; "
-        f"linear_check ok/median_failed/cliff/nonlinear: {'/'.join(str(int(c)) for c in codes)}; "
+        f"linear_check {'/'.join(c.name.lower() for c in ts.LinearCheck)}: "
+        f"{'/'.join(str(int(c)) for c in codes)}; "
         "2 x 2 tangent distances per condition (target: 10 s after compile)",
     )
 
