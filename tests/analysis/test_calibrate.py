@@ -140,6 +140,9 @@ def test_cli_writes_fit_json_and_plot(runs, tmp_path):
     assert doc["params"]["k_phi"] == pytest.approx(26.0, rel=1e-4)
     assert doc["params"]["n"] == pytest.approx(1.15, rel=1e-4)
     assert len(doc["residuals"]) == len(runs) and doc["converged"]
+    # the fit's own space, which SoilDistribution.from_calibration propagates
+    assert doc["transforms"] == {"k_phi": "log", "n": "logit2"}
+    assert np.shape(doc["transformed_covariance"]) == (2, 2)
     assert out.with_suffix(".png").stat().st_size > 5_000
 
 
