@@ -136,10 +136,10 @@ class SoilDistribution:
                     f"{1 << max(0, samples.bit_length() - 1)} or {1 << samples.bit_length()}): the Sobol' "
                     "sequence is balanced only at powers of two"
                 )
-            from scipy.stats import norm, qmc
+            from scipy.special import ndtri
+            from scipy.stats import qmc
 
-            q = qmc.Sobol(d=k, scramble=True, seed=seed).random(samples)
-            z = norm.ppf(q)
+            z = ndtri(qmc.Sobol(d=k, scramble=True, seed=seed).random(samples))
         eig, vec = np.linalg.eigh(self.covariance)
         root = (vec * np.sqrt(np.maximum(eig, 0.0))) @ vec.T  # symmetric: zero scatter stays zero
         return self.center[None, :] + z @ root.T
@@ -376,18 +376,6 @@ class Propagation:
             columns.update({f"d_d_{p}": v for p, v in (self.sensitivities or {}).items()})
         arrays = np.broadcast_arrays(*(np.asarray(v) for v in columns.values()))
         return pd.DataFrame({k: a.ravel() for k, a in zip(columns, arrays)})
-
-
-def _quantile_normal(q):
-    from jax.scipy.special import ndtri
-
-    return float(ndtri(q))
-
-
-def _normal_cdf(x):
-    from jax.scipy.special import ndtr
-
-    return np.asarray(ndtr(jnp.asarray(x)))
 
 
 # -- propagate -----------------------------------------------------------------------------------
@@ -666,20 +654,22 @@ def _linear(dist, ac, soil, inputs, statics, shape, field, common):
     def given(x):
         return np.where(good, x, np.nan)
 
-    z_conf = _quantile_normal(common["confidence"])
+    from scipy.special import ndtr, ndtri  # the normal's CDF and quantile, at the edge
+
+    z_conf = float(ndtri(common["confidence"]))
     if common["quantity"] == "can_take_off":
         mean, std = given(np.ones(shape)), given(np.zeros(shape))
         percentiles = {q: given(np.ones(shape)) for q in PERCENTILES}
         at_confidence = given(np.ones(shape))
     else:
         mean, std = given(f0), given(sigma)
-        percentiles = {q: given(f0 + _quantile_normal(q / 100) * sigma) for q in PERCENTILES}
+        percentiles = {q: given(f0 + float(ndtri(q / 100)) * sigma) for q in PERCENTILES}
         at_confidence = given(f0 - z_conf * sigma if weight_answer else f0 + z_conf * sigma)
     p_fits = nan
     if field is not None:
         with np.errstate(invalid="ignore", divide="ignore"):
             z = np.where(sigma > 0, (field - f0) / safe[..., 0], np.where(field >= f0, np.inf, -np.inf))
-        p_fits = given(_normal_cdf(z))
+        p_fits = given(ndtr(z))
     dpdu = np.array([float(_dforward(kind, u0[i])) for i, kind in enumerate(dist.transforms)])
     sensitivities = {
         p: np.where(center_ok & exact0, g[..., i] / dpdu[i], np.nan) for i, p in enumerate(dist.params)
