@@ -715,6 +715,14 @@ def _wall(fn):
     return out, time.perf_counter() - t0
 
 
+def _uncertainty_case(n_cond):
+    """(aircraft, distribution, conditions) of the soil-uncertainty rows: the calibrated C-130E, the
+    paper's sand with k_phi +- 4 and n +- 0.05, and ``n_cond`` random weight/altitude/inflation cases."""
+    ac, sand = ts.load_aircraft("c130e_calibrated"), ts.bekker_soil("paper_sand")
+    dist = ts.SoilDistribution.from_std(sand, {"k_phi": 4.0, "n": 0.05})
+    return ac, dist, {k: np.asarray(v) for k, v in _field_inputs(n_cond).items()}
+
+
 def bench_propagate_monte_carlo(quick: bool) -> dict:
     """Monte Carlo of the takeoff distance over soil scatter on the paper's sand (issue 20 target:
     10^4 samples x 100 conditions = 10^6 takeoffs under 5 min). Full mode only: 1,024 samples x 100
@@ -723,9 +731,7 @@ def bench_propagate_monte_carlo(quick: bool) -> dict:
     if quick:
         return {"name": "propagate_monte_carlo", "skipped": "full mode only (compile about 60 s)"}
     samples, n_cond = 1024, 100
-    ac, sand = ts.load_aircraft("c130e_calibrated"), ts.bekker_soil("paper_sand")
-    dist = ts.SoilDistribution.from_std(sand, {"k_phi": 4.0, "n": 0.05})
-    x = {k: np.asarray(v) for k, v in _field_inputs(n_cond).items()}
+    ac, dist, x = _uncertainty_case(n_cond)
     call = lambda: ts.propagate(
         "distance", dist, aircraft=ac, field_length_ft=4000.0, samples=samples, seed=1, **x
     )
@@ -753,9 +759,7 @@ def bench_propagate_linear(quick: bool) -> dict:
     if quick:
         return {"name": "propagate_linear", "skipped": "full mode only (compile about 70 s)"}
     n_cond = 10_000
-    ac, sand = ts.load_aircraft("c130e_calibrated"), ts.bekker_soil("paper_sand")
-    dist = ts.SoilDistribution.from_std(sand, {"k_phi": 4.0, "n": 0.05})
-    x = {k: np.asarray(v) for k, v in _field_inputs(n_cond).items()}
+    ac, dist, x = _uncertainty_case(n_cond)
     call = lambda: ts.propagate("distance", dist, aircraft=ac, method="linear", field_length_ft=4000.0, **x)
     _, first = _wall(call)
     out, run_s = _wall(call)
