@@ -65,6 +65,12 @@ def sand():
     return ts.bekker_soil("paper_sand")
 
 
+@pytest.fixture(scope="module")
+def cal():
+    """The default aircraft: the reference C-130E with its stored no-soil calibration."""
+    return ts.load_aircraft("c130e_calibrated")
+
+
 @pytest.fixture
 def rng():
     return np.random.default_rng(20261213)

@@ -18,16 +18,6 @@ SAMPLES = 64
 BASE = {"altitude_ft": 0.0, "inflation_psi": 60.0, "gross_weight_lb": WEIGHTS}
 
 
-@pytest.fixture(scope="module")
-def cal():
-    return ts.load_aircraft("c130e_calibrated")
-
-
-@pytest.fixture(scope="module")
-def sand():
-    return ts.bekker_soil("paper_sand")
-
-
 def _mc(cal, dist, **kw):
     return ts.propagate("distance", dist, aircraft=cal, samples=SAMPLES, **{**BASE, **kw})
 

@@ -14,11 +14,6 @@ WEIGHTS = np.array([110e3, 150e3])
 
 
 @pytest.fixture(scope="module")
-def cal():
-    return ts.load_aircraft("c130e_calibrated")
-
-
-@pytest.fixture(scope="module")
 def hard_bfl(cal):
     return ts.balanced_field_length(cal, None, WEIGHTS, 0.0, 60.0)
 

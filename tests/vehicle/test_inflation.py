@@ -18,11 +18,6 @@ NOMINAL_PSI = 60.0
 RESOLUTION_PSI = 85.0 / 8 / 2**10
 
 
-@pytest.fixture(scope="module")
-def cal():
-    return ts.load_aircraft("c130e_calibrated")
-
-
 def _stack(names):
     soils = [ts.bekker_soil(n) for n in names]
     return jax.tree_util.tree_map(lambda *v: np.array(v, float)[:, None], *soils)
