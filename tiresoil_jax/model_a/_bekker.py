@@ -108,6 +108,25 @@ def _arc_integral(t, a, n, sincos_a=None):
     return jnp.where(nonempty, value, 0.0)
 
 
+def _graded_integral(t_up, span, w_up, s_up, c_up, n):
+    """int_(t_up - span)^t_up (cos u - cos a)^n cos u du, with w_up = cos t_up - cos a >= 0.
+
+    The graded rule in s = t_up - u (see ``_arc_integral``). At a node the depth is
+    w_up + (cos(t_up - s) - cos t_up) = w_up + 2 sin(t_up - s/2) sin(s/2): two non-negative terms
+    (t_up <= pi/2), so no cancellation when w_up is tiny or zero (t_up = a). span >= 0, <= t_up.
+    """
+    nonempty = span > 0
+    span_safe = jnp.where(nonempty, span, 1.0)
+    s = span_safe[..., None] * _NODE_FRACTION
+    s_h, c_h = fm.sincos_reduced(0.5 * s)
+    s_up, c_up, w_up = s_up[..., None], c_up[..., None], w_up[..., None]
+    base = w_up + 2.0 * s_h * (s_up * c_h - c_up * s_h)
+    cos_u = c_up * (1.0 - 2.0 * s_h * s_h) + 2.0 * s_up * s_h * c_h
+    integrand = _safe_pow(base, jnp.asarray(n)[..., None]) * cos_u
+    value = span_safe * (integrand @ jnp.asarray(_NODE_WEIGHT, integrand.dtype))
+    return jnp.where(nonempty, value, 0.0)
+
+
 def bekker_integral(theta: BatchInput, dtheta: BatchInput, n: BatchInput) -> BatchFloat:
     """I(theta, dtheta; n) = int_theta^(theta+dtheta) [cos t - cos(theta+dtheta)]^n cos t dt.
 
@@ -276,6 +295,41 @@ def _cap_crossings(A, n, q, P, ca, sa2, wm):
     return _hybrid_roots(f_and_df, lo, hi, f_knots[:-1], f_knots[1:], xtol), f
 
 
+def _open_static(is_open, t_knots, w_knots, s_knots, c_knots, n):
+    """Sum over the open runs of int (cos t - cos a)^n cos t dt, as at most two quadratures.
+
+    The four runs (surface first) lie between the descending knots ``t_knots`` (a, t1, t2, t3,
+    theta), whose depths w = cos t - cos a, sines and cosines are given. Consecutive open runs are
+    merged (four runs hold at most two blocks); each block is integrated with the graded rule
+    towards its upper (shallower) end, where the integrand may vanish like (a - t)^n.
+    """
+    o = [is_open[i] for i in range(4)] + [jnp.zeros((), bool)]
+
+    def first(flags):  # index of the first True of four flags (3 if none; callers mask that case)
+        return jnp.where(flags[0], 0, jnp.where(flags[1], 1, jnp.where(flags[2], 2, 3)))
+
+    start1 = first(o)
+    end1 = first([o[j] & ~o[j + 1] & (j >= start1) for j in range(4)])
+    second = [o[j] & (j > end1) for j in range(4)]
+    start2 = first(second)
+    end2 = jnp.where(o[3], 3, jnp.where(o[2], 2, jnp.where(o[1], 1, 0)))  # the last open run
+
+    def pick(values, index):  # values[index] for a 5-vector, written out (no batched gather)
+        out = values[4]
+        for i in range(3, -1, -1):
+            out = jnp.where(index == i, values[i], out)
+        return out
+
+    def block(start, end, present):
+        up = pick(t_knots, start)
+        span = jnp.where(present, up - pick(t_knots, end + 1), 0.0)
+        return _graded_integral(up, span, pick(w_knots, start), pick(s_knots, start), pick(c_knots, start), n)
+
+    any1 = o[0] | o[1] | o[2] | o[3]
+    any2 = second[0] | second[1] | second[2] | second[3]
+    return block(start1, end1, any1) + block(start2, end2, any2)
+
+
 def _sum4(x):
     return (x[0] + x[1]) + (x[2] + x[3])
 
@@ -311,27 +365,35 @@ def _soil_forces_scalar(r, b, P, k, n, q, theta, dtheta):
             [0.5 * (a + t_cross), 0.5 * (a - t_cross), t_cross, 0.5 * (lower + upper), 0.5 * (upper - lower)]
         )
     )
-    z_knots = r * jnp.concatenate([jnp.zeros((1,), dtype), 2.0 * s2[0:3] * s2[3:6], wm_exact[None]])
+    w_knots_exact = jnp.concatenate([jnp.zeros((1,), dtype), 2.0 * s2[0:3] * s2[3:6], wm_exact[None]])
+    z_knots = r * w_knots_exact
     s_knots = jnp.concatenate([s_a[None], s2[6:9], s_th[None]])
+    c_knots = jnp.concatenate([c_a[None], c2[6:9], c1[0:1]])
     s_up, s_lo = s_knots[:-1], s_knots[1:]
     s_sum, c_sum, s_half = s2[9:13], c2[9:13], s2[13:17]
     d_cos = 2.0 * s_sum * s_half  # cos(lower) - cos(upper)
     d_sin = 2.0 * c_sum * s_half  # sin(upper) - sin(lower)
     one_minus_cc = s_half * s_half + s_sum * s_sum  # 1 - cos(lower) cos(upper)
     zp = b * k * _safe_pow(z_knots, n + 1.0) / (n + 1.0)
-    j_knots = jnp.concatenate([jnp.zeros((1,), dtype), _arc_integral(t_knots[1:], a, n, (s_a, c_a))])
     kr = k * _safe_pow(r, n + 1.0) * b
     qrb = q * r * b
 
+    # The static pressure's open part, int k Z^n cos t over the runs below the cap, as at most two
+    # quadratures (f < 0 on at most two intervals: f falls, rises, falls), not J at four knots.
+    capped = run_capped & nonempty
+    is_open = nonempty & ~run_capped
+    static_open = _open_static(is_open, t_knots, w_knots_exact, s_knots, c_knots, n)
     open_x = (zp[1:] - zp[:-1]) + qrb * d_cos * (s_lo * s_lo + s_up * s_up + one_minus_cc) / 3.0
-    open_z = kr * (j_knots[1:] - j_knots[:-1]) + qrb * d_sin * (s_up * s_up + s_up * s_lo + s_lo * s_lo) / 3.0
+    open_z_dyn = qrb * d_sin * (s_up * s_up + s_up * s_lo + s_lo * s_lo) / 3.0
     fx = _sum4(jnp.where(run_capped, P * r * b * d_cos, open_x))
-    fz = 2.0 * P * r * b * s_th + _sum4(jnp.where(run_capped, P * r * b * d_sin, open_z))
+    fz = (
+        2.0 * P * r * b * s_th
+        + _sum4(jnp.where(run_capped, P * r * b * d_sin, open_z_dyn))
+        + kr * static_open
+    )
 
     # Regime flags: the capped run at the surface (dtheta1), next to the flat (dtheta2), between.
-    capped = run_capped & nonempty
     # (Written out over the four runs: batched reductions are slow on XLA:CPU, see _arc_integral.)
-    is_open = nonempty & ~run_capped
     o = [is_open[i] for i in range(4)]
     above = ~(o[0] | o[1] | o[2] | o[3]) & (dtheta > 0)
     # Upper end of the first open run from the surface; lower end of the last one, nearest the flat.
