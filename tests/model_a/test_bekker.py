@@ -237,3 +237,51 @@ def test_forces_continuous_in_speed_and_state(c130_main_tire, sand):
     after = ts.soil_forces(c130_main_tire, sand, 60.0, eps, float(ts.arc_from_flat(eps, z0 / 28.0)))
     np.testing.assert_allclose(before.vertical_lb, after.vertical_lb, rtol=1e-6)
     np.testing.assert_allclose(before.drag_lb, after.drag_lb, rtol=1e-6)
+
+
+def test_cap_crossings_are_roots_on_random_soils_including_small_n(rng):
+    # Every crossing the force kernel locates is a root of f = p - P (to round-off), for random
+    # soils with n over all of [0, 2] (small n: the power law is nearly a step near the surface,
+    # where a Newton iteration in w left crossings unconverged) and speeds up to far above V_cr.
+    from tiresoil_jax.model_a import _bekker
+
+    m = 20_000
+    r, P = rng.uniform(10, 30, m), rng.uniform(20, 150, m)
+    n = np.where(rng.random(m) < 0.3, rng.uniform(0, 0.05, m), rng.uniform(0, 2, m))
+    k = P / rng.uniform(0.01, 10, m) ** np.maximum(n, 0.05) * rng.uniform(0.2, 3, m)
+    q = np.where(rng.random(m) < 0.2, 0.0, 10 ** rng.uniform(-2, 3, m))
+    theta = np.where(rng.random(m) < 0.3, 0.0, rng.uniform(0, 1.0, m))
+    a = theta + 10 ** rng.uniform(-6, 0, m) * (np.pi / 2 - theta)
+    A, ca, sa2, wm = k * r**n, np.cos(a), np.sin(a) ** 2, np.cos(theta) - np.cos(a)
+
+    def crossings(*args):
+        w, f = _bekker._cap_crossings(*args)
+        return w, f(w)
+
+    args = tuple(jnp.asarray(x) for x in (A, n, q, P, ca, sa2, wm))
+    w, f_w = (np.asarray(x) for x in jax.jit(jax.vmap(crossings))(*args))
+    assert np.all((w >= 0) & (w <= wm[:, None])) and np.all(np.diff(w, axis=1) >= 0)
+    assert np.all(np.abs(f_w) < np.inf)
+
+    # Each of the four runs between 0, w1, w2, w3, w_m has one sign of f = p - P: checked on a grid
+    # that is geometric near the surface (where small-n crossings sit; runs below 1e-280 w_m, the
+    # kernel's floor, are the surface itself) and linear below it.
+    def f(x):
+        return (
+            A[:, None] * x ** n[:, None]
+            + q[:, None] * (sa2[:, None] - x * (x + 2 * ca[:, None]))
+            - P[:, None]
+        )
+
+    grid = wm[:, None] * np.concatenate([np.geomspace(1e-250, 1e-3, 300), np.linspace(1e-3, 1, 200)])
+    knots = np.concatenate([np.zeros((m, 1)), w, wm[:, None]], axis=1)
+    f_grid = f(grid)
+    checked = 0
+    for j in range(4):
+        lo, hi = knots[:, j : j + 1], knots[:, j + 1 : j + 2]
+        run_sign = np.sign(f(0.5 * (lo + hi)))
+        strictly = (grid > lo * (1 + 1e-9)) & (grid < hi * (1 - 1e-9)) & (np.abs(f_grid) > 1e-9 * P[:, None])
+        bad = strictly & (np.sign(f_grid) != run_sign)
+        assert not bad.any(), f"run {j}: f changes sign inside in {bad.any(axis=1).sum()} states"
+        checked += strictly.sum()
+    assert checked > 100 * m

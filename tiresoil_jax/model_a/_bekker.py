@@ -190,9 +190,12 @@ class SoilForces(NamedTuple):
 # (The 16-cell sign grid used before missed narrow capped zones and mislocated crossings near the
 # surface, where df/dw = inf for n < 1: forces off by up to 2e-4 relative, marked OK.)
 
-_FIXED_STEPS = 6  # bracketed Newton steps every lane takes; stragglers continue in a while loop
+_CRIT_STEPS = 7  # bracketed Newton steps of the critical points (no straggler loop)
+_FIXED_STEPS = 4  # bracketed Newton steps every lane takes; stragglers continue in a while loop
 _MAX_STEPS = 80
-_ROOT_XTOL = 1e-12  # of w_m; the forces depend on a crossing only to second order
+_W_FLOOR = 1e-280  # of a bracket's depth: thinner runs are the surface itself
+_ROUND_SLACK = 1e-13  # relative: Newton targets this close outside the bracket are clipped into it
+_LOG_XTOL = 1e-11  # relative, in log w; the forces depend on a crossing only to second order
 
 
 def _excess_w(w, A, n, q, P, ca, sa2):
@@ -213,35 +216,90 @@ def _excess_w_slopes(w, A, n, q, ca):
     return d1_static - 2.0 * q * (w + ca), d2_static - 2.0 * q
 
 
-def _hybrid_roots(f_and_df, lo, hi, f_lo, f_hi, xtol, finish=True):
-    """Roots of f on brackets [lo, hi] (arrays); where f(lo), f(hi) do not differ in sign, hi.
-
-    Bracketed Newton from the secant point: ``_FIXED_STEPS`` steps in every lane, then (if
-    ``finish``) a while loop for the lanes whose last step was above ``xtol``; it makes no pass
-    when none is. No gradient (callers stop it).
-    """
+def _hybrid_roots(f_and_df, lo, hi, f_lo, f_hi, num_steps):
+    """Roots of f on brackets [lo, hi] (arrays) after ``num_steps`` bracketed Newton steps from the
+    secant point; where f(lo), f(hi) do not differ in sign, hi. No gradient (callers stop it)."""
     active = (f_lo > 0) != (f_hi > 0)
     denom = jnp.where(f_hi != f_lo, f_hi - f_lo, 1.0)
     x0 = lo - f_lo * (hi - lo) / denom
     x0 = jnp.where(jnp.isfinite(x0), jnp.clip(x0, lo, hi), 0.5 * (lo + hi))
     carry = (x0, lo, hi, jnp.sign(f_lo))
-    carry = jax.lax.fori_loop(0, _FIXED_STEPS, lambda _, c: newton_step(f_and_df, c)[0], carry)
+    carry = jax.lax.fori_loop(0, num_steps, lambda _, c: newton_step(f_and_df, c)[0], carry)
+    return jnp.where(active, carry[0], hi)
+
+
+def _crossing_step(parts, carry):
+    """One bracketed step towards a crossing f(w) = A w^n - R(w) = 0 (R = P - q sin^2 t).
+
+    Two Newton candidates from the same powers: in s = log w on phi = log(A w^n) - log R, which is
+    nearly straight where the power law dominates (near the surface, small n: Newton in w on f
+    crawls there, w^n being nearly a step), and in w on f itself, which is better where R varies
+    fast (high speed, R near 0, where phi has a log singularity). The first is taken where
+    w |R'| < n R, the second elsewhere; a candidate outside the bracket gives bisection in w.
+
+    Newton targets below ``_W_FLOOR`` x (the first hi) stop at that floor (a root that underflows,
+    n -> 0): a run that thin carries nothing, and the next step, aimed lower again, has size 0.
+    """
+    w, lo, hi, sign_lo, top = carry  # depths; the bracket [lo, hi] holds the root
+    s = jnp.log(w)
+    log_power = parts.log_A + parts.n * s  # log(A w^n): one exp, no pow, per step
+    power = jnp.exp(log_power)
+    R = parts.P - parts.q * (parts.sa2 - w * (w + 2.0 * parts.ca))
+    d_R = 2.0 * parts.q * (w + parts.ca)
+    fx = power - R
+    same = jnp.where(fx > 0, 1.0, -1.0) == sign_lo
+    lo = jnp.where(same, w, lo)
+    hi = jnp.where(same, hi, w)
+    R_safe = jnp.where(R > 0, R, 1.0)
+    use_log = (R > 0) & (w * jnp.abs(d_R) < parts.n * R)
+    phi = log_power - jnp.log(R_safe)
+    d_phi = parts.n - w * d_R / R_safe  # d phi / d s (the power's log-slope is n exactly)
+    w_log = jnp.exp(s - phi / d_phi)
+    w_lin = w - fx / (parts.n * power / w - d_R)
+    w_newton = jnp.maximum(jnp.where(use_log, w_log, w_lin), _W_FLOOR * top)
+    # A target just outside is the root itself with round-off (exp(log w) need not be w): clipped,
+    # not bisected, or a converged lane would be sent back half the bracket.
+    slack = 1.0 + _ROUND_SLACK
+    inside = jnp.isfinite(w_newton) & (w_newton >= lo / slack) & (w_newton <= hi * slack)
+    w_new = jnp.where(inside, jnp.clip(w_newton, lo, hi), 0.5 * (lo + hi))
+    w_new = jnp.where(fx == 0, w, w_new)
+    return (w_new, lo, hi, sign_lo, top), jnp.abs(w_new - w) / jnp.maximum(w_new, w)
+
+
+def _crossing_roots(parts, lo, hi, w0, sign_lo, active):
+    """Crossings on brackets [lo, hi] of depths (arrays) where ``active`` (else hi).
+
+    ``_FIXED_STEPS`` steps of ``_crossing_step`` from w0 in every lane, then a while loop for
+    the lanes whose last step was above ``_LOG_XTOL`` (relative); it makes no pass when none is.
+    No gradient (callers stop it).
+    """
+    carry = (w0, lo, hi, sign_lo, hi)
+    carry = jax.lax.fori_loop(0, _FIXED_STEPS, lambda _, c: _crossing_step(parts, c)[0], carry)
     # One more step measures convergence (its size); it also improves the answer.
-    carry, step, _ = newton_step(f_and_df, carry)
+    carry, step = _crossing_step(parts, carry)
 
     def cond(state):
         _, step, i = state
-        return jnp.any(active & (step > xtol)) & (i < _MAX_STEPS)
+        return jnp.any(active & (step > _LOG_XTOL)) & (i < _MAX_STEPS)
 
     def body(state):
         c, _, i = state
-        c, step, _ = newton_step(f_and_df, c)
+        c, step = _crossing_step(parts, c)
         return c, step, i + 1
 
-    if not finish:
-        return jnp.where(active, carry[0], hi)
-    (x, *_), _, _ = jax.lax.while_loop(cond, body, (carry, step, _FIXED_STEPS + 1))
-    return jnp.where(active, x, hi)
+    carry, _, _ = jax.lax.while_loop(cond, body, (carry, step, _FIXED_STEPS + 1))
+    return jnp.where(active, carry[0], hi)
+
+
+class _ExcessParts(NamedTuple):
+    """f(w) = A w^n - R(w), R = P - q (sin^2 a - w (w + 2 cos a)): the crossings' constants."""
+
+    log_A: jax.Array
+    n: jax.Array
+    q: jax.Array
+    P: jax.Array
+    ca: jax.Array
+    sa2: jax.Array
 
 
 def _cap_crossings(A, n, q, P, ca, sa2, wm):
@@ -249,50 +307,57 @@ def _cap_crossings(A, n, q, P, ca, sa2, wm):
 
     Each w_j is the crossing (f = 0) on the j-th monotone piece of f, or that piece's upper end
     when f keeps one sign there. All inputs are scalars without gradient. Returns (w, f).
+
+    The root-finds run in s = log w on residuals whose sign is that of f (or f'), written so that
+    the power law is linear in s: near the surface f ~ A w^n - R, and Newton in w on that converges
+    slowly (bisection steps) for small n, where w^n is nearly a step; log(A w^n / R) = log A + n s
+    - log R is nearly straight in s.
     """
     dtype = wm.dtype
-    xtol = _ROOT_XTOL * wm
     zero = jnp.zeros((), dtype)
 
     def slopes(w):
         return _excess_w_slopes(w, A, n, q, ca)
 
-    # Inflection point w_i (n in (1, 2)); 0 when f is concave throughout, w_m when it is convex.
+    # f' = n A w^(n-1) - 2 q (w + ca) has the sign of log(n A / 2q) + (n-1) log w - log(w + ca),
+    # concave in log w with its maximum at w_h = ca (n-1)/(2-n): f' has at most one root on each
+    # side of w_h (a closed form, where the inflection point of f needed a power).
     between = (n > 1) & (n < 2)
-    ratio = 2.0 * q / jnp.where(between, n * (n - 1.0) * A, 1.0)
-    w_infl = jnp.exp(jnp.log(ratio) / jnp.where(between, n - 2.0, -1.0))
-    w_infl = jnp.where(between, w_infl, jnp.where((n == 2) & (A > q), jnp.inf, 0.0))
-    w_infl = jnp.clip(w_infl, 0.0, wm)
+    w_h = jnp.where(between, ca * (n - 1.0) / jnp.where(between, 2.0 - n, 1.0), jnp.where(n >= 2, wm, 0.0))
+    w_h = jnp.clip(w_h, 0.0, wm)
 
-    # Critical points: df/dw is increasing on [0, w_i] and decreasing on [w_i, w_m]. They only split
-    # f into monotone pieces: an error d there can move a crossing only where |f| = O(d^2), next to
-    # an extremum, so they take the fixed steps without a straggler loop (which doubled the cost on
-    # random soils; 50,000 random states came out the same to 9e-16 without it).
-    d_0, d_i, d_m = (slopes(w)[0] for w in (zero, w_infl, wm))
+    # Critical points only split f into monotone pieces: an error d there can move a crossing only
+    # where |f| = O(d^2), next to an extremum, so they take fixed steps without a straggler loop
+    # (50,000 random states came out the same to 9e-16 with one).
+    d_0, d_i, d_m = (slopes(w)[0] for w in (zero, w_h, wm))
     crit = _hybrid_roots(
         lambda w: slopes(w)[0:2],
-        jnp.stack([zero, w_infl]),
-        jnp.stack([w_infl, wm]),
+        jnp.stack([zero, w_h]),
+        jnp.stack([w_h, wm]),
         jnp.stack([d_0, d_i]),
         jnp.stack([d_i, d_m]),
-        xtol,
-        finish=False,
+        _CRIT_STEPS,
     )
-    cp1 = jnp.where(d_0 >= 0, 0.0, jnp.where(d_i <= 0, w_infl, crit[0]))
-    cp2 = jnp.where(d_i <= 0, w_infl, jnp.where(d_m >= 0, wm, crit[1]))
+    cp1 = jnp.where(d_0 >= 0, 0.0, jnp.where(d_i <= 0, w_h, crit[0]))
+    cp2 = jnp.where(d_i <= 0, w_h, jnp.where(d_m >= 0, wm, crit[1]))
     cp1 = jnp.minimum(cp1, cp2)
 
     def f(w):
         return _excess_w(w, A, n, q, P, ca, sa2)
 
-    def f_and_df(w):
-        return f(w), slopes(w)[0]
-
-    # Crossings, one per monotone piece [0, cp1], [cp1, cp2], [cp2, w_m].
+    # Crossings, one per monotone piece [0, cp1], [cp1, cp2], [cp2, w_m], from the secant point in w.
     knots = jnp.stack([zero, cp1, cp2, wm])
     f_knots = f(knots)
-    lo, hi = knots[:-1], knots[1:]
-    return _hybrid_roots(f_and_df, lo, hi, f_knots[:-1], f_knots[1:], xtol), f
+    lo, hi, f_lo, f_hi = knots[:-1], knots[1:], f_knots[:-1], f_knots[1:]
+    active = ((f_lo > 0) != (f_hi > 0)) & (hi > lo)
+    denom = jnp.where(f_hi != f_lo, f_hi - f_lo, 1.0)
+    w0 = lo - f_lo * (hi - lo) / denom
+    w0 = jnp.where(jnp.isfinite(w0) & (w0 > 0), jnp.clip(w0, lo, hi), 0.5 * (lo + hi))
+    w0 = jnp.where(active, w0, hi)
+    w0 = jnp.where(w0 > 0, w0, 1.0)  # inactive lanes at w = 0: any positive point, never used
+    sign_lo = jnp.where(f_lo > 0, 1.0, -1.0)
+    w_root = _crossing_roots(_ExcessParts(jnp.log(A), n, q, P, ca, sa2), lo, hi, w0, sign_lo, active)
+    return jnp.where(active, w_root, hi), f
 
 
 def _open_static(is_open, t_knots, w_knots, s_knots, c_knots, n):
