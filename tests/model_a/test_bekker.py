@@ -255,7 +255,7 @@ def test_cap_crossings_are_roots_on_random_soils_including_small_n(rng):
     A, ca, sa2, wm = k * r**n, np.cos(a), np.sin(a) ** 2, np.cos(theta) - np.cos(a)
 
     def crossings(*args):
-        w, f = _bekker._cap_crossings(*args)
+        w, f, _ = _bekker._cap_crossings(*args)
         return w, f(w)
 
     args = tuple(jnp.asarray(x) for x in (A, n, q, P, ca, sa2, wm))
@@ -285,3 +285,34 @@ def test_cap_crossings_are_roots_on_random_soils_including_small_n(rng):
         assert not bad.any(), f"run {j}: f changes sign inside in {bad.any(axis=1).sum()} states"
         checked += strictly.sum()
     assert checked > 100 * m
+
+
+def test_zone_angle_tangents_match_central_differences(rng):
+    # The capped zones' angles move with the cap crossings: their tangents carry the crossing's
+    # implicit-function-theorem derivative (the forces need none, the zones do).
+    from tiresoil_jax.model_a._bekker import _soil_forces_scalar
+
+    r, b, P, k = 16.1, 8.6, 73.75, 27.5
+    count = 80
+    n = rng.uniform(0.2, 2.0, count)
+    q = rng.uniform(5, 400, count)
+    x0 = jnp.asarray(np.stack([rng.uniform(0.05, 0.6, count), rng.uniform(0.05, 0.6, count)], axis=1))
+
+    def zones(x, n, q):
+        out = _soil_forces_scalar(r, b, P, k, n, q, x[0], x[1])
+        return jnp.stack([out.dtheta1_rad, out.dtheta2_rad])
+
+    jac = np.asarray(jax.jit(jax.vmap(jax.jacfwd(zones)))(x0, n, q))
+    f = jax.jit(jax.vmap(zones))
+    moving = 0
+    for i in range(2):
+        h = 1e-7
+        e = np.zeros((count, 2))
+        e[:, i] = h
+        hi, lo, mid = (np.asarray(f(x0 + s * e, n, q)) for s in (1, -1, 0))
+        fd = (hi - lo) / (2 * h)
+        # Away from a regime change (a zone appearing or vanishing within +-h), the derivative is smooth.
+        smooth = (np.abs(hi - 2 * mid + lo) < 1e-9) & (mid > 1e-6)
+        np.testing.assert_allclose(jac[:, :, i][smooth], fd[smooth], rtol=1e-5, atol=1e-7)
+        moving += int(np.sum(smooth & (np.abs(fd) > 0.05)))
+    assert moving > 40  # zones whose angles really move with the state, not only with the arc's ends

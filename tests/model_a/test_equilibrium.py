@@ -201,8 +201,8 @@ def test_status_codes_inside_jit_and_bad_cases_do_not_spoil_others(c130_main_tir
     assert out.status.tolist() == [S.OK, S.INVALID_INPUT, S.OVERLOAD, S.OK, S.INVALID_INPUT]
     assert np.isnan(np.asarray(out.drag_lb)[[1, 2, 4]]).all()
     good = ts.tire_equilibrium(c130_main_tire, sand, jnp.array([1e4, 3e4]), 50.0)
-    # Equal to round-off, not bitwise: a lane that needs more than the fixed Newton steps is finished
-    # in the straggler buffer, a program of another shape (its vector code may round differently).
+    # Equal to round-off, not bitwise: the batches are programs of other shapes (their vector code
+    # may round differently).
     np.testing.assert_allclose(
         np.asarray(out.drag_lb)[[0, 3]], np.asarray(good.drag_lb), rtol=4 * np.finfo(float).eps
     )
@@ -219,18 +219,31 @@ def test_status_codes_inside_jit_and_bad_cases_do_not_spoil_others(c130_main_tir
     assert eager.status.tolist() == out.status.tolist()
 
 
-def test_stragglers_finished_apart_agree_with_the_fixed_steps(rng, monkeypatch):
-    # With one fixed Newton step nearly every lane is a straggler: they are finished in groups of
-    # 1/16 of the batch and must land on the same equilibria.
+def test_unevaluated_last_newton_step_agrees_with_evaluating_it(rng, monkeypatch):
+    # The solve takes its last Newton step without evaluating there (|residual| <= 1e-7: the step
+    # lands at round-off, the forces move along their tangent). With that off, every lane is
+    # evaluated until its residual is at round-off: one more force evaluation, the same equilibria.
     from tiresoil_jax.model_a import _equilibrium as eq
 
-    cases = jnp.asarray(random_cases(rng, 64))
+    cases = jnp.asarray(random_cases(rng, 256))
     load, v, r, b, p_i, p_c, k_c, k_phi, n, rho = (cases[:, i] for i in range(10))
     leaves = eq._leaves(ts.Tire(r, b, p_i, p_c), ts.BekkerSoil(k_c, k_phi, n, rho), load, v)
-    want, _ = jax.jit(eq._equilibrium_flat)(*leaves)
-    monkeypatch.setattr(eq, "_FIXED_NEWTON_STEPS", 1)
     got, steps = jax.jit(eq._equilibrium_flat)(*leaves)
-    assert int(jnp.sum(steps > 1)) > 32  # most lanes went through the straggler groups (4 lanes each)
-    assert bool(jnp.all(got.status == ts.Status.OK))
-    np.testing.assert_allclose(got.drag_lb, want.drag_lb, rtol=1e-12)
-    np.testing.assert_allclose(got.theta_rad, want.theta_rad, rtol=1e-12, atol=1e-15)
+    monkeypatch.setattr(eq, "_LINEAR_FINISH", 0.0)
+    # (A new function, so that jit traces it again with the patched constant.)
+    want, steps_evaluated = jax.jit(lambda *a: eq._equilibrium_flat(*a))(*leaves)
+    assert bool(jnp.all(got.status == ts.Status.OK)) and bool(jnp.all(want.status == ts.Status.OK))
+    assert float(jnp.mean(steps)) < float(jnp.mean(steps_evaluated)) - 0.5
+    assert int(jnp.max(steps)) <= 8  # the two ends and at most six Newton points
+    for name in (
+        "drag_lb",
+        "vertical_lb",
+        "sinkage_in",
+        "theta_rad",
+        "dtheta_rad",
+        "dtheta1_rad",
+        "dtheta2_rad",
+    ):
+        np.testing.assert_allclose(
+            getattr(got, name), getattr(want, name), rtol=1e-12, atol=1e-13, err_msg=name
+        )

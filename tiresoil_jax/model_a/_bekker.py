@@ -357,7 +357,7 @@ def _cap_crossings(A, n, q, P, ca, sa2, wm):
     w0 = jnp.where(w0 > 0, w0, 1.0)  # inactive lanes at w = 0: any positive point, never used
     sign_lo = jnp.where(f_lo > 0, 1.0, -1.0)
     w_root = _crossing_roots(_ExcessParts(jnp.log(A), n, q, P, ca, sa2), lo, hi, w0, sign_lo, active)
-    return jnp.where(active, w_root, hi), f
+    return jnp.where(active, w_root, hi), f, active
 
 
 def _open_static(is_open, t_knots, w_knots, s_knots, c_knots, n):
@@ -395,6 +395,28 @@ def _open_static(is_open, t_knots, w_knots, s_knots, c_knots, n):
     return block(start1, end1, any1) + block(start2, end2, any2)
 
 
+def _zone_knots(t_knots, t_cross, w_cross, is_root, wm, theta, a, A, n, q, P, c_a, s_a, sin_cross):
+    """The run knots (a, t1, t2, t3, theta) with the tangents of the crossings that are roots.
+
+    Values are ``t_knots``'s. A root w of f(w; A, n, q, P, a) = 0 moves by dw = -(df / f'), and its
+    angle t = arccos(cos a + w) by dt = -(d cos a + dw) / sin t (knots at an end are that end).
+    """
+    sg = jax.lax.stop_gradient
+    w_safe = jnp.where(is_root, w_cross, 1.0)
+    f_traced = _excess_w(w_safe, A, n, q, P, c_a, s_a * s_a)
+    d_f = _excess_w_slopes(w_safe, sg(A), sg(n), sg(q), sg(c_a))[0]
+    dw = jnp.where(
+        is_root & (d_f != 0) & jnp.isfinite(d_f),
+        -(f_traced - sg(f_traced)) / jnp.where(d_f != 0, d_f, 1.0),
+        0.0,
+    )
+    sin_t = jnp.where(sin_cross > 0, sin_cross, 1.0)
+    dt = -((c_a - sg(c_a)) + dw) / sg(sin_t)
+    inner = (w_cross > 0) & (w_cross < wm)
+    t_moving = jnp.where(inner & is_root, t_cross + dt, t_knots[1:4])
+    return jnp.concatenate([t_knots[:1], t_moving, t_knots[4:]])
+
+
 def _sum4(x):
     return (x[0] + x[1]) + (x[2] + x[3])
 
@@ -414,7 +436,7 @@ def _soil_forces_scalar(r, b, P, k, n, q, theta, dtheta):
     # The crossings need no gradient: min(p, P) is continuous there, so d(force)/d(crossing) = 0.
     th_, a_ = sg(theta), sg(a)
     wm = sg(wm_exact)
-    w_cross, f = _cap_crossings(sg(A), sg(n), sg(q), sg(P), sg(c_a), sg(s_a) ** 2, wm)
+    w_cross, f, is_root = _cap_crossings(sg(A), sg(n), sg(q), sg(P), sg(c_a), sg(s_a) ** 2, wm)
     # Runs in w order (surface first): [0, w1], [w1, w2], [w2, w3], [w3, w_m]; capped if f > 0 inside.
     w_knots = jnp.concatenate([jnp.zeros((1,), dtype), w_cross, wm[None]])
     nonempty = w_knots[1:] > w_knots[:-1]
@@ -462,8 +484,12 @@ def _soil_forces_scalar(r, b, P, k, n, q, theta, dtheta):
     o = [is_open[i] for i in range(4)]
     above = ~(o[0] | o[1] | o[2] | o[3]) & (dtheta > 0)
     # Upper end of the first open run from the surface; lower end of the last one, nearest the flat.
-    first_upper = jnp.where(o[0], upper[0], jnp.where(o[1], upper[1], jnp.where(o[2], upper[2], upper[3])))
-    last_lower = jnp.where(o[3], lower[3], jnp.where(o[2], lower[2], jnp.where(o[1], lower[1], lower[0])))
+    # The zone angles move with the crossings: their knots get the implicit-function-theorem tangent
+    # of each root, dw = -df/f' (the forces do not need it: min(p, P) is continuous there).
+    t_zone = _zone_knots(t_knots, t_cross, w_cross, is_root, wm, theta, a, A, n, q, P, c_a, s_a, s2[6:9])
+    up_z, lo_z = t_zone[:-1], t_zone[1:]
+    first_upper = jnp.where(o[0], up_z[0], jnp.where(o[1], up_z[1], jnp.where(o[2], up_z[2], up_z[3])))
+    last_lower = jnp.where(o[3], lo_z[3], jnp.where(o[2], lo_z[2], jnp.where(o[1], lo_z[1], lo_z[0])))
     dtheta1 = jnp.where(above, 0.0, a - first_upper)
     dtheta2 = jnp.where(above, dtheta, last_lower - theta)
     # A capped run with open runs on both sides (only runs 1 and 2 can be one).

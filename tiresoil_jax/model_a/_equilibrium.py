@@ -26,7 +26,7 @@ from .._core.validate import (
     is_concrete,
     substitute,
 )
-from ._bekker import _critical_q_scalar, _soil_forces_scalar, arc_from_flat, cos_difference
+from ._bekker import SoilForces, _critical_q_scalar, _soil_forces_scalar, arc_from_flat, cos_difference
 from ._params import RULES, BekkerSoil, Tire
 
 
@@ -59,9 +59,8 @@ class TireEquilibrium(NamedTuple):
 # The one table of the equilibrium's inputs (Model A's parameters, the load and the speed), shared by
 # the eager errors and the in-jit status codes; a safe case is substituted for invalid lanes.
 _RULES = {**RULES, "load_lb": Rule(NON_NEGATIVE, 1.0e4), "speed_kt": Rule(NON_NEGATIVE, 0.0)}
-_MAX_NEWTON_STEPS = 30
-_FIXED_NEWTON_STEPS = 6  # every lane; then the stragglers, 1/_STRAGGLER_SHARE of the batch at a time
-_STRAGGLER_SHARE = 16
+_MAX_NEWTON_STEPS = 32  # force evaluations of one solve, the two ends included
+_LINEAR_FINISH = 1e-7  # |log F_z - log load| below which the last Newton step is taken unevaluated
 
 
 def check_bekker_soil(soil: BekkerSoil, widths_in=()) -> None:
@@ -185,128 +184,183 @@ def _path_forces(path: _TirePath, q, x):
     return _soil_forces_scalar(path.r, path.b, path.P, path.k, path.n, q, theta, dtheta)
 
 
-def _path_lower_bound(path: _TirePath, f_flat, load):
-    """An x with F_z(x) <= load on the unflattened branch (F_z(s_flat e^x) <= F_flat e^x: convexity)."""
-    return jnp.maximum(jnp.log(load / f_flat) - 1.0, -700.0)
+@jax.custom_jvp
+def _known_forces(path: _TirePath, q, x, forces: SoilForces):
+    """``_path_forces(path, q, x)``, already evaluated by the solve as ``forces``.
+
+    The value is taken as given (the solve evaluated it at this very x); only a derivative
+    evaluates the forces again, with their tangent, so an equilibrium that is not
+    differentiated pays no force evaluation after its solve.
+    """
+    del path, q, x
+    return forces
 
 
-class _Lane(NamedTuple):
-    """One equilibrium's load-independent path and its solve's bracket and first guess."""
+@_known_forces.defjvp
+def _known_forces_jvp(primals, tangents):
+    path, q, x, forces = primals
+    d_path, d_q, d_x, _ = tangents
+    _, d_forces = jax.jvp(_path_forces, (path, q, x), (d_path, d_q, d_x))
+    return forces, d_forces
 
-    path: _TirePath
-    q: jax.Array  #: dynamic pressure [psi]
-    load: jax.Array  #: the load the solve aims at [lb] (> 0: a zero load is solved as eps P r b)
-    capacity: jax.Array  #: F_z at the end of the path [lb]
+
+class _Solve(NamedTuple):
+    """State of one equilibrium's solve: every step evaluates the forces (and their slope along the
+    path) once, at ``x``. Steps 0 and 1 evaluate the path's ends (x = 0+ and x_max: the flattening
+    load and the capacity); from step 2 on, bracketed Newton on log F_z(x) - log load."""
+
+    x: jax.Array  #: where the next step evaluates; once ``done``, the answer (evaluated)
     lo: jax.Array
     hi: jax.Array
-    x0: jax.Array
+    log_flat: jax.Array  #: log F_z at x = 0+ (the flattening point)
+    slope_flat: jax.Array  #: d log F_z / dx there (flattened side)
+    capacity: jax.Array  #: F_z at x_max [lb]
+    fx_prev: jax.Array  #: residual at the previous Newton point
+    step: jax.Array  #: size of the last Newton step
+    forces: SoilForces  #: forces at ``x`` once ``done`` (at x_max after step 1)
+    steps: jax.Array  #: force evaluations so far
+    done: jax.Array
 
 
-def _lane(path: _TirePath, q, load):
-    """Bracket and first guess of the root of log F_z(x) = log load, from F_z at x = 0 and x_max.
+def _end_point(path: _TirePath):
+    """x = 0+, the flattening point seen from the flattened side (its slope is that branch's)."""
+    return jnp.where(path.x_max > 0, jnp.minimum(1e-200, path.x_max), 0.0)
 
-    Both ends are one vmapped force evaluation (one copy of the force code in the program).
+
+def _predict(path: _TirePath, log_load, log_flat, slope_flat, log_cap, slope_cap):
+    """Bracket and first Newton point from the two ends (values and slopes of log F_z).
+
+    Flattened branch (load above the flattening load): inverse cubic Hermite interpolation of x
+    against log F_z between x = 0 and x_max, where that cubic is monotone (Fritsch-Carlson), else
+    linear. Unflattened: log F_z ~ log F_flat + (2n + 1) x (static F_z ~ dtheta^(2n+1)).
     """
-    eps = jnp.finfo(path.scale.dtype).eps
-    zero = jnp.zeros_like(path.x_max)
-    ends = jax.vmap(lambda x: _path_forces(path, q, x).vertical_lb)(jnp.stack([zero, path.x_max]))
-    # F_flat underflows to 0 when the flattening arc does (n -> 0 on a stiff soil): floor it for the logs.
-    f_flat = jnp.maximum(ends[0], path.scale * jnp.sqrt(jnp.finfo(path.scale.dtype).tiny))
-    capacity = ends[1]
-    in_flat = load > f_flat
-    log_ratio = jnp.log(load / f_flat)
+    in_flat = log_load > log_flat
+    height = log_cap - log_flat
+    t = jnp.clip((log_load - log_flat) / jnp.where(height > 0, height, 1.0), 0.0, 1.0)
+    x_max = path.x_max
+    # Slopes of x(log F) at both ends, in units of x_max per unit t.
+    alpha = height / jnp.where(slope_flat > 0, slope_flat, jnp.inf) / jnp.where(x_max > 0, x_max, 1.0)
+    beta = height / jnp.where(slope_cap > 0, slope_cap, jnp.inf) / jnp.where(x_max > 0, x_max, 1.0)
+    monotone = (alpha * alpha + beta * beta <= 9.0) & (alpha >= 0) & (beta >= 0)
+    t2, t3 = t * t, t * t * t
+    cubic = alpha * (t3 - 2.0 * t2 + t) + (3.0 * t2 - 2.0 * t3) + beta * (t3 - t2)
+    x_flat = x_max * jnp.where(monotone, cubic, t)
+    x_unflat = (log_load - log_flat) / (2.0 * path.n + 1.0)
     # F_z(s_flat e^x) <= F_flat e^x (F_z is convex in dtheta from 0), so x = log(L/F_flat) - 1 brackets.
-    lo = jnp.where(in_flat, zero, _path_lower_bound(path, f_flat, load))
-    hi = jnp.where(in_flat, path.x_max, zero)
-    # On the flattened branch log F_z is close to linear in x (see _path_state).
-    x0_flat = log_ratio / jnp.log(jnp.maximum(capacity / f_flat, 1.0 + eps)) * path.x_max
-    x0 = jnp.clip(jnp.where(in_flat, x0_flat, log_ratio / (2.0 * path.n + 1.0)), lo, hi)
-    return _Lane(path, q, load, capacity, lo, hi, x0)
+    lo = jnp.where(in_flat, 0.0, jnp.maximum(log_load - log_flat - 1.0, -700.0))
+    hi = jnp.where(in_flat, x_max, 0.0)
+    x0 = jnp.clip(jnp.where(in_flat, x_flat, x_unflat), lo, hi)
+    return lo, hi, x0
 
 
-def _residual(lane: _Lane, x):
-    return jnp.log(_path_forces(lane.path, lane.q, x).vertical_lb) - jnp.log(lane.load)
+def _solve_step(path: _TirePath, q, load, s: _Solve):
+    """One force evaluation of one lane's solve (see ``_solve_scalar``), for a lane not yet done."""
+    dtype = path.scale.dtype
+    eps = jnp.finfo(dtype).eps
+    log_load = jnp.log(load)
+    ftol = 1024 * eps
+    tiny = path.scale * jnp.sqrt(jnp.finfo(dtype).tiny)
 
-
-class _Newton(NamedTuple):
-    carry: tuple  #: (x, lo, hi, sign of the residual at lo)
-    step: jax.Array  #: size of the last step
-    fx: jax.Array  #: residual where the last step started
-    fx_prev: jax.Array
-    steps: jax.Array
-
-
-def _newton_start(lane: _Lane):
-    big = jnp.full_like(lane.x0, jnp.inf)
-    # sign -1 at lo: F_z(lo) <= load by construction of the bracket.
-    return _Newton(
-        (lane.x0, lane.lo, lane.hi, -jnp.ones_like(lane.x0)), big, big, big, jnp.zeros((), jnp.int32)
+    forces, d_forces = jax.jvp(lambda y: _path_forces(path, q, y), (s.x,), (jnp.ones_like(s.x),))
+    # F_flat underflows to 0 when the flattening arc does (n -> 0 on a stiff soil): floored for the logs.
+    fz = jnp.maximum(forces.vertical_lb, tiny)
+    log_fz, slope = jnp.log(fz), d_forces.vertical_lb / fz
+    first, second = s.steps == 0, s.steps == 1
+    # Step 0 (x = 0+): the flattening load; step 1 (x = x_max): the capacity, then the first guess.
+    log_flat = jnp.where(first, log_fz, s.log_flat)
+    slope_flat = jnp.where(first, slope, s.slope_flat)
+    lo_p, hi_p, x0 = _predict(path, log_load, log_flat, slope_flat, log_fz, slope)
+    overload = second & (load >= forces.vertical_lb)
+    # Newton (from step 2): the point just evaluated is the answer when its residual is at the
+    # round-off floor of log F_z, or the step that led here was already below it.
+    r = log_fz - log_load
+    xtol = 64 * eps * (1.0 + jnp.abs(s.x))
+    newton = s.steps >= 2
+    converged = newton & newton_converged(r, s.fx_prev, s.step, ftol=ftol, xtol=xtol)
+    carry, step, _ = newton_step(lambda _: (r, slope), (s.x, s.lo, s.hi, -jnp.ones_like(s.x)))
+    # Close enough for the last Newton step to land at round-off (its error ~ r^2): take it, with
+    # the forces moved along their tangent (error O(step^2)), instead of evaluating there again.
+    final = newton & ~converged & (jnp.abs(r) <= _LINEAR_FINISH) & (step > 0)
+    moved = carry[0] - s.x
+    forces = forces._replace(
+        **{
+            name: jnp.where(
+                final, getattr(forces, name) + getattr(d_forces, name) * moved, getattr(forces, name)
+            )
+            for name in ("drag_lb", "vertical_lb", "dtheta2_rad", "dtheta1_rad")
+        }
     )
+    converged = converged | final
+    x_next = jnp.where(first, path.x_max, jnp.where(second, x0, carry[0]))
+    x_done = jnp.where(final, carry[0], s.x)
+    lo = jnp.where(second, lo_p, jnp.where(newton, carry[1], s.lo))
+    hi = jnp.where(second, hi_p, jnp.where(newton, carry[2], s.hi))
+    out_of_steps = s.steps + 1 >= _MAX_NEWTON_STEPS
+    done = converged | overload | out_of_steps
+    keep = overload | second  # the forces at x_max stand in until the answer's own
+    forces = jax.tree_util.tree_map(lambda new, old: jnp.where(done | keep, new, old), forces, s.forces)
+    nxt = _Solve(
+        x=jnp.where(done, x_done, x_next),
+        lo=lo,
+        hi=hi,
+        log_flat=log_flat,
+        slope_flat=slope_flat,
+        capacity=jnp.where(second, forces.vertical_lb, s.capacity),
+        fx_prev=jnp.where(newton, r, s.fx_prev),
+        step=jnp.where(newton, step, s.step),
+        forces=forces,
+        steps=s.steps + 1,
+        done=done,
+    )
+    # (No select on s.done here: the loop stops a lane once it is done; under vmap the batched
+    # while_loop itself keeps the finished lanes' state.)
+    return nxt
 
 
-def _newton_done(lane: _Lane, s: _Newton):
-    """Converged (|residual| at the log F_z round-off floor, a step below it, or stalled there), or out of steps."""
-    eps = jnp.finfo(lane.x0.dtype).eps
-    ftol, xtol = 1024 * eps, 64 * eps * (1.0 + jnp.abs(lane.x0))
-    return newton_converged(s.fx, s.fx_prev, s.step, ftol=ftol, xtol=xtol) | (s.steps >= _MAX_NEWTON_STEPS)
+def _solve_start(path: _TirePath, q, load):
+    """The state before a lane's first force evaluation (at x = 0+)."""
+    del load
+    zero = jnp.zeros_like(path.x_max)
+    big = jnp.full_like(zero, jnp.inf)
+    blank = jax.eval_shape(lambda: _path_forces(path, q, zero))
+    init = _Solve(
+        x=_end_point(path),
+        lo=zero,
+        hi=zero,
+        log_flat=zero,
+        slope_flat=zero,
+        capacity=zero,
+        fx_prev=big,
+        step=big,
+        forces=jax.tree_util.tree_map(lambda a: jnp.zeros(a.shape, a.dtype), blank),
+        steps=jnp.zeros((), jnp.int32),
+        done=jnp.zeros((), bool),
+    )
+    return init
 
 
-def _newton_iterate(lane: _Lane, s: _Newton):
-    """One safeguarded Newton step on log F_z; a finished lane stays as it is."""
+def _solve_scalar(path: _TirePath, q, load):
+    """The path state x of one equilibrium (F_z(x) = load, or x_max when it exceeds the capacity),
+    the forces there, the capacity and the number of force evaluations. No gradient (``_attach``).
 
-    def f_and_df(x):
-        return jax.jvp(lambda y: _residual(lane, y), (x,), (jnp.ones_like(x),))
-
-    carry, step, fx = newton_step(f_and_df, s.carry)
-    new = _Newton(carry, step, fx, s.fx, s.steps + 1)
-    done = _newton_done(lane, s)
-    return jax.tree_util.tree_map(lambda old, nxt: jnp.where(done, old, nxt), s, new)
-
-
-def _solve_lanes(lanes: _Lane):
-    """Roots x of a batch of lanes (leading axis): fixed work for all, then the stragglers apart.
-
-    Every lane takes ``_FIXED_NEWTON_STEPS`` steps (most converge in 3). The lanes that have
-    not converged are then gathered, ``_STRAGGLER_BUFFER`` share of the batch at a time, and
-    finished in a while loop of their own, so a slow lane no longer costs a step of the whole
-    batch. No gradient: ``_ift_root`` attaches it.
+    One ``while_loop`` whose body is the solve's one force evaluation (one copy of the force code
+    in the program: compile time grows with copies). Under vmap the batch runs as long as its
+    slowest lane: 7 evaluations on 20,000 random cases, 5.1 on average. (Finishing stragglers
+    apart, by a work queue that gathers the unfinished lanes, ran 1.8x slower on XLA:CPU: its
+    gathers and scatters of the lane states cost more than the evaluations they save.)
     """
-    count = lanes.q.shape[0]
-    buffer = max(1, -(-count // _STRAGGLER_SHARE))
-    iterate = jax.vmap(_newton_iterate)
-    done_fn = jax.vmap(_newton_done)
-    state = jax.vmap(_newton_start)(lanes)
-    state = jax.lax.fori_loop(0, _FIXED_NEWTON_STEPS, lambda _, s: iterate(lanes, s), state)
-    take = jax.tree_util.tree_map
-
-    def group_cond(c):
-        _, pending = c
-        return jnp.any(pending)
-
-    def group_body(c):
-        state, pending = c
-        idx = jnp.nonzero(pending, size=buffer, fill_value=count)[0]
-        real = idx < count
-        safe = jnp.minimum(idx, count - 1)
-        sub_lanes = take(lambda a: a[safe], lanes)
-        sub = take(lambda a: a[safe], state)
-        sub = jax.lax.while_loop(
-            lambda s: jnp.any(real & ~done_fn(sub_lanes, s)), lambda s: iterate(sub_lanes, s), sub
-        )
-        state = take(lambda a, b: a.at[idx].set(b, mode="drop"), state, sub)
-        return state, pending.at[idx].set(False, mode="drop")
-
-    state, _ = jax.lax.while_loop(group_cond, group_body, (state, ~done_fn(lanes, state)))
-    return state.carry[0], state.steps
+    s = jax.lax.while_loop(
+        lambda s: ~s.done, lambda s: _solve_step(path, q, load, s), _solve_start(path, q, load)
+    )
+    return s.x, s.forces, s.capacity, s.steps
 
 
-def _ift_root(lane: _Lane, x_star):
-    """x_star (a root found without gradient) with the implicit-function-theorem gradient attached."""
-    return implicit_root(lambda x: _residual(lane, x), x_star)
+def _residual(path: _TirePath, q, load, x):
+    return jnp.log(_path_forces(path, q, x).vertical_lb) - jnp.log(load)
 
 
 def _setup_scalar(tire: Tire, soil: BekkerSoil, load, speed):
-    """Validated inputs of one case and its solve lane."""
+    """Validated inputs of one case: (path, q, the load the solve aims at, the load, ok)."""
     path = _tire_path(tire, soil)
     ok = path.ok & fields_ok(_RULES, load_lb=load, speed_kt=speed)
     safe = substitute(_RULES, ok, load_lb=load, speed_kt=speed)
@@ -315,20 +369,41 @@ def _setup_scalar(tire: Tire, soil: BekkerSoil, load, speed):
     # Zero load is the untouched state; solve with a tiny positive load instead (log residual).
     eps = jnp.finfo(path.scale.dtype).eps
     load_pos = jnp.where(load <= 0, eps * path.scale, load)
-    return _lane(path, q, load_pos), load, ok
+    return path, q, load_pos, load, ok
 
 
-def _finish_scalar(lane: _Lane, load, ok, x):
-    """The equilibrium at the root x of one lane (x = x_max when the load exceeds the capacity)."""
-    path = lane.path
+def _attach(path: _TirePath, q, load_pos, load, ok, x_star, forces, capacity):
+    """The equilibrium of one lane from its solve, with gradients: the root's by the implicit
+    function theorem, the forces' and capacity's by re-evaluation in a derivative only."""
+    fits = load <= capacity
+    # (At x_max, an overload, the root is not one of the residual and needs no gradient.)
+    x = jnp.where(fits, implicit_root(lambda y: _residual(path, q, load_pos, y), x_star), x_star)
+    out = _known_forces(path, q, x, forces)
+    return _finish(path, q, load, ok, x, out, _known_capacity(path, q, capacity))
+
+
+@jax.custom_jvp
+def _known_capacity(path: _TirePath, q, capacity):
+    """F_z at x_max, already evaluated by the solve; a derivative evaluates it again."""
+    del path, q
+    return capacity
+
+
+@_known_capacity.defjvp
+def _known_capacity_jvp(primals, tangents):
+    path, q, capacity = primals
+    d_path, d_q, _ = tangents
+    _, d_cap = jax.jvp(lambda p, v: _path_forces(p, v, p.x_max).vertical_lb, (path, q), (d_path, d_q))
+    return capacity, d_cap
+
+
+def _finish(path: _TirePath, q, load, ok, x, out: SoilForces, capacity):
+    """The equilibrium's outputs from the solved state x and the forces there."""
     r, P, k, n, rho, z0 = path.r, path.P, path.k, path.n, path.rho, path.z0
     scale = path.scale
     eps = jnp.finfo(scale.dtype).eps
     zero_load = load <= 0
-    capacity = lane.capacity
     fits = load <= capacity
-    x = jnp.where(load >= capacity, path.x_max, x)
-    out = _path_forces(path, lane.q, x)
     theta, dtheta = _path_state(x, path)
     theta = jnp.where(zero_load, 0.0, theta)
     dtheta = jnp.where(zero_load, 0.0, dtheta)
@@ -366,11 +441,11 @@ def _finish_scalar(lane: _Lane, load, ok, x):
 
 
 def _equilibrium_flat(tire: Tire, soil: BekkerSoil, load, speed):
-    """Equilibria of a batch (every leaf 1-D, one length); also returns each lane's Newton step count."""
-    lanes, load, ok = jax.vmap(_setup_scalar)(tire, soil, load, speed)
-    x_star, steps = _solve_lanes(jax.lax.stop_gradient(lanes))
-    x = jax.vmap(_ift_root)(lanes, jax.lax.stop_gradient(x_star))
-    return jax.vmap(_finish_scalar)(lanes, load, ok, x), steps
+    """Equilibria of a batch (every leaf 1-D, one length); also returns each lane's force evaluations."""
+    path, q, load_pos, load, ok = jax.vmap(_setup_scalar)(tire, soil, load, speed)
+    sg = jax.lax.stop_gradient
+    x_star, forces, capacity, steps = jax.vmap(_solve_scalar)(sg(path), sg(q), sg(load_pos))
+    return jax.vmap(_attach)(path, q, load_pos, load, ok, x_star, forces, capacity), steps
 
 
 @jax.jit
