@@ -264,7 +264,7 @@ def test_cap_crossings_are_roots_on_random_soils_including_small_n(rng):
     assert np.all(np.abs(f_w) < np.inf)
 
     # Each of the four runs between 0, w1, w2, w3, w_m has one sign of f = p - P: checked on a grid
-    # that is geometric near the surface (where small-n crossings sit; runs below 1e-280 w_m, the
+    # that is geometric near the surface (where small-n crossings sit; runs below 1e-277 w_m, the
     # kernel's floor, are the surface itself) and linear below it.
     def f(x):
         return (

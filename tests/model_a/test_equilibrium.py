@@ -247,3 +247,31 @@ def test_unevaluated_last_newton_step_agrees_with_evaluating_it(rng, monkeypatch
         np.testing.assert_allclose(
             getattr(got, name), getattr(want, name), rtol=1e-12, atol=1e-13, err_msg=name
         )
+
+
+def test_float32_equilibria_converge_and_agree_with_float64(tmp_path):
+    # float32 (a process-wide switch, so a subprocess): every random valid case converges, and the
+    # answers agree with float64 to float32's round-off. (The solve's residual floor is 1e-4 in
+    # log F_z there; accepting a point at that floor, without the last Newton step, left 28 % of
+    # these cases NOT_CONVERGED by the 3.5e-6 P r b status check.)
+    import os
+    import subprocess
+    import sys
+
+    code = """
+import sys, numpy as np
+from benchmarks.cases import random_tire_cases, run_jax
+out = run_jax(random_tire_cases(400, seed=7))
+np.savez(sys.argv[1], drag=np.asarray(out.drag_lb, np.float64), sinkage=np.asarray(out.sinkage_in, np.float64),
+         status=np.asarray(out.status), dtype=str(out.drag_lb.dtype))
+"""
+    runs = {}
+    for x64 in ("1", "0"):
+        path = tmp_path / f"x{x64}.npz"
+        env = {**os.environ, "TIRESOIL_JAX_ENABLE_X64": x64}
+        subprocess.run([sys.executable, "-c", code, str(path)], check=True, env=env, cwd=os.getcwd())
+        runs[x64] = dict(np.load(path))
+    assert str(runs["0"]["dtype"]) == "float32" and str(runs["1"]["dtype"]) == "float64"
+    assert np.all(runs["0"]["status"] == 0) and np.all(runs["1"]["status"] == 0)
+    for key in ("drag", "sinkage"):
+        np.testing.assert_allclose(runs["0"][key], runs["1"][key], rtol=2e-5, err_msg=key)

@@ -6,7 +6,8 @@ Every solve in the package is built from these pieces:
   (bisection when the step leaves it); the building block of the next three.
 * ``bracketed_newton``: a fixed number of those steps. No gradient: callers either
   need none (the breakpoints of a continuous integrand) or attach it by the IFT.
-* ``newton_converged``: the one stopping rule of the scalar Newton iterations.
+* ``newton_converged``: the stopping rule of ``monotone_root`` (the Model A solves check the
+  same round-off floor inline).
 * ``monotone_root``: the root of a monotone residual on a bracket, iterated to
   ``newton_converged`` with a bounded ``while_loop``, differentiated by the IFT.
 * ``bisect``: a fixed number of bisection steps (for residuals without a cheap

@@ -193,9 +193,9 @@ class SoilForces(NamedTuple):
 _CRIT_STEPS = 7  # bracketed Newton steps of the critical points (no straggler loop)
 _FIXED_STEPS = 4  # bracketed Newton steps every lane takes; stragglers continue in a while loop
 _MAX_STEPS = 80
-_W_FLOOR = 1e-280  # of a bracket's depth: thinner runs are the surface itself
-_ROUND_SLACK = 1e-13  # relative: Newton targets this close outside the bracket are clipped into it
-_LOG_XTOL = 1e-11  # relative, in log w; the forces depend on a crossing only to second order
+_FLOOR_POWER = 0.9  # roots below tiny^0.9 x a bracket's depth (1e-277 in float64) are the surface itself
+_ROUND_SLACK = 1e-13  # relative, at least 8 eps: targets this close outside the bracket are clipped in
+_LOG_XTOL = 1e-11  # relative step (at least 64 eps); the forces depend on a crossing only to second order
 
 
 def _excess_w(w, A, n, q, P, ca, sa2):
@@ -237,7 +237,7 @@ def _crossing_step(parts, carry):
     fast (high speed, R near 0, where phi has a log singularity). The first is taken where
     w |R'| < n R, the second elsewhere; a candidate outside the bracket gives bisection in w.
 
-    Newton targets below ``_W_FLOOR`` x (the first hi) stop at that floor (a root that underflows,
+    Newton targets below tiny^0.9 x (the first hi) stop at that floor (a root that underflows,
     n -> 0): a run that thin carries nothing, and the next step, aimed lower again, has size 0.
     """
     w, lo, hi, sign_lo, top = carry  # depths; the bracket [lo, hi] holds the root
@@ -256,10 +256,12 @@ def _crossing_step(parts, carry):
     d_phi = parts.n - w * d_R / R_safe  # d phi / d s (the power's log-slope is n exactly)
     w_log = jnp.exp(s - phi / d_phi)
     w_lin = w - fx / (parts.n * power / w - d_R)
-    w_newton = jnp.maximum(jnp.where(use_log, w_log, w_lin), _W_FLOOR * top)
+    tiny = jnp.finfo(w.dtype).tiny  # (the floor stays a normal number in float32 too)
+    floor = jnp.maximum(top * tiny**_FLOOR_POWER, tiny)
+    w_newton = jnp.maximum(jnp.where(use_log, w_log, w_lin), floor)
     # A target just outside is the root itself with round-off (exp(log w) need not be w): clipped,
     # not bisected, or a converged lane would be sent back half the bracket.
-    slack = 1.0 + _ROUND_SLACK
+    slack = 1.0 + max(_ROUND_SLACK, 8 * float(jnp.finfo(w.dtype).eps))
     inside = jnp.isfinite(w_newton) & (w_newton >= lo / slack) & (w_newton <= hi * slack)
     w_new = jnp.where(inside, jnp.clip(w_newton, lo, hi), 0.5 * (lo + hi))
     w_new = jnp.where(fx == 0, w, w_new)
@@ -273,6 +275,8 @@ def _crossing_roots(parts, lo, hi, w0, sign_lo, active):
     the lanes whose last step was above ``_LOG_XTOL`` (relative); it makes no pass when none is.
     No gradient (callers stop it).
     """
+    # (exp(log w) rounds, so a converged lane's steps are a few ulp: the tolerance is at least 64 eps.)
+    xtol = max(_LOG_XTOL, 64 * float(jnp.finfo(w0.dtype).eps))
     carry = (w0, lo, hi, sign_lo, hi)
     carry = jax.lax.fori_loop(0, _FIXED_STEPS, lambda _, c: _crossing_step(parts, c)[0], carry)
     # One more step measures convergence (its size); it also improves the answer.
@@ -280,7 +284,7 @@ def _crossing_roots(parts, lo, hi, w0, sign_lo, active):
 
     def cond(state):
         _, step, i = state
-        return jnp.any(active & (step > _LOG_XTOL)) & (i < _MAX_STEPS)
+        return jnp.any(active & (step > xtol)) & (i < _MAX_STEPS)
 
     def body(state):
         c, _, i = state

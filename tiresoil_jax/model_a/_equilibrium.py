@@ -9,7 +9,7 @@ import jax.numpy as jnp
 
 from .._core import fastmath as fm
 from .._core.pytree import broadcast_batch
-from .._core.roots import implicit_root, newton_converged, newton_step
+from .._core.roots import implicit_root, newton_step
 from .._core.shapes import BatchInput
 from .._core.status import Status, raise_on_status, raises_eagerly, status_code, status_message
 from .._core.units import dynamic_pressure_psi, speed_from_dynamic_pressure_kt
@@ -276,11 +276,16 @@ def _solve_step(path: _TirePath, q, load, s: _Solve):
     r = log_fz - log_load
     xtol = 64 * eps * (1.0 + jnp.abs(s.x))
     newton = s.steps >= 2
-    converged = newton & newton_converged(r, s.fx_prev, s.step, ftol=ftol, xtol=xtol)
+    # At the floor: the step that led here was below it, or the residual (below sqrt(ftol)) stopped
+    # halving there (quadratic convergence would have gone far below).
+    stalled = (jnp.abs(r) <= jnp.sqrt(ftol)) & (jnp.abs(r) > 0.5 * jnp.abs(s.fx_prev))
+    at_floor = newton & ((s.step <= xtol) | stalled | (r == 0))
     carry, step, _ = newton_step(lambda _: (r, slope), (s.x, s.lo, s.hi, -jnp.ones_like(s.x)))
     # Close enough for the last Newton step to land at round-off (its error ~ r^2): take it, with
     # the forces moved along their tangent (error O(step^2)), instead of evaluating there again.
-    final = newton & ~converged & (jnp.abs(r) <= _LINEAR_FINISH) & (step > 0)
+    # (Also at |r| <= ftol: in float32 that is 1e-4, and the step still gains four digits.)
+    final = newton & ~at_floor & (jnp.abs(r) <= max(_LINEAR_FINISH, ftol)) & (step > 0)
+    converged = at_floor
     moved = carry[0] - s.x
     forces = forces._replace(
         **{
