@@ -9,7 +9,7 @@ import jax.numpy as jnp
 
 from .._core import fastmath as fm
 from .._core.pytree import broadcast_batch
-from .._core.roots import implicit_root, newton_step
+from .._core.roots import evaluated, implicit_root, newton_step
 from .._core.shapes import BatchInput
 from .._core.status import Status, raise_on_status, raises_eagerly, status_code, status_message
 from .._core.units import dynamic_pressure_psi, speed_from_dynamic_pressure_kt
@@ -182,26 +182,6 @@ def _path_forces(path: _TirePath, q, x):
     """Capped soil forces of the path state x at dynamic pressure q [psi]."""
     theta, dtheta = _path_state(x, path)
     return _soil_forces_scalar(path.r, path.b, path.P, path.k, path.n, q, theta, dtheta)
-
-
-@jax.custom_jvp
-def _known_forces(path: _TirePath, q, x, forces: SoilForces):
-    """``_path_forces(path, q, x)``, already evaluated by the solve as ``forces``.
-
-    The value is taken as given (the solve evaluated it at this very x); only a derivative
-    evaluates the forces again, with their tangent, so an equilibrium that is not
-    differentiated pays no force evaluation after its solve.
-    """
-    del path, q, x
-    return forces
-
-
-@_known_forces.defjvp
-def _known_forces_jvp(primals, tangents):
-    path, q, x, forces = primals
-    d_path, d_q, d_x, _ = tangents
-    _, d_forces = jax.jvp(_path_forces, (path, q, x), (d_path, d_q, d_x))
-    return forces, d_forces
 
 
 class _Solve(NamedTuple):
@@ -383,23 +363,15 @@ def _attach(path: _TirePath, q, load_pos, load, ok, x_star, forces, capacity):
     fits = load <= capacity
     # (At x_max, an overload, the root is not one of the residual and needs no gradient.)
     x = jnp.where(fits, implicit_root(lambda y: _residual(path, q, load_pos, y), x_star), x_star)
-    out = _known_forces(path, q, x, forces)
-    return _finish(path, q, load, ok, x, out, _known_capacity(path, q, capacity))
+    # The solve's own evaluations; a derivative evaluates them again (with their tangents).
+    out = evaluated(_path_forces, (path, q, x), forces)
+    capacity = evaluated(_capacity, (path, q), capacity)
+    return _finish(path, q, load, ok, x, out, capacity)
 
 
-@jax.custom_jvp
-def _known_capacity(path: _TirePath, q, capacity):
-    """F_z at x_max, already evaluated by the solve; a derivative evaluates it again."""
-    del path, q
-    return capacity
-
-
-@_known_capacity.defjvp
-def _known_capacity_jvp(primals, tangents):
-    path, q, capacity = primals
-    d_path, d_q, _ = tangents
-    _, d_cap = jax.jvp(lambda p, v: _path_forces(p, v, p.x_max).vertical_lb, (path, q), (d_path, d_q))
-    return capacity, d_cap
+def _capacity(path: _TirePath, q):
+    """F_z at the end of the path [lb]: the most load the tire carries at dynamic pressure q."""
+    return _path_forces(path, q, path.x_max).vertical_lb
 
 
 def _finish(path: _TirePath, q, load, ok, x, out: SoilForces, capacity):

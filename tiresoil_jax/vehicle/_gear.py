@@ -25,7 +25,7 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
-from .._core.roots import implicit_root, monotone_root
+from .._core.roots import evaluated, implicit_root, monotone_root
 from .._core.status import Status, status_code
 from .._core.units import FT_S_PER_KNOT, G_FT_S2, dynamic_pressure_psi
 from .._core.validate import (
@@ -635,7 +635,7 @@ def _solve(gears, frame, q, wheelbase, h_cg, u0):
     u_plain, unloaded, overloaded, converged, n_bounds, _ = _newton(*plain, u0)
     # Newton's last step is taken without evaluating where it lands (at a quadratic rate it
     # lands at round-off): check the tire equations there. ``_state`` reuses these forces
-    # (``_known_forces``), so the check costs no evaluation.
+    # (``evaluated``), so the check costs no evaluation.
     g_sg, frame_sg, q_sg = plain[:3]
     f_end = _gear_forces(g_sg, q_sg, u_plain[:2])
     converged = converged & _tires_converged(g_sg, frame_sg, f_end.vertical_lb, u_plain[2])
@@ -654,26 +654,6 @@ def _solve(gears, frame, q, wheelbase, h_cg, u0):
 
     u = implicit_root(lambda u: _residual(gears, frame, q, wheelbase, h_cg, u, unloaded), u_plain)
     return u, unloaded, overloaded, converged, forces
-
-
-@jax.custom_jvp
-def _known_forces(gears, q, x, forces):
-    """``_gear_forces(gears, q, x)``, already computed by the solve as ``forces``.
-
-    The value is taken as given (the solve evaluated it at this very x); only a
-    derivative evaluates the forces again, with their tangent. A ground roll
-    that is not differentiated saves one force evaluation per solve.
-    """
-    del gears, q, x
-    return forces
-
-
-@_known_forces.defjvp
-def _known_forces_jvp(primals, tangents):
-    gears, q, x, forces = primals
-    d_gears, d_q, d_x, _ = tangents
-    _, d_forces = jax.jvp(_gear_forces, (gears, q, x), (d_gears, d_q, d_x))
-    return forces, d_forces
 
 
 def _gear_state(
@@ -705,7 +685,12 @@ def _state(
 ) -> GearState:
     """GearState of a solved Model A split; ``forces``: the solve's forces at u, if it has them."""
     nose_load = jnp.clip(u[2], 0.0, frame.on_wheels)
-    f = _gear_forces(gears, q, u[:2]) if forces is None else _known_forces(gears, q, u[:2], forces)
+    # The solve's own evaluation when it has one; a derivative evaluates the forces again.
+    f = (
+        _gear_forces(gears, q, u[:2])
+        if forces is None
+        else evaluated(_gear_forces, (gears, q, u[:2]), forces)
+    )
     p = gears.path
     theta, dtheta = jax.vmap(_path_state)(u[:2], p)
     drags = gears.drag_tires * f.drag_lb
