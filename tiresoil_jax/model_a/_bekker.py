@@ -123,8 +123,14 @@ def _graded_integral(t_up, span, w_up, s_up, c_up, n):
     base = w_up + 2.0 * s_h * (s_up * c_h - c_up * s_h)
     cos_u = c_up * (1.0 - 2.0 * s_h * s_h) + 2.0 * s_up * s_h * c_h
     integrand = _safe_pow(base, jnp.asarray(n)[..., None]) * cos_u
-    value = span_safe * (integrand @ jnp.asarray(_NODE_WEIGHT, integrand.dtype))
-    return jnp.where(nonempty, value, 0.0)
+    # The weighted sum written out in a fixed order, not a dot: XLA:CPU's matrix-vector product
+    # picks its summation order by the batch's shape, so a case's forces changed in the last ulp
+    # with the batch it was in (a two-process sweep differed from the one-process one). (Nor a
+    # batched reduction: those are slow on XLA:CPU, see _arc_integral.)
+    total = integrand[..., 0] * _NODE_WEIGHT[0]
+    for i in range(1, _NODE_WEIGHT.shape[0]):
+        total = total + integrand[..., i] * _NODE_WEIGHT[i]
+    return jnp.where(nonempty, span_safe * total, 0.0)
 
 
 def bekker_integral(theta: BatchInput, dtheta: BatchInput, n: BatchInput) -> BatchFloat:
