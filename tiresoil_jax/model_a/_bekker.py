@@ -87,31 +87,18 @@ def arc_from_flat(theta, z0_over_r):
     return a - theta
 
 
-def _arc_integral(t, a, n, sincos_a=None):
-    """J(t) = int_t^a (cos u - cos a)^n cos u du, for t <= a <= t + pi (broadcasting)."""
+def _arc_integral(t, a, n):
+    """J(t) = int_t^a (cos u - cos a)^n cos u du, for t <= a <= t + pi (broadcasting): the graded rule
+    from the surface, where the depth w_up = cos a - cos a is 0."""
     t, a, n = jnp.broadcast_arrays(*(jnp.asarray(x, dtype=float) for x in (t, a, n)))
-    span = a - t
-    nonempty = span > 0
-    span_safe = jnp.where(nonempty, span, 1.0)
-    s = span_safe[..., None] * _NODE_FRACTION
-    # sin/cos of a once, of s/2 per node: sin(a - s/2) and cos(a - s) by angle addition.
-    s_a, c_a = (
-        jnp.broadcast_to(x, a.shape)[..., None] for x in (fm.sincos(a) if sincos_a is None else sincos_a)
-    )
-    s_h, c_h = fm.sincos_reduced(0.5 * s)  # s / 2 <= pi/2 for every span up to pi
-    base = 2.0 * s_h * (s_a * c_h - c_a * s_h)  # cos(a - s) - cos a
-    cos_u = c_a * (1.0 - 2.0 * s_h * s_h) + 2.0 * s_a * s_h * c_h
-    integrand = _safe_pow(base, n[..., None]) * cos_u
-    # A product with the weights, not a weighted sum: XLA:CPU sends reductions to its YNN fusions,
-    # which ran this 20x slower (they materialise every intermediate of the batch).
-    value = span_safe * (integrand @ jnp.asarray(_NODE_WEIGHT, integrand.dtype))
-    return jnp.where(nonempty, value, 0.0)
+    s_a, c_a = fm.sincos(a)
+    return _graded_integral(a, a - t, jnp.zeros_like(a), s_a, c_a, n)
 
 
 def _graded_integral(t_up, span, w_up, s_up, c_up, n):
     """int_(t_up - span)^t_up (cos u - cos a)^n cos u du, with w_up = cos t_up - cos a >= 0.
 
-    The graded rule in s = t_up - u (see ``_arc_integral``). At a node the depth is
+    The graded rule in s = t_up - u (see the node table above). At a node the depth is
     w_up + (cos(t_up - s) - cos t_up) = w_up + 2 sin(t_up - s/2) sin(s/2): two non-negative terms
     (t_up <= pi/2), so no cancellation when w_up is tiny or zero (t_up = a). span >= 0, <= t_up.
     """
@@ -125,8 +112,8 @@ def _graded_integral(t_up, span, w_up, s_up, c_up, n):
     integrand = _safe_pow(base, jnp.asarray(n)[..., None]) * cos_u
     # The weighted sum written out in a fixed order, not a dot: XLA:CPU's matrix-vector product
     # picks its summation order by the batch's shape, so a case's forces changed in the last ulp
-    # with the batch it was in (a two-process sweep differed from the one-process one). (Nor a
-    # batched reduction: those are slow on XLA:CPU, see _arc_integral.)
+    # with the batch it was in (a two-process sweep differed from the one-process one). Nor a
+    # batched reduction: XLA:CPU sends those to its YNN fusions, which ran this 20x slower.
     total = integrand[..., 0] * _NODE_WEIGHT[0]
     for i in range(1, _NODE_WEIGHT.shape[0]):
         total = total + integrand[..., i] * _NODE_WEIGHT[i]
@@ -222,12 +209,16 @@ def _excess_w_slopes(w, A, n, q, ca):
     return d1_static - 2.0 * q * (w + ca), d2_static - 2.0 * q
 
 
+def _secant(lo, hi, f_lo, f_hi):
+    """The secant point of a bracket (unclipped; not finite when f_lo = f_hi is infinite)."""
+    return lo - f_lo * (hi - lo) / jnp.where(f_hi != f_lo, f_hi - f_lo, 1.0)
+
+
 def _hybrid_roots(f_and_df, lo, hi, f_lo, f_hi, num_steps):
     """Roots of f on brackets [lo, hi] (arrays) after ``num_steps`` bracketed Newton steps from the
     secant point; where f(lo), f(hi) do not differ in sign, hi. No gradient (callers stop it)."""
     active = (f_lo > 0) != (f_hi > 0)
-    denom = jnp.where(f_hi != f_lo, f_hi - f_lo, 1.0)
-    x0 = lo - f_lo * (hi - lo) / denom
+    x0 = _secant(lo, hi, f_lo, f_hi)
     x0 = jnp.where(jnp.isfinite(x0), jnp.clip(x0, lo, hi), 0.5 * (lo + hi))
     carry = (x0, lo, hi, jnp.sign(f_lo))
     carry = jax.lax.fori_loop(0, num_steps, lambda _, c: newton_step(f_and_df, c)[0], carry)
@@ -360,14 +351,13 @@ def _cap_crossings(A, n, q, P, ca, sa2, wm):
     f_knots = f(knots)
     lo, hi, f_lo, f_hi = knots[:-1], knots[1:], f_knots[:-1], f_knots[1:]
     active = ((f_lo > 0) != (f_hi > 0)) & (hi > lo)
-    denom = jnp.where(f_hi != f_lo, f_hi - f_lo, 1.0)
-    w0 = lo - f_lo * (hi - lo) / denom
+    w0 = _secant(lo, hi, f_lo, f_hi)
     w0 = jnp.where(jnp.isfinite(w0) & (w0 > 0), jnp.clip(w0, lo, hi), 0.5 * (lo + hi))
     w0 = jnp.where(active, w0, hi)
     w0 = jnp.where(w0 > 0, w0, 1.0)  # inactive lanes at w = 0: any positive point, never used
     sign_lo = jnp.where(f_lo > 0, 1.0, -1.0)
     w_root = _crossing_roots(_ExcessParts(jnp.log(A), n, q, P, ca, sa2), lo, hi, w0, sign_lo, active)
-    return jnp.where(active, w_root, hi), f, active
+    return w_root, f, active  # (hi where a piece has no crossing: _crossing_roots returns it there)
 
 
 def _open_static(is_open, t_knots, w_knots, s_knots, c_knots, n):
@@ -405,7 +395,7 @@ def _open_static(is_open, t_knots, w_knots, s_knots, c_knots, n):
     return block(start1, end1, any1) + block(start2, end2, any2)
 
 
-def _zone_knots(t_knots, t_cross, w_cross, is_root, wm, theta, a, A, n, q, P, c_a, s_a, sin_cross):
+def _zone_knots(t_knots, t_cross, w_cross, is_root, wm, A, n, q, P, c_a, s_a, sin_cross):
     """The run knots (a, t1, t2, t3, theta) with the tangents of the crossings that are roots.
 
     Values are ``t_knots``'s. A root w of f(w; A, n, q, P, a) = 0 moves by dw = -(df / f'), and its
@@ -490,13 +480,13 @@ def _soil_forces_scalar(r, b, P, k, n, q, theta, dtheta):
     )
 
     # Regime flags: the capped run at the surface (dtheta1), next to the flat (dtheta2), between.
-    # (Written out over the four runs: batched reductions are slow on XLA:CPU, see _arc_integral.)
+    # (Written out over the four runs: batched reductions are slow on XLA:CPU, see _graded_integral.)
     o = [is_open[i] for i in range(4)]
     above = ~(o[0] | o[1] | o[2] | o[3]) & (dtheta > 0)
     # Upper end of the first open run from the surface; lower end of the last one, nearest the flat.
     # The zone angles move with the crossings: their knots get the implicit-function-theorem tangent
     # of each root, dw = -df/f' (the forces do not need it: min(p, P) is continuous there).
-    t_zone = _zone_knots(t_knots, t_cross, w_cross, is_root, wm, theta, a, A, n, q, P, c_a, s_a, s2[6:9])
+    t_zone = _zone_knots(t_knots, t_cross, w_cross, is_root, wm, A, n, q, P, c_a, s_a, s2[6:9])
     up_z, lo_z = t_zone[:-1], t_zone[1:]
     first_upper = jnp.where(o[0], up_z[0], jnp.where(o[1], up_z[1], jnp.where(o[2], up_z[2], up_z[3])))
     last_lower = jnp.where(o[3], lo_z[3], jnp.where(o[2], lo_z[2], jnp.where(o[1], lo_z[1], lo_z[0])))

@@ -242,6 +242,7 @@ def _solve_step(path: _TirePath, q, load, s: _Solve):
     tiny = path.scale * jnp.sqrt(jnp.finfo(dtype).tiny)
 
     forces, d_forces = jax.jvp(lambda y: _path_forces(path, q, y), (s.x,), (jnp.ones_like(s.x),))
+    fz_here = forces.vertical_lb  # F_z at s.x (at step 1: the capacity)
     # F_flat underflows to 0 when the flattening arc does (n -> 0 on a stiff soil): floored for the logs.
     fz = jnp.maximum(forces.vertical_lb, tiny)
     log_fz, slope = jnp.log(fz), d_forces.vertical_lb / fz
@@ -250,7 +251,7 @@ def _solve_step(path: _TirePath, q, load, s: _Solve):
     log_flat = jnp.where(first, log_fz, s.log_flat)
     slope_flat = jnp.where(first, slope, s.slope_flat)
     lo_p, hi_p, x0 = _predict(path, log_load, log_flat, slope_flat, log_fz, slope)
-    overload = second & (load >= forces.vertical_lb)
+    overload = second & (load >= fz_here)
     # Newton (from step 2): the point just evaluated is the answer when its residual is at the
     # round-off floor of log F_z, or the step that led here was already below it.
     r = log_fz - log_load
@@ -265,7 +266,6 @@ def _solve_step(path: _TirePath, q, load, s: _Solve):
     # the forces moved along their tangent (error O(step^2)), instead of evaluating there again.
     # (Also at |r| <= ftol: in float32 that is 1e-4, and the step still gains four digits.)
     final = newton & ~at_floor & (jnp.abs(r) <= max(_LINEAR_FINISH, ftol)) & (step > 0)
-    converged = at_floor
     moved = carry[0] - s.x
     forces = forces._replace(
         **{
@@ -275,22 +275,21 @@ def _solve_step(path: _TirePath, q, load, s: _Solve):
             for name in ("drag_lb", "vertical_lb", "dtheta2_rad", "dtheta1_rad")
         }
     )
-    converged = converged | final
     x_next = jnp.where(first, path.x_max, jnp.where(second, x0, carry[0]))
     x_done = jnp.where(final, carry[0], s.x)
     lo = jnp.where(second, lo_p, jnp.where(newton, carry[1], s.lo))
     hi = jnp.where(second, hi_p, jnp.where(newton, carry[2], s.hi))
     out_of_steps = s.steps + 1 >= _MAX_NEWTON_STEPS
-    done = converged | overload | out_of_steps
-    keep = overload | second  # the forces at x_max stand in until the answer's own
-    forces = jax.tree_util.tree_map(lambda new, old: jnp.where(done | keep, new, old), forces, s.forces)
+    done = at_floor | final | overload | out_of_steps
+    # Only a lane's last evaluation is its answer (an overload's is the one at x_max).
+    forces = jax.tree_util.tree_map(lambda new, old: jnp.where(done, new, old), forces, s.forces)
     nxt = _Solve(
         x=jnp.where(done, x_done, x_next),
         lo=lo,
         hi=hi,
         log_flat=log_flat,
         slope_flat=slope_flat,
-        capacity=jnp.where(second, forces.vertical_lb, s.capacity),
+        capacity=jnp.where(second, fz_here, s.capacity),
         fx_prev=jnp.where(newton, r, s.fx_prev),
         step=jnp.where(newton, step, s.step),
         forces=forces,
@@ -302,9 +301,8 @@ def _solve_step(path: _TirePath, q, load, s: _Solve):
     return nxt
 
 
-def _solve_start(path: _TirePath, q, load):
+def _solve_start(path: _TirePath, q):
     """The state before a lane's first force evaluation (at x = 0+)."""
-    del load
     zero = jnp.zeros_like(path.x_max)
     big = jnp.full_like(zero, jnp.inf)
     blank = jax.eval_shape(lambda: _path_forces(path, q, zero))
@@ -334,9 +332,7 @@ def _solve_scalar(path: _TirePath, q, load):
     apart, by a work queue that gathers the unfinished lanes, ran 1.8x slower on XLA:CPU: its
     gathers and scatters of the lane states cost more than the evaluations they save.)
     """
-    s = jax.lax.while_loop(
-        lambda s: ~s.done, lambda s: _solve_step(path, q, load, s), _solve_start(path, q, load)
-    )
+    s = jax.lax.while_loop(lambda s: ~s.done, lambda s: _solve_step(path, q, load, s), _solve_start(path, q))
     return s.x, s.forces, s.capacity, s.steps
 
 
