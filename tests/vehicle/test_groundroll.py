@@ -276,23 +276,19 @@ def test_nested_fallback_agrees_with_joint_newton(ac):
         frame = g._airframe(ac, w, v, 1.0, mu, t, 0.0, (tau, grip))
         q = dynamic_pressure_psi(gears.path.rho[0], v)
         u0 = g._cold_start(ac, w, v, 1.0, mu, t, 0.0)
-        u_j, unl_j, ovl_j, conv_j, bounds, _ = g._newton(
-            gears, frame, q, ac.wheelbase_ft, ac.cg_height_ft, u0
-        )
+        joint = g._gear_loop(gears, frame, q, ac.wheelbase_ft, ac.cg_height_ft, u0)
         # A poor start: both tires at the start of their paths, the nose unloaded.
         bad = jnp.stack([gears.path.x_min[0], gears.path.x_min[1], 0.0])
-        f_bad = g._gear_forces(gears, q, bad[:2])
-        u_n, unl_n, ovl_n, conv_n, f_n = g._nested(
-            gears, frame, q, ac.wheelbase_ft, ac.cg_height_ft, bad, f_bad, bounds, jnp.asarray(True)
-        )
+        nested = g._gear_loop(gears, frame, q, ac.wheelbase_ft, ac.cg_height_ft, bad, nested_only=True)
         # The forces it hands back are those at its answer.
-        f_check = g._gear_forces(gears, q, u_n[:2])
-        conv_n = conv_n & jnp.allclose(f_n.drag_lb, f_check.drag_lb, rtol=1e-12)
+        f_check = g._gear_forces(gears, q, nested.u[:2])
+        conv_n = nested.converged & jnp.allclose(nested.forces.drag_lb, f_check.drag_lb, rtol=1e-12)
+        u_j, u_n = joint.u, nested.u
         return (
             u_j,
-            conv_j & ~jnp.any(ovl_j),
+            joint.converged & ~jnp.any(joint.overloaded) & ~joint.nested,
             u_n,
-            conv_n & ~jnp.any(ovl_n) & (unl_n == unl_j),
+            conv_n & nested.nested & ~jnp.any(nested.overloaded) & (nested.unloaded == joint.unloaded),
             frame.on_wheels,
         )
 

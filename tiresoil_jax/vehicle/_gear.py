@@ -15,7 +15,8 @@ from the neighbouring speed of a ground roll takes 2-3 steps. The nested
 alternative -- a root-find in N whose every residual runs two tire root-finds --
 costs about twenty times more, and is what finishes the few lanes (about 1 in
 10^3 solves on random soils: a heavy braked touchdown, the nose near its
-capacity) where joint Newton runs out of steps (``_nested``).
+capacity) where joint Newton runs out of steps (``_nested_step``). Both run in
+one loop whose every step is one force evaluation (``_gear_loop``).
 """
 
 from __future__ import annotations
@@ -40,7 +41,7 @@ from .._core.validate import (
     is_concrete,
     substitute,
 )
-from ..model_a._bekker import cos_difference
+from ..model_a._bekker import SoilForces, cos_difference
 from ..model_a._equilibrium import (
     _path_forces,
     _path_sin_theta,
@@ -350,264 +351,225 @@ def _tolerances(dtype):
     return max(1e-6, 16.0 * res_tol), res_tol
 
 
-def _newton(gears, frame, q, wheelbase, h_cg, u0):
-    """Damped Newton's method on the 3 x 3 system: (u, unloaded flag, overloaded tires (2,), steps).
+class _Bounds(NamedTuple):
+    """What the capacity of each tire at this speed allows (its force at the end of its path)."""
+
+    cap_per_tire: jax.Array  #: F_z at x_max, (2,) [lb]
+    n_lo: jax.Array  #: lowest nose load both gears can carry [lb]
+    n_hi: jax.Array  #: highest [lb]
+    infeasible: jax.Array  #: the gears together cannot carry W - L
+
+
+def _bounds(gears, frame, cap_per_tire) -> _Bounds:
+    capacity = cap_per_tire * gears.tires
+    w_on = frame.on_wheels
+    n_hi = jnp.minimum(w_on, capacity[0])
+    n_lo = jnp.maximum(0.0, w_on - capacity[1])
+    infeasible = n_lo > n_hi
+    return _Bounds(cap_per_tire, jnp.where(infeasible, n_hi, n_lo), n_hi, infeasible)
+
+
+class _Joint(NamedTuple):
+    """Damped joint Newton on the 3 x 3 system (see ``_joint_step``)."""
+
+    u: jax.Array  #: last accepted point (3,)
+    du: jax.Array  #: Newton step from it
+    t: jax.Array  #: step fraction of the next trial
+    norm: jax.Array  #: residual norm at u
+    halvings: jax.Array
+    unloaded: jax.Array  #: -1 nose off the ground, +1 main off, 0 neither (at u)
+    res: jax.Array  #: max |residual| at u
+    res_prev: jax.Array  #: the same at the point accepted before u
+    overloaded: jax.Array  #: (2,) tire at a capacity bound (at u)
+    bracket: tuple  #: (x_l, F_l, x_u, F_u) per tire, (2,) each
+    steps: jax.Array  #: evaluations so far (the first one is the start)
+
+
+def _joint_start(gears, bounds: _Bounds, u0) -> _Joint:
+    x_lo, x_max = gears.path.x_min, gears.path.x_max
+    zero = jnp.zeros_like(bounds.cap_per_tire)
+    bracket = (jnp.broadcast_to(x_lo, (2,)), zero, jnp.broadcast_to(x_max, (2,)), bounds.cap_per_tire)
+    one = jnp.ones((), u0.dtype)
+    u0 = u0.at[2].set(jnp.clip(u0[2], bounds.n_lo, bounds.n_hi))
+    # du = 0, so the first trial is the start itself, accepted whatever its residual; no previous
+    # residual yet (0 fails the quadratic test of ``_joint_done``: it needs two accepted points).
+    return _Joint(
+        u0,
+        jnp.zeros_like(u0),
+        one,
+        jnp.inf * one,
+        jnp.zeros((), jnp.int32),
+        jnp.zeros((), jnp.int32),
+        0.0 * one,
+        0.0 * one,
+        jnp.zeros((2,), bool),
+        bracket,
+        jnp.zeros((), jnp.int32),
+    )
+
+
+def _joint_evaluate(gears, frame, wheelbase, h_cg, bounds: _Bounds, u, bracket, f, df):
+    """(residual norm, max |residual|, Newton target, unloaded, overloaded, bracket) at u, from the
+    forces ``f`` and their slopes ``df`` along the path at x = u[:2].
+
+    ``bracket`` = (x_l, F_l, x_u, F_u) per tire: path points whose forces F_l <= load <= F_u
+    bracket the tire's root. F_z is monotone along the path, so every evaluation tightens
+    it; a Newton step for x that leaves it (at a kink of F_z(x), where Newton cycles) is
+    replaced by the log-secant point of the bracket, kept off its ends.
+    """
+    x_lo, x_max = gears.path.x_min, gears.path.x_max
+    n_lo, n_hi, cap_per_tire = bounds.n_lo, bounds.n_hi, bounds.cap_per_tire
+    w_on = frame.on_wheels
+    zero = jnp.zeros_like(cap_per_tire)
+    x, nose_load = u[:2], u[2]
+    loads = _tire_loads(gears, frame, nose_load)
+    r = jnp.log(f.vertical_lb) - jnp.log(loads)
+    a = df.vertical_lb / f.vertical_lb  # d log F_z / dx > 0 along the path
+    a = jnp.where(jnp.isfinite(a) & (a > 0), a, 1.0)
+    # d r / d N: -1/N for the nose tire, +1/(W' - N) for the main tire.
+    dr_dn = jnp.stack([-1.0, 1.0]) / (loads * gears.tires)
+    # Eq. 27 braking: torque-limited it falls with cos(theta_m(x_main)), friction-limited with N.
+    if frame.brake_torque_lb is None:  # no Eq. 27 braking (static): none of its terms
+        brake, dbrake_dx, dmoment_dn = 0.0, 0.0, wheelbase
+    else:
+        cos_m, dcos_m = jax.jvp(lambda xm: _main_cos(gears, xm), (x[1],), (jnp.ones_like(x[1]),))
+        brake_t = frame.brake_torque_lb / cos_m
+        brake_f = frame.brake_grip * jnp.maximum(w_on - nose_load, 0.0)
+        torque_limited = brake_t <= brake_f
+        brake = jnp.where(torque_limited, brake_t, brake_f)
+        dbrake_dx = jnp.where(torque_limited, -brake_t * dcos_m / cos_m, 0.0)
+        dmoment_dn = wheelbase + jnp.where(torque_limited, 0.0, h_cg * frame.brake_grip)
+    moment = _moment(gears, frame, wheelbase, h_cg, nose_load, f.drag_lb, brake)
+    c = h_cg * gears.drag_tires * df.drag_lb  # d(moment)/dx = -c
+    c = c.at[1].add(h_cg * dbrake_dx)
+    # dx = (-r - dr_dn dN) / a, then wheelbase dN + sum(c (r + dr_dn dN) / a) = -moment.
+    # The moment balance wants N below its range (nose lifts, or the main gear is
+    # overloaded) or above it (main gear lifts, or the nose gear is overloaded): N
+    # stays at the bound and the step solves the tire equations alone.
+    below = (nose_load <= n_lo) & (moment > 0)
+    above = (nose_load >= n_hi) & (moment < 0)
+    denom = dmoment_dn + jnp.sum(c * dr_dn / a)
+    dn = jnp.where(below | above, 0.0, (-moment - jnp.sum(c * r / a)) / denom)
+    n_new = jnp.clip(nose_load + dn, n_lo, n_hi)
+    dn = n_new - nose_load
+    x_new = jnp.clip(x + (-r - dr_dn * dn) / a, x_lo, x_max)
+    # Tighten each tire's bracket with this evaluation, then check it against the loads
+    # at the new N (a side that no longer brackets goes back to the end of the path).
+    x_l, f_l, x_u, f_u = bracket
+    fz = f.vertical_lb
+    low = fz <= loads
+    x_l, f_l = jnp.where(low & (x > x_l), x, x_l), jnp.where(low & (x > x_l), fz, f_l)
+    x_u, f_u = jnp.where(~low & (x < x_u), x, x_u), jnp.where(~low & (x < x_u), fz, f_u)
+    loads_new = _tire_loads(gears, frame, n_new)
+    reset_l, reset_u = loads_new < f_l, loads_new > f_u
+    x_l, f_l = jnp.where(reset_l, x_lo, x_l), jnp.where(reset_l, zero, f_l)
+    x_u, f_u = jnp.where(reset_u, x_max, x_u), jnp.where(reset_u, cap_per_tire, f_u)
+    width = x_u - x_l
+    f_l_safe = jnp.where(f_l > 0, f_l, 1.0)
+    frac = jnp.where(
+        f_l > 0, jnp.log(loads_new / f_l_safe) / jnp.log(jnp.maximum(f_u / f_l_safe, 1.0 + 1e-12)), 0.5
+    )
+    secant = x_l + jnp.clip(jnp.where(jnp.isfinite(frac), frac, 0.5), 0.05, 0.95) * width
+    # Round-off at a converged point can put the step an ulp outside: only a real
+    # overshoot (a Newton step across a kink) falls back to the secant point.
+    slack = 1e-6 * (1.0 + jnp.abs(x))
+    outside = (x_new < x_l - slack) | (x_new > x_u + slack)
+    x_new = jnp.where(outside, secant, x_new)
+    lifts_off = (below & (n_lo <= 0)) | (above & (n_hi >= w_on))
+    unloaded = jnp.where(lifts_off, jnp.where(below, -1, 1), 0).astype(jnp.int32)
+    overloaded = jnp.stack([above & (n_hi < w_on), below & (n_lo > 0)]) | bounds.infeasible
+    r3 = jnp.where(below | above, 0.0, moment / (wheelbase * jnp.maximum(w_on, 1.0)))
+    res = jnp.concatenate([r, r3[None]])
+    res = jnp.where(jnp.isfinite(res), res, jnp.inf)
+    target = jnp.concatenate([x_new, n_new[None]])
+    return (
+        jnp.sqrt(jnp.sum(res * res)),
+        jnp.max(jnp.abs(res)),
+        target,
+        unloaded,
+        overloaded,
+        (x_l, f_l, x_u, f_u),
+    )
+
+
+def _joint_trial(s: _Joint):
+    """Where the next joint step evaluates: u + t du."""
+    return s.u + s.t * s.du
+
+
+def _joint_step(gears, frame, wheelbase, h_cg, bounds: _Bounds, s: _Joint, f, df) -> _Joint:
+    """One damped Newton step from the forces (and slopes) at the trial point ``_joint_trial(s)``.
 
     The nose load is kept where both tires can carry their share: N <= n_nose
     C_nose and W - L - N <= n_main C_main, with C the capacity of each tire at
-    this speed (its force at the end of the path, one evaluation). Inside that
-    range every tire equation has its root on the path, so the solve never
-    chases a load a tire cannot carry. When the moment balance wants N past a
-    capacity bound the tire at that bound is overloaded (past 0 or W - L, a gear
-    lifts off instead).
+    this speed (``_bounds``). Inside that range every tire equation has its root on
+    the path, so the solve never chases a load a tire cannot carry. When the moment
+    balance wants N past a capacity bound the tire at that bound is overloaded (past
+    0 or W - L, a gear lifts off instead).
 
-    Each iteration evaluates the forces (with their slopes) once, at a trial
-    point u + t du. The trial is accepted when it lowers the residual norm; the
-    Newton direction at the accepted point comes from the same evaluation. A
-    rejected trial halves t; after ``_MAX_HALVINGS`` it is taken regardless.
-    Full steps are accepted almost always (log F_z is close to linear along the
-    path); halving is what keeps a lane whose soil drag swings the nose load
-    (heavy, braking, on a soft soil) from cycling between the bounds.
+    The trial is accepted when it lowers the residual norm; the Newton direction at
+    the accepted point comes from the same evaluation. A rejected trial halves t;
+    after ``_MAX_HALVINGS`` it is taken regardless. Full steps are accepted almost
+    always (log F_z is close to linear along the path); halving is what keeps a lane
+    whose soil drag swings the nose load (heavy, braking, on a soft soil) from cycling
+    between the bounds.
     """
-    x_lo, x_max = gears.path.x_min, gears.path.x_max
-    step_tol, res_tol = _tolerances(u0.dtype)
-    w_on = frame.on_wheels
-    cap_per_tire = _gear_forces(gears, q, x_max).vertical_lb
-    capacity = cap_per_tire * gears.tires
-    n_hi = jnp.minimum(w_on, capacity[0])
-    n_lo = jnp.maximum(0.0, w_on - capacity[1])
-    infeasible = n_lo > n_hi  # the gears together cannot carry W - L
-    # No iterations for a dead lane, so that it does not hold a whole batch for _MAX_STEPS.
-    live = _live(frame, q, u0)
-    n_lo = jnp.where(infeasible, n_hi, n_lo)
-    zero = jnp.zeros_like(cap_per_tire)
-
-    def evaluate(u, bracket):
-        """(residual norm, max |residual|, Newton target, unloaded, overloaded, bracket) at u.
-
-        ``bracket`` = (x_l, F_l, x_u, F_u) per tire: path points whose forces F_l <= load <= F_u
-        bracket the tire's root. F_z is monotone along the path, so every evaluation tightens
-        it; a Newton step for x that leaves it (at a kink of F_z(x), where Newton cycles) is
-        replaced by the log-secant point of the bracket, kept off its ends.
-        """
-        x, nose_load = u[:2], u[2]
-        f, df = _forces_and_slopes(gears, q, x)
-        loads = _tire_loads(gears, frame, nose_load)
-        r = jnp.log(f.vertical_lb) - jnp.log(loads)
-        a = df.vertical_lb / f.vertical_lb  # d log F_z / dx > 0 along the path
-        a = jnp.where(jnp.isfinite(a) & (a > 0), a, 1.0)
-        # d r / d N: -1/N for the nose tire, +1/(W' - N) for the main tire.
-        dr_dn = jnp.stack([-1.0, 1.0]) / (loads * gears.tires)
-        # Eq. 27 braking: torque-limited it falls with cos(theta_m(x_main)), friction-limited with N.
-        if frame.brake_torque_lb is None:  # no Eq. 27 braking (static): none of its terms
-            brake, dbrake_dx, dmoment_dn = 0.0, 0.0, wheelbase
-        else:
-            cos_m, dcos_m = jax.jvp(lambda xm: _main_cos(gears, xm), (x[1],), (jnp.ones_like(x[1]),))
-            brake_t = frame.brake_torque_lb / cos_m
-            brake_f = frame.brake_grip * jnp.maximum(w_on - nose_load, 0.0)
-            torque_limited = brake_t <= brake_f
-            brake = jnp.where(torque_limited, brake_t, brake_f)
-            dbrake_dx = jnp.where(torque_limited, -brake_t * dcos_m / cos_m, 0.0)
-            dmoment_dn = wheelbase + jnp.where(torque_limited, 0.0, h_cg * frame.brake_grip)
-        moment = _moment(gears, frame, wheelbase, h_cg, nose_load, f.drag_lb, brake)
-        c = h_cg * gears.drag_tires * df.drag_lb  # d(moment)/dx = -c
-        c = c.at[1].add(h_cg * dbrake_dx)
-        # dx = (-r - dr_dn dN) / a, then wheelbase dN + sum(c (r + dr_dn dN) / a) = -moment.
-        # The moment balance wants N below its range (nose lifts, or the main gear is
-        # overloaded) or above it (main gear lifts, or the nose gear is overloaded): N
-        # stays at the bound and the step solves the tire equations alone.
-        below = (nose_load <= n_lo) & (moment > 0)
-        above = (nose_load >= n_hi) & (moment < 0)
-        denom = dmoment_dn + jnp.sum(c * dr_dn / a)
-        dn = jnp.where(below | above, 0.0, (-moment - jnp.sum(c * r / a)) / denom)
-        n_new = jnp.clip(nose_load + dn, n_lo, n_hi)
-        dn = n_new - nose_load
-        x_new = jnp.clip(x + (-r - dr_dn * dn) / a, x_lo, x_max)
-        # Tighten each tire's bracket with this evaluation, then check it against the loads
-        # at the new N (a side that no longer brackets goes back to the end of the path).
-        x_l, f_l, x_u, f_u = bracket
-        fz = f.vertical_lb
-        low = fz <= loads
-        x_l, f_l = jnp.where(low & (x > x_l), x, x_l), jnp.where(low & (x > x_l), fz, f_l)
-        x_u, f_u = jnp.where(~low & (x < x_u), x, x_u), jnp.where(~low & (x < x_u), fz, f_u)
-        loads_new = _tire_loads(gears, frame, n_new)
-        reset_l, reset_u = loads_new < f_l, loads_new > f_u
-        x_l, f_l = jnp.where(reset_l, x_lo, x_l), jnp.where(reset_l, zero, f_l)
-        x_u, f_u = jnp.where(reset_u, x_max, x_u), jnp.where(reset_u, cap_per_tire, f_u)
-        width = x_u - x_l
-        f_l_safe = jnp.where(f_l > 0, f_l, 1.0)
-        frac = jnp.where(
-            f_l > 0, jnp.log(loads_new / f_l_safe) / jnp.log(jnp.maximum(f_u / f_l_safe, 1.0 + 1e-12)), 0.5
-        )
-        secant = x_l + jnp.clip(jnp.where(jnp.isfinite(frac), frac, 0.5), 0.05, 0.95) * width
-        # Round-off at a converged point can put the step an ulp outside: only a real
-        # overshoot (a Newton step across a kink) falls back to the secant point.
-        slack = 1e-6 * (1.0 + jnp.abs(x))
-        outside = (x_new < x_l - slack) | (x_new > x_u + slack)
-        x_new = jnp.where(outside, secant, x_new)
-        lifts_off = (below & (n_lo <= 0)) | (above & (n_hi >= w_on))
-        unloaded = jnp.where(lifts_off, jnp.where(below, -1, 1), 0).astype(jnp.int32)
-        overloaded = jnp.stack([above & (n_hi < w_on), below & (n_lo > 0)]) | infeasible
-        r3 = jnp.where(below | above, 0.0, moment / (wheelbase * jnp.maximum(w_on, 1.0)))
-        res = jnp.concatenate([r, r3[None]])
-        res = jnp.where(jnp.isfinite(res), res, jnp.inf)
-        target = jnp.concatenate([x_new, n_new[None]])
-        return (
-            jnp.sqrt(jnp.sum(res * res)),
-            jnp.max(jnp.abs(res)),
-            target,
-            unloaded,
-            overloaded,
-            (x_l, f_l, x_u, f_u),
-        )
-
-    def done(res_max, res_prev):
-        # res_max is the residual at the last accepted point. The step from there is the last
-        # one once it is at res_tol, or below step_tol on a quadratically converging sequence
-        # (near a regime change of the forces, a kink in F_z(x), convergence is only linear).
-        quadratic = res_max <= 10.0 * res_prev * res_prev
-        return (res_max <= res_tol) | ((res_max <= step_tol) & quadratic)
-
-    def cond(state):
-        *_, res_max, res_prev, _overloaded, _bracket, i = state
-        return (i < _MAX_STEPS) & ~done(res_max, res_prev) & ~infeasible & live
-
-    def body(state):
-        u, du, t, norm_u, halvings, unloaded_u, res_u, res_prev, overloaded_u, bracket, i = state
-        trial = u + t * du
-        norm, res_max, target, unloaded, overloaded, bracket = evaluate(trial, bracket)
-        accept = (norm < (1.0 - 1e-4 * t) * norm_u) | (halvings >= _MAX_HALVINGS)
-        pick = lambda new, old: jnp.where(accept, new, old)
-        return (
-            pick(trial, u),
-            pick(target - trial, du),
-            pick(jnp.ones_like(t), 0.5 * t),
-            pick(norm, norm_u),
-            pick(0, halvings + 1),
-            pick(unloaded, unloaded_u),
-            pick(res_max, res_u),
-            pick(res_u, res_prev),
-            pick(overloaded, overloaded_u),
-            bracket,
-            i + 1,
-        )
-
-    u0 = u0.at[2].set(jnp.clip(u0[2], n_lo, n_hi))
-    bracket0 = (jnp.broadcast_to(x_lo, (2,)), zero, jnp.broadcast_to(x_max, (2,)), cap_per_tire)
-    norm0, res0, target0, unloaded0, overloaded0, bracket0 = evaluate(u0, bracket0)
-    one = jnp.ones((), u0.dtype)
-    # No previous residual yet (0 fails the quadratic test): it needs two accepted points.
-    init = (
-        u0,
-        target0 - u0,
-        one,
-        norm0,
-        jnp.zeros((), jnp.int32),
-        unloaded0,
-        res0,
-        0.0 * one,
-        overloaded0,
-        bracket0,
-        jnp.ones((), jnp.int32),
+    trial = _joint_trial(s)
+    norm, res_max, target, unloaded, overloaded, bracket = _joint_evaluate(
+        gears, frame, wheelbase, h_cg, bounds, trial, s.bracket, f, df
     )
-    u, du, _t, _norm, _h, unloaded, res, prev, overloaded, _bracket, steps = jax.lax.while_loop(
-        cond, body, init
+    accept = (s.steps == 0) | (norm < (1.0 - 1e-4 * s.t) * s.norm) | (s.halvings >= _MAX_HALVINGS)
+    pick = lambda new, old: jnp.where(accept, new, old)
+    return _Joint(
+        pick(trial, s.u),
+        pick(target - trial, s.du),
+        pick(jnp.ones_like(s.t), 0.5 * s.t),
+        pick(norm, s.norm),
+        pick(0, s.halvings + 1),
+        pick(unloaded, s.unloaded),
+        pick(res_max, s.res),
+        pick(s.res, s.res_prev),
+        pick(overloaded, s.overloaded),
+        bracket,
+        s.steps + 1,
     )
-    # The last accepted point's residual is below the tolerance (or the evaluations ran
-    # out): take the full Newton step from it.
-    converged = done(res, prev) | infeasible
-    return u + du, unloaded, overloaded, converged, (n_lo, n_hi), steps
 
 
-def _nested(gears, frame, q, wheelbase, h_cg, u_newton, f_newton, n_bounds, need):
-    """The gear split by a nested solve, for the lanes (``need``) where joint Newton gave up.
+def _joint_done(s: _Joint):
+    """The step from the last accepted point is the last one: its residual is at res_tol, or below
+    step_tol on a quadratically converging sequence (near a regime change of the forces, a kink in
+    F_z(x), convergence is only linear)."""
+    step_tol, res_tol = _tolerances(s.u.dtype)
+    quadratic = s.res <= 10.0 * s.res_prev * s.res_prev
+    return (s.res <= res_tol) | ((s.res <= step_tol) & quadratic)
 
-    The moment balance g(N) (Eq. 26 over wheelbase (W - L), each tire at its own
-    equilibrium under its share of N) increases with N (the wheelbase is far larger
-    than h_cg times the slope of soil drag with load), so its root is bracketed by
-    the capacity bounds [n_lo, n_hi] of ``_newton``. One ``while_loop``, one force
-    evaluation (with slopes) per iteration: while a tire is off its equilibrium under
-    the current N, a Newton step in that tire's x (bisection of its bracket when the
-    step leaves it); once both are on it, g(N) is read off the same evaluation and N
-    moves: to n_lo, then n_hi (a sign there means a bound: a gear lifts off or a tire
-    is overloaded), then by the Illinois variant of regula falsi inside the bracket.
 
-    About ten values of N at a few tire steps each: some twenty times a joint solve,
-    so it runs only for the lanes that need it -- a batch whose lanes all converged
-    makes no pass at all (a ``lax.cond`` under vmap would run it for every lane).
-    ``f_newton``: the forces at ``u_newton``, returned as they are where no pass is made;
-    ``n_bounds``: (n_lo, n_hi) of ``_newton``.
-    Returns (u, unloaded, overloaded, converged, forces at u).
-    """
-    res_tol = _tolerances(u_newton.dtype)[1]
-    tire_tol = 0.1 * res_tol
-    w_on = frame.on_wheels
-    n_lo, n_hi = n_bounds
-    scale = wheelbase * jnp.maximum(w_on, 1.0)
-    x_lo, x_max = jnp.broadcast_to(gears.path.x_min, (2,)), jnp.broadcast_to(gears.path.x_max, (2,))
-    eps = jnp.finfo(w_on.dtype).eps
+class _Nested(NamedTuple):
+    """The nested fallback (see ``_nested_step``)."""
 
-    def body(state):
-        x, x_l, x_u, n, phase, a, ga, b, gb, side, flags, i, _f_prev = state
-        f, df = _forces_and_slopes(gears, q, x)
-        loads = _tire_loads(gears, frame, n)
-        r = jnp.log(f.vertical_lb) - jnp.log(loads)
-        # A load past a tire's capacity leaves it at the end of its path (r < 0 at x_max).
-        on = (jnp.abs(r) <= tire_tol) | ((x >= x_max) & (r < 0)) | ((x <= x_lo) & (r > 0))
-        tires_on = jnp.all(on)
-        # Tire step: Newton on log F_z (monotone in x), inside the bracket.
-        x_l = jnp.where(r < 0, jnp.maximum(x_l, x), x_l)
-        x_u = jnp.where(r > 0, jnp.minimum(x_u, x), x_u)
-        slope = df.vertical_lb / f.vertical_lb
-        x_newton = x - r / jnp.where(jnp.isfinite(slope) & (slope > 0), slope, 1.0)
-        inside = jnp.isfinite(x_newton) & (x_newton >= x_l) & (x_newton <= x_u)
-        x_step = jnp.where(on, x, jnp.where(inside, x_newton, 0.5 * (x_l + x_u)))
-        # N step, once both tires carry their share.
-        brake = _brake_force(frame, n, _main_cos(gears, x[1]))
-        g = _moment(gears, frame, wheelbase, h_cg, n, f.drag_lb, brake) / scale
-        at_lo, at_hi, falsi = phase == 0, phase == 1, phase == 2
-        below = at_lo & (g >= 0)
-        above = at_hi & (g <= 0)
-        # Illinois: the end kept twice in a row has its g halved.
-        bracket = (
-            jnp.where(at_lo, n, jnp.where(falsi & (g < 0), n, a)),
-            jnp.where(at_lo, g, jnp.where(falsi & (g < 0), g, jnp.where(falsi & (side > 0), 0.5 * ga, ga))),
-            jnp.where(at_hi, n, jnp.where(falsi & (g > 0), n, b)),
-            jnp.where(at_hi, g, jnp.where(falsi & (g > 0), g, jnp.where(falsi & (side < 0), 0.5 * gb, gb))),
-            jnp.where(falsi, jnp.where(g < 0, -1, 1), 0),
-        )
-        a_new, ga_new, b_new, gb_new, _ = bracket
-        rooted = falsi & ((jnp.abs(g) <= res_tol) | (b_new - a_new <= 16.0 * eps * jnp.maximum(w_on, 1.0)))
-        finished = below | above | rooted
-        n_falsi = a_new - ga_new * (b_new - a_new) / jnp.where(gb_new != ga_new, gb_new - ga_new, 1.0)
-        n_next = jnp.where(at_lo, n_hi, jnp.clip(n_falsi, a_new, b_new))
-        move = tires_on & ~finished
-        new_flags = (below, above, rooted)
-        flags = tuple(jnp.where(tires_on, nf, of) for nf, of in zip(new_flags, flags))
-        keep = lambda new, old: jnp.where(tires_on, new, old)
-        return (
-            jnp.where(tires_on, x, x_step),
-            jnp.where(move, x_lo, x_l),
-            jnp.where(move, x_max, x_u),
-            jnp.where(move, n_next, n),
-            keep(jnp.minimum(phase + 1, 2), phase),
-            *(keep(new, old) for new, old in zip(bracket, (a, ga, b, gb, side))),
-            flags,
-            i + 1,
-            f,  # the forces at x once it stops moving: at the answer
-        )
+    x: jax.Array  #: path states (2,) where the next step evaluates
+    x_l: jax.Array  #: each tire's bracket under the current N, (2,)
+    x_u: jax.Array
+    n: jax.Array  #: nose load [lb]
+    phase: jax.Array  #: 0 at n_lo, 1 at n_hi, 2 regula falsi
+    a: jax.Array  #: N bracket (a, g(a)), (b, g(b))
+    ga: jax.Array
+    b: jax.Array
+    gb: jax.Array
+    side: jax.Array  #: which end moved last (Illinois)
+    flags: tuple  #: (below, above, rooted): finished at n_lo, at n_hi, at a root
+    steps: jax.Array
+    forces: SoilForces  #: the forces at x of the last step (at the answer once x stops moving)
 
-    def cond(state):
-        flags, i = state[-3], state[-2]
-        return need & ~(flags[0] | flags[1] | flags[2]) & (i < _MAX_NESTED)
 
-    zero = jnp.zeros_like(w_on)
+def _nested_start(gears, bounds: _Bounds, x, f) -> _Nested:
+    zero = jnp.zeros_like(bounds.n_lo)
     no = jnp.asarray(False)
-    init = (
-        u_newton[:2],
-        x_lo,
-        x_max,
-        n_lo,
+    return _Nested(
+        x,
+        jnp.broadcast_to(gears.path.x_min, (2,)),
+        jnp.broadcast_to(gears.path.x_max, (2,)),
+        bounds.n_lo,
         jnp.zeros((), jnp.int32),
         zero,
         zero,
@@ -616,44 +578,217 @@ def _nested(gears, frame, q, wheelbase, h_cg, u_newton, f_newton, n_bounds, need
         jnp.zeros((), jnp.int32),
         (no, no, no),
         jnp.zeros((), jnp.int32),
-        f_newton,
+        f,
     )
-    x, *_, n, _phase, _a, _ga, _b, _gb, _side, (below, above, rooted), _i, f = jax.lax.while_loop(
-        cond, body, init
+
+
+def _nested_step(gears, frame, wheelbase, h_cg, bounds: _Bounds, s: _Nested, f, df) -> _Nested:
+    """One step of the nested solve, from the forces (and slopes) at ``s.x``: for the lanes where
+    joint Newton gave up.
+
+    The moment balance g(N) (Eq. 26 over wheelbase (W - L), each tire at its own
+    equilibrium under its share of N) increases with N (the wheelbase is far larger
+    than h_cg times the slope of soil drag with load), so its root is bracketed by
+    the capacity bounds [n_lo, n_hi]. While a tire is off its equilibrium under the
+    current N: a Newton step in that tire's x (bisection of its bracket when the step
+    leaves it); once both are on it, g(N) is read off the same evaluation and N moves:
+    to n_lo, then n_hi (a sign there means a bound: a gear lifts off or a tire is
+    overloaded), then by the Illinois variant of regula falsi inside the bracket.
+    About ten values of N at a few tire steps each: some twenty times a joint solve.
+    """
+    res_tol = _tolerances(s.n.dtype)[1]
+    tire_tol = 0.1 * res_tol
+    w_on = frame.on_wheels
+    n_hi = bounds.n_hi
+    scale = wheelbase * jnp.maximum(w_on, 1.0)
+    x_lo, x_max = jnp.broadcast_to(gears.path.x_min, (2,)), jnp.broadcast_to(gears.path.x_max, (2,))
+    eps = jnp.finfo(w_on.dtype).eps
+    x, x_l, x_u, n, phase = s.x, s.x_l, s.x_u, s.n, s.phase
+    loads = _tire_loads(gears, frame, n)
+    r = jnp.log(f.vertical_lb) - jnp.log(loads)
+    # A load past a tire's capacity leaves it at the end of its path (r < 0 at x_max).
+    on = (jnp.abs(r) <= tire_tol) | ((x >= x_max) & (r < 0)) | ((x <= x_lo) & (r > 0))
+    tires_on = jnp.all(on)
+    # Tire step: Newton on log F_z (monotone in x), inside the bracket.
+    x_l = jnp.where(r < 0, jnp.maximum(x_l, x), x_l)
+    x_u = jnp.where(r > 0, jnp.minimum(x_u, x), x_u)
+    slope = df.vertical_lb / f.vertical_lb
+    x_newton = x - r / jnp.where(jnp.isfinite(slope) & (slope > 0), slope, 1.0)
+    inside = jnp.isfinite(x_newton) & (x_newton >= x_l) & (x_newton <= x_u)
+    x_step = jnp.where(on, x, jnp.where(inside, x_newton, 0.5 * (x_l + x_u)))
+    # N step, once both tires carry their share.
+    brake = _brake_force(frame, n, _main_cos(gears, x[1]))
+    g = _moment(gears, frame, wheelbase, h_cg, n, f.drag_lb, brake) / scale
+    at_lo, at_hi, falsi = phase == 0, phase == 1, phase == 2
+    below = at_lo & (g >= 0)
+    above = at_hi & (g <= 0)
+    a, ga, b, gb, side = s.a, s.ga, s.b, s.gb, s.side
+    # Illinois: the end kept twice in a row has its g halved.
+    bracket = (
+        jnp.where(at_lo, n, jnp.where(falsi & (g < 0), n, a)),
+        jnp.where(at_lo, g, jnp.where(falsi & (g < 0), g, jnp.where(falsi & (side > 0), 0.5 * ga, ga))),
+        jnp.where(at_hi, n, jnp.where(falsi & (g > 0), n, b)),
+        jnp.where(at_hi, g, jnp.where(falsi & (g > 0), g, jnp.where(falsi & (side < 0), 0.5 * gb, gb))),
+        jnp.where(falsi, jnp.where(g < 0, -1, 1), 0),
     )
-    unloaded = jnp.where(below & (n_lo <= 0), -1, jnp.where(above & (n_hi >= w_on), 1, 0)).astype(jnp.int32)
-    overloaded = jnp.stack([above & (n_hi < w_on), below & (n_lo > 0)])
-    return jnp.concatenate([x, n[None]]), unloaded, overloaded, below | above | rooted, f
+    a_new, ga_new, b_new, gb_new, _ = bracket
+    rooted = falsi & ((jnp.abs(g) <= res_tol) | (b_new - a_new <= 16.0 * eps * jnp.maximum(w_on, 1.0)))
+    finished = below | above | rooted
+    n_falsi = a_new - ga_new * (b_new - a_new) / jnp.where(gb_new != ga_new, gb_new - ga_new, 1.0)
+    n_next = jnp.where(at_lo, n_hi, jnp.clip(n_falsi, a_new, b_new))
+    move = tires_on & ~finished
+    flags = tuple(jnp.where(tires_on, nf, of) for nf, of in zip((below, above, rooted), s.flags))
+    keep = lambda new, old: jnp.where(tires_on, new, old)
+    return _Nested(
+        jnp.where(tires_on, x, x_step),
+        jnp.where(move, x_lo, x_l),
+        jnp.where(move, x_max, x_u),
+        jnp.where(move, n_next, n),
+        keep(jnp.minimum(phase + 1, 2), phase),
+        *(keep(new, old) for new, old in zip(bracket, (a, ga, b, gb, side))),
+        flags,
+        s.steps + 1,
+        f,
+    )
+
+
+def _nested_done(s: _Nested):
+    return s.flags[0] | s.flags[1] | s.flags[2] | (s.steps >= _MAX_NESTED)
+
+
+# Stages of the gear solve's one loop.
+_CAPACITY, _JOINT, _CHECK, _NESTED, _DONE = 0, 1, 2, 3, 4
+
+
+class _GearSolve(NamedTuple):
+    stage: jax.Array
+    bounds: _Bounds
+    joint: _Joint
+    nested: _Nested
+    u_end: jax.Array  #: joint Newton's answer: its last accepted point plus the step from it (3,)
+    joint_converged: jax.Array  #: joint Newton's own verdict (before the check at u_end)
+    needs_nested: jax.Array  #: the check at u_end failed: the nested solve finishes the lane
+    forces: SoilForces  #: forces at u_end (from the check)
+    evaluations: jax.Array
+
+
+class _GearResult(NamedTuple):
+    u: jax.Array  #: (x_nose, x_main, N)
+    unloaded: jax.Array
+    overloaded: jax.Array  #: (2,)
+    converged: jax.Array
+    forces: SoilForces  #: at u
+    nested: jax.Array  #: the nested fallback finished this lane
+    evaluations: jax.Array  #: force evaluations (each with its slopes, both tires)
+
+
+def _gear_loop(gears, frame, q, wheelbase, h_cg, u0, nested_only=False) -> _GearResult:
+    """The gear solve (no gradients: see ``_solve``) as ONE ``while_loop`` whose every step is one
+    evaluation of both tires' forces with their slopes along the path (one copy of the force code in
+    the compiled program: XLA's compile time grows with the copies, about 8 before).
+
+    Stages: the capacity (both tires at x_max, giving the bounds on N); joint Newton from ``u0``
+    (``_joint_step``); the check, an evaluation where its last step lands (at a quadratic rate it
+    lands at round-off, but the tire equations are checked there, not assumed); and, for the lanes
+    (about 1 in 10^3 on random soils) whose check fails while no tire is overloaded, the nested
+    solve (``_nested_step``), started from that same evaluation. ``nested_only``: skip joint Newton,
+    the nested solve starting at ``u0`` (a test of the fallback).
+    """
+    live = _live(frame, q, u0)
+    x_lo, x_max = jnp.broadcast_to(gears.path.x_min, (2,)), jnp.broadcast_to(gears.path.x_max, (2,))
+    dummy_f = jax.tree_util.tree_map(lambda v: jnp.zeros((2,), v.dtype), _gear_forces_shape(gears, q, x_max))
+    bounds0 = _Bounds(jnp.ones_like(x_max), jnp.zeros_like(q), jnp.zeros_like(q), jnp.asarray(False))
+    init = _GearSolve(
+        jnp.asarray(_CAPACITY, jnp.int32),
+        bounds0,
+        _joint_start(gears, bounds0, u0),
+        _nested_start(gears, bounds0, x_lo, dummy_f),
+        u0,
+        jnp.asarray(False),
+        jnp.asarray(False),
+        dummy_f,
+        jnp.zeros((), jnp.int32),
+    )
+    pick = lambda c, new, old: jax.tree_util.tree_map(lambda a, b: jnp.where(c, a, b), new, old)
+
+    def where_to_evaluate(s: _GearSolve):
+        x = jnp.where(s.stage == _JOINT, _joint_trial(s.joint)[:2], x_max)
+        x = jnp.where(s.stage == _CHECK, s.u_end[:2], x)
+        return jnp.where(s.stage == _NESTED, s.nested.x, x)
+
+    def body(s: _GearSolve) -> _GearSolve:
+        f, df = _forces_and_slopes(gears, q, where_to_evaluate(s))
+        at_capacity, at_joint, at_check = s.stage == _CAPACITY, s.stage == _JOINT, s.stage == _CHECK
+        # Capacity: the bounds, then joint Newton from u0 (or the check of u0 itself: nested only).
+        bounds = pick(at_capacity, _bounds(gears, frame, f.vertical_lb), s.bounds)
+        joint = pick(at_capacity, _joint_start(gears, bounds, u0), s.joint)
+        joint = pick(at_joint, _joint_step(gears, frame, wheelbase, h_cg, bounds, joint, f, df), joint)
+        joint_ends = at_joint & ((joint.steps >= _MAX_STEPS) | _joint_done(joint) | bounds.infeasible | ~live)
+        u_end = jnp.where(joint_ends, joint.u + joint.du, s.u_end)
+        joint_converged = jnp.where(joint_ends, _joint_done(joint) | bounds.infeasible, s.joint_converged)
+        # Check: the tire equations where Newton's last step landed. A lane at a capacity bound is
+        # overloaded whatever the split, and a dead lane has nothing to finish.
+        checked = joint_converged & _tires_converged(gears, frame, f.vertical_lb, u_end[2])
+        needs = ~checked & ~jnp.any(joint.overloaded) & live
+        needs = jnp.asarray(True) if nested_only else needs
+        needs_nested = jnp.where(at_check, needs, s.needs_nested)
+        forces = pick(at_check, f, s.forces)
+        # Nested: its first step uses the check's evaluation (at the same x).
+        start_nested = at_check & needs_nested
+        nested = pick(start_nested, _nested_start(gears, bounds, u_end[:2], f), s.nested)
+        nested = pick(
+            start_nested | (s.stage == _NESTED),
+            _nested_step(gears, frame, wheelbase, h_cg, bounds, nested, f, df),
+            nested,
+        )
+        first_after_capacity = _CHECK if nested_only else _JOINT
+        stage = jnp.where(at_capacity, first_after_capacity, s.stage)
+        stage = jnp.where(joint_ends, _CHECK, stage)
+        stage = jnp.where(at_check, jnp.where(needs_nested, _NESTED, _DONE), stage)
+        stage = jnp.where((stage == _NESTED) & _nested_done(nested), _DONE, stage)
+        return _GearSolve(
+            stage.astype(jnp.int32),
+            bounds,
+            joint,
+            nested,
+            u_end,
+            joint_converged,
+            needs_nested,
+            forces,
+            s.evaluations + 1,
+        )
+
+    s = jax.lax.while_loop(lambda s: s.stage != _DONE, body, init)
+    nested, need = s.nested, s.needs_nested
+    below, above, rooted = nested.flags
+    n_lo, n_hi, w_on = s.bounds.n_lo, s.bounds.n_hi, frame.on_wheels
+    unloaded_n = jnp.where(below & (n_lo <= 0), -1, jnp.where(above & (n_hi >= w_on), 1, 0)).astype(jnp.int32)
+    overloaded_n = jnp.stack([above & (n_hi < w_on), below & (n_lo > 0)])
+    checked = s.joint_converged & _tires_converged(gears, frame, s.forces.vertical_lb, s.u_end[2])
+    return _GearResult(
+        jnp.where(need, jnp.concatenate([nested.x, nested.n[None]]), s.u_end),
+        jnp.where(need, unloaded_n, s.joint.unloaded),
+        jnp.where(need, overloaded_n, s.joint.overloaded),
+        jnp.where(need, below | above | rooted, checked),
+        pick(need, nested.forces, s.forces),
+        need,
+        s.evaluations,
+    )
+
+
+def _gear_forces_shape(gears, q, x):
+    """The shapes and dtypes of ``_gear_forces`` at x (traced abstractly: no evaluation)."""
+    return jax.eval_shape(_gear_forces, gears, q, x)
 
 
 def _solve(gears, frame, q, wheelbase, h_cg, u0):
     """Differentiable solution u of the gear equations (IFT through ``custom_root``)."""
     sg = jax.lax.stop_gradient
-    u0 = sg(u0)
     # The solve itself runs on stopped-gradient inputs: custom_root differentiates the residual instead.
     plain = tuple(jax.tree_util.tree_map(sg, t) for t in (gears, frame, q, wheelbase, h_cg))
-    u_plain, unloaded, overloaded, converged, n_bounds, _ = _newton(*plain, u0)
-    # Newton's last step is taken without evaluating where it lands (at a quadratic rate it
-    # lands at round-off): check the tire equations there. ``_state`` reuses these forces
-    # (``evaluated``), so the check costs no evaluation.
-    g_sg, frame_sg, q_sg = plain[:3]
-    f_end = _gear_forces(g_sg, q_sg, u_plain[:2])
-    converged = converged & _tires_converged(g_sg, frame_sg, f_end.vertical_lb, u_plain[2])
-    # Stragglers (a few lanes in a thousand) are finished by the nested solve. A lane at a
-    # capacity bound is overloaded whatever the split, and a dead lane has nothing to finish.
-    need = ~converged & ~jnp.any(overloaded) & _live(frame_sg, q_sg, u0)
-    u_n, unloaded_n, overloaded_n, converged_n, f_n = _nested(*plain, u_plain, f_end, n_bounds, need)
-    pick = lambda nested, joint: jnp.where(need, nested, joint)
-    u_plain, unloaded, overloaded = (
-        pick(u_n, u_plain),
-        pick(unloaded_n, unloaded),
-        pick(overloaded_n, overloaded),
-    )
-    converged = pick(converged_n, converged)
-    forces = jax.tree_util.tree_map(pick, f_n, f_end)
-
-    u = implicit_root(lambda u: _residual(gears, frame, q, wheelbase, h_cg, u, unloaded), u_plain)
-    return u, unloaded, overloaded, converged, forces
+    out = _gear_loop(*plain, sg(u0))
+    u = implicit_root(lambda u: _residual(gears, frame, q, wheelbase, h_cg, u, out.unloaded), out.u)
+    return u, out.unloaded, out.overloaded, out.converged, out.forces
 
 
 def _gear_state(
