@@ -13,6 +13,7 @@ from typing import TypeVar
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 T = TypeVar("T")
 
@@ -72,3 +73,46 @@ def broadcast_batch(batch_fn, *trees):
     flat = [jnp.broadcast_to(x, shape).reshape(-1) for x in leaves]
     out = batch_fn(*jax.tree_util.tree_unflatten(treedef, flat))
     return jax.tree_util.tree_map(lambda v: v.reshape(shape + v.shape[1:]), out)
+
+
+def bucket_size(cases: int) -> int:
+    """How many lanes a batch of ``cases`` runs as: at least 8, then the next multiple of 8 up to 64,
+    of 64 up to 1024, of 1024 beyond (at most 7, 63, 1023 padded lanes: under 2x the work, and
+    nothing next to a compile). A single case runs in 8 lanes too, so that it is the same program,
+    lane for lane, as any small batch holding it: the same answer to the last bit."""
+    if cases <= 0:
+        return 0
+    for step, top in ((8, 64), (64, 1024)):
+        if cases <= top:
+            return -(-cases // step) * step
+    return -(-cases // 1024) * 1024
+
+
+def padded_batch(*trees):
+    """The leaves of ``trees`` broadcast to one shape S, flattened and padded by copies of the first
+    case to ``bucket_size(prod(S))`` lanes, and the function that undoes it on an output pytree
+    (the padding sliced off each leaf's leading axis, the rest reshaped to S + its trailing shape).
+
+    Why: a jitted entry point compiles once per input signature (every leaf's shape), about 30 s
+    for a Model A ground roll on 2 cores. Called on these canonical 1-D batches, one compiled program
+    serves every call of a bucket, whatever the shapes the caller broadcast (a notebook trying a
+    few weights, a test suite, the persistent compilation cache across processes). The padded lanes
+    repeat a real case, so they converge with it and hold no batch-wide loop longer.
+    """
+    leaves, treedef = jax.tree_util.tree_flatten(trees)
+    shape = tuple(jnp.broadcast_shapes(*(jnp.shape(x) for x in leaves)))
+    cases = int(np.prod(shape, dtype=np.int64))
+    lanes = bucket_size(cases)
+    concrete = all(not isinstance(x, jax.core.Tracer) for x in leaves)
+    xp = np if concrete else jnp  # numpy for concrete leaves: no small XLA program per leaf shape
+
+    def pad(x):
+        flat = xp.reshape(xp.broadcast_to(xp.asarray(x), shape), (cases,))
+        if lanes > cases:
+            flat = xp.concatenate([flat, xp.broadcast_to(flat[:1], (lanes - cases,))])
+        return jnp.asarray(flat) if concrete else flat
+
+    def unpad(out):
+        return jax.tree_util.tree_map(lambda v: v[:cases].reshape(shape + v.shape[1:]), out)
+
+    return jax.tree_util.tree_unflatten(treedef, [pad(x) for x in leaves]), unpad

@@ -21,7 +21,7 @@ from collections.abc import Callable
 import jax
 import jax.numpy as jnp
 
-from .._core.pytree import broadcast_batch
+from .._core.pytree import broadcast_batch, padded_batch
 from .._core.status import Status, raise_on_status, raises_eagerly
 from .._core.validate import (
     POSITIVE,
@@ -192,6 +192,13 @@ def prepare(entry: str, aircraft, soil, given: dict, rules: dict, on_error: str,
         tables = (soil.nose, soil.main)
         soil = jnp.zeros((), jnp.int32)  # one soil: index 0 of the tables
     return ac, soil, inputs, tables, eager
+
+
+def padded_call(batched: Callable, aircraft, soil, inputs: dict, tables, **static):
+    """``batched(aircraft, soil, inputs, tables, **static)`` on the canonical padded batch of the cases
+    (``padded_batch``: one compiled program per bucket of batch sizes), shaped back like the broadcast."""
+    (aircraft, soil, inputs), unpad = padded_batch(aircraft, soil, inputs)
+    return unpad(batched(aircraft, soil, inputs, tables, **static))
 
 
 def finish(entry: str, out, eager: bool, detail: Callable | None = None):

@@ -49,6 +49,7 @@ from ._cases import (
     finish,
     given_conditions,
     landing_surface,
+    padded_call,
     prepare,
     roll_detail,
     run_batched,
@@ -388,8 +389,15 @@ def _engine_failure(
     if mode != "bfl":
         given["engine_failure_speed_kt"] = ("engine_failure_speed_kt", v_ef)
     ac, soil, inputs, tables, eager = prepare(entry, aircraft, soil, given, ENGINE_FAILURE_RULES, on_error)
-    out = engine_failure_batched(
-        ac, soil, inputs, tables, mode=mode, all_main=bool(all_main), speed_nodes=speed_nodes
+    out = padded_call(
+        engine_failure_batched,
+        ac,
+        soil,
+        inputs,
+        tables,
+        mode=mode,
+        all_main=bool(all_main),
+        speed_nodes=speed_nodes,
     )
     return finish(entry, out, eager, _detail)
 

@@ -41,6 +41,7 @@ from ._cases import (
     finish,
     given_conditions,
     landing_surface,
+    padded_call,
     prepare,
     run_batched,
     with_defaults,
@@ -331,7 +332,8 @@ def _distance(landing, aircraft, soil, gross_weight_lb, altitude_ft, inflation_p
         **given_conditions(conditions),
     }
     ac, soil, inputs, tables, eager = prepare(entry, aircraft, soil, given, DISTANCE_RULES, on_error)
-    out = distance_batched(
+    out = padded_call(
+        distance_batched,
         ac,
         soil,
         inputs,

@@ -35,6 +35,7 @@ from ._cases import (
     finish,
     given_conditions,
     landing_surface,
+    padded_call,
     prepare,
     roll_detail,
     run_batched,
@@ -480,7 +481,8 @@ def _ground_roll(
         **given_conditions(conditions),
     }
     ac, soil, inputs, tables, eager = prepare(entry, aircraft, soil, given, ROLL_RULES, on_error)
-    out = _ground_roll_batched(
+    out = padded_call(
+        _ground_roll_batched,
         ac,
         soil,
         inputs,

@@ -56,7 +56,17 @@ from .._core.validate import POSITIVE, Rule, check_choice, check_int_option, is_
 from ..model_b._layer import ViscoelasticSoil
 from ..model_b._soiltable import gear_tables, inflation_nodes
 from ._aircraft import Aircraft
-from ._cases import CONDITION_RULES, Ground, day, finish, prepare, roll_detail, run_batched, with_defaults
+from ._cases import (
+    CONDITION_RULES,
+    Ground,
+    day,
+    finish,
+    padded_call,
+    prepare,
+    roll_detail,
+    run_batched,
+    with_defaults,
+)
 from ._fielddist import SCREEN_HEIGHT_RANGE, _takeoff_lane
 from ._gear import _TableGears
 from ._groundroll import LAG_STEPS, MAX_LAG_STEPS, MAX_SPEED_NODES, SPEED_NODES
@@ -628,7 +638,8 @@ def optimal_inflation(
     ac, soil, inputs, tables, eager = prepare(
         "optimal_inflation", aircraft, soil, given, OPTIMAL_INFLATION_RULES, on_error
     )
-    out = optimal_inflation_batched(
+    out = padded_call(
+        optimal_inflation_batched,
         ac,
         soil,
         inputs,

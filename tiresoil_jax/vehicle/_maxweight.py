@@ -47,6 +47,7 @@ from ._cases import (
     finish,
     given_conditions,
     landing_surface,
+    padded_call,
     prepare,
     run_batched,
     with_defaults,
@@ -364,7 +365,8 @@ def _max_weight(landing, aircraft, soil, field_length_ft, altitude_ft, inflation
     ac, soil, inputs, tables, eager = prepare(
         entry, aircraft, soil, given, MAX_WEIGHT_RULES, on_error, table_weights=table_weights
     )
-    out = max_weight_batched(
+    out = padded_call(
+        max_weight_batched,
         ac,
         soil,
         inputs,
