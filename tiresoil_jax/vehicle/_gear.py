@@ -21,6 +21,7 @@ one loop whose every step is one force evaluation (``_gear_loop``).
 
 from __future__ import annotations
 
+import functools
 from typing import NamedTuple
 
 import jax
@@ -922,6 +923,15 @@ def gear_equilibrium(
         check_fields(_GEAR_RULES, **inputs)
         if soil is not None:
             check_bekker_soil(floats("soil", soil), (ac.nose_width_in, ac.main_width_in))
+    ac = floats("aircraft", ac)
+    soil = None if soil is None else floats("soil", soil)
+    return _gear_equilibrium(ac, soil, inputs, bool(all_main_tires_drag))
+
+
+# jitted: called eagerly, the gear solve's while_loop would be compiled on its own and every other
+# step dispatched op by op (a validation test took 2 minutes).
+@functools.partial(jax.jit, static_argnums=3)
+def _gear_equilibrium(ac, soil, inputs, all_main_tires_drag) -> GearState:
     ok = fields_ok(_GEAR_RULES, **inputs) & aircraft_valid_mask(ac)
     x = substitute(_GEAR_RULES, ok, **inputs)
     kw = {"ground_friction": x["ground_friction"], "thrust": x["thrust"], "slope": x["slope"]}
