@@ -14,8 +14,10 @@ import tiresoil_jax as ts
 ROOT = pathlib.Path(__file__).resolve().parents[2]
 WORKER = pathlib.Path(__file__).with_name("distributed_worker.py")
 
-# Model A and Model B, takeoff and landing: 2 soils x 2 operations x 3 weights x 2 altitudes = 24 cases
+# Model A and Model B takeoffs: 2 soils x 3 weights x 2 altitudes = 12 cases. (Landings too made it the
+# suite's slowest test, 8 min, for nothing the multi-process path does differently.)
 CONFIG = {
+    "operation": ["takeoff"],
     "gross_weight_lb": {"min": 105000.0, "max": 125000.0, "step": 10000.0},
     "altitude_ft": [0.0, 4000.0],
     "inflation_psi": [70.0],
@@ -54,12 +56,12 @@ def _run_two_processes(out: pathlib.Path) -> list[str]:
 def test_two_process_sweep_equals_the_one_process_sweep_and_writes_each_case_once(tmp_path):
     out = tmp_path / "out"
     logs = _run_two_processes(out)
-    assert "process 0: 24 rows" in logs[0] and "process 1: 24 rows" in logs[1]
+    assert "process 0: 12 rows" in logs[0] and "process 1: 12 rows" in logs[1]
     manifest = json.loads((out / "manifest.json").read_text())
-    assert len(manifest["parts"]) == len(manifest["chunks"]) == 8  # 4 groups of 6 cases, 2 chunks each
+    assert len(manifest["parts"]) == len(manifest["chunks"]) == 4  # 2 groups of 6 cases, 2 chunks each
     written = ts.read_sweep(out)
-    assert sorted(written["case_id"]) == list(range(24))  # each case once
-    assert len(list((out / "cases").glob("part-*.parquet"))) == 8
+    assert sorted(written["case_id"]) == list(range(12))  # each case once
+    assert len(list((out / "cases").glob("part-*.parquet"))) == 4
     single = ts.sweep(CONFIG)  # this process alone
     assert (single["status"] == 0).all()
     pd.testing.assert_frame_equal(written, single, check_exact=True)
