@@ -15,6 +15,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from .validate import is_concrete
+
 T = TypeVar("T")
 
 
@@ -103,7 +105,7 @@ def padded_batch(*trees):
     shape = tuple(jnp.broadcast_shapes(*(jnp.shape(x) for x in leaves)))
     cases = int(np.prod(shape, dtype=np.int64))
     lanes = bucket_size(cases)
-    concrete = all(not isinstance(x, jax.core.Tracer) for x in leaves)
+    concrete = is_concrete(leaves)
     xp = np if concrete else jnp  # numpy for concrete leaves: no small XLA program per leaf shape
 
     def pad(x):

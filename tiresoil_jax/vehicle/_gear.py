@@ -667,10 +667,9 @@ class _GearSolve(NamedTuple):
     joint: _Joint
     nested: _Nested
     u_end: jax.Array  #: joint Newton's answer: its last accepted point plus the step from it (3,)
-    joint_converged: jax.Array  #: joint Newton's own verdict (before the check at u_end)
+    converged: jax.Array  #: joint Newton's own verdict; from the check on, with the tire equations at u_end
     needs_nested: jax.Array  #: the check at u_end failed: the nested solve finishes the lane
     forces: SoilForces  #: forces at u_end (from the check)
-    evaluations: jax.Array
 
 
 class _GearResult(NamedTuple):
@@ -680,7 +679,6 @@ class _GearResult(NamedTuple):
     converged: jax.Array
     forces: SoilForces  #: at u
     nested: jax.Array  #: the nested fallback finished this lane
-    evaluations: jax.Array  #: force evaluations (each with its slopes, both tires)
 
 
 def _gear_loop(gears, frame, q, wheelbase, h_cg, u0, nested_only=False) -> _GearResult:
@@ -697,7 +695,10 @@ def _gear_loop(gears, frame, q, wheelbase, h_cg, u0, nested_only=False) -> _Gear
     """
     live = _live(frame, q, u0)
     x_lo, x_max = jnp.broadcast_to(gears.path.x_min, (2,)), jnp.broadcast_to(gears.path.x_max, (2,))
-    dummy_f = jax.tree_util.tree_map(lambda v: jnp.zeros((2,), v.dtype), _gear_forces_shape(gears, q, x_max))
+    # Placeholder forces until the check (shapes and dtypes only: no evaluation).
+    dummy_f = jax.tree_util.tree_map(
+        lambda v: jnp.zeros((2,), v.dtype), jax.eval_shape(_gear_forces, gears, q, x_max)
+    )
     bounds0 = _Bounds(jnp.ones_like(x_max), jnp.zeros_like(q), jnp.zeros_like(q), jnp.asarray(False))
     init = _GearSolve(
         jnp.asarray(_CAPACITY, jnp.int32),
@@ -708,7 +709,6 @@ def _gear_loop(gears, frame, q, wheelbase, h_cg, u0, nested_only=False) -> _Gear
         jnp.asarray(False),
         jnp.asarray(False),
         dummy_f,
-        jnp.zeros((), jnp.int32),
     )
     pick = lambda c, new, old: jax.tree_util.tree_map(lambda a, b: jnp.where(c, a, b), new, old)
 
@@ -726,10 +726,11 @@ def _gear_loop(gears, frame, q, wheelbase, h_cg, u0, nested_only=False) -> _Gear
         joint = pick(at_joint, _joint_step(gears, frame, wheelbase, h_cg, bounds, joint, f, df), joint)
         joint_ends = at_joint & ((joint.steps >= _MAX_STEPS) | _joint_done(joint) | bounds.infeasible | ~live)
         u_end = jnp.where(joint_ends, joint.u + joint.du, s.u_end)
-        joint_converged = jnp.where(joint_ends, _joint_done(joint) | bounds.infeasible, s.joint_converged)
+        converged = jnp.where(joint_ends, _joint_done(joint) | bounds.infeasible, s.converged)
         # Check: the tire equations where Newton's last step landed. A lane at a capacity bound is
         # overloaded whatever the split, and a dead lane has nothing to finish.
-        checked = joint_converged & _tires_converged(gears, frame, f.vertical_lb, u_end[2])
+        checked = converged & _tires_converged(gears, frame, f.vertical_lb, u_end[2])
+        converged = jnp.where(at_check, checked, converged)
         needs = ~checked & ~jnp.any(joint.overloaded) & live
         needs = jnp.asarray(True) if nested_only else needs
         needs_nested = jnp.where(at_check, needs, s.needs_nested)
@@ -753,10 +754,9 @@ def _gear_loop(gears, frame, q, wheelbase, h_cg, u0, nested_only=False) -> _Gear
             joint,
             nested,
             u_end,
-            joint_converged,
+            converged,
             needs_nested,
             forces,
-            s.evaluations + 1,
         )
 
     s = jax.lax.while_loop(lambda s: s.stage != _DONE, body, init)
@@ -765,21 +765,14 @@ def _gear_loop(gears, frame, q, wheelbase, h_cg, u0, nested_only=False) -> _Gear
     n_lo, n_hi, w_on = s.bounds.n_lo, s.bounds.n_hi, frame.on_wheels
     unloaded_n = jnp.where(below & (n_lo <= 0), -1, jnp.where(above & (n_hi >= w_on), 1, 0)).astype(jnp.int32)
     overloaded_n = jnp.stack([above & (n_hi < w_on), below & (n_lo > 0)])
-    checked = s.joint_converged & _tires_converged(gears, frame, s.forces.vertical_lb, s.u_end[2])
     return _GearResult(
         jnp.where(need, jnp.concatenate([nested.x, nested.n[None]]), s.u_end),
         jnp.where(need, unloaded_n, s.joint.unloaded),
         jnp.where(need, overloaded_n, s.joint.overloaded),
-        jnp.where(need, below | above | rooted, checked),
+        jnp.where(need, below | above | rooted, s.converged),
         pick(need, nested.forces, s.forces),
         need,
-        s.evaluations,
     )
-
-
-def _gear_forces_shape(gears, q, x):
-    """The shapes and dtypes of ``_gear_forces`` at x (traced abstractly: no evaluation)."""
-    return jax.eval_shape(_gear_forces, gears, q, x)
 
 
 def _solve(gears, frame, q, wheelbase, h_cg, u0):
