@@ -177,7 +177,20 @@ def check_bool_option(name: str, value) -> bool:
 
 def valid_mask(pairs) -> jax.Array:
     """Elementwise AND of ``allowed.ok(value)`` over (value, allowed) pairs (jit-safe)."""
-    mask = True
-    for value, allowed in pairs:
-        mask = mask & allowed.ok(value, xp=jnp)
-    return mask
+    return all_true([allowed.ok(value, xp=jnp) for value, allowed in pairs])
+
+
+def all_true(checks) -> jax.Array:
+    """Elementwise AND of boolean arrays (broadcasting), as one count over a stacked axis (jit-safe).
+
+    Not a chain of ``&``: XLA fuses such a chain into every consumer of the mask, and a lane's
+    validity feeds every field it substitutes, so the whole chain was compiled 20-odd times (a
+    takeoff's compile fell from 17 to 12 s with the count). XLA does not duplicate a reduction.
+    (Nor ``jnp.all`` of a stack: XLA splits a reduction of a concatenation back into the chain.)
+    """
+    checks = [jnp.asarray(c) for c in checks]
+    if not checks:
+        return jnp.asarray(True)
+    shape = jnp.broadcast_shapes(*(c.shape for c in checks))
+    stacked = jnp.stack([jnp.broadcast_to(c, shape) for c in checks], axis=-1)
+    return jnp.sum(stacked.astype(jnp.int32), axis=-1) == len(checks)

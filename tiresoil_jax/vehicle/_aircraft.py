@@ -8,10 +8,11 @@ import re
 import tomllib
 from typing import Any
 
+import jax.numpy as jnp
 import numpy as np
 
 from .._core.pytree import params_pytree
-from .._core.validate import OneOf, Range, as_float, check_eager, valid_mask
+from .._core.validate import OneOf, Range, all_true, as_float, check_eager
 
 ArrayLike = Any
 
@@ -314,7 +315,5 @@ def check_aircraft(aircraft: Aircraft) -> None:
 
 def aircraft_valid_mask(aircraft: Aircraft):
     """Per-case validity of every aircraft field (jit-safe)."""
-    ok = valid_mask((getattr(aircraft, f), rule) for f, rule in AIRCRAFT_RULES.items())
-    for a, b in _ORDERED:
-        ok = ok & (getattr(aircraft, a) <= getattr(aircraft, b))
-    return ok
+    checks = [rule.ok(getattr(aircraft, f), xp=jnp) for f, rule in AIRCRAFT_RULES.items()]
+    return all_true(checks + [getattr(aircraft, a) <= getattr(aircraft, b) for a, b in _ORDERED])
