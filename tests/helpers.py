@@ -23,3 +23,24 @@ def assert_case_matches_batch(single, batch, index, *, rtol, atol=0.0, fields=No
             np.testing.assert_allclose(a, b, rtol=rtol, atol=atol, err_msg=name)
         else:
             np.testing.assert_array_equal(a, b, err_msg=name)
+
+
+def precision_check_rolls() -> dict:
+    """Takeoff and landing rolls (distances and statuses) of the reference C-130 on sand (Model A) and
+    CBR 4 (Model B), 2 weights x 2 inflations, in whatever precision JAX runs: the float32 test runs
+    it in a float32 process and in its own (float64) one."""
+    import jax.numpy as jnp
+
+    import tiresoil_jax as ts
+
+    ac = ts.load_aircraft("c130e_reference")
+    w = jnp.array([100e3, 140e3])[:, None]
+    p = jnp.array([60.0, 85.0])[None, :]
+    out = {}
+    for name, soil in (("sand", ts.bekker_soil("paper_sand")), ("cbr4", ts.soil_from_cbr(4.0))):
+        for op, fn in (("t", ts.takeoff_ground_roll), ("l", ts.landing_ground_roll)):
+            r = fn(ac, soil, w, 0.0, 95.0, p, on_error="status")
+            out[name + op] = np.asarray(r.distance_ft, np.float64)
+            out[name + op + "s"] = np.asarray(r.status)
+            out["dtype"] = str(r.distance_ft.dtype)
+    return out

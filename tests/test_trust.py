@@ -238,27 +238,22 @@ def test_near_marginal_takeoff_is_flagged():
 def test_float32_ground_rolls_converge_and_match_float64(tmp_path):
     """Item 4: every float32 Model A roll and Model B landing came back NOT_CONVERGED."""
     import os
+    import pathlib
     import subprocess
     import sys
 
-    code = """
-import sys, numpy as np, jax.numpy as jnp, tiresoil_jax as ts
-ac = ts.load_aircraft("c130e_reference")
-w = jnp.array([100e3, 140e3])[:, None]; p = jnp.array([60.0, 85.0])[None, :]
-out = {}
-for name, soil in (("sand", ts.bekker_soil("paper_sand")), ("cbr4", ts.soil_from_cbr(4.0))):
-    for op, fn in (("t", ts.takeoff_ground_roll), ("l", ts.landing_ground_roll)):
-        r = fn(ac, soil, w, 0.0, 95.0, p, on_error="status")
-        out[name + op] = np.asarray(r.distance_ft, np.float64); out[name + op + "s"] = np.asarray(r.status)
-        out["dtype"] = str(r.distance_ft.dtype)
-np.savez(sys.argv[1], **out)
-"""
-    runs = {}
-    for x64 in ("1", "0"):
-        path = tmp_path / f"x{x64}.npz"
-        env = {**os.environ, "TIRESOIL_JAX_ENABLE_X64": x64}
-        subprocess.run([sys.executable, "-c", code, str(path)], check=True, env=env)
-        runs[x64] = dict(np.load(path))
+    from tests.helpers import precision_check_rolls
+
+    # float32 needs its own process (x64 is fixed at import); float64 is this one's (the same program).
+    path = tmp_path / "x32.npz"
+    root = str(pathlib.Path(__file__).resolve().parent.parent)
+    code = (
+        f"import sys; sys.path.insert(0, {root!r}); import numpy as np; "
+        "from tests.helpers import precision_check_rolls; np.savez(sys.argv[1], **precision_check_rolls())"
+    )
+    env = {**os.environ, "TIRESOIL_JAX_ENABLE_X64": "0"}
+    subprocess.run([sys.executable, "-c", code, str(path)], check=True, env=env)
+    runs = {"0": dict(np.load(path)), "1": precision_check_rolls()}
     assert str(runs["0"]["dtype"]) == "float32" and str(runs["1"]["dtype"]) == "float64"
     for key in ("sandt", "sandl", "cbr4t", "cbr4l"):
         assert np.all(runs["0"][key + "s"] == 0) and np.all(runs["1"][key + "s"] == 0), key
