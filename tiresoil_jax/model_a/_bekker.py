@@ -330,7 +330,7 @@ def _cap_crossings(A, n, q, P, ca, sa2, wm):
     # Critical points only split f into monotone pieces: an error d there can move a crossing only
     # where |f| = O(d^2), next to an extremum, so they take fixed steps without a straggler loop
     # (50,000 random states came out the same to 9e-16 with one).
-    d_0, d_i, d_m = (slopes(w)[0] for w in (zero, w_h, wm))
+    d_0, d_i, d_m = slopes(jnp.stack([zero, w_h, wm]))[0]  # stacked: one copy in the program
     crit = _hybrid_roots(
         lambda w: slopes(w)[0:2],
         jnp.stack([zero, w_h]),
@@ -385,14 +385,15 @@ def _open_static(is_open, t_knots, w_knots, s_knots, c_knots, n):
             out = jnp.where(index == i, values[i], out)
         return out
 
-    def block(start, end, present):
-        up = pick(t_knots, start)
-        span = jnp.where(present, up - pick(t_knots, end + 1), 0.0)
-        return _graded_integral(up, span, pick(w_knots, start), pick(s_knots, start), pick(c_knots, start), n)
-
     any1 = o[0] | o[1] | o[2] | o[3]
     any2 = second[0] | second[1] | second[2] | second[3]
-    return block(start1, end1, any1) + block(start2, end2, any2)
+    # Both blocks in one call of the rule (stacked): one copy of its 20 nodes in the program.
+    start, end = jnp.stack([start1, start2]), jnp.stack([end1, end2])
+    up = pick(t_knots, start)
+    span = jnp.where(jnp.stack([any1, any2]), up - pick(t_knots, end + 1), 0.0)
+    w_up, s_up, c_up = (pick(v, start) for v in (w_knots, s_knots, c_knots))
+    blocks = _graded_integral(up, span, w_up, s_up, c_up, n)
+    return blocks[0] + blocks[1]
 
 
 def _zone_knots(t_knots, t_cross, w_cross, is_root, wm, A, n, q, P, c_a, s_a, sin_cross):
