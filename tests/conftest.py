@@ -74,3 +74,39 @@ def cal():
 @pytest.fixture
 def rng():
     return np.random.default_rng(20261213)
+
+
+# Opt-in: where the suite's time goes. TIRESOIL_TEST_COMPILE_LOG=FILE appends one line per test:
+# its id, XLA backend-compile seconds and count, lowering seconds, persistent-cache hits.
+_COMPILE_LOG = os.environ.get("TIRESOIL_TEST_COMPILE_LOG")
+_compile_tally = {"backend_s": 0.0, "compiles": 0, "lower_s": 0.0, "hits": 0}
+
+if _COMPILE_LOG:
+
+    def _on_duration(event, duration, **_):
+        if event == "/jax/core/compile/backend_compile_duration":
+            _compile_tally["backend_s"] += duration
+            _compile_tally["compiles"] += 1
+        elif event in (
+            "/jax/core/compile/jaxpr_to_mlir_module_duration",
+            "/jax/core/compile/jaxpr_trace_duration",
+        ):
+            _compile_tally["lower_s"] += duration
+
+    def _on_event(event, **_):
+        if event == "/jax/compilation_cache/cache_hits":
+            _compile_tally["hits"] += 1
+
+    jax.monitoring.register_event_duration_secs_listener(_on_duration)
+    jax.monitoring.register_event_listener(_on_event)
+
+    @pytest.fixture(autouse=True)
+    def _log_compile_time(request):
+        for key in _compile_tally:
+            _compile_tally[key] = 0 if key in ("compiles", "hits") else 0.0
+        yield
+        t = _compile_tally
+        with open(_COMPILE_LOG, "a") as f:
+            f.write(
+                f"{request.node.nodeid}\t{t['backend_s']:.2f}\t{t['compiles']}\t{t['lower_s']:.2f}\t{t['hits']}\n"
+            )
