@@ -471,7 +471,9 @@ def bench_max_takeoff_weight(quick: bool) -> dict:
     from tiresoil_jax.vehicle._groundroll import LAG_STEPS, SPEED_NODES
     from tiresoil_jax.vehicle._maxweight import max_weight_batched
 
-    n_cases = 1024 if quick else 10_000
+    if quick:  # no baseline, so no ratio for CI's check; 55-60 s of CI's time
+        return {"name": "max_takeoff_weight", "skipped": "full mode only (about 1 min; no baseline)"}
+    n_cases = 10_000
     rng = np.random.default_rng(3)
     ac, sand = ts.load_aircraft("c130e_reference"), ts.bekker_soil("paper_sand")
     as_array = lambda t: jax.tree_util.tree_map(lambda x: jnp.asarray(x, dtype=float), t)
@@ -531,6 +533,11 @@ def _fit_row(name, runs, truth, params, initial, note):
 
 
 def bench_calibration(quick: bool) -> dict:
+    if quick:  # no baseline, so no ratio for CI's check; about 2 min of CI's time (80 s of compile)
+        return {
+            "name": "calibration_fit",
+            "skipped": "full mode only (about 2 min with compile; no baseline)",
+        }
     truth = ts.replace(ts.bekker_soil("paper_sand"), k_phi=26.0, n=1.15)
     return _fit_row(
         "calibration_fit",
