@@ -79,7 +79,8 @@ def rng():
 # Opt-in: where the suite's time goes. TIRESOIL_TEST_COMPILE_LOG=FILE appends one line per test:
 # its id, XLA backend-compile seconds and count, lowering seconds, persistent-cache hits.
 _COMPILE_LOG = os.environ.get("TIRESOIL_TEST_COMPILE_LOG")
-_compile_tally = {"backend_s": 0.0, "compiles": 0, "lower_s": 0.0, "hits": 0}
+_NO_COMPILES = {"backend_s": 0.0, "compiles": 0, "lower_s": 0.0, "hits": 0}
+_compile_tally = dict(_NO_COMPILES)
 
 if _COMPILE_LOG:
 
@@ -102,8 +103,7 @@ if _COMPILE_LOG:
 
     @pytest.fixture(autouse=True)
     def _log_compile_time(request):
-        for key in _compile_tally:
-            _compile_tally[key] = 0 if key in ("compiles", "hits") else 0.0
+        _compile_tally.update(_NO_COMPILES)
         yield
         t = _compile_tally
         with open(_COMPILE_LOG, "a") as f:
