@@ -468,11 +468,11 @@ def bench_optimal_inflation(quick: bool) -> dict:
 
 def bench_max_takeoff_weight(quick: bool) -> dict:
     """Field-length-limited weights on the paper's sand: random fields 2,000-12,000 ft, altitudes, inflations."""
+    if quick:  # no baseline, so no ratio for CI's check; 55-60 s of CI's time
+        return {"name": "max_takeoff_weight", "skipped": "full mode only (about 1 min; no baseline)"}
     from tiresoil_jax.vehicle._groundroll import LAG_STEPS, SPEED_NODES
     from tiresoil_jax.vehicle._maxweight import max_weight_batched
 
-    if quick:  # no baseline, so no ratio for CI's check; 55-60 s of CI's time
-        return {"name": "max_takeoff_weight", "skipped": "full mode only (about 1 min; no baseline)"}
     n_cases = 10_000
     rng = np.random.default_rng(3)
     ac, sand = ts.load_aircraft("c130e_reference"), ts.bekker_soil("paper_sand")
