@@ -258,12 +258,44 @@ def test_risk_writes_the_probability_curve_and_the_weight_at_confidence(tmp_path
     assert 110e3 < answer.weight_at_confidence_lb < answer.median_soil_max_weight_lb < 150e3
     assert answer.status == "ok" and (out / "risk.png").stat().st_size > 20_000
     assert "weight_at_confidence_lb" in capsys.readouterr().out
-    assert main(["risk", "--soils", "cbr:3", "--out", str(out)]) == 2
-    assert "not a Bekker soil" in capsys.readouterr().err
     assert main(["risk", "--soils", "paper_sand", "--std", "k_phi:4", "--out", str(out)]) == 2
     assert "write field=std" in capsys.readouterr().err
     assert main(["risk", "--soils", "paper_sand", "--std", "k_c=10%", "--out", str(out)]) == 2
     assert "soil.k_c = 0.0 cannot scatter" in capsys.readouterr().err
+
+
+def test_risk_on_model_b_readings_is_propagate_on_them(tmp_path, capsys):
+    """tiresoil risk --cbr-readings: one Model B curve, the same as propagate on the readings'
+    distribution; bad readings and Model B soils with --std are refused by name (exit 2)."""
+    out = tmp_path / "risk_b"
+    readings = [3.3, 3.35, 3.4, 3.45, 3.5]
+    args = ["risk", "--cbr-readings", ",".join(map(str, readings)), "--of", "mean", "--field-ft", "3000"]
+    args += ["--min-weight-lb", "110000", "--max-weight-lb", "150000", "--points", "3", "--samples", "64"]
+    assert main([*args, "--no-weight-at-confidence", "--out", str(out)]) == 0
+    curve = pd.read_csv(out / "risk_curve.csv")
+    mc = ts.propagate(
+        "distance",
+        ts.SoilDistribution.from_readings(cbr=readings, of="mean"),
+        aircraft=ts.load_aircraft("c130e_calibrated"),
+        gross_weight_lb=np.array([110e3, 130e3, 150e3]),
+        altitude_ft=0.0,
+        inflation_psi=60.0,
+        field_length_ft=3000.0,
+        samples=64,
+    )
+    np.testing.assert_array_equal(curve.p_fits, mc.p_fits)
+    np.testing.assert_array_equal(curve.p90_distance_ft, mc.percentiles[90.0])
+    assert list(curve.soil.unique()) == ["CBR readings (Model B)"] and (curve.status == "ok").all()
+    assert "5 readings, scatter of the mean" in capsys.readouterr().out
+    for bad, message in (
+        (["--cbr-readings", "3,wet"], "--cbr-readings: 'wet' is not a number"),
+        (["--cbr-readings", "3,8"], "cbr[1] = 8 is outside CBR [2, 6]"),
+        (["--ci-readings", "120"], "at least 2 readings"),
+        (["--cbr-readings", "3,3.5", "--ci-readings", "120,130"], "not both"),
+        (["--soils", "cbr:3"], "--cbr-readings 2.8,3.4"),
+    ):
+        assert main(["risk", *bad, "--out", str(out)]) == 2
+        assert message in capsys.readouterr().err
 
 
 def test_soils_lists_both_models(capsys):

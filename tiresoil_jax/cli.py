@@ -785,6 +785,17 @@ def _scatter(text: str, soil, label: str) -> dict:
     return std
 
 
+def _numbers(option: str, text: str) -> list[float]:
+    """A comma-separated list of numbers (a ValueError naming ``option`` and the bad item)."""
+    values = []
+    for item in text.split(","):
+        try:
+            values.append(float(item))
+        except ValueError:
+            raise ValueError(f"{option}: {item.strip()!r} is not a number (write e.g. 2.8,3.4,3.1)") from None
+    return values
+
+
 def _cmd_risk(args) -> int:
     """P(the takeoff fits the field) vs gross weight per soil under soil scatter, and the weight that
     fits with the given confidence (CSV + PNG)."""
@@ -795,21 +806,38 @@ def _cmd_risk(args) -> int:
     from .plots import subplots
 
     ac, grounds, out, cond = _chart_setup(args)
-    for label, soil in grounds:
-        if not isinstance(soil, BekkerSoil):
-            raise NotImplementedError(
-                f"tiresoil risk: {label} is not a Bekker soil; soil uncertainty is propagated on Model A "
-                "(Bekker) soils only for now"
+    readings = {"cbr": args.cbr_readings, "cone_index_psi": args.ci_readings}
+    readings = {k: _numbers(f"--{k.split('_')[0]}-readings", v) for k, v in readings.items() if v}
+    if len(readings) > 1:
+        raise ValueError("give --cbr-readings or --ci-readings, not both")
+    if readings:  # one Model B curve: the soils along the CBR axis fitted to the site's readings
+        ((kind, values),) = readings.items()
+        dists = [
+            (
+                f"{'CBR' if kind == 'cbr' else 'CI'} readings (Model B)",
+                SoilDistribution.from_readings(**{kind: values}, of=args.of),
             )
+        ]
+        grounds = [(label, None) for label, _ in dists]
+    else:
+        for label, soil in grounds:
+            if not isinstance(soil, BekkerSoil):
+                raise NotImplementedError(
+                    f"tiresoil risk: {label} is not a Bekker soil; --std scatters Bekker fields. For Model B "
+                    "soils give the site's readings: --cbr-readings 2.8,3.4,... or --ci-readings 120,140,..."
+                )
+        dists = [
+            (label, SoilDistribution.from_std(soil, _scatter(args.std, soil, label)))
+            for label, soil in grounds
+        ]
     w_lo = float(ac.min_operating_weight_lb) if args.min_weight_lb is None else args.min_weight_lb
     w_hi = float(ac.max_takeoff_weight_lb) if args.max_weight_lb is None else args.max_weight_lb
     weights = np.linspace(w_lo, w_hi, args.points)
     mc = {"samples": args.samples, "seed": args.seed, "sampler": args.sampler, "confidence": args.confidence}
     day = {"altitude_ft": args.altitude_ft, "inflation_psi": args.inflation_psi, **cond}
     curves, answers = [], []
-    for label, soil in grounds:
+    for label, dist in dists:
         print(f"  {label} ...", file=sys.stderr, flush=True)
-        dist = SoilDistribution.from_std(soil, _scatter(args.std, soil, label))
         d = propagate(
             "distance",
             dist,
@@ -870,8 +898,9 @@ def _cmd_risk(args) -> int:
     ax.set_ylim(-0.02, 1.02)
     ax.set_xlabel("gross weight [lb]")
     ax.set_ylabel(f"P(takeoff distance to {args.screen_height_ft:g} ft <= {args.field_ft:,.0f} ft)")
+    scatter = args.std if not readings else f"{len(values)} readings, scatter of the {args.of}"
     title = (
-        f"{ac_label(args.aircraft)} on uncertain soil ({args.std}), {args.samples} {args.sampler} samples"
+        f"{ac_label(args.aircraft)} on uncertain soil ({scatter}), {args.samples} {args.sampler} samples"
         f"\n{_conditions_text(args)}"
     )
     note = "band: +-2 Monte Carlo standard errors"
@@ -1239,7 +1268,8 @@ def build_parser() -> argparse.ArgumentParser:
         description="For one aircraft, field length and day: the probability that the takeoff distance "
         "to the screen height fits the field when the soil's Bekker parameters scatter (lognormal, "
         "logit-normal for n) about each named soil, against gross weight, one curve per soil, and the "
-        "heaviest weight that fits with the given confidence. Model A (Bekker) soils only.",
+        "heaviest weight that fits with the given confidence. Model A (Bekker) soils with --std, or "
+        "Model B soils fitted to the site's CBR or cone index readings.",
     )
     _add_condition_options(risk, single_case=False)
     risk.add_argument("--field-ft", type=float, default=3000.0, help="field length [ft] (%(default)s)")
@@ -1253,6 +1283,25 @@ def build_parser() -> argparse.ArgumentParser:
         default="k_phi=25%,n=0.05",
         help="scatter of each soil: field=std in the field's units, or field=P%% of the soil's value "
         "(an assumed coefficient of variation; give your site's) (%(default)s)",
+    )
+    risk.add_argument(
+        "--cbr-readings",
+        default=None,
+        help="comma-separated CBR readings of the site: one Model B curve, a lognormal fitted to them "
+        "(in place of --soils and --std; CBR 2-6, the soils Model B covers)",
+    )
+    risk.add_argument(
+        "--ci-readings",
+        default=None,
+        help="comma-separated cone index readings [psi], read as CBR = CI / 40 (the Harper Lake "
+        "soil's ratio); as --cbr-readings",
+    )
+    risk.add_argument(
+        "--of",
+        choices=("readings", "mean"),
+        default="readings",
+        help="with readings: the scatter of single readings, or the uncertainty of the site's mean "
+        "from them (%(default)s)",
     )
     risk.add_argument(
         "--min-weight-lb", type=float, default=None, help="lightest weight (default: the aircraft's)"

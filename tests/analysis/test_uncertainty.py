@@ -147,7 +147,8 @@ def test_linear_checks_classify_zero_gradients_and_boundaries(cal, sand, monkeyp
     q = np.array([0.0, 0.0, 1e3, 0.0])
     exact = np.array([True, True, True, False])
 
-    def tangent(ac, soil, u, direction, inputs, **statics):
+    def tangent(ac, soil, u, direction, inputs, axis_tables, **statics):
+        assert axis_tables is None  # a Bekker distribution needs no Model B tables
         du = np.asarray(u) - u0
         v = 1e5 + np.einsum("ck,rck->rc", a, du) + q * np.sum(du**2, axis=-1)
         dv = np.einsum("ck,rck->rc", a, np.asarray(direction)) + 2 * q * np.sum(

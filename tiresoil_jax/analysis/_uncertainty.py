@@ -25,9 +25,13 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from .._core.pytree import replace
 from .._core.status import Status
-from .._core.validate import Range, as_float, check_choice, check_eager, check_int_option
+from .._core.validate import POSITIVE, Range, as_float, check_choice, check_eager, check_int_option
 from ..model_a._params import BekkerSoil
+from ..model_b._cbraxis import cbr_axis_tables, tables_at_cbr
+from ..model_b._layer import ViscoelasticSoil
+from ..model_b._strength import CBR_RANGE, soil_from_cbr
 from ..vehicle._cases import day, given_conditions, prepare
 from ..vehicle._fielddist import DISTANCE_RULES, distance_batched
 from ..vehicle._groundroll import LAG_STEPS, ROLL_RULES, SPEED_NODES, _ground_roll_batched
@@ -48,6 +52,13 @@ CHECK_SIGMAS = 3.0
 #: slowest lane of a chunk is done, and about a thousand lanes keep that cost and the memory small.
 CHUNK_LANES = 1024
 MAX_SAMPLES = 10_000_000
+#: CI / CBR of ``from_readings(cone_index_psi=...)`` by default: the Harper Lake soil's (spec 04).
+CI_PER_CBR = 40.0
+#: A Model B lognormal may put at most this much of its mass outside CBR [2, 6] (it is truncated there).
+MAX_TRUNCATED_MASS = 1e-3
+#: ... and it is truncated at its median x/÷ exp(SUPPORT_SIGMAS sigma) too (2e-9 of its mass), which
+#: bounds the CBR axis its force tables must cover.
+SUPPORT_SIGMAS = 6.0
 
 
 def _median(soil, name) -> float:
@@ -90,15 +101,26 @@ class SoilDistribution:
     at the edge and hands the compiled programs arrays.
     """
 
-    soil: BekkerSoil
+    soil: BekkerSoil | ViscoelasticSoil
     params: tuple
     transforms: tuple
     covariance: np.ndarray
     source: str = "std"
+    #: Model B: the median CBR (the soil is ``soil_from_cbr`` of it) ...
+    cbr: float | None = None
+    #: ... and the CBR interval [lo, hi] the lognormal is truncated to (inside [2, 6]).
+    cbr_support: tuple | None = None
+
+    @property
+    def model(self) -> str:
+        """``"A"`` (Bekker soils) or ``"B"`` (Model B soils along the CBR axis)."""
+        return "B" if self.cbr is not None else "A"
 
     @property
     def center(self) -> np.ndarray:
         """The transformed median u0, shape (k,)."""
+        if self.cbr is not None:
+            return np.array([math.log(self.cbr)])
         return np.array([_inverse(k, _median(self.soil, p)) for p, k in zip(self.params, self.transforms)])
 
     @property
@@ -111,9 +133,11 @@ class SoilDistribution:
             for i, (p, k) in enumerate(zip(self.params, self.transforms))
         }
 
-    def soil_at(self, u) -> BekkerSoil:
+    def soil_at(self, u) -> BekkerSoil | ViscoelasticSoil:
         """The soils at transformed parameters ``u`` of shape (..., k): fields of shape (...) (jnp)."""
         u = jnp.asarray(u, dtype=float)
+        if self.cbr is not None:
+            return soil_from_cbr(jnp.exp(u[..., 0]))
         return _soil_at(self.soil, self.params, self.transforms, u)
 
     def sample_u(self, samples: int, *, seed: int = 0, sampler: str = "random") -> np.ndarray:
@@ -142,10 +166,19 @@ class SoilDistribution:
             z = ndtri(qmc.Sobol(d=k, scramble=True, seed=seed).random(samples))
         eig, vec = np.linalg.eigh(self.covariance)
         root = (vec * np.sqrt(np.maximum(eig, 0.0))) @ vec.T  # symmetric: zero scatter stays zero
+        if self.cbr_support is not None:  # one parameter, truncated: the inverse CDF on its support
+            from scipy.special import ndtr, ndtri
+
+            sigma = float(root[0, 0])
+            if sigma > 0:
+                lo, hi = (ndtr((math.log(b) - self.center[0]) / sigma) for b in self.cbr_support)
+                z = ndtri(lo + (hi - lo) * ndtr(z))
         return self.center[None, :] + z @ root.T
 
-    def sample(self, samples: int, *, seed: int = 0, sampler: str = "random") -> BekkerSoil:
-        """``samples`` soils: a ``BekkerSoil`` whose fields have shape (samples,)."""
+    def sample(
+        self, samples: int, *, seed: int = 0, sampler: str = "random"
+    ) -> BekkerSoil | ViscoelasticSoil:
+        """``samples`` soils: a ``BekkerSoil`` (``ViscoelasticSoil``, Model B) of fields of shape (samples,)."""
         u = self.sample_u(samples, seed=seed, sampler=sampler)
         return jax.tree_util.tree_map(lambda v: jnp.broadcast_to(v, (samples,)), self.soil_at(u))
 
@@ -165,8 +198,8 @@ class SoilDistribution:
         """
         if not isinstance(soil, BekkerSoil):
             raise TypeError(
-                f"soil must be a BekkerSoil (Model A), got {type(soil).__name__}; Model B soil distributions "
-                "(force tables per sample soil) are not built yet"
+                f"soil must be a BekkerSoil (Model A), got {type(soil).__name__}; a Model B soil "
+                "distribution scatters along the CBR axis: SoilDistribution.from_readings(cbr=[...])"
             )
         if not isinstance(std, Mapping) or not std:
             raise ValueError(
@@ -198,6 +231,127 @@ class SoilDistribution:
         return cls(soil, tuple(params), tuple(kinds), corr * np.outer(sigma, sigma), "std")
 
     @classmethod
+    def from_readings(
+        cls,
+        *,
+        cbr=None,
+        cone_index_psi=None,
+        ci_per_cbr: float = CI_PER_CBR,
+        bekker: Mapping[str, object] | None = None,
+        soil: BekkerSoil | None = None,
+        of: str = "readings",
+    ) -> SoilDistribution:
+        """A distribution fitted to field readings: CBR or cone index (Model B), or Bekker plate tests (Model A).
+
+        Args:
+            cbr: CBR readings (1-D, at least 2). Model B: a lognormal of CBR (the mean and the sample
+                standard deviation of log CBR), its soils ``soil_from_cbr(CBR)``.
+            cone_index_psi: cone index readings [psi], read as CBR = CI / ``ci_per_cbr``. The default
+                40 is the ratio of the Harper Lake soil of Model B (spec 04): soil-specific, give your
+                site's.
+            bekker: Model A: {field: readings} of ``BEKKER_PARAMETERS`` fields from plate-sinkage
+                tests, with ``soil`` (a ``BekkerSoil``) for the fields not read. A normal of the
+                transformed readings (log; scaled logit for n): with their sample covariance when
+                every field has the same number of readings (paired tests), else independent. No
+                published mapping from CBR or cone index to Bekker values is known (spec 04), so
+                Model A takes Bekker readings, not CBR.
+            of: ``"readings"``: the scatter of single readings (one takeoff meets a soil like one
+                reading: readings over a season, or a runway whose strength is one unknown);
+                ``"mean"``: the uncertainty of the site's mean soil from N readings (the covariance
+                / N), for a roll that averages a soil varying along its length.
+
+        ``soil_from_cbr`` spans the paper's soils, CBR 2 to 6. A reading outside is refused by its
+        index, and so is a lognormal with more than 0.1 % of its soils outside; the distribution is
+        truncated to [2, 6] and to its median x/÷ exp(6 sigma) (at most 0.1 % of its mass), so every
+        sample is a soil the model covers.
+        """
+        check_choice("of", of, ("readings", "mean"))
+        given = [
+            name
+            for name, v in (("cbr", cbr), ("cone_index_psi", cone_index_psi), ("bekker", bekker))
+            if v is not None
+        ]
+        if len(given) != 1:
+            raise ValueError(
+                f"from_readings takes exactly one of cbr, cone_index_psi or bekker; got {given or 'none'}"
+            )
+        if bekker is not None:
+            return cls._from_bekker_readings(bekker, soil, of)
+        if soil is not None:
+            raise ValueError("from_readings: soil is for bekker readings (Model B soils come from the CBR)")
+        ratio = float(np.asarray(as_float("ci_per_cbr", ci_per_cbr)))
+        check_eager("ci_per_cbr", ratio, POSITIVE)
+        name = "cbr" if cbr is not None else "cone_index_psi"
+        values = _readings(name, cbr if cbr is not None else cone_index_psi)
+        cbrs = values if cbr is not None else values / ratio
+        outside = np.flatnonzero(~CBR_RANGE.ok(cbrs))
+        if outside.size:
+            i = int(outside[0])
+            read = "" if cbr is not None else f" (CBR {cbrs[i]:.4g} at ci_per_cbr = {ratio:g})"
+            raise ValueError(
+                f"{name}[{i}] = {values[i]:g}{read} is outside CBR {CBR_RANGE}, the soils Model B's "
+                "soil_from_cbr covers (the paper's four soils); such a site is outside the model"
+            )
+        logs = np.log(cbrs)
+        mu = float(logs.mean())
+        sigma = float(logs.std(ddof=1)) / (math.sqrt(len(logs)) if of == "mean" else 1.0)
+        from scipy.special import ndtr
+
+        lo_log, hi_log = math.log(CBR_RANGE.lower), math.log(CBR_RANGE.upper)
+        if sigma > 0:
+            mass = float(ndtr((lo_log - mu) / sigma) + ndtr((mu - hi_log) / sigma))
+            if mass > MAX_TRUNCATED_MASS:
+                raise ValueError(
+                    f"the lognormal of the {len(logs)} {name} readings (median CBR {math.exp(mu):.3g}, "
+                    f"sigma of log CBR {sigma:.3g}) puts {100 * mass:.2g} % of its soils outside CBR "
+                    f"{CBR_RANGE}, the soils soil_from_cbr covers (at most {100 * MAX_TRUNCATED_MASS:g} %)"
+                )
+        support = (
+            max(CBR_RANGE.lower, math.exp(mu - SUPPORT_SIGMAS * sigma)),
+            min(CBR_RANGE.upper, math.exp(mu + SUPPORT_SIGMAS * sigma)),
+        )
+        median = math.exp(mu)
+        soil = jax.tree_util.tree_map(lambda v: np.asarray(v, dtype=float), soil_from_cbr(median))
+        return cls(soil, ("cbr",), ("log",), np.array([[sigma * sigma]]), f"{name} readings", median, support)
+
+    @classmethod
+    def _from_bekker_readings(cls, bekker, soil, of) -> SoilDistribution:
+        if not isinstance(soil, BekkerSoil):
+            raise TypeError(
+                "from_readings(bekker=...) needs soil, a BekkerSoil holding the fields not read, got "
+                f"{type(soil).__name__}"
+            )
+        if not isinstance(bekker, Mapping) or not bekker:
+            raise ValueError("bekker must be a non-empty mapping {field: readings}, e.g. {'k_phi': [30, 36]}")
+        params, kinds, columns = [], [], []
+        for name, values in bekker.items():
+            if name not in BEKKER_PARAMETERS:
+                raise ValueError(f"bekker: unknown field {name!r}; allowed: {list(BEKKER_PARAMETERS)}")
+            kind = BEKKER_PARAMETERS[name]
+            values = _readings(f"bekker[{name!r}]", values)
+            bad = [i for i, v in enumerate(values) if not _in_range(kind, v)]
+            if bad:
+                allowed = "> 0" if kind == "log" else "in (0, 2)"
+                raise ValueError(
+                    f"bekker[{name!r}][{bad[0]}] = {values[bad[0]]:g}: a reading must be {allowed}"
+                )
+            params.append(name)
+            kinds.append(kind)
+            columns.append(np.array([_inverse(kind, v) for v in values]))
+        counts = np.array([len(c) for c in columns], dtype=float)
+        if len(set(counts)) == 1:  # paired tests: the sample covariance
+            cov = np.atleast_2d(np.cov(np.stack(columns), ddof=1))
+        else:
+            cov = np.diag([np.var(c, ddof=1) for c in columns])
+        if of == "mean":  # the covariance of the mean (off-diagonals only for paired tests: equal counts)
+            cov = cov / np.sqrt(np.outer(counts, counts))
+        center = [float(c.mean()) for c in columns]
+        fields = {p: np.asarray(_forward(k, c), dtype=float) for p, k, c in zip(params, kinds, center)}
+        soil = jax.tree_util.tree_map(lambda v: np.asarray(v, dtype=float), replace(soil, **fields))
+        cov = _covariance_or_raise("the readings' covariance", cov, len(params))
+        return cls(soil, tuple(params), tuple(kinds), cov, "bekker readings")
+
+    @classmethod
     def from_calibration(cls, result: CalibrationResult) -> SoilDistribution:
         """The fitted soil and the fit's Gauss-Newton covariance, in the fit's transformed space.
 
@@ -210,7 +364,10 @@ class SoilDistribution:
                 f"result must be a CalibrationResult (from calibrate), got {type(result).__name__}"
             )
         if not isinstance(result.soil, BekkerSoil):
-            raise TypeError("from_calibration: Model B fits are not propagated yet; fit a Bekker soil")
+            raise TypeError(
+                "from_calibration: Model B fits (E, G, eta2) are not propagated: Model B soil "
+                "distributions scatter along the CBR axis only (from_readings(cbr=...)); fit a Bekker soil"
+            )
         if not result.converged:
             raise ValueError(f"from_calibration: the fit did not converge ({result.message})")
         bad = [p for p, ok in result.identifiable.items() if not ok]
@@ -222,6 +379,20 @@ class SoilDistribution:
         cov = _covariance_or_raise("the calibration's covariance", result.transformed_covariance, len(params))
         soil = jax.tree_util.tree_map(lambda v: np.asarray(v, dtype=float), result.soil)
         return cls(soil, params, tuple(result.transforms[p] for p in params), cov, "calibration")
+
+
+def _readings(name: str, values) -> np.ndarray:
+    """Field readings as a 1-D float array of at least two finite positive values (else a ValueError)."""
+    values = np.asarray(as_float(name, values), dtype=float)
+    if values.ndim != 1 or values.size < 2:
+        raise ValueError(
+            f"{name} must be a 1-D list of at least 2 readings (a scatter needs two), got shape {values.shape}"
+        )
+    bad = np.flatnonzero(~POSITIVE.ok(values))
+    if bad.size:
+        i = int(bad[0])
+        raise ValueError(f"{name}[{i}] = {values[i]:g} must be {POSITIVE}")
+    return values
 
 
 def _soil_at(soil, params, kinds, u):
@@ -238,18 +409,19 @@ def _soil_at(soil, params, kinds, u):
 # -- the quantities ------------------------------------------------------------------------------
 
 
-def _answer(quantity, with_speed, options, ac, soil, inputs):
+def _answer(quantity, with_speed, options, ac, soil, inputs, tables=None):
     """(value, can take off, status, exact gradient) of every case: value = distance [ft] (inf when
     it cannot take off) or the field-length-limited weight [lb]; exact gradient False where the
     value sits on a boundary whose sensitivity the solve does not compute (a weight limited by a
-    tire or by the roll no longer reaching lift-off: its gradient reads 0)."""
+    tire or by the roll no longer reaching lift-off: its gradient reads 0). ``soil`` is a Bekker soil,
+    or with ``tables`` ((nose, main) Model B ``ForceTable``s) an index per case into them."""
     all_main, speed_nodes, lag_steps, basis = options
     if quantity == "max_takeoff_weight":
         out = max_weight_batched(
             ac,
             soil,
             inputs,
-            None,
+            tables,
             landing=False,
             basis=basis,
             all_main=all_main,
@@ -264,7 +436,7 @@ def _answer(quantity, with_speed, options, ac, soil, inputs):
         ac,
         soil,
         inputs,
-        None,
+        tables,
         landing=False,
         all_main=all_main,
         speed_nodes=speed_nodes,
@@ -278,23 +450,34 @@ def _rows(soil, ndim):
     return jax.tree_util.tree_map(lambda v: jnp.reshape(v, jnp.shape(v) + (1,) * ndim), soil)
 
 
+def _surface(soil, names, kinds, u, axis_tables):
+    """(soil, tables) of ``_answer`` at the transformed parameters u (..., k): a Bekker soil of
+    fields (...), or, for a Model B distribution (``axis_tables``: ``CbrTables``), the interpolated
+    tables of the soils at CBR exp(u) flattened to one axis and each case's index into them."""
+    if axis_tables is None:
+        return _soil_at(soil, names, kinds, u), None
+    cbr = jnp.exp(u[..., 0])
+    tables = tables_at_cbr(axis_tables, cbr.reshape(-1))
+    index = jnp.arange(cbr.size, dtype=jnp.int32).reshape(cbr.shape)
+    return index, (tables.nose, tables.main)
+
+
 @functools.partial(jax.jit, static_argnames=("names", "kinds", "quantity", "with_speed", "options"))
-def _sampled(ac, soil, u, inputs, *, names, kinds, quantity, with_speed, options):
+def _sampled(ac, soil, u, inputs, axis_tables, *, names, kinds, quantity, with_speed, options):
     """The answers at the soils u (R, k), for every condition: leaves (R,) + the conditions' shape."""
     ndim = max((jnp.ndim(v) for v in jax.tree_util.tree_leaves(inputs)), default=0)
-    soils = _rows(_soil_at(soil, names, kinds, u), ndim)
-    return _answer(quantity, with_speed, options, ac, soils, inputs)[:3]
+    surface, tables = _surface(soil, names, kinds, u, axis_tables)
+    return _answer(quantity, with_speed, options, ac, _rows(surface, ndim), inputs, tables)[:3]
 
 
 @functools.partial(jax.jit, static_argnames=("names", "kinds", "quantity", "with_speed", "options"))
-def _tangent(ac, soil, u, direction, inputs, *, names, kinds, quantity, with_speed, options):
+def _tangent(ac, soil, u, direction, inputs, axis_tables, *, names, kinds, quantity, with_speed, options):
     """The answers at the soils u and their derivatives along ``direction`` (both (R,) + the
     conditions' shape + (k,)): forward mode through every gear solve (implicit function theorem)."""
 
     def value(t):
-        v, can, status, exact = _answer(
-            quantity, with_speed, options, ac, _soil_at(soil, names, kinds, u + t * direction), inputs
-        )
+        surface, tables = _surface(soil, names, kinds, u + t * direction, axis_tables)
+        v, can, status, exact = _answer(quantity, with_speed, options, ac, surface, inputs, tables)
         return v, (can, status, exact)
 
     v, dv, (can, status, exact) = jax.jvp(value, (jnp.asarray(0.0),), (jnp.asarray(1.0),), has_aux=True)
@@ -486,10 +669,11 @@ def propagate(
     conditions = day(screen_height_ft, isa_deviation_c, headwind_kt, slope_pct)
     if weight_answer:
         conditions["field_length_ft"] = field
+    model_b = distribution.model == "B"
     ac, soil, inputs = _inputs(
         quantity,
         aircraft,
-        distribution.soil,
+        None if model_b else distribution.soil,
         gross_weight_lb,
         speed_kt,
         altitude_ft,
@@ -499,6 +683,19 @@ def propagate(
     shapes = [np.shape(v) for v in jax.tree_util.tree_leaves((ac, inputs))]
     shape = tuple(np.broadcast_shapes(*shapes))
     inputs = {k: jnp.broadcast_to(v, shape) for k, v in inputs.items()}
+    axis_tables = None
+    if model_b:  # one set of force tables along the CBR axis serves every sample soil
+        weights = (
+            np.concatenate([np.ravel(ac.min_operating_weight_lb), np.ravel(ac.max_takeoff_weight_lb)])
+            if weight_answer  # the tables must span the weight search, as max_takeoff_weight's do
+            else np.asarray(inputs["gross_weight_lb"])
+        )
+        axis_tables = cbr_axis_tables(
+            aircraft,
+            *distribution.cbr_support,
+            gross_weight_lb=weights,
+            inflation_psi=np.asarray(inputs["inflation_psi"]),
+        )
     statics = {
         "names": distribution.params,
         "kinds": distribution.transforms,
@@ -514,9 +711,19 @@ def propagate(
     }
     if method == "monte_carlo":
         return _monte_carlo(
-            distribution, ac, soil, inputs, statics, shape, distance_field, common, samples, seed, sampler
+            distribution,
+            ac,
+            (soil, axis_tables),
+            inputs,
+            statics,
+            shape,
+            distance_field,
+            common,
+            samples,
+            seed,
+            sampler,
         )
-    return _linear(distribution, ac, soil, inputs, statics, shape, distance_field, common)
+    return _linear(distribution, ac, (soil, axis_tables), inputs, statics, shape, distance_field, common)
 
 
 def _order_statistic(values, q, axis=0):
@@ -530,7 +737,7 @@ def _chunk_rows(samples: int, cases: int) -> int:
     return max(1, min(CHUNK_LANES // max(cases, 1), 1 << max(0, samples - 1).bit_length()))
 
 
-def _monte_carlo(dist, ac, soil, inputs, statics, shape, field, common, samples, seed, sampler):
+def _monte_carlo(dist, ac, ground, inputs, statics, shape, field, common, samples, seed, sampler):
     u = dist.sample_u(samples, seed=seed, sampler=sampler)
     rows = _chunk_rows(len(u), int(np.prod(shape)))
     out = []
@@ -539,7 +746,7 @@ def _monte_carlo(dist, ac, soil, inputs, statics, shape, field, common, samples,
         pad = rows - len(chunk)
         # row 0 of every chunk is the median soil (the deterministic answer, from the same program)
         chunk = np.concatenate([dist.center[None, :], chunk, np.repeat(chunk[-1:], pad, axis=0)])
-        v, can, status = _sampled(ac, soil, jnp.asarray(chunk), inputs, **statics)
+        v, can, status = _sampled(ac, ground[0], jnp.asarray(chunk), inputs, ground[1], **statics)
         out.append([np.asarray(x)[: rows + 1 - pad] for x in (v, can, status)])
     deterministic = np.where(out[0][2][0] == Status.OK, out[0][0][0], np.nan)
     v, can, status = (np.concatenate([part[1:] for part in parts]) for parts in zip(*out))
@@ -598,7 +805,7 @@ def _monte_carlo(dist, ac, soil, inputs, statics, shape, field, common, samples,
     )
 
 
-def _linear(dist, ac, soil, inputs, statics, shape, field, common):
+def _linear(dist, ac, ground, inputs, statics, shape, field, common):
     k = len(dist.params)
     rows = max(k, 2)
     u0 = dist.center
@@ -611,7 +818,10 @@ def _linear(dist, ac, soil, inputs, statics, shape, field, common):
 
     eye = np.eye(k)[[min(i, k - 1) for i in range(rows)]]
     v, dv, can, status, exact = (
-        np.asarray(x) for x in _tangent(ac, soil, full(np.tile(u0, (rows, 1))), full(eye), inputs, **statics)
+        np.asarray(x)
+        for x in _tangent(
+            ac, ground[0], full(np.tile(u0, (rows, 1))), full(eye), inputs, ground[1], **statics
+        )
     )
     f0, can0, st0, exact0 = v[0], can[0], status[0], exact[0]
     g = np.moveaxis(dv[:k], 0, -1)  # shape + (k,): d answer / d u
@@ -631,7 +841,9 @@ def _linear(dist, ac, soil, inputs, statics, shape, field, common):
     checks[1] = u0 - shift
     v2, _, can2, st2, _ = (
         np.asarray(x)
-        for x in _tangent(ac, soil, jnp.asarray(checks), jnp.zeros_like(checks), inputs, **statics)
+        for x in _tangent(
+            ac, ground[0], jnp.asarray(checks), jnp.zeros_like(checks), inputs, ground[1], **statics
+        )
     )
     weight_answer = common["quantity"] == "max_takeoff_weight"
     center_ok = (st0 == Status.OK) & can0 & np.isfinite(f0)
