@@ -784,6 +784,45 @@ def bench_propagate_linear(quick: bool) -> dict:
     )
 
 
+def bench_propagate_model_b(quick: bool) -> dict:
+    """Monte Carlo on Model B soils fitted to CBR readings (issue 20: the cost per sample soil):
+    512 soils x 16 random weight/altitude/inflation conditions. The force tables along the CBR axis
+    are built once per call (timed on their own: 7 node soils for these readings); each sample soil
+    then costs its interpolated tables and its ground rolls, nothing else."""
+    if quick:
+        return {"name": "propagate_model_b", "skipped": "full mode only (compile about 60 s)"}
+    from tiresoil_jax.model_b._cbraxis import cbr_axis_tables
+
+    samples, n_cond = 512, 16
+    ac = ts.load_aircraft("c130e_calibrated")
+    dist = ts.SoilDistribution.from_readings(cbr=[2.8, 3.4, 3.9, 3.1, 4.4, 3.6])
+    x = {k: np.asarray(v) for k, v in _field_inputs(n_cond).items()}
+    call = lambda: ts.propagate(
+        "distance", dist, aircraft=ac, field_length_ft=4000.0, samples=samples, seed=1, **x
+    )
+    _, first = _wall(call)
+    out, run_s = _wall(call)
+    grid = {"gross_weight_lb": x["gross_weight_lb"], "inflation_psi": x["inflation_psi"]}
+    tables, table_s = _wall(lambda: jax.block_until_ready(cbr_axis_tables(ac, *dist.cbr_support, **grid)))
+    nodes = int(tables.cbr_nodes.shape[0])
+    per_soil_ms = 1e3 * (run_s - table_s) / samples
+    row = _row(
+        "propagate_model_b",
+        samples * n_cond,
+        first - run_s,
+        run_s,
+        {},
+        note=f"takeoff distances to 50 ft on soils from 6 CBR readings (median {dist.cbr:.2f}, "
+        f"support {dist.cbr_support[0]:.2f}-{dist.cbr_support[1]:.2f}): {samples} soils x {n_cond} "
+        f"conditions; {int(np.sum(out.status == 0))} of {n_cond} conditions all-OK; force tables along "
+        f"the CBR axis {table_s:.1f} s ({nodes} node soils, built per call), then {per_soil_ms:.1f} ms "
+        f"per sample soil ({n_cond} takeoffs each); no SciPy baseline",
+    )
+    row["table_build_s"] = table_s
+    row["per_sample_soil_ms"] = per_soil_ms
+    return row
+
+
 BENCHMARKS = {
     "bekker_integral": bench_bekker_integral,
     "soil_forces": bench_soil_forces,
@@ -796,6 +835,7 @@ BENCHMARKS = {
     "optimal_inflation": bench_optimal_inflation,
     "propagate_monte_carlo": bench_propagate_monte_carlo,
     "propagate_linear": bench_propagate_linear,
+    "propagate_model_b": bench_propagate_model_b,
     "calibration_fit": bench_calibration,
     "calibration_fit_model_b": bench_calibration_model_b,
     "model_b_kernels": bench_model_b_kernels,

@@ -8,6 +8,8 @@ import math
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from scipy import stats
 
 import tiresoil_jax as ts
@@ -51,6 +53,34 @@ def test_cbr_readings_give_a_truncated_lognormal():
     assert stats.norm.cdf(a) > 1e-4
     soils = d.sample(16, seed=1)
     assert np.all(np.isfinite(np.asarray(soils.E_psi))) and np.asarray(soils.E_psi).shape == (16,)
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    st.lists(st.floats(2.0, 6.0), min_size=2, max_size=12),
+    st.sampled_from(["readings", "mean"]),
+    st.sampled_from(["random", "sobol"]),
+)
+def test_any_valid_readings_give_samples_the_model_covers_or_a_named_refusal(readings, of, sampler):
+    """Random readings inside CBR [2, 6]: either the lognormal is refused for its mass outside
+    [2, 6] (and then that mass really is above 0.1 %), or every sample is a CBR in the support,
+    inside [2, 6], and its soil has finite fields."""
+    logs = np.log(readings)
+    sigma = logs.std(ddof=1) / (math.sqrt(len(logs)) if of == "mean" else 1.0)
+    try:
+        d = ts.SoilDistribution.from_readings(cbr=readings, of=of)
+    except ValueError as err:
+        assert "of its soils outside CBR [2, 6]" in str(err)
+        mass = stats.norm.cdf((math.log(2) - logs.mean()) / sigma) + stats.norm.sf(
+            (math.log(6) - logs.mean()) / sigma
+        )
+        assert mass > 1e-3
+        return
+    lo, hi = d.cbr_support
+    assert 2.0 <= lo <= d.cbr <= hi <= 6.0
+    cbr = np.exp(d.sample_u(256, seed=7, sampler=sampler)[:, 0])
+    assert np.all((cbr >= lo * (1 - 1e-12)) & (cbr <= hi * (1 + 1e-12)))
+    assert np.all(np.isfinite(np.asarray(d.sample(8, seed=7).E_psi)))
 
 
 def test_bekker_readings_give_the_transformed_sample_covariance(sand):
