@@ -74,6 +74,7 @@ from .model_a._bekker import (
 from .model_a._equilibrium import TireEquilibrium, tire_equilibrium
 from .model_a._params import BekkerSoil, Tire
 from .model_a._presets import BEKKER_SOIL_DESCRIPTIONS, BEKKER_SOILS, bekker_soil
+from .model_b._cbraxis import CbrTables, cbr_axis_tables
 from .model_b._contact import (
     RollingContact,
     rolling_contact,
@@ -140,6 +141,7 @@ __all__ = [
     "Atmosphere",
     "BekkerSoil",
     "CalibrationResult",
+    "CbrTables",
     "Dominated",
     "EngineFailure",
     "ForceTable",
@@ -181,6 +183,7 @@ __all__ = [
     "bekker_soil",
     "bundled_aircraft_names",
     "calibrate",
+    "cbr_axis_tables",
     "cbr_from_cone_index",
     "climb_gradient",
     "cone_index",

@@ -44,6 +44,7 @@ from ..vehicle._atmosphere import SEA_LEVEL_DENSITY_SLUG_FT3, ground_speed_kt
 from ..vehicle._fielddist import distance_batched
 from ..vehicle._groundroll import LAG_STEPS, SPEED_NODES, _ground_roll_batched
 from ..vehicle._maxweight import BASES, LimitedBy, limited_by_names, max_weight_batched
+from . import _sweeprisk
 from ._tablecache import cached_gear_tables
 
 #: The bundled default sweep (``tiresoil sweep`` without a config): 59,892 cases.
@@ -83,6 +84,7 @@ _TOP = {
     "field_length_ft",
     "basis",
     "takeoff_answers",
+    "uncertainty",
     *_AXES,
 }
 #: Optional answers a takeoff row of a distance sweep (speed.rule = "aircraft") can add, and their
@@ -269,6 +271,13 @@ def default_config_toml() -> str:
         if isinstance(v, dict) and not {"min", "max"} <= set(v):
             table = {**v, "max_cases": MAX_CASES} if k == "run" else v
             lines += [f"# {docs[k]}", f"[{k}]", *(f"{f} = {_toml_value(x)}" for f, x in table.items()), ""]
+    example = _sweeprisk.EXAMPLE
+    lines += [
+        f"# {_sweeprisk.DOC}",
+        "# [uncertainty]",
+        *(f"# {f} = {_toml_value(x)}" for f, x in example.items()),
+        "",
+    ]
     return "\n".join(lines)
 
 
@@ -297,6 +306,9 @@ def load_config(config=None) -> dict:
         )
     _check_run(cfg)
     cfg["takeoff_answers"] = _checked_takeoff_answers(cfg)
+    uncertainty = _sweeprisk.checked(cfg, _fail)
+    if uncertainty is not None:
+        cfg["uncertainty"] = uncertainty
     return cfg
 
 
@@ -574,6 +586,7 @@ def output_columns(cfg: dict) -> list[str]:
     if cfg.get("kind") == "max_weight":
         return list(MAX_WEIGHT_COLUMNS)
     extra = [c for a in cfg.get("takeoff_answers", []) for c in TAKEOFF_ANSWERS[a]]
+    extra += _sweeprisk.UNCERTAINTY_COLUMNS if cfg.get("uncertainty") else []
     return OUTPUT_COLUMNS + (SCREEN_COLUMNS if cfg["speed"]["rule"] == "aircraft" else []) + extra
 
 
@@ -618,6 +631,8 @@ def run_chunk(
     screen_height_ft=None,
     basis=None,
     takeoff_answers=(),
+    uncertainty=None,
+    axis_tables=None,
 ):
     """Ground rolls of one chunk (one group) as a dict of numpy output columns; one jitted, sharded call.
 
@@ -626,6 +641,8 @@ def run_chunk(
     ("screen" or "ground_roll"), the chunk is a max-weight sweep's (a field_length_ft column, no
     weights or speeds): the field-length-limited weights (``MAX_WEIGHT_COLUMNS``). ``takeoff_answers``
     (with ``screen_height_ft``): the ``TAKEOFF_ANSWERS`` columns, NaN (status "") on landing rows.
+    ``uncertainty`` (the config's checked section, with ``screen_height_ft``): the
+    ``UNCERTAINTY_COLUMNS`` (``_sweeprisk``; ``axis_tables``: a Model B chunk's ``CbrTables``).
 
     The chunk is padded to ``padded_size`` cases (a multiple of the device count), so that every
     chunk of a sweep has the same shape and compiles once.
@@ -698,6 +715,10 @@ def run_chunk(
         "screen_time_s": out.time_s,
     }
     cols |= _takeoff_answers(takeoff_answers, landing, aircraft, ac, soil, inputs, tabs, column, padded)
+    if uncertainty is not None:
+        cols |= _sweeprisk.columns(
+            uncertainty, landing, aircraft, model, chunk, axis_tables, padded, screen_height_ft
+        )
     return {k: np.asarray(v)[:n] for k, v in cols.items()}
 
 
@@ -1204,6 +1225,8 @@ def _run_chunks(cfg, plan, todo, store, progress, max_chunks, table_cache, keep)
     for g, a, b in plan:
         padded[g] = max(padded.get(g, 0), b - a)
     tables = {}
+    uncertainty = cfg.get("uncertainty")
+    axis_tables = {}  # [uncertainty]: per aircraft, one CbrTables for every CBR soil
     results = {}
     started, group = False, None
     for computed, i in enumerate(todo):
@@ -1216,6 +1239,16 @@ def _run_chunks(cfg, plan, todo, store, progress, max_chunks, table_cache, keep)
             if ac_name not in tables:
                 tables[ac_name] = _cbr_tables(aircraft[ac_name], ac_name, cfg, table_cache, progress)
             index = np.searchsorted(np.asarray(cbr), chunk["cbr"].to_numpy())
+            if uncertainty is not None and op == "takeoff" and ac_name not in axis_tables:
+                progress.stage(f"sweep: {ac_name}: Model B force tables along the CBR axis ([uncertainty])")
+                axis_tables[ac_name] = _sweeprisk.axis_tables(
+                    aircraft[ac_name],
+                    uncertainty,
+                    cbr,
+                    _table_weights(aircraft[ac_name], cfg),
+                    cfg["inflation_psi"],
+                    table_cache,
+                )
         if plan[i][0] != group:  # a new group: a new program (compiled, or read from the cache)
             group = plan[i][0]
             mine = [j for j in todo if plan[j][0] == group]
@@ -1239,6 +1272,8 @@ def _run_chunks(cfg, plan, todo, store, progress, max_chunks, table_cache, keep)
             else None,
             basis=cfg.get("basis"),
             takeoff_answers=tuple(cfg.get("takeoff_answers", ())),
+            uncertainty=uncertainty,
+            axis_tables=axis_tables.get(ac_name),
         )
         frame = chunk.assign(**cols, version=__version__)
         if store is not None:

@@ -29,7 +29,7 @@ from .._core.pytree import replace
 from .._core.status import Status
 from .._core.validate import POSITIVE, Range, as_float, check_choice, check_eager, check_int_option
 from ..model_a._params import BekkerSoil
-from ..model_b._cbraxis import cbr_axis_tables, tables_at_cbr
+from ..model_b._cbraxis import CbrTables, cbr_axis_tables, tables_at_cbr
 from ..model_b._layer import ViscoelasticSoil
 from ..model_b._strength import CBR_RANGE, soil_from_cbr
 from ..vehicle._cases import day, given_conditions, prepare
@@ -295,24 +295,39 @@ class SoilDistribution:
         logs = np.log(cbrs)
         mu = float(logs.mean())
         sigma = float(logs.std(ddof=1)) / (math.sqrt(len(logs)) if of == "mean" else 1.0)
-        from scipy.special import ndtr
+        return cls.from_cbr(math.exp(mu), sigma, source=f"{len(logs)} {name} readings")
 
+    @classmethod
+    def from_cbr(cls, cbr: float, sigma_log: float, *, source: str = "cbr") -> SoilDistribution:
+        """Model B soils ``soil_from_cbr(CBR)`` with CBR lognormal about the median ``cbr``.
+
+        ``sigma_log`` is the standard deviation of log CBR (about the coefficient of variation of
+        CBR when small). Refused (a ValueError with the numbers) when more than 0.1 % of the
+        lognormal lies outside CBR [2, 6], the soils ``soil_from_cbr`` covers; the rest is
+        truncated to [2, 6] and at 6 sigma (``cbr_support``).
+        """
+        cbr = float(np.asarray(as_float("cbr", cbr)))
+        check_eager("cbr", cbr, CBR_RANGE)
+        sigma = float(np.asarray(as_float("sigma_log", sigma_log)))
+        check_eager("sigma_log", sigma, Range(0.0, 5.0))
+        mu = math.log(cbr)
         lo_log, hi_log = math.log(CBR_RANGE.lower), math.log(CBR_RANGE.upper)
         if sigma > 0:
+            from scipy.special import ndtr
+
             mass = float(ndtr((lo_log - mu) / sigma) + ndtr((mu - hi_log) / sigma))
             if mass > MAX_TRUNCATED_MASS:
                 raise ValueError(
-                    f"the lognormal of the {len(logs)} {name} readings (median CBR {math.exp(mu):.3g}, "
-                    f"sigma of log CBR {sigma:.3g}) puts {100 * mass:.2g} % of its soils outside CBR "
-                    f"{CBR_RANGE}, the soils soil_from_cbr covers (at most {100 * MAX_TRUNCATED_MASS:g} %)"
+                    f"the lognormal of the {source} (median CBR {cbr:.3g}, sigma of log CBR {sigma:.3g}) "
+                    f"puts {100 * mass:.2g} % of its soils outside CBR {CBR_RANGE}, the soils "
+                    f"soil_from_cbr covers (at most {100 * MAX_TRUNCATED_MASS:g} %)"
                 )
         support = (
             max(CBR_RANGE.lower, math.exp(mu - SUPPORT_SIGMAS * sigma)),
             min(CBR_RANGE.upper, math.exp(mu + SUPPORT_SIGMAS * sigma)),
         )
-        median = math.exp(mu)
-        soil = jax.tree_util.tree_map(lambda v: np.asarray(v, dtype=float), soil_from_cbr(median))
-        return cls(soil, ("cbr",), ("log",), np.array([[sigma * sigma]]), f"{name} readings", median, support)
+        soil = jax.tree_util.tree_map(lambda v: np.asarray(v, dtype=float), soil_from_cbr(cbr))
+        return cls(soil, ("cbr",), ("log",), np.array([[sigma * sigma]]), source, cbr, support)
 
     @classmethod
     def _from_bekker_readings(cls, bekker, soil, of) -> SoilDistribution:
@@ -609,8 +624,9 @@ def propagate(
     all_main_tires_drag: bool = True,
     speed_nodes: int = SPEED_NODES,
     lag_steps: int = LAG_STEPS,
+    tables: CbrTables | None = None,
 ) -> Propagation:
-    """The distribution of a takeoff answer when the soil is uncertain (Model A soils).
+    """The distribution of a takeoff answer when the soil is uncertain (Model A or Model B soils).
 
     Args:
         quantity: ``"ground_roll"`` (to lift-off at ``speed_kt``, true airspeed [kt]; as
@@ -631,6 +647,10 @@ def propagate(
             +-3 sigma along the gradient, or along the covariance's principal axis where the
             gradient is zero (``linear_check``: NaN answers where it fails; ``NO_GRADIENT`` for a
             maximum weight limited by a tire or by lift-off, whose sensitivity is not computed).
+        tables: Model B only: ``cbr_axis_tables`` built beforehand, to share them between calls
+            (their nodes must span the distribution's ``cbr_support``; cases whose loads or
+            inflation lie outside their grid are ``OUT_OF_TABLE``). Default: built for this call's
+            weights (for max_takeoff_weight the aircraft's weight range) and inflations.
 
     Inputs are checked eagerly (a ValueError naming the field, the value and its range). Every
     sample soil is physical by construction; a sample whose gear solve fails is counted in
@@ -684,7 +704,22 @@ def propagate(
     shape = tuple(np.broadcast_shapes(*shapes))
     inputs = {k: jnp.broadcast_to(v, shape) for k, v in inputs.items()}
     axis_tables = None
-    if model_b:  # one set of force tables along the CBR axis serves every sample soil
+    if tables is not None:
+        if not model_b:
+            raise ValueError(
+                "tables: only a Model B distribution (from_readings / from_cbr) uses force tables"
+            )
+        if not isinstance(tables, CbrTables):
+            raise TypeError(f"tables must be CbrTables (from cbr_axis_tables), got {type(tables).__name__}")
+        nodes = np.asarray(tables.cbr_nodes)
+        lo, hi = distribution.cbr_support
+        if not (nodes[0] <= lo and hi <= nodes[-1]):
+            raise ValueError(
+                f"tables span CBR [{nodes[0]:g}, {nodes[-1]:g}]; the distribution's support "
+                f"[{lo:.4g}, {hi:.4g}] must lie inside (build them with cbr_axis_tables(aircraft, lo, hi, ...))"
+            )
+        axis_tables = tables
+    elif model_b:  # one set of force tables along the CBR axis serves every sample soil
         weights = (
             np.concatenate([np.ravel(ac.min_operating_weight_lb), np.ravel(ac.max_takeoff_weight_lb)])
             if weight_answer  # the tables must span the weight search, as max_takeoff_weight's do
