@@ -190,3 +190,28 @@ def test_model_b_small_scatter_monte_carlo_and_linear_agree(cal):
         for s in (h, -h)
     )
     np.testing.assert_allclose(lin.sensitivities["cbr"], (up - down) / (2 * h), rtol=1e-4)
+
+
+def test_from_cbr_and_shared_tables_are_checked(cal, sand):
+    """from_cbr names a CBR outside [2, 6] and a bad sigma; propagate(tables=...) refuses tables
+    for a Bekker distribution, of another type, or not spanning the distribution's support."""
+    import jax.numpy as jnp
+
+    for cbr, sigma, match in (
+        (1.5, 0.1, r"cbr = 1.5 is outside"),
+        (3.0, -0.1, r"sigma_log = -0.1 is outside"),
+        (3.0, float("nan"), r"sigma_log"),
+        (5.9, 0.1, r"puts .* % of its soils outside CBR \[2, 6\]"),
+    ):
+        with pytest.raises(ValueError, match=match):
+            ts.SoilDistribution.from_cbr(cbr, sigma)
+    d = ts.SoilDistribution.from_cbr(3.5, 0.02)
+    assert d.cbr_support == pytest.approx((3.5 * math.exp(-0.12), 3.5 * math.exp(0.12)), rel=1e-12)
+    narrow = ts.CbrTables(jnp.array([3.0, 3.25, 3.5]), None)
+    kw = {"aircraft": cal, **BASE, "samples": 8}
+    with pytest.raises(ValueError, match=r"tables span CBR \[3, 3.5\]; the distribution's support \[3.1"):
+        ts.propagate("distance", d, tables=narrow, **kw)
+    with pytest.raises(TypeError, match="tables must be CbrTables"):
+        ts.propagate("distance", d, tables={"nose": None}, **kw)
+    with pytest.raises(ValueError, match="only a Model B distribution"):
+        ts.propagate("distance", ts.SoilDistribution.from_std(sand, {"k_phi": 1.0}), tables=narrow, **kw)
