@@ -230,6 +230,20 @@ def test_inflation_writes_the_curve_and_the_optimum(tmp_path, capsys):
     assert "optimal_inflation_psi" in capsys.readouterr().out
 
 
+def _risk_reference(dist):
+    """propagate's Monte Carlo of the risk tests' curve: 3 weights, 3,000 ft, 64 samples."""
+    return ts.propagate(
+        "distance",
+        dist,
+        aircraft=ts.load_aircraft("c130e_calibrated"),
+        gross_weight_lb=np.array([110e3, 130e3, 150e3]),
+        altitude_ft=0.0,
+        inflation_psi=60.0,
+        field_length_ft=3000.0,
+        samples=64,
+    )
+
+
 def test_risk_writes_the_probability_curve_and_the_weight_at_confidence(tmp_path, capsys):
     """tiresoil risk on the paper's sand: the curve is propagate's Monte Carlo (same samples), P(fits)
     falls with weight, and the weight that fits with 90 % confidence lies where the curve crosses 0.9
@@ -240,16 +254,8 @@ def test_risk_writes_the_probability_curve_and_the_weight_at_confidence(tmp_path
     assert main([*args, "--out", str(out)]) == 0
     curve = pd.read_csv(out / "risk_curve.csv")
     answer = pd.read_csv(out / "weight_at_confidence.csv").iloc[0]
-    sand = ts.bekker_soil("paper_sand")
-    mc = ts.propagate(
-        "distance",
-        ts.SoilDistribution.from_std(sand, {"k_phi": 4.0, "n": 0.05}),
-        aircraft=ts.load_aircraft("c130e_calibrated"),
-        gross_weight_lb=np.array([110e3, 130e3, 150e3]),
-        altitude_ft=0.0,
-        inflation_psi=60.0,
-        field_length_ft=3000.0,
-        samples=64,
+    mc = _risk_reference(
+        ts.SoilDistribution.from_std(ts.bekker_soil("paper_sand"), {"k_phi": 4.0, "n": 0.05})
     )
     np.testing.assert_array_equal(curve.p_fits, mc.p_fits)
     np.testing.assert_array_equal(curve.median_soil_distance_ft, mc.deterministic)
@@ -273,16 +279,7 @@ def test_risk_on_model_b_readings_is_propagate_on_them(tmp_path, capsys):
     args += ["--min-weight-lb", "110000", "--max-weight-lb", "150000", "--points", "3", "--samples", "64"]
     assert main([*args, "--no-weight-at-confidence", "--out", str(out)]) == 0
     curve = pd.read_csv(out / "risk_curve.csv")
-    mc = ts.propagate(
-        "distance",
-        ts.SoilDistribution.from_readings(cbr=readings, of="mean"),
-        aircraft=ts.load_aircraft("c130e_calibrated"),
-        gross_weight_lb=np.array([110e3, 130e3, 150e3]),
-        altitude_ft=0.0,
-        inflation_psi=60.0,
-        field_length_ft=3000.0,
-        samples=64,
-    )
+    mc = _risk_reference(ts.SoilDistribution.from_readings(cbr=readings, of="mean"))
     np.testing.assert_array_equal(curve.p_fits, mc.p_fits)
     np.testing.assert_array_equal(curve.p90_distance_ft, mc.percentiles[90.0])
     assert list(curve.soil.unique()) == ["CBR readings (Model B)"] and (curve.status == "ok").all()
