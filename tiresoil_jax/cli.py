@@ -761,9 +761,9 @@ def _cmd_inflation(args) -> int:
     return 0 if (answers.status == "ok").all() else 1
 
 
-def _scatter(text: str, soil, label: str) -> dict:
-    """{field: std} of --std 'k_phi=25%,n=0.05' for one soil: a trailing % is relative to that
-    soil's value (a coefficient of variation), a plain number is in the field's units."""
+def _scatter(text: str) -> dict:
+    """The ``from_std`` scatter of --std 'k_phi=25%,n=0.05': {field: number, or "P%" of the soil's
+    value (a coefficient of variation)}."""
     std = {}
     for item in text.split(","):
         if not item.strip():
@@ -779,9 +779,7 @@ def _scatter(text: str, soil, label: str) -> dict:
             raise ValueError(
                 f"--std item {item.strip()!r}: write field=std or field=P% (e.g. k_phi=25%,n=0.05)"
             )
-        std[name] = number / 100.0 * float(getattr(soil, name, np.nan)) if relative else number
-        if relative and not np.isfinite(std[name]):
-            raise ValueError(f"--std {name}={value}: {label} has no field {name!r}")
+        std[name] = value if relative else number
     return std
 
 
@@ -826,10 +824,7 @@ def _cmd_risk(args) -> int:
                     f"tiresoil risk: {label} is not a Bekker soil; --std scatters Bekker fields. For Model B "
                     "soils give the site's readings: --cbr-readings 2.8,3.4,... or --ci-readings 120,140,..."
                 )
-        dists = [
-            (label, SoilDistribution.from_std(soil, _scatter(args.std, soil, label)))
-            for label, soil in grounds
-        ]
+        dists = [(label, SoilDistribution.from_std(soil, _scatter(args.std))) for label, soil in grounds]
     w_lo = float(ac.min_operating_weight_lb) if args.min_weight_lb is None else args.min_weight_lb
     w_hi = float(ac.max_takeoff_weight_lb) if args.max_weight_lb is None else args.max_weight_lb
     weights = np.linspace(w_lo, w_hi, args.points)

@@ -116,6 +116,11 @@ def test_landing_rows_get_nan_and_minus_one():
             "a percentage like",
         ),
         (
+            {"uncertainty": {**UNCERTAINTY, "bekker_std": {"k_phi": True}}},
+            "uncertainty.bekker_std",
+            "a percentage like",
+        ),
+        (
             {"uncertainty": {**UNCERTAINTY, "bekker_std": {"phi": 1.0}}},
             "uncertainty.bekker_std",
             "unknown field 'phi'",

@@ -215,3 +215,18 @@ def test_from_cbr_and_shared_tables_are_checked(cal, sand):
         ts.propagate("distance", d, tables={"nose": None}, **kw)
     with pytest.raises(ValueError, match="only a Model B distribution"):
         ts.propagate("distance", ts.SoilDistribution.from_std(sand, {"k_phi": 1.0}), tables=narrow, **kw)
+
+
+def test_from_std_takes_percentages_of_the_soils_value(sand):
+    """A "P%" std is P percent of the median soil's field (the CLI's --std and the sweep's bekker_std
+    pass theirs through); other strings and booleans are refused by name."""
+    d = ts.SoilDistribution.from_std(sand, {"k_phi": "12%", "n": 0.05})
+    ref = ts.SoilDistribution.from_std(sand, {"k_phi": 0.12 * float(sand.k_phi), "n": 0.05})
+    np.testing.assert_allclose(d.covariance, ref.covariance, rtol=1e-14)
+    for bad, match in (
+        ("much", r"std\['k_phi'\] = 'much': write a number"),
+        (True, "write a number"),
+        ("-5%", r"outside"),
+    ):
+        with pytest.raises(TypeError if bad is True else ValueError, match=match):
+            ts.SoilDistribution.from_std(sand, {"k_phi": bad})

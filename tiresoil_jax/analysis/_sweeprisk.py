@@ -149,31 +149,10 @@ def checked(cfg: dict, fail) -> dict | None:
     return out
 
 
-def _bekker_std(spec: dict, soil) -> dict:
-    """{field: std} from {field: number | "P%"} (a percentage of the soil's value)."""
-    std = {}
-    for k, v in spec.items():
-        if isinstance(v, str) and v.strip().endswith("%"):
-            try:
-                pct = float(v.strip()[:-1])
-            except ValueError:
-                raise ValueError(f"{k} = {v!r}: write a number or a percentage like '25%'") from None
-            base = getattr(soil, k, None)
-            if base is None:
-                raise ValueError(f"unknown field {k!r}")
-            std[k] = pct / 100.0 * float(base)
-        elif _number(v):
-            std[k] = float(v)
-        else:
-            raise ValueError(f"{k} = {v!r}: write a number or a percentage like '25%'")
-    return std
-
-
 def distribution(u: dict, model: str, key) -> SoilDistribution:
     """The distribution of one sweep soil: a Bekker preset's name or a CBR."""
     if model == "bekker":
-        soil = bekker_soil(key)
-        return SoilDistribution.from_std(soil, _bekker_std(u["bekker_std"], soil))
+        return SoilDistribution.from_std(bekker_soil(key), u["bekker_std"])
     return SoilDistribution.from_cbr(float(key), u["cbr_sigma_log"], source=f"sweep soil CBR {float(key):g}")
 
 

@@ -185,12 +185,13 @@ class SoilDistribution:
     # -- constructors ---------------------------------------------------------------------------
 
     @classmethod
-    def from_std(cls, soil: BekkerSoil, std: Mapping[str, float], correlation=None) -> SoilDistribution:
+    def from_std(cls, soil: BekkerSoil, std: Mapping[str, float | str], correlation=None) -> SoilDistribution:
         """Scatter given by hand about a median soil, in physical units.
 
         Args:
             soil: the median soil (``BekkerSoil`` of scalars, e.g. ``bekker_soil("paper_sand")``).
-            std: {field: standard deviation in the field's units}, e.g. ``{"k_phi": 4.0, "n": 0.05}``;
+            std: {field: standard deviation in the field's units, or a string "P%": P percent of
+                the soil's value (a coefficient of variation)}, e.g. ``{"k_phi": "12%", "n": 0.05}``;
                 fields of ``BEKKER_PARAMETERS``. Lognormal for the positive fields, logit-normal for n,
                 with sigma_u = std / |dp/du| at the median (the given std is the first-order one).
             correlation: optional (k, k) correlation matrix of the transformed fields, in ``std``'s
@@ -209,10 +210,10 @@ class SoilDistribution:
         for name, s in std.items():
             if name not in BEKKER_PARAMETERS:
                 raise ValueError(f"std: unknown field {name!r}; allowed: {list(BEKKER_PARAMETERS)}")
-            s = float(np.asarray(as_float(f"std[{name!r}]", s)))
-            check_eager(f"std[{name!r}]", s, Range(0.0, math.inf, upper_open=True))
             kind = BEKKER_PARAMETERS[name]
             median = _median(soil, name)
+            s = _std_value(f"std[{name!r}]", s, median)
+            check_eager(f"std[{name!r}]", s, Range(0.0, math.inf, upper_open=True))
             if not _in_range(kind, median):
                 raise ValueError(
                     f"soil.{name} = {median!r} cannot scatter "
@@ -394,6 +395,23 @@ class SoilDistribution:
         cov = _covariance_or_raise("the calibration's covariance", result.transformed_covariance, len(params))
         soil = jax.tree_util.tree_map(lambda v: np.asarray(v, dtype=float), result.soil)
         return cls(soil, params, tuple(result.transforms[p] for p in params), cov, "calibration")
+
+
+def _std_value(name: str, value, median: float) -> float:
+    """A standard deviation in the field's units from a number, or from "P%" of the median's value."""
+    if isinstance(value, str):
+        text = value.strip()
+        try:
+            if not text.endswith("%"):
+                raise ValueError
+            return float(text[:-1]) / 100.0 * median
+        except ValueError:
+            raise ValueError(
+                f"{name} = {value!r}: write a number in the field's units or a percentage like '25%'"
+            ) from None
+    if isinstance(value, (bool, np.bool_)):
+        raise TypeError(f"{name} = {value!r}: write a number in the field's units or a percentage like '25%'")
+    return float(np.asarray(as_float(name, value)))
 
 
 def _readings(name: str, values) -> np.ndarray:
