@@ -190,3 +190,30 @@ def test_chebyshev_interpolation_above_one_per_inch_matches_direct_solves(name):
         direct = jax.vmap(lambda b, v=v: L._vbar_one(soil, v, b, False))(high)
         err = jnp.max(jnp.abs(vb[-high.shape[0] :] - direct) / jnp.abs(direct))
         assert float(err) < 1e-8, (ratio, float(err))
+
+
+def test_complex_sqrt_is_numpys_principal_root_with_its_derivative():
+    # the layer's roots lambda = sqrt(L) in real arithmetic: the principal branch (Re >= 0, the
+    # sign of Im following Im z on the negative real axis, signed zeros included) to a few ulp,
+    # over 16 decades, and the holomorphic derivative 1 / (2 sqrt z)
+    rng = np.random.default_rng(11)
+    mag = 10.0 ** rng.uniform(-8, 8, (2, 4000))
+    z = rng.standard_normal(4000) * mag[0] + 1j * rng.standard_normal(4000) * mag[1]
+    edges = np.array([-4.0, 4.0, 0.0, 1j, -1j, -1e-300 + 1e-300j, 3.0 - 1e-12j], dtype=complex)
+    edges = np.concatenate([edges, [complex(-4.0, -0.0), complex(-4.0, 0.0), complex(0.0, -0.0)]])
+    z = np.concatenate([z, edges])
+    got = np.asarray(jax.jit(L._csqrt)(jnp.asarray(z)))
+    want = np.sqrt(z)
+    np.testing.assert_allclose(got, want, rtol=4e-16, atol=0)
+    assert np.array_equal(np.signbit(got.imag[-3:]), np.signbit(want.imag[-3:]))
+
+    def parts(x, y):
+        r = L._csqrt(jax.lax.complex(x, y))
+        return jnp.real(r), jnp.imag(r)
+
+    for x, y in [(1.0, 2.0), (-3.0, 0.5), (-3.0, -0.5), (2.0, -1e-6), (-1e-3, 7.0)]:
+        (dre_dx, dre_dy), (dim_dx, dim_dy) = jax.jacfwd(parts, argnums=(0, 1))(x, y)
+        d = 0.5 / np.sqrt(complex(x, y))  # d sqrt/dz; Cauchy-Riemann: d/dx = d, d/dy = i d
+        np.testing.assert_allclose(
+            [dre_dx, dim_dx, dre_dy, dim_dy], [d.real, d.imag, -d.imag, d.real], rtol=1e-14
+        )

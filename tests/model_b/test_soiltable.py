@@ -130,3 +130,41 @@ def test_spring_tires_first_made_under_jit_are_cached_without_tracers():
     jax.jit(lambda x: ts.aircraft_spring_tires(ac)[1].spring_x_in * x)(1.0)
     leaves = jax.tree_util.tree_leaves(ts.aircraft_spring_tires(ac))
     assert not any(isinstance(v, jax.core.Tracer) for v in leaves)
+
+
+def test_table_nodes_are_the_contact_solves_failing_nodes_included(main_tire):
+    """The table's batched solve (every node 8 steps, the unfinished finished in a small buffer)
+    gives each node the contact solve it gets alone, with the table's step limits; loads up to an
+    overloaded tire on CBR 2, so that failing nodes (the stragglers) are in the batch."""
+    from tiresoil_jax.model_b._contact import _contact_with_kernels, contact_kernels
+    from tiresoil_jax.model_b._soiltable import _TABLE_STEPS
+
+    soil = soil_from_cbr(2.0)
+    ratios = np.array([0.05, 0.3, 0.9, 1.2, 2.0])
+    table = force_table(
+        main_tire,
+        soil,
+        load_range_lb=(6000.0, 90000.0),
+        inflation_psi=[50.0, 90.0],
+        load_nodes=5,
+        speed_ratio_nodes=ratios,
+    )
+    vs = float(soil.shear_wave_speed_kt)
+    loads = np.exp(np.asarray(table.log_load_nodes))
+
+    @jax.jit
+    def alone(speed, load, inflation):
+        tire = main_tire.at_inflation(inflation)
+        kernels = contact_kernels(main_tire, soil, speed)
+        c = _contact_with_kernels(
+            tire, kernels, load, jnp.asarray(True), True, max_steps=_TABLE_STEPS, stall_limit=3
+        )
+        return c.drag_lb / load, c.sinkage_in, (c.status != 0) | c.footprint_truncated
+
+    s, l_, p = (a.reshape(-1) for a in np.meshgrid(ratios * vs, loads, [50.0, 90.0], indexing="ij"))
+    ratio, sink, bad = (np.asarray(v).reshape(table.bad.shape) for v in jax.vmap(alone)(s, l_, p))
+    np.testing.assert_array_equal(np.asarray(table.bad) > 0, bad)
+    assert 0 < bad.sum() < bad.size / 2
+    good = ~bad
+    np.testing.assert_allclose(np.asarray(table.drag_ratio)[good], ratio[good], rtol=1e-13)
+    np.testing.assert_allclose(np.asarray(table.sinkage_in)[good], sink[good], rtol=1e-13)

@@ -29,6 +29,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from .._core.lanes import iterate_lanes
 from .._core.pytree import broadcast_batch, params_pytree, replace
 from .._core.roots import bisect, implicit_root
 from .._core.shapes import BatchInput
@@ -207,26 +208,31 @@ def _start(tire, kernels, load, slope_drag, given_height=False):
     return jnp.concatenate([w, (tire.radius_in - d0 - z_mean)[None]])
 
 
-def _newton(tire, kernels, load, u0, slope_drag, given_height=False, max_steps=_MAX_STEPS, stall_limit=None):
-    """Damped Newton; ``stall_limit``: stop after that many steps in a row without an acceptable descent."""
+def _newton_iteration(slope_drag, given_height=False, max_steps=_MAX_STEPS, stall_limit=None):
+    """(residual, step, active) of the damped Newton iteration on one case.
 
-    def res(u):
+    Each takes ``args = (tire, kernels, load)``; the state is ``(u, r, steps, stalls)``.
+    ``stall_limit``: stop after that many steps in a row without an acceptable descent.
+    """
+
+    def res(args, u):
+        tire, kernels, load = args
         return _residual(tire, kernels, load, u, slope_drag, given_height)
 
     alphas = 0.5 ** jnp.arange(_HALVINGS + 1, dtype=float)
     stall_limit = max_steps if stall_limit is None else stall_limit
 
-    def cond(state):
+    def active(args, state):
         _u, r, i, stalls = state
         return (i < max_steps) & (jnp.max(jnp.abs(r)) > _tol(r.dtype)) & (stalls < stall_limit)
 
-    def body(state):
+    def step(args, state):
         u, r, i, stalls = state
-        jac = jax.jacfwd(res)(u)
-        step = jnp.linalg.solve(jac, r)
-        step = jnp.where(jnp.all(jnp.isfinite(step)), step, 0.0)
-        trials = u[None, :] - alphas[:, None] * step[None, :]
-        r_trials = jax.vmap(res)(trials)
+        jac = jax.jacfwd(lambda v: res(args, v))(u)
+        delta = jnp.linalg.solve(jac, r)
+        delta = jnp.where(jnp.all(jnp.isfinite(delta)), delta, 0.0)
+        trials = u[None, :] - alphas[:, None] * delta[None, :]
+        r_trials = jax.vmap(lambda v: res(args, v))(trials)
         norms = jnp.max(jnp.abs(r_trials), axis=1)
         norms = jnp.where(jnp.isfinite(norms), norms, jnp.inf)
         base = jnp.max(jnp.abs(r))
@@ -235,7 +241,16 @@ def _newton(tire, kernels, load, u0, slope_drag, given_height=False, max_steps=_
         stalls = jnp.where(jnp.any(ok), 0, stalls + 1)
         return trials[pick], r_trials[pick], i + 1, stalls
 
-    u, r, i, _ = jax.lax.while_loop(cond, body, (u0, res(u0), 0, 0))
+    return res, step, active
+
+
+def _newton(tire, kernels, load, u0, slope_drag, given_height=False, max_steps=_MAX_STEPS, stall_limit=None):
+    """Damped Newton from ``u0``: (u, residual, steps)."""
+    res, step, active = _newton_iteration(slope_drag, given_height, max_steps, stall_limit)
+    args = (tire, kernels, load)
+    u, r, i, _ = jax.lax.while_loop(
+        lambda s: active(args, s), lambda s: step(args, s), (u0, res(args, u0), 0, 0)
+    )
     return u, r, i
 
 
@@ -265,17 +280,19 @@ _RULES = {
 }
 
 
-def _contact_scalar(
+def _prepared(
     spring_x,
     tire: SpringTire,
     soil: ViscoelasticSoil,
     value,
     speed,
-    slope_drag: bool,
     order: int,
     given_height: bool = False,
 ):
-    """One case; ``tire`` without its (shared) strip positions, ``value`` the load or the axle height."""
+    """One case's (tire, strip kernels, load or axle height, validity), invalid inputs swapped for safe ones.
+
+    ``tire`` comes without its (shared) strip positions, ``value`` is the load or the axle height.
+    """
     third = "axle_height_in" if given_height else "load_lb"
     ok = fields_ok(_RULES, tire=tire, soil=soil, **{third: value}, speed_kt=speed)
     if given_height:  # the axle must be below the undeflected radius for the tire to touch
@@ -283,7 +300,40 @@ def _contact_scalar(
     safe = substitute(_RULES, ok, tire=tire, soil=soil, **{third: value}, speed_kt=speed)
     tire = replace(safe["tire"], spring_x_in=spring_x)
     kernels = contact_kernels(tire, safe["soil"], safe["speed_kt"], order=order)
-    return _contact_with_kernels(tire, kernels, safe[third], ok, slope_drag, given_height)
+    return tire, kernels, safe[third], ok
+
+
+# A batch of contact solves: every lane gets 5 Newton steps together (most converge in 3-5); the
+# lanes still running, e.g. an overloaded tire that would hold a vmapped loop for all 60 steps,
+# are finished an eighth of the batch at a time.
+_FIRST_STEPS = 5
+
+
+def _newton_lanes(
+    lanes,
+    slope_drag: bool,
+    given_height: bool = False,
+    *,
+    max_steps: int = _MAX_STEPS,
+    stall_limit: int | None = None,
+    first_steps: int = _FIRST_STEPS,
+    buffer: int | None = None,
+):
+    """The Newton iteration of a batch of cases, ``lanes = (tire, kernels, load)`` with leading axis L.
+
+    Returns (u, residual, steps) per lane, without gradient (``_contact_with_kernels(...,
+    solved=...)`` attaches it); each lane's result is the one ``_newton`` gives it alone.
+    ``buffer`` (default max(8, L / 8)): how many unfinished lanes are finished together.
+    """
+    lanes = jax.lax.stop_gradient(lanes)
+    count = jax.tree_util.tree_leaves(lanes)[-1].shape[0]
+    buffer = max(8, count // 8) if buffer is None else buffer
+    res, step, active = _newton_iteration(slope_drag, given_height, max_steps, stall_limit)
+    u0 = jax.vmap(lambda t, k, w: _start(t, k, w, slope_drag, given_height))(*lanes)
+    zeros = jnp.zeros((count,), dtype=int)
+    state = (u0, jax.vmap(res)(lanes, u0), zeros, zeros)
+    u, r, steps, _ = iterate_lanes(step, active, lanes, state, first_steps=first_steps, buffer=buffer)
+    return u, r, steps
 
 
 def _contact_with_kernels(
@@ -295,19 +345,26 @@ def _contact_with_kernels(
     given_height: bool = False,
     max_steps: int = _MAX_STEPS,
     stall_limit: int | None = None,
+    solved=None,
 ):
-    """The contact solve and its result for given strip kernels (which depend on speed and soil only)."""
+    """The contact solve and its result for given strip kernels (which depend on speed and soil only).
+
+    ``solved``: the Newton iteration's (u, residual, steps), when the caller ran it (``_newton``'s
+    outputs, e.g. from a batch finished by ``iterate_lanes``); else it is run here.
+    """
     r = tire.radius_in
     sg = jax.lax.stop_gradient
-    u0 = sg(_start(tire, kernels, load, slope_drag, given_height))
-    u_plain, r_plain, steps = _newton(
-        *jax.tree_util.tree_map(sg, (tire, kernels, load)),
-        u0,
-        slope_drag,
-        given_height,
-        max_steps,
-        stall_limit,
-    )
+    if solved is None:
+        u0 = sg(_start(tire, kernels, load, slope_drag, given_height))
+        solved = _newton(
+            *jax.tree_util.tree_map(sg, (tire, kernels, load)),
+            u0,
+            slope_drag,
+            given_height,
+            max_steps,
+            stall_limit,
+        )
+    u_plain, r_plain, steps = solved
 
     u = implicit_root(lambda u: _residual(tire, kernels, load, u, slope_drag, given_height), u_plain)
     x, dx, _lo, _hi = _strip_geometry(tire)
@@ -375,9 +432,18 @@ def _leaves(tire: SpringTire, soil: ViscoelasticSoil, value, speed_kt, third: st
 
 
 def _batched(spring_x, leaves, slope_drag, order, given_height=False):
-    out = broadcast_batch(
-        jax.vmap(lambda *case: _contact_scalar(spring_x, *case, slope_drag, order, given_height)), *leaves
-    )
+    def batch(*cases):
+        tire, kernels, value, ok = jax.vmap(lambda *case: _prepared(spring_x, *case, order, given_height))(
+            *cases
+        )
+        solved = _newton_lanes((tire, kernels, value), slope_drag, given_height)
+
+        def result(t, k, v, o, u, r, n):
+            return _contact_with_kernels(t, k, v, o, slope_drag, given_height, solved=(u, r, n))
+
+        return jax.vmap(result)(tire, kernels, value, ok, *solved)
+
+    out = broadcast_batch(batch, *leaves)
     return RollingContact(**{**{k: getattr(out, k) for k in out._field_names}, "strip_x_in": spring_x})
 
 

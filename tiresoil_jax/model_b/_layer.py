@@ -179,16 +179,33 @@ def _coefficients(soil: ViscoelasticSoil, speed_in_s, beta):
     return a, b, cs, nn
 
 
+def _csqrt(z):
+    """Principal square root of complex ``z`` in a few real operations (what numpy's gives, to a few ulp).
+
+    XLA expands a complex ``sqrt`` into some 500 operations guarding overflow and special values;
+    the layer's roots are finite and moderate, and at 3 roots x 4 node groups that expansion was a
+    fifth of the contact program (compile time). With t = sqrt((|z| + |x|) / 2), the root is
+    t + i y / (2t) for x >= 0 and |y| / (2t) + i sign(y) t for x < 0: no cancellation either way.
+    """
+    x, y = jnp.real(z), jnp.imag(z)
+    t = jnp.sqrt(0.5 * (jnp.abs(z) + jnp.abs(x)))
+    other = 0.5 * jnp.abs(y) / jnp.where(t > 0, t, 1.0)
+    right = x >= 0
+    re = jnp.where(right, t, other)
+    im = jnp.copysign(jnp.where(right, other, t), y)
+    return jax.lax.complex(re, im)
+
+
 def _lambdas(a, b, cs, nn):
     """The two roots lambda with Re >= 0 of A Cs L^2 + a1 L + a0 = 0, L = lambda^2."""
     a2 = a * cs
     a1 = -(cs * (cs - nn) + a * (a - nn) - (b + cs) ** 2)
     a0 = (a - nn) * (cs - nn)
-    d = jnp.sqrt(a1 * a1 - 4.0 * a2 * a0)
+    d = _csqrt(a1 * a1 - 4.0 * a2 * a0)
     sgn = jnp.where(jnp.real(jnp.conj(a1) * d) >= 0, 1.0, -1.0)
     q = -0.5 * (a1 + sgn * d)
     l1, l2 = q / a2, a0 / q
-    return jnp.sqrt(l1), jnp.sqrt(l2)
+    return _csqrt(l1), _csqrt(l2)
 
 
 def _phi(z):

@@ -38,7 +38,7 @@ import numpy as np
 from .._core.numerics import chebyshev_lobatto
 from .._core.pytree import params_pytree, replace
 from .._core.validate import is_concrete
-from ._contact import _contact_with_kernels, check_viscoelastic_soil, contact_kernels
+from ._contact import _contact_with_kernels, _newton_lanes, check_viscoelastic_soil, contact_kernels
 from ._layer import ViscoelasticSoil
 from ._springtire import SpringTire, pressure_area_tire
 
@@ -80,6 +80,10 @@ SPEED_RATIO_NODES = np.array(
 # every lane of its batch for the full 60, so table solves stop after 30, or after 3 steps in a
 # row without descent.
 _TABLE_STEPS = 30
+# Every lane of a table gets 8 steps together (converged nodes take 4-7, a few 8-12); the rest, mostly
+# failing nodes, are finished 64 at a time (30-60 of the 1,323 lanes of a default table).
+_TABLE_FIRST_STEPS = 8
+_TABLE_BUFFER = 64
 
 
 @params_pytree
@@ -236,28 +240,29 @@ def _build(tire, soil: ViscoelasticSoil, speed_ratios, log_loads, inflations, or
     v_s = soil.shear_wave_speed_kt
     s, l_, p = (jnp.asarray(a) for a in (speed_ratios, log_loads, inflations))
     geometry = replace(tire, spring_x_in=jnp.asarray(tire.spring_x_in, dtype=float))
-    loads = jnp.exp(l_)
+    # the strip kernels depend on speed and soil only: one set serves every load and inflation
+    kernels = jax.lax.map(lambda v: contact_kernels(geometry, soil, v, order=order), s * v_s)
+    shape = (s.shape[0], l_.shape[0], p.shape[0])
+    si, li, pi = (a.reshape(-1) for a in jnp.indices(shape))
+    lanes = (
+        jax.vmap(geometry.at_inflation)(p[pi]),
+        jax.tree_util.tree_map(lambda k: k[si], kernels),
+        jnp.exp(l_)[li],
+    )
+    solved = _newton_lanes(
+        lanes,
+        True,
+        max_steps=_TABLE_STEPS,
+        stall_limit=3,
+        first_steps=_TABLE_FIRST_STEPS,
+        buffer=_TABLE_BUFFER,
+    )
 
-    def one_speed(speed_kt):
-        # the strip kernels depend on speed and soil only: one set serves every load and inflation
-        kernels = contact_kernels(geometry, soil, speed_kt, order=order)
+    def one(tire_k, kernels_k, load, u, r, steps):
+        c = _contact_with_kernels(tire_k, kernels_k, load, jnp.asarray(True), True, solved=(u, r, steps))
+        return c.drag_lb / load, c.sinkage_in, (c.status != 0) | c.footprint_truncated
 
-        def one(load, inflation):
-            c = _contact_with_kernels(
-                geometry.at_inflation(inflation),
-                kernels,
-                load,
-                jnp.asarray(True),
-                True,
-                max_steps=_TABLE_STEPS,
-                stall_limit=3,
-            )
-            return c.drag_lb / load, c.sinkage_in, (c.status != 0) | c.footprint_truncated
-
-        over_p = jax.vmap(one, in_axes=(None, 0))
-        return jax.vmap(over_p, in_axes=(0, None))(loads, p)
-
-    ratio, sink, bad = jax.lax.map(one_speed, s * v_s)
+    ratio, sink, bad = (v.reshape(shape) for v in jax.vmap(one)(*lanes, *solved))
     ratio = _fill_failed(jnp.where(bad, 0.0, ratio), bad, l_)
     sink = _fill_failed(jnp.where(bad, 0.0, sink), bad, l_)
     return ForceTable(v_s, s, l_, p, ratio, sink, bad.astype(ratio.dtype))
