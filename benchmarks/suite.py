@@ -672,6 +672,36 @@ def bench_model_b_kernels(quick: bool) -> dict:
     )
 
 
+def bench_model_b_gear_tables(quick: bool) -> dict:
+    """One soil's Model B force tables for the default sweep's grid: 2 tires x 27 speeds x 7 loads x
+    7 inflations = 2,646 contact solves (a sweep or calibration pays this per soil)."""
+    if quick:
+        return {"name": "model_b_gear_tables", "skipped": "full mode only (about 40 s with compile)"}
+    from tiresoil_jax.model_b._soiltable import gear_table_inputs, gear_tables_on_grid
+
+    ac = ts.load_aircraft("c130e_calibrated")
+    soils, grid, tires = gear_table_inputs(
+        ac,
+        ts.soil_from_cbr(4.0),
+        gross_weight_lb=np.arange(100000.0, 155001.0, 2500.0),
+        inflation_psi=np.arange(40.0, 101.0, 10.0),
+    )
+    soil = jax.tree_util.tree_map(lambda v: jnp.asarray(v, dtype=float), soils[0])
+    build = jax.jit(lambda s: gear_tables_on_grid(tires, s, grid))
+    out, c_s, r_s, costs = _timed(build, (soil,), 2)
+    solves = sum(int(np.prod(t.bad.shape)) for t in (out.nose, out.main))
+    failed = int(sum(float(t.bad.sum()) for t in (out.nose, out.main)))
+    return _row(
+        "model_b_gear_tables",
+        solves,
+        c_s,
+        r_s,
+        costs,
+        note=f"C-130E nose and main tires on CBR 4, the default sweep's grid; {failed} failed nodes "
+        "(overloaded tires, flagged); no baseline of its own: per solve, model_b_contact's applies",
+    )
+
+
 def bench_not_built(name, issue):
     return {"name": name, "skipped": f"not built yet ({issue})"}
 
@@ -840,6 +870,7 @@ BENCHMARKS = {
     "calibration_fit_model_b": bench_calibration_model_b,
     "model_b_kernels": bench_model_b_kernels,
     "model_b_contact": bench_model_b_contact,
+    "model_b_gear_tables": bench_model_b_gear_tables,
     "default_sweep": bench_default_sweep,
 }
 
