@@ -90,3 +90,11 @@ def test_under_an_outer_vmap():
         want = alone(newton_step, newton_active, a[row], (state[0][row], state[1][row]))
         np.testing.assert_allclose(np.asarray(got[0][row]), np.asarray(want[0]), rtol=4.5e-16, atol=0)
         np.testing.assert_array_equal(np.asarray(got[1][row]), np.asarray(want[1]))
+
+
+def test_empty_batch_comes_back_empty():
+    a = jnp.zeros((0,))
+    got = iterate_lanes(
+        newton_step, newton_active, a, (a, jnp.zeros((0,), dtype=int)), first_steps=3, buffer=4
+    )
+    assert got[0].shape == (0,) and got[1].shape == (0,)

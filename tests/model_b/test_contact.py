@@ -267,3 +267,10 @@ def test_solve_at_given_axle_height_is_the_inverse_of_the_load_search():
     assert np.isfinite(float(dload)) and float(dload) < 0
     above = rolling_contact_at_height(tire, soil, 30.0, 60.0)  # axle above the tire's radius: no contact
     assert int(above.status) == Status.INVALID_INPUT
+
+
+def test_an_empty_batch_comes_back_empty():
+    # the batched solve gathers unfinished lanes; with no lanes there is nothing to gather from
+    tire, soil = ts.pi_tire(7), ts.viscoelastic_soil("ci120")
+    r = ts.rolling_contact(tire, soil, jnp.zeros((0,)) + 9300.0, 30.0)
+    assert r.drag_lb.shape == (0,) and r.status.shape == (0,) and r.pressure_psi.shape == (0, 7)

@@ -71,6 +71,8 @@ def iterate_lanes(
         The final states (leading axis L), each lane's as if it had been iterated alone.
     """
     lanes = jax.tree_util.tree_leaves(state)[0].shape[0]
+    if lanes == 0:  # an empty batch: nothing to iterate (and nothing to gather from)
+        return state
     everyone = jnp.ones((lanes,), dtype=bool)
     state = _run(step, active, args, state, everyone, first_steps)
     buffer = max(1, min(int(buffer), lanes))
