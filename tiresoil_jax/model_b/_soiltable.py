@@ -81,7 +81,7 @@ SPEED_RATIO_NODES = np.array(
 # row without descent.
 _TABLE_STEPS = 30
 # Every lane of a table gets 8 steps together (converged nodes take 4-7, a few 8-12); the rest, mostly
-# failing nodes, are finished 64 at a time (30-60 of the 1,323 lanes of a default table).
+# failing nodes, are finished 64 at a time (44 and 73 of the 1,323 lanes of the default CBR 3 tables).
 _TABLE_FIRST_STEPS = 8
 _TABLE_BUFFER = 64
 
