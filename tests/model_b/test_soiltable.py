@@ -136,7 +136,7 @@ def test_table_nodes_are_the_contact_solves_failing_nodes_included(main_tire):
     """The table's batched solve (every node 8 steps, the unfinished finished in a small buffer)
     gives each node the contact solve it gets alone, with the table's step limits; loads up to an
     overloaded tire on CBR 2, so that failing nodes (the stragglers) are in the batch."""
-    from tiresoil_jax.model_b._contact import _contact_with_kernels, contact_kernels
+    from tiresoil_jax.model_b._contact import _contact_with_kernels, _newton_lanes, contact_kernels
     from tiresoil_jax.model_b._soiltable import _TABLE_STEPS
 
     soil = soil_from_cbr(2.0)
@@ -153,16 +153,19 @@ def test_table_nodes_are_the_contact_solves_failing_nodes_included(main_tire):
     loads = np.exp(np.asarray(table.log_load_nodes))
 
     @jax.jit
+    @jax.vmap
     def alone(speed, load, inflation):
+        # each node a batch of its own (no first steps, a buffer of one): its own Newton loop
         tire = main_tire.at_inflation(inflation)
         kernels = contact_kernels(main_tire, soil, speed)
-        c = _contact_with_kernels(
-            tire, kernels, load, jnp.asarray(True), True, max_steps=_TABLE_STEPS, stall_limit=3
-        )
+        lane = jax.tree_util.tree_map(lambda v: jnp.asarray(v)[None], (tire, kernels, load))
+        solved = _newton_lanes(lane, True, max_steps=_TABLE_STEPS, stall_limit=3, first_steps=0, buffer=1)
+        solved = jax.tree_util.tree_map(lambda v: v[0], solved)
+        c = _contact_with_kernels(tire, kernels, load, jnp.asarray(True), True, False, solved)
         return c.drag_lb / load, c.sinkage_in, (c.status != 0) | c.footprint_truncated
 
     s, l_, p = (a.reshape(-1) for a in np.meshgrid(ratios * vs, loads, [50.0, 90.0], indexing="ij"))
-    ratio, sink, bad = (np.asarray(v).reshape(table.bad.shape) for v in jax.vmap(alone)(s, l_, p))
+    ratio, sink, bad = (np.asarray(v).reshape(table.bad.shape) for v in alone(s, l_, p))
     np.testing.assert_array_equal(np.asarray(table.bad) > 0, bad)
     assert 0 < bad.sum() < bad.size / 2
     good = ~bad

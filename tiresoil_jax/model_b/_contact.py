@@ -244,16 +244,6 @@ def _newton_iteration(slope_drag, given_height=False, max_steps=_MAX_STEPS, stal
     return res, step, active
 
 
-def _newton(tire, kernels, load, u0, slope_drag, given_height=False, max_steps=_MAX_STEPS, stall_limit=None):
-    """Damped Newton from ``u0``: (u, residual, steps)."""
-    res, step, active = _newton_iteration(slope_drag, given_height, max_steps, stall_limit)
-    args = (tire, kernels, load)
-    u, r, i, _ = jax.lax.while_loop(
-        lambda s: active(args, s), lambda s: step(args, s), (u0, res(args, u0), 0, 0)
-    )
-    return u, r, i
-
-
 # The one table of the contact solve's inputs, by field path: allowed range and the safe case swapped
 # in for an invalid lane (the paper's 32x8.8 tire at 9,300 lb and 30 kt on its CI 120 soil). The
 # third input is the load (rolling_contact) or the axle height (rolling_contact_at_height).
@@ -322,7 +312,7 @@ def _newton_lanes(
     """The Newton iteration of a batch of cases, ``lanes = (tire, kernels, load)`` with leading axis L.
 
     Returns (u, residual, steps) per lane, without gradient (``_contact_with_kernels(...,
-    solved=...)`` attaches it); each lane's result is the one ``_newton`` gives it alone.
+    solved=...)`` attaches it); each lane's result is the one its own Newton loop gives it alone.
     ``buffer`` (default max(8, L / 8)): how many unfinished lanes are finished together.
     """
     lanes = jax.lax.stop_gradient(lanes)
@@ -336,34 +326,10 @@ def _newton_lanes(
     return u, r, steps
 
 
-def _contact_with_kernels(
-    tire,
-    kernels,
-    load,
-    ok,
-    slope_drag: bool,
-    given_height: bool = False,
-    max_steps: int = _MAX_STEPS,
-    stall_limit: int | None = None,
-    solved=None,
-):
-    """The contact solve and its result for given strip kernels (which depend on speed and soil only).
-
-    ``solved``: the Newton iteration's (u, residual, steps), when the caller ran it (``_newton``'s
-    outputs, e.g. from a batch finished by ``iterate_lanes``); else it is run here.
-    """
+def _contact_with_kernels(tire, kernels, load, ok, slope_drag: bool, given_height: bool, solved):
+    """The contact result, with its IFT gradients, for given strip kernels (which depend on speed
+    and soil only) and the Newton iteration's ``solved = (u, residual, steps)`` (``_newton_lanes``)."""
     r = tire.radius_in
-    sg = jax.lax.stop_gradient
-    if solved is None:
-        u0 = sg(_start(tire, kernels, load, slope_drag, given_height))
-        solved = _newton(
-            *jax.tree_util.tree_map(sg, (tire, kernels, load)),
-            u0,
-            slope_drag,
-            given_height,
-            max_steps,
-            stall_limit,
-        )
     u_plain, r_plain, steps = solved
 
     u = implicit_root(lambda u: _residual(tire, kernels, load, u, slope_drag, given_height), u_plain)
@@ -439,7 +405,7 @@ def _batched(spring_x, leaves, slope_drag, order, given_height=False):
         solved = _newton_lanes((tire, kernels, value), slope_drag, given_height)
 
         def result(t, k, v, o, u, r, n):
-            return _contact_with_kernels(t, k, v, o, slope_drag, given_height, solved=(u, r, n))
+            return _contact_with_kernels(t, k, v, o, slope_drag, given_height, (u, r, n))
 
         return jax.vmap(result)(tire, kernels, value, ok, *solved)
 

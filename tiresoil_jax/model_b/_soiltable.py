@@ -259,7 +259,7 @@ def _build(tire, soil: ViscoelasticSoil, speed_ratios, log_loads, inflations, or
     )
 
     def one(tire_k, kernels_k, load, u, r, steps):
-        c = _contact_with_kernels(tire_k, kernels_k, load, jnp.asarray(True), True, solved=(u, r, steps))
+        c = _contact_with_kernels(tire_k, kernels_k, load, jnp.asarray(True), True, False, (u, r, steps))
         return c.drag_lb / load, c.sinkage_in, (c.status != 0) | c.footprint_truncated
 
     ratio, sink, bad = (v.reshape(shape) for v in jax.vmap(one)(*lanes, *solved))
