@@ -7,7 +7,15 @@ import pytest
 
 import tiresoil_jax as ts
 from tiresoil_jax._core.status import Status
-from tiresoil_jax.model_b._soiltable import GearTables, force_table, hermite_weights, table_forces
+from tiresoil_jax.model_b._soiltable import (
+    SPEED_RATIO_NODES,
+    ForceTable,
+    GearTables,
+    force_table,
+    hermite_weights,
+    table_at,
+    table_forces,
+)
 from tiresoil_jax.model_b._strength import soil_from_cbr
 
 
@@ -69,6 +77,73 @@ def test_table_matches_direct_solves_along_speed(main_tire, cbr4_table):
     # out of the table: above the load grid or at another inflation
     assert not bool(table_forces(table, 40000.0, 50.0, 70.0)[2])
     assert not bool(table_forces(table, 20000.0, 50.0, 80.0)[2])
+
+
+def _random_table(seed=0):
+    """A table of the default grid's shape (27 speeds x 7 loads, 5 inflations) with random values and
+    about 4 % failed nodes: ``table_at`` is interpolation algebra, so it must hold for any values."""
+    rng = np.random.default_rng(seed)
+    shape = (SPEED_RATIO_NODES.size, 7, 5)
+    log_loads = np.log(1000.0) + np.log(40.0) * np.sort(rng.uniform(0.0, 1.0, 7))
+    return ForceTable(
+        shear_wave_speed_kt=jnp.asarray(180.0),
+        speed_ratio_nodes=jnp.asarray(SPEED_RATIO_NODES),
+        log_load_nodes=jnp.asarray(log_loads),
+        inflation_nodes_psi=jnp.linspace(40.0, 100.0, 5),
+        drag_ratio=jnp.asarray(rng.uniform(0.02, 0.3, shape)),
+        sinkage_in=jnp.asarray(rng.uniform(0.5, 6.0, shape)),
+        bad=jnp.asarray((rng.uniform(size=shape) < 0.04).astype(float)),
+    )
+
+
+def test_table_at_one_speed_and_inflation_is_the_full_table_there():
+    """table_forces on table_at(table, speed, inflation) = table_forces on the table: values to
+    rounding, the inside flags exactly (failed corners, inflation out of range), and gradients."""
+    table = _random_table()
+    rng = np.random.default_rng(1)
+    n = 4000
+    load = jnp.asarray(np.exp(rng.uniform(np.log(500.0), np.log(45000.0), n)))  # below and above the nodes
+    speed = jnp.asarray(rng.uniform(0.0, 600.0, n))  # ratios 0 to 3.3: clamped at both ends
+    inflation = jnp.asarray(rng.uniform(35.0, 105.0, n))  # some outside [40, 100]
+    inflation = inflation.at[:7].set(jnp.array([40.0, 100.0, 55.0, 70.0, 85.0, 40.0 - 1e-12, 100.0 + 1e-12]))
+
+    def full(t, load, speed, inflation):
+        return table_forces(t, load, speed, inflation)
+
+    def reduced(t, load, speed, inflation):
+        at = table_at(table_at(t, inflation_psi=inflation), speed_kt=speed)
+        return table_forces(at, load, speed, inflation)
+
+    a = jax.jit(jax.vmap(full, in_axes=(None, 0, 0, 0)))(table, load, speed, inflation)
+    b = jax.jit(jax.vmap(reduced, in_axes=(None, 0, 0, 0)))(table, load, speed, inflation)
+    inside_a, inside_b = np.asarray(a[2]), np.asarray(b[2])
+    np.testing.assert_array_equal(inside_a, inside_b)
+    # both kinds of flag are exercised, and most cases are inside
+    out_of_range = (np.asarray(inflation) < 40.0) | (np.asarray(inflation) > 100.0)
+    assert out_of_range.any() and (~inside_a & ~out_of_range & (np.asarray(load) < 40000.0)).any()
+    assert inside_a.mean() > 0.5
+
+    # (random node values make the cubic cancel: a rounding floor of the values' scale)
+    def close(y, x, rtol=1e-13):
+        x, y = np.asarray(x), np.asarray(y)
+        np.testing.assert_allclose(y, x, rtol=rtol, atol=rtol * np.max(np.abs(x)))
+
+    for x, y in zip(a[:2], b[:2], strict=True):
+        close(y, x)
+    # the speed alone (the gear's per-stage contraction), in either order of the two
+    c = jax.jit(
+        jax.vmap(lambda t, l_, v, p: table_forces(table_at(t, speed_kt=v), l_, v, p), in_axes=(None, 0, 0, 0))
+    )(table, load, speed, inflation)
+    np.testing.assert_array_equal(np.asarray(c[2]), inside_a)
+    close(c[0], a[0])
+
+    # gradients in load, speed and inflation (the optimal-inflation search differentiates the last)
+    def grads(fn):
+        g = jax.vmap(jax.grad(lambda *x: fn(table, *x)[0], argnums=(0, 1, 2)))
+        return jax.jit(g)(load[:400], speed[:400], inflation[:400])
+
+    for x, y in zip(grads(full), grads(reduced), strict=True):
+        close(y, x, rtol=1e-12)
 
 
 def _small_tables(ac, soil):

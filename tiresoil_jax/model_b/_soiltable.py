@@ -217,6 +217,44 @@ def table_forces(table: ForceTable, load_lb, speed_kt, inflation_psi):
     return ratio * load_lb, sink * scale, in_range & ~used_bad
 
 
+def table_at(table: ForceTable, *, speed_kt=None, inflation_psi=None) -> ForceTable:
+    """``table`` at one speed [kt] and/or one inflation [psi] (scalars): each given axis contracted
+    with its interpolation weights to a one-node axis at that value.
+
+    The rule is a tensor product, so ``table_forces`` on the result equals ``table_forces`` on
+    ``table`` at that speed and inflation (to rounding: the sums run in another order), flags
+    included: a failed node counts where a bracketing corner is one (the linear cell weights are
+    contracted the same way), an inflation outside the nodes marks every node failed. A gear solve
+    at one speed on a tire at one inflation then interpolates along load only (7 nodes, not the 27 x
+    7 x 7 of the default grid).
+    """
+    drag, sink, bad = table.drag_ratio, table.sinkage_in, table.bad
+    speed_nodes, inflation_nodes = table.speed_ratio_nodes, table.inflation_nodes_psi
+    if inflation_psi is not None:
+        x = jnp.asarray(inflation_psi, dtype=drag.dtype)
+        p = inflation_nodes
+        w, cell = hermite_weights(p, x), linear_weights(p, x)
+        tol = 1e-9 * jnp.maximum(jnp.abs(p[-1]), 1.0)
+        outside = jnp.where((x >= p[0] - tol) & (x <= p[-1] + tol), 0.0, 1.0)
+        drag, sink = (jnp.einsum("p,slp->sl", w, v)[..., None] for v in (drag, sink))
+        bad = jnp.einsum("p,slp->sl", cell, bad)[..., None] + outside
+        inflation_nodes = x[None]
+    if speed_kt is not None:
+        ratio = jnp.asarray(speed_kt, dtype=drag.dtype) / table.shear_wave_speed_kt
+        w, cell = hermite_weights(speed_nodes, ratio), linear_weights(speed_nodes, ratio)
+        drag, sink = (jnp.einsum("s,slp->lp", w, v)[None] for v in (drag, sink))
+        bad = jnp.einsum("s,slp->lp", cell, bad)[None]
+        speed_nodes = jnp.clip(ratio, speed_nodes[0], speed_nodes[-1])[None]
+    return replace(
+        table,
+        speed_ratio_nodes=speed_nodes,
+        inflation_nodes_psi=inflation_nodes,
+        drag_ratio=drag,
+        sinkage_in=sink,
+        bad=bad,
+    )
+
+
 def _grid(load_range_lb, inflation_psi, load_nodes: int):
     lo, hi = load_range_lb
     if not (0 < lo < hi):

@@ -52,7 +52,7 @@ from ..model_a._equilibrium import (
     check_bekker_soil,
 )
 from ..model_a._params import BekkerSoil, Tire, default_max_deflection_in
-from ..model_b._soiltable import table_forces
+from ..model_b._soiltable import table_at, table_forces
 from ._aircraft import Aircraft, aircraft_valid_mask, check_aircraft
 from ._atmosphere import SEA_LEVEL_DENSITY_SLUG_FT3
 
@@ -968,10 +968,17 @@ class _TableGears(NamedTuple):
 def _table_gears(
     ac: Aircraft, nose_table, main_table, inflation_psi, all_main_tires_drag: bool
 ) -> _TableGears:
-    """``inflation_psi``: one pressure for both gears, or (2,) nose and main [psi]."""
+    """``inflation_psi``: one pressure for both gears, or (2,) nose and main [psi].
+
+    The tables are taken at the tires' inflation once (``table_at``): every gear solve of a roll
+    then interpolates in speed and load only.
+    """
     inflation = jnp.broadcast_to(jnp.asarray(inflation_psi, float), (2,))
     rigid = _hard_runway(ac, inflation[1])
-    return _TableGears(nose_table, main_table, *_tire_counts(ac, all_main_tires_drag), inflation, *rigid)
+    nose, main = (
+        table_at(t, inflation_psi=p) for t, p in ((nose_table, inflation[0]), (main_table, inflation[1]))
+    )
+    return _TableGears(nose, main, *_tire_counts(ac, all_main_tires_drag), inflation, *rigid)
 
 
 def _table_tire_forces(gears: _TableGears, frame, nose_load, speed_kt):
@@ -989,6 +996,10 @@ def _table_step(ac, gears: _TableGears, weight_lb, speed_kt, frame, thrust):
     """Gear split with Model B tables: the tire loads follow from N, so Eq. 26 is one scalar equation in N."""
     wheelbase, h_cg = ac.wheelbase_ft, ac.cg_height_ft
     w_on = frame.on_wheels
+    # At one speed: the Newton steps below interpolate along load only.
+    gears = gears._replace(
+        nose=table_at(gears.nose, speed_kt=speed_kt), main=table_at(gears.main, speed_kt=speed_kt)
+    )
 
     def brake(n):
         return _brake_force(frame, n, _rigid_cos(gears, w_on - n))
