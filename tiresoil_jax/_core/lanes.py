@@ -2,11 +2,11 @@
 
 Under ``vmap`` a ``while_loop`` runs every lane until the last one is done: one case that
 needs 30 Newton steps makes a batch of a thousand cases that need 5 cost 30 steps each.
-``iterate_lanes`` runs the batch together for a fixed, small number of steps (the work
-almost every lane needs), then gathers the lanes still running into a small buffer and
-finishes them there, ``buffer`` lanes at a time, scattering their states back. Each lane
-goes through exactly the sequence of states it would alone, so the result does not depend
-on which other lanes share its batch.
+``iterate_lanes`` offers every lane a fixed, small number of steps (the work almost every
+lane needs), a block of lanes at a time, then gathers the lanes still running into a buffer
+of the same size and finishes them there, scattering their states back. Each lane goes
+through exactly the sequence of states it would alone, so the result does not depend on
+which other lanes share its batch.
 
 No gradient flows through the iterations (callers attach theirs by the implicit function
 theorem, ``roots.implicit_root``).
@@ -63,28 +63,44 @@ def iterate_lanes(
             It must turn False after finitely many steps (an iteration cap in the state).
         args: pytree of per-lane constants, every leaf with leading axis L.
         state: pytree of per-lane states, every leaf with leading axis L.
-        first_steps: steps every lane is offered together (the batch stops early when all
-            lanes are done).
-        buffer: how many of the lanes still active after that are finished together.
+        first_steps: steps every lane is offered in the first pass over the batch (a block
+            stops early when all its lanes are done).
+        buffer: lanes iterated together (at most L): the first pass takes the batch in blocks
+            of ``buffer`` lanes, then the lanes still active are gathered ``buffer`` at a time
+            and iterated until done.
 
     Returns:
         The final states (leading axis L), each lane's as if it had been iterated alone.
+
+    One loop, whose every pass gathers a block of lanes, iterates it and scatters it back, so that
+    the program holds one copy of ``step`` (compile time grows with the copies), and a block of
+    ``buffer`` lanes keeps the iteration's intermediates smaller than the whole batch's.
     """
     lanes = jax.tree_util.tree_leaves(state)[0].shape[0]
     if lanes == 0:  # an empty batch: nothing to iterate (and nothing to gather from)
         return state
-    everyone = jnp.ones((lanes,), dtype=bool)
-    state = _run(step, active, args, state, everyone, first_steps)
     buffer = max(1, min(int(buffer), lanes))
+    blocks = -(-lanes // buffer)  # passes of the first sweep over the batch
     active_all = jax.vmap(active)
+    block = jnp.arange(buffer)  # (the default integer, as jnp.nonzero's indices)
+    never = int(jnp.iinfo(block.dtype).max)
 
     def take(tree, idx):
         return jax.tree_util.tree_map(lambda t: jnp.take(t, idx, axis=0, mode="clip"), tree)
 
-    def finish_some(s):
-        # the first ``buffer`` lanes still active; index ``lanes`` pads the buffer and is dropped
-        (idx,) = jnp.nonzero(active_all(args, s), size=buffer, fill_value=lanes)
-        sub = _run(step, active, take(args, idx), take(s, idx), idx < lanes)
-        return jax.tree_util.tree_map(lambda t, v: t.at[idx].set(v, mode="drop"), s, sub)
+    def one_pass(carry):
+        k, s = carry
+        first_sweep = k < blocks
+        # the first sweep: block k of the batch, ``first_steps`` steps; then the first ``buffer``
+        # lanes still active, until done. Index ``lanes`` pads a block and is dropped.
+        (waiting,) = jnp.nonzero(active_all(args, s), size=buffer, fill_value=lanes)
+        idx = jnp.where(first_sweep, jnp.minimum(k * buffer + block, lanes), waiting)
+        limit = jnp.where(first_sweep, first_steps, never)
+        sub = _run(step, active, take(args, idx), take(s, idx), idx < lanes, limit)
+        return k + 1, jax.tree_util.tree_map(lambda t, v: t.at[idx].set(v, mode="drop"), s, sub)
 
-    return jax.lax.while_loop(lambda s: jnp.any(active_all(args, s)), finish_some, state)
+    def more(carry):
+        k, s = carry
+        return (k < blocks) | jnp.any(active_all(args, s))
+
+    return jax.lax.while_loop(more, one_pass, (jnp.zeros((), block.dtype), state))[1]
