@@ -334,3 +334,62 @@ def test_gear_equilibrium_validates_its_inputs(ac, sand):
     assert np.isfinite(float(batch.accel_ft_s2[0])) and np.isnan(float(batch.accel_ft_s2[1]))
     alone = ts.gear_equilibrium(ac, sand, 120e3, 50.0, 1.0, 60.0, **kw)
     np.testing.assert_allclose(float(batch.nose_load_lb[0]), float(alone.nose_load_lb), rtol=1e-12)
+
+
+def test_unevaluated_last_joint_step_agrees_with_evaluating_it(ac, monkeypatch):
+    """Joint Newton's last step, once it converges at a quadratic rate, is taken without evaluating
+    there (the forces moved along their slopes). With that off, every lane gets the evaluated check:
+    the same splits and statuses, and the forces handed back are those at the answer either way."""
+    from tiresoil_jax._core.units import dynamic_pressure_psi
+    from tiresoil_jax.vehicle import _gear as g
+
+    rng = np.random.default_rng(11)
+    m = 64
+    soils = ts.BekkerSoil(
+        rng.uniform(0, 50, m), 10 ** rng.uniform(0, 4, m), rng.uniform(0.0, 2.0, m), rng.uniform(2.5, 4.0, m)
+    )
+    weight, speed = rng.uniform(60e3, 155e3, m), rng.uniform(0.0, 120.0, m)
+    braking = rng.uniform(size=m) < 0.5
+    friction = jnp.where(braking, 0.55 * 0.8, ac.mu_rolling)
+    thrust = jnp.where(braking, 0.0, ts.thrust_lbf(ac, speed, 1.0))
+    inflation = rng.uniform(40.0, 100.0, m)
+
+    def solve(soil, w, v, mu, t, p):
+        gears = g._gears(ac, soil, p, True)
+        frame = g._airframe(ac, w, v, 1.0, mu, t, 0.0)
+        q = dynamic_pressure_psi(gears.path.rho[0], v)
+        # warm start: the split a little off the answer, as from the previous speed of a roll
+        cold = g._gear_loop(
+            gears, frame, q, ac.wheelbase_ft, ac.cg_height_ft, g._cold_start(ac, w, v, 1.0, mu, t, 0.0)
+        )
+        u0 = cold.u * jnp.array([1.0, 1.0, 0.97]) + jnp.array([0.01, -0.01, 0.0])
+        out = g._gear_loop(gears, frame, q, ac.wheelbase_ft, ac.cg_height_ft, u0)
+        return out, g._gear_forces(gears, q, out.u[:2]), frame.on_wheels
+
+    got, f_got, w_on = jax.jit(jax.vmap(solve))(soils, weight, speed, friction, thrust, inflation)
+    monkeypatch.setattr(g, "_UNEVALUATED_FINISH", False)
+    want, f_want, _ = jax.jit(jax.vmap(lambda *a: solve(*a)))(
+        soils, weight, speed, friction, thrust, inflation
+    )
+    ok = np.asarray(want.converged & ~jnp.any(want.overloaded, axis=1))
+    assert ok.sum() >= m // 2
+    for name in ("converged", "unloaded", "overloaded", "nested"):
+        np.testing.assert_array_equal(np.asarray(getattr(got, name)), np.asarray(getattr(want, name)))
+    np.testing.assert_allclose(
+        np.asarray(got.u[:, :2])[ok], np.asarray(want.u[:, :2])[ok], rtol=1e-9, atol=1e-12
+    )
+    np.testing.assert_allclose(
+        np.asarray(got.u[:, 2])[ok], np.asarray(want.u[:, 2])[ok], rtol=1e-9, atol=1e-9 * float(np.max(w_on))
+    )
+    # The handed-back forces are those at the handed-back split (moved by O(du^2), or evaluated), to
+    # 1e-10 of each tire's load: a drag of 1e-7 lb (a tire on a stiff soil) is off by up to 2e-6 of
+    # itself, 1e-16 of its load.
+    for out, f in ((got, f_got), (want, f_want)):
+        scale = np.asarray(f.vertical_lb)[ok]
+        for name in ("drag_lb", "vertical_lb"):
+            a, b = np.asarray(getattr(out.forces, name))[ok], np.asarray(getattr(f, name))[ok]
+            assert np.all(np.abs(a - b) <= 1e-10 * (np.abs(b) + scale))
+    # Most lanes did finish unevaluated: their forces are not bit for bit an evaluation at the split
+    # (with the evaluated check, 24 of these 120 differ in the last bit, by the program's fusion).
+    moved = np.abs(np.asarray(got.forces.drag_lb) - np.asarray(f_got.drag_lb))[ok]
+    assert np.count_nonzero(moved) > 0.6 * moved.size

@@ -657,6 +657,12 @@ def _nested_done(s: _Nested):
     return s.flags[0] | s.flags[1] | s.flags[2] | (s.steps >= _MAX_NESTED)
 
 
+# Joint Newton's last step, once it converges at a quadratic rate, is taken without evaluating there
+# (False: every lane gets the evaluated check; a test compares the two). The forces are moved along
+# their path slopes (the regime flags are the evaluated point's).
+_UNEVALUATED_FINISH = True
+_MOVED_FORCES = ("drag_lb", "vertical_lb", "dtheta2_rad", "dtheta1_rad")
+
 # Stages of the gear solve's one loop.
 _CAPACITY, _JOINT, _CHECK, _NESTED, _DONE = 0, 1, 2, 3, 4
 
@@ -688,7 +694,10 @@ def _gear_loop(gears, frame, q, wheelbase, h_cg, u0, nested_only=False) -> _Gear
 
     Stages: the capacity (both tires at x_max, giving the bounds on N); joint Newton from ``u0``
     (``_joint_step``); the check, an evaluation where its last step lands (at a quadratic rate it
-    lands at round-off, but the tire equations are checked there, not assumed); and, for the lanes
+    lands at round-off, but the tire equations are checked there, not assumed; when the step was
+    taken from a point just evaluated, at a quadratic rate, the forces are instead moved to where it
+    lands along their slopes and the tire equations checked with those: ``_UNEVALUATED_FINISH``,
+    which saves about one evaluation in six of a ground roll); and, for the lanes
     (about 1 in 10^3 on random soils) whose check fails while no tire is overloaded, the nested
     solve (``_nested_step``), started from that same evaluation. ``nested_only``: skip joint Newton,
     the nested solve starting at ``u0`` (a test of the fallback).
@@ -723,10 +732,21 @@ def _gear_loop(gears, frame, q, wheelbase, h_cg, u0, nested_only=False) -> _Gear
         # Capacity: the bounds, then joint Newton from u0 (or the check of u0 itself: nested only).
         bounds = pick(at_capacity, _bounds(gears, frame, f.vertical_lb), s.bounds)
         joint = pick(at_capacity, _joint_start(gears, bounds, u0), s.joint)
-        joint = pick(at_joint, _joint_step(gears, frame, wheelbase, h_cg, bounds, joint, f, df), joint)
+        stepped = _joint_step(gears, frame, wheelbase, h_cg, bounds, joint, f, df)
+        joint = pick(at_joint, stepped, joint)
         joint_ends = at_joint & ((joint.steps >= _MAX_STEPS) | _joint_done(joint) | bounds.infeasible | ~live)
         u_end = jnp.where(joint_ends, joint.u + joint.du, s.u_end)
         converged = jnp.where(joint_ends, _joint_done(joint) | bounds.infeasible, s.converged)
+        # Converged at a quadratic rate from the point just evaluated (f, df are at joint.u, accepted
+        # this step): the last step lands at round-off (residual ~ 10 res^2 <= 1e-11), so it is taken
+        # unevaluated, the forces moved along their slopes (error O(du^2)), and the tire equations
+        # are checked with those. Any other end of joint Newton gets the evaluated check below.
+        accepted = stepped.halvings == 0
+        finish = joint_ends & _joint_done(joint) & accepted & ~bounds.infeasible & live
+        finish = finish & jnp.asarray(_UNEVALUATED_FINISH and not nested_only)
+        dx = u_end[:2] - joint.u[:2]
+        moved = f._replace(**{name: getattr(f, name) + getattr(df, name) * dx for name in _MOVED_FORCES})
+        finished = finish & _tires_converged(gears, frame, moved.vertical_lb, u_end[2])
         # Check: the tire equations where Newton's last step landed. A lane at a capacity bound is
         # overloaded whatever the split, and a dead lane has nothing to finish.
         checked = converged & _tires_converged(gears, frame, f.vertical_lb, u_end[2])
@@ -735,6 +755,7 @@ def _gear_loop(gears, frame, q, wheelbase, h_cg, u0, nested_only=False) -> _Gear
         needs = jnp.asarray(True) if nested_only else needs
         needs_nested = jnp.where(at_check, needs, s.needs_nested)
         forces = pick(at_check, f, s.forces)
+        forces = pick(finished, moved, forces)
         # Nested: its first step uses the check's evaluation (at the same x).
         start_nested = at_check & needs_nested
         nested = pick(start_nested, _nested_start(gears, bounds, u_end[:2], f), s.nested)
@@ -745,7 +766,7 @@ def _gear_loop(gears, frame, q, wheelbase, h_cg, u0, nested_only=False) -> _Gear
         )
         first_after_capacity = _CHECK if nested_only else _JOINT
         stage = jnp.where(at_capacity, first_after_capacity, s.stage)
-        stage = jnp.where(joint_ends, _CHECK, stage)
+        stage = jnp.where(joint_ends, jnp.where(finished, _DONE, _CHECK), stage)
         stage = jnp.where(at_check, jnp.where(needs_nested, _NESTED, _DONE), stage)
         stage = jnp.where((stage == _NESTED) & _nested_done(nested), _DONE, stage)
         return _GearSolve(
