@@ -336,15 +336,13 @@ def test_gear_equilibrium_validates_its_inputs(ac, sand):
     np.testing.assert_allclose(float(batch.nose_load_lb[0]), float(alone.nose_load_lb), rtol=1e-12)
 
 
-def test_unevaluated_last_joint_step_agrees_with_evaluating_it(ac, monkeypatch):
-    """Joint Newton's last step, once it converges at a quadratic rate, is taken without evaluating
-    there (the forces moved along their slopes). With that off, every lane gets the evaluated check:
-    the same splits and statuses, and the forces handed back are those at the answer either way."""
+def _random_gear_solves(ac, seed, m):
+    """m random Bekker soils, weights, speeds, braking or not, inflations, and a gear solve of one
+    case (warm-started a little off its answer, as from the previous speed of a roll)."""
     from tiresoil_jax._core.units import dynamic_pressure_psi
     from tiresoil_jax.vehicle import _gear as g
 
-    rng = np.random.default_rng(11)
-    m = 64
+    rng = np.random.default_rng(seed)
     soils = ts.BekkerSoil(
         rng.uniform(0, 50, m), 10 ** rng.uniform(0, 4, m), rng.uniform(0.0, 2.0, m), rng.uniform(2.5, 4.0, m)
     )
@@ -366,11 +364,19 @@ def test_unevaluated_last_joint_step_agrees_with_evaluating_it(ac, monkeypatch):
         out = g._gear_loop(gears, frame, q, ac.wheelbase_ft, ac.cg_height_ft, u0)
         return out, g._gear_forces(gears, q, out.u[:2]), frame.on_wheels
 
-    got, f_got, w_on = jax.jit(jax.vmap(solve))(soils, weight, speed, friction, thrust, inflation)
+    return m, (soils, weight, speed, friction, thrust, inflation), solve
+
+
+def test_unevaluated_last_joint_step_agrees_with_evaluating_it(ac, monkeypatch):
+    """Joint Newton's last step, once it converges at a quadratic rate, is taken without evaluating
+    there (the forces moved along their slopes). With that off, every lane gets the evaluated check:
+    the same splits and statuses, and the forces handed back are those at the answer either way."""
+    from tiresoil_jax.vehicle import _gear as g
+
+    m, inputs, solve = _random_gear_solves(ac, 11, 64)
+    got, f_got, w_on = jax.jit(jax.vmap(solve))(*inputs)
     monkeypatch.setattr(g, "_UNEVALUATED_FINISH", False)
-    want, f_want, _ = jax.jit(jax.vmap(lambda *a: solve(*a)))(
-        soils, weight, speed, friction, thrust, inflation
-    )
+    want, f_want, _ = jax.jit(jax.vmap(lambda *a: solve(*a)))(*inputs)
     ok = np.asarray(want.converged & ~jnp.any(want.overloaded, axis=1))
     assert ok.sum() >= m // 2
     for name in ("converged", "unloaded", "overloaded", "nested"):
@@ -393,3 +399,29 @@ def test_unevaluated_last_joint_step_agrees_with_evaluating_it(ac, monkeypatch):
     # (with the evaluated check, 24 of these 120 differ in the last bit, by the program's fusion).
     moved = np.abs(np.asarray(got.forces.drag_lb) - np.asarray(f_got.drag_lb))[ok]
     assert np.count_nonzero(moved) > 0.6 * moved.size
+
+
+def test_gear_solves_batched_as_lanes_are_each_lanes_own(ac, monkeypatch):
+    """Vmapped, the gear solve runs its lanes by iterate_lanes (a first pass in blocks, stragglers
+    gathered apart): each lane's answer is the one it gets solved alone (to round-off: the batched
+    and the one-lane programs fuse differently). Small blocks and one first step here, so that most
+    lanes pass through the straggler buffer several times."""
+    from tiresoil_jax.vehicle import _gear as g
+
+    monkeypatch.setattr(g, "_FIRST_STEPS", 1)
+    monkeypatch.setattr(g, "_BUFFER", 8)
+    m, inputs, solve = _random_gear_solves(ac, 12, 48)
+    got, _, w_on = jax.jit(jax.vmap(solve))(*inputs)
+    one = jax.jit(solve)
+    alone = [one(*jax.tree_util.tree_map(lambda a, i=i: a[i], inputs)) for i in range(m)]
+    want = jax.tree_util.tree_map(lambda *a: np.stack(a), *[a[0] for a in alone])
+    for name in ("converged", "unloaded", "overloaded", "nested"):
+        np.testing.assert_array_equal(np.asarray(getattr(got, name)), getattr(want, name))
+    assert np.asarray(got.converged).sum() >= m // 2
+    np.testing.assert_allclose(np.asarray(got.u[:, :2]), want.u[:, :2], rtol=1e-12, atol=1e-14)
+    np.testing.assert_allclose(
+        np.asarray(got.u[:, 2]), want.u[:, 2], rtol=1e-12, atol=1e-12 * float(np.max(w_on))
+    )
+    for name in ("drag_lb", "vertical_lb"):
+        a, b = np.asarray(getattr(got.forces, name)), getattr(want.forces, name)
+        assert np.all(np.abs(a - b) <= 1e-12 * (np.abs(b) + np.asarray(want.forces.vertical_lb)))

@@ -26,7 +26,9 @@ from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
+from jax.custom_batching import custom_vmap
 
+from .._core.lanes import iterate_lanes
 from .._core.roots import evaluated, implicit_root, monotone_root
 from .._core.status import Status, status_code
 from .._core.units import FT_S_PER_KNOT, G_FT_S2, dynamic_pressure_psi
@@ -687,6 +689,115 @@ class _GearResult(NamedTuple):
     nested: jax.Array  #: the nested fallback finished this lane
 
 
+def _pick(c, new, old):
+    """``new`` where ``c``, else ``old`` (leaf by leaf)."""
+    return jax.tree_util.tree_map(lambda a, b: jnp.where(c, a, b), new, old)
+
+
+def _gear_start(gears, frame, q, wheelbase, h_cg, u0) -> _GearSolve:
+    """The gear solve's state before its first evaluation (see ``_gear_loop``)."""
+    x_lo, x_max = jnp.broadcast_to(gears.path.x_min, (2,)), jnp.broadcast_to(gears.path.x_max, (2,))
+    # Placeholder forces until the check (shapes and dtypes only: no evaluation).
+    dummy_f = jax.tree_util.tree_map(
+        lambda v: jnp.zeros((2,), v.dtype), jax.eval_shape(_gear_forces, gears, q, x_max)
+    )
+    bounds0 = _Bounds(jnp.ones_like(x_max), jnp.zeros_like(q), jnp.zeros_like(q), jnp.asarray(False))
+    return _GearSolve(
+        jnp.asarray(_CAPACITY, jnp.int32),
+        bounds0,
+        _joint_start(gears, bounds0, u0),
+        _nested_start(gears, bounds0, x_lo, dummy_f),
+        u0,
+        jnp.asarray(False),
+        jnp.asarray(False),
+        dummy_f,
+    )
+
+
+def _gear_iteration(args, s: _GearSolve, nested_only=False) -> _GearSolve:
+    """One evaluation of both tires' forces and the stage it serves (see ``_gear_loop``);
+    ``args``: (gears, frame, q, wheelbase, h_cg, u0)."""
+    gears, frame, q, wheelbase, h_cg, u0 = args
+    live = _live(frame, q, u0)
+    x_max = jnp.broadcast_to(gears.path.x_max, (2,))
+    pick = _pick
+
+    def where_to_evaluate(s: _GearSolve):
+        x = jnp.where(s.stage == _JOINT, _joint_trial(s.joint)[:2], x_max)
+        x = jnp.where(s.stage == _CHECK, s.u_end[:2], x)
+        return jnp.where(s.stage == _NESTED, s.nested.x, x)
+
+    f, df = _forces_and_slopes(gears, q, where_to_evaluate(s))
+    at_capacity, at_joint, at_check = s.stage == _CAPACITY, s.stage == _JOINT, s.stage == _CHECK
+    # Capacity: the bounds, then joint Newton from u0 (or the check of u0 itself: nested only).
+    bounds = pick(at_capacity, _bounds(gears, frame, f.vertical_lb), s.bounds)
+    joint = pick(at_capacity, _joint_start(gears, bounds, u0), s.joint)
+    stepped = _joint_step(gears, frame, wheelbase, h_cg, bounds, joint, f, df)
+    joint = pick(at_joint, stepped, joint)
+    joint_ends = at_joint & ((joint.steps >= _MAX_STEPS) | _joint_done(joint) | bounds.infeasible | ~live)
+    u_end = jnp.where(joint_ends, joint.u + joint.du, s.u_end)
+    converged = jnp.where(joint_ends, _joint_done(joint) | bounds.infeasible, s.converged)
+    # Converged at a quadratic rate from the point just evaluated (f, df are at joint.u, accepted
+    # this step): the last step lands at round-off (residual ~ 10 res^2 <= 1e-11), so it is taken
+    # unevaluated, the forces moved along their slopes (error O(du^2)), and the tire equations
+    # are checked with those. Any other end of joint Newton gets the evaluated check below.
+    accepted = stepped.halvings == 0
+    finish = joint_ends & _joint_done(joint) & accepted & ~bounds.infeasible & live
+    finish = finish & jnp.asarray(_UNEVALUATED_FINISH and not nested_only)
+    dx = u_end[:2] - joint.u[:2]
+    moved = f._replace(**{name: getattr(f, name) + getattr(df, name) * dx for name in _MOVED_FORCES})
+    finished = finish & _tires_converged(gears, frame, moved.vertical_lb, u_end[2])
+    # Check: the tire equations where Newton's last step landed. A lane at a capacity bound is
+    # overloaded whatever the split, and a dead lane has nothing to finish.
+    checked = converged & _tires_converged(gears, frame, f.vertical_lb, u_end[2])
+    converged = jnp.where(at_check, checked, converged)
+    needs = ~checked & ~jnp.any(joint.overloaded) & live
+    needs = jnp.asarray(True) if nested_only else needs
+    needs_nested = jnp.where(at_check, needs, s.needs_nested)
+    forces = pick(at_check, f, s.forces)
+    forces = pick(finished, moved, forces)
+    # Nested: its first step uses the check's evaluation (at the same x).
+    start_nested = at_check & needs_nested
+    nested = pick(start_nested, _nested_start(gears, bounds, u_end[:2], f), s.nested)
+    nested = pick(
+        start_nested | (s.stage == _NESTED),
+        _nested_step(gears, frame, wheelbase, h_cg, bounds, nested, f, df),
+        nested,
+    )
+    first_after_capacity = _CHECK if nested_only else _JOINT
+    stage = jnp.where(at_capacity, first_after_capacity, s.stage)
+    stage = jnp.where(joint_ends, jnp.where(finished, _DONE, _CHECK), stage)
+    stage = jnp.where(at_check, jnp.where(needs_nested, _NESTED, _DONE), stage)
+    stage = jnp.where((stage == _NESTED) & _nested_done(nested), _DONE, stage)
+    return _GearSolve(
+        stage.astype(jnp.int32),
+        bounds,
+        joint,
+        nested,
+        u_end,
+        converged,
+        needs_nested,
+        forces,
+    )
+
+
+def _gear_result(frame, s: _GearSolve) -> _GearResult:
+    """The answer of a finished gear solve (see ``_gear_loop``)."""
+    nested, need = s.nested, s.needs_nested
+    below, above, rooted = nested.flags
+    n_lo, n_hi, w_on = s.bounds.n_lo, s.bounds.n_hi, frame.on_wheels
+    unloaded_n = jnp.where(below & (n_lo <= 0), -1, jnp.where(above & (n_hi >= w_on), 1, 0)).astype(jnp.int32)
+    overloaded_n = jnp.stack([above & (n_hi < w_on), below & (n_lo > 0)])
+    return _GearResult(
+        jnp.where(need, jnp.concatenate([nested.x, nested.n[None]]), s.u_end),
+        jnp.where(need, unloaded_n, s.joint.unloaded),
+        jnp.where(need, overloaded_n, s.joint.overloaded),
+        jnp.where(need, below | above | rooted, s.converged),
+        _pick(need, nested.forces, s.forces),
+        need,
+    )
+
+
 def _gear_loop(gears, frame, q, wheelbase, h_cg, u0, nested_only=False) -> _GearResult:
     """The gear solve (no gradients: see ``_solve``) as ONE ``while_loop`` whose every step is one
     evaluation of both tires' forces with their slopes along the path (one copy of the force code in
@@ -702,98 +813,49 @@ def _gear_loop(gears, frame, q, wheelbase, h_cg, u0, nested_only=False) -> _Gear
     solve (``_nested_step``), started from that same evaluation. ``nested_only``: skip joint Newton,
     the nested solve starting at ``u0`` (a test of the fallback).
     """
-    live = _live(frame, q, u0)
-    x_lo, x_max = jnp.broadcast_to(gears.path.x_min, (2,)), jnp.broadcast_to(gears.path.x_max, (2,))
-    # Placeholder forces until the check (shapes and dtypes only: no evaluation).
-    dummy_f = jax.tree_util.tree_map(
-        lambda v: jnp.zeros((2,), v.dtype), jax.eval_shape(_gear_forces, gears, q, x_max)
+    if not nested_only:
+        return _gear_lanes(gears, frame, q, wheelbase, h_cg, u0)
+    args = (gears, frame, q, wheelbase, h_cg, u0)
+    s = jax.lax.while_loop(
+        lambda s: s.stage != _DONE, lambda s: _gear_iteration(args, s, True), _gear_start(*args)
     )
-    bounds0 = _Bounds(jnp.ones_like(x_max), jnp.zeros_like(q), jnp.zeros_like(q), jnp.asarray(False))
-    init = _GearSolve(
-        jnp.asarray(_CAPACITY, jnp.int32),
-        bounds0,
-        _joint_start(gears, bounds0, u0),
-        _nested_start(gears, bounds0, x_lo, dummy_f),
-        u0,
-        jnp.asarray(False),
-        jnp.asarray(False),
-        dummy_f,
+    return _gear_result(frame, s)
+
+
+# Evaluations every gear solve of a batch is offered in its first pass (``iterate_lanes``), and the
+# most lanes iterated together.
+_FIRST_STEPS = 4
+_BUFFER = 4096
+
+
+@custom_vmap
+def _gear_lanes(gears, frame, q, wheelbase, h_cg, u0) -> _GearResult:
+    """``_gear_loop`` of one case; vmapped (the ground roll's batch of cases at one speed node), the
+    lanes run by ``iterate_lanes``, so that the batch costs about its typical lane's evaluations,
+    not its slowest lane's (each lane's answer is the one it gets alone)."""
+    args = (gears, frame, q, wheelbase, h_cg, u0)
+    s = jax.lax.while_loop(lambda s: s.stage != _DONE, lambda s: _gear_iteration(args, s), _gear_start(*args))
+    return _gear_result(frame, s)
+
+
+@_gear_lanes.def_vmap
+def _gear_lanes_batched(axis_size, in_batched, *args):
+    # every argument with the batch axis in front (iterate_lanes gathers lanes of each)
+    args = jax.tree_util.tree_map(
+        lambda a, batched: a if batched else jnp.broadcast_to(a, (axis_size, *jnp.shape(a))),
+        args,
+        tuple(in_batched),
     )
-    pick = lambda c, new, old: jax.tree_util.tree_map(lambda a, b: jnp.where(c, a, b), new, old)
-
-    def where_to_evaluate(s: _GearSolve):
-        x = jnp.where(s.stage == _JOINT, _joint_trial(s.joint)[:2], x_max)
-        x = jnp.where(s.stage == _CHECK, s.u_end[:2], x)
-        return jnp.where(s.stage == _NESTED, s.nested.x, x)
-
-    def body(s: _GearSolve) -> _GearSolve:
-        f, df = _forces_and_slopes(gears, q, where_to_evaluate(s))
-        at_capacity, at_joint, at_check = s.stage == _CAPACITY, s.stage == _JOINT, s.stage == _CHECK
-        # Capacity: the bounds, then joint Newton from u0 (or the check of u0 itself: nested only).
-        bounds = pick(at_capacity, _bounds(gears, frame, f.vertical_lb), s.bounds)
-        joint = pick(at_capacity, _joint_start(gears, bounds, u0), s.joint)
-        stepped = _joint_step(gears, frame, wheelbase, h_cg, bounds, joint, f, df)
-        joint = pick(at_joint, stepped, joint)
-        joint_ends = at_joint & ((joint.steps >= _MAX_STEPS) | _joint_done(joint) | bounds.infeasible | ~live)
-        u_end = jnp.where(joint_ends, joint.u + joint.du, s.u_end)
-        converged = jnp.where(joint_ends, _joint_done(joint) | bounds.infeasible, s.converged)
-        # Converged at a quadratic rate from the point just evaluated (f, df are at joint.u, accepted
-        # this step): the last step lands at round-off (residual ~ 10 res^2 <= 1e-11), so it is taken
-        # unevaluated, the forces moved along their slopes (error O(du^2)), and the tire equations
-        # are checked with those. Any other end of joint Newton gets the evaluated check below.
-        accepted = stepped.halvings == 0
-        finish = joint_ends & _joint_done(joint) & accepted & ~bounds.infeasible & live
-        finish = finish & jnp.asarray(_UNEVALUATED_FINISH and not nested_only)
-        dx = u_end[:2] - joint.u[:2]
-        moved = f._replace(**{name: getattr(f, name) + getattr(df, name) * dx for name in _MOVED_FORCES})
-        finished = finish & _tires_converged(gears, frame, moved.vertical_lb, u_end[2])
-        # Check: the tire equations where Newton's last step landed. A lane at a capacity bound is
-        # overloaded whatever the split, and a dead lane has nothing to finish.
-        checked = converged & _tires_converged(gears, frame, f.vertical_lb, u_end[2])
-        converged = jnp.where(at_check, checked, converged)
-        needs = ~checked & ~jnp.any(joint.overloaded) & live
-        needs = jnp.asarray(True) if nested_only else needs
-        needs_nested = jnp.where(at_check, needs, s.needs_nested)
-        forces = pick(at_check, f, s.forces)
-        forces = pick(finished, moved, forces)
-        # Nested: its first step uses the check's evaluation (at the same x).
-        start_nested = at_check & needs_nested
-        nested = pick(start_nested, _nested_start(gears, bounds, u_end[:2], f), s.nested)
-        nested = pick(
-            start_nested | (s.stage == _NESTED),
-            _nested_step(gears, frame, wheelbase, h_cg, bounds, nested, f, df),
-            nested,
-        )
-        first_after_capacity = _CHECK if nested_only else _JOINT
-        stage = jnp.where(at_capacity, first_after_capacity, s.stage)
-        stage = jnp.where(joint_ends, jnp.where(finished, _DONE, _CHECK), stage)
-        stage = jnp.where(at_check, jnp.where(needs_nested, _NESTED, _DONE), stage)
-        stage = jnp.where((stage == _NESTED) & _nested_done(nested), _DONE, stage)
-        return _GearSolve(
-            stage.astype(jnp.int32),
-            bounds,
-            joint,
-            nested,
-            u_end,
-            converged,
-            needs_nested,
-            forces,
-        )
-
-    s = jax.lax.while_loop(lambda s: s.stage != _DONE, body, init)
-    nested, need = s.nested, s.needs_nested
-    below, above, rooted = nested.flags
-    n_lo, n_hi, w_on = s.bounds.n_lo, s.bounds.n_hi, frame.on_wheels
-    unloaded_n = jnp.where(below & (n_lo <= 0), -1, jnp.where(above & (n_hi >= w_on), 1, 0)).astype(jnp.int32)
-    overloaded_n = jnp.stack([above & (n_hi < w_on), below & (n_lo > 0)])
-    return _GearResult(
-        jnp.where(need, jnp.concatenate([nested.x, nested.n[None]]), s.u_end),
-        jnp.where(need, unloaded_n, s.joint.unloaded),
-        jnp.where(need, overloaded_n, s.joint.overloaded),
-        jnp.where(need, below | above | rooted, s.converged),
-        pick(need, nested.forces, s.forces),
-        need,
+    s = iterate_lanes(
+        _gear_iteration,
+        lambda a, s: s.stage != _DONE,
+        args,
+        jax.vmap(_gear_start)(*args),
+        first_steps=_FIRST_STEPS,
+        buffer=min(max(8, axis_size // 4), _BUFFER),
     )
+    out = jax.vmap(_gear_result)(args[1], s)
+    return out, jax.tree_util.tree_map(lambda _: True, out)
 
 
 def _solve(gears, frame, q, wheelbase, h_cg, u0):
