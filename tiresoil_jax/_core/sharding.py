@@ -2,8 +2,13 @@
 
 from __future__ import annotations
 
+import functools
+
 import jax
 import numpy as np
+from jax.sharding import PartitionSpec as P
+
+CASES = "cases"  #: the mesh axis of the case batch
 
 
 def case_mesh() -> jax.sharding.Mesh:
@@ -30,3 +35,26 @@ def gather(tree):
 
         tree = multihost_utils.process_allgather(tree, tiled=True)
     return jax.tree_util.tree_map(np.asarray, tree)
+
+
+def per_device(fn, mesh, *args, **static):
+    """``fn(*args, **static)`` as one program per device, each on its own shard of the cases
+    (``shard_map``): every leaf of ``args`` is split (``split``) or replicated (``replicate``) over
+    ``mesh``, and every output leaf has the case axis in front.
+
+    Run as one partitioned program instead, the data-dependent gathers of the solvers' lanes
+    (``lanes.iterate_lanes``: each pass gathers the lanes still running, wherever they are in the
+    batch) cross the devices, and the partitioner replicates that work on each of them.
+    """
+    leaves, tree = jax.tree_util.tree_flatten(args)
+    specs = tuple(getattr(getattr(leaf, "sharding", None), "spec", P()) for leaf in leaves)
+    return _per_device(fn, mesh, tree, specs, tuple(sorted(static.items())))(*leaves)
+
+
+@functools.lru_cache(maxsize=64)
+def _per_device(fn, mesh, tree, specs, static):
+    # Cached on its arguments: a new shard_map each call would be traced and compiled again.
+    def local(*leaves):
+        return fn(*jax.tree_util.tree_unflatten(tree, leaves), **dict(static))
+
+    return jax.jit(jax.shard_map(local, mesh=mesh, in_specs=specs, out_specs=P(CASES), check_vma=False))

@@ -32,7 +32,7 @@ import jax.numpy as jnp
 import numpy as np
 import pandas as pd
 
-from .._core.sharding import case_mesh, gather, replicate, split
+from .._core.sharding import case_mesh, gather, per_device, replicate, split
 from .._core.units import FT_S_PER_KNOT
 from .._version import __version__
 from ..model_a._params import BekkerSoil
@@ -688,17 +688,17 @@ def run_chunk(
         "lag_steps": LAG_STEPS,
     }
     if screen_height_ft is None:
-        out = gather(_ground_roll_batched(ac, soil, inputs, tabs, **options))
+        out = gather(per_device(_ground_roll_batched, mesh, ac, soil, inputs, tabs, **options))
         return {k: getattr(out, k)[:n] for k in OUTPUT_COLUMNS}
     inputs["screen_height_ft"] = column(np.full(n, screen_height_ft), screen_height_ft)
     if basis is not None:
-        out = gather(max_weight_batched(ac, soil, inputs, tabs, basis=basis, **options))
+        out = gather(per_device(max_weight_batched, mesh, ac, soil, inputs, tabs, basis=basis, **options))
         cols = out._asdict() | {"limited_by": limited_by_names(out.limited_by)}
         return {k: np.asarray(cols[k])[:n] for k in MAX_WEIGHT_COLUMNS}
     # The distance lanes compute the same lift-off / touchdown speeds from the aircraft (case_rows
     # gave the chunk those speeds), so the ground roll columns are the screen distance's roll.
     del inputs["speed_kt"]
-    out = gather(distance_batched(ac, soil, inputs, tabs, **options))
+    out = gather(per_device(distance_batched, mesh, ac, soil, inputs, tabs, **options))
     landing = options["landing"]
     cols = {
         "distance_ft": out.ground_roll_ft,
@@ -728,6 +728,7 @@ def _takeoff_answers(names, landing, aircraft, ac, soil, inputs, tabs, column, p
     from ..vehicle._inflation import limit_names, optimal_inflation_batched, tire_inflation_range
 
     cols = {}
+    mesh = inputs["altitude_ft"].sharding.mesh  # (the chunk's: its columns are split over it)
     if landing:
         for name in names:
             for c in TAKEOFF_ANSWERS[name]:
@@ -740,7 +741,17 @@ def _takeoff_answers(names, landing, aircraft, ac, soil, inputs, tabs, column, p
         return cols
     if "balanced_field_length" in names:
         b = gather(
-            engine_failure_batched(ac, soil, inputs, tabs, mode="bfl", all_main=True, speed_nodes=SPEED_NODES)
+            per_device(
+                engine_failure_batched,
+                mesh,
+                ac,
+                soil,
+                inputs,
+                tabs,
+                mode="bfl",
+                all_main=True,
+                speed_nodes=SPEED_NODES,
+            )
         )
         cols |= {
             "balanced_field_length_ft": b.distance_ft,
@@ -755,7 +766,9 @@ def _takeoff_answers(names, landing, aircraft, ac, soil, inputs, tabs, column, p
             "inflation_max_psi": column(np.full(padded, hi), hi),
         }
         r = gather(
-            optimal_inflation_batched(
+            per_device(
+                optimal_inflation_batched,
+                mesh,
                 ac,
                 soil,
                 ranged,
