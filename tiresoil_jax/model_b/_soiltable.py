@@ -209,12 +209,14 @@ def table_forces(table: ForceTable, load_lb, speed_kt, inflation_psi):
     cell = [linear_weights(n, x) for n, x in axes]
     used_bad = jnp.einsum("s,l,p,slp->", *cell, table.bad) > 0
     scale = jnp.minimum(load_lb / floor, 1.0)  # below the lowest load node: drag ~ load
-    p = table.inflation_nodes_psi
-    tol = 1e-9 * jnp.maximum(jnp.abs(p[-1]), 1.0)
-    in_range = (
-        (log_load <= loads[-1] + 1e-12) & (inflation_psi >= p[0] - tol) & (inflation_psi <= p[-1] + tol)
-    )
+    in_range = (log_load <= loads[-1] + 1e-12) & _inside_inflations(table.inflation_nodes_psi, inflation_psi)
     return ratio * load_lb, sink * scale, in_range & ~used_bad
+
+
+def _inside_inflations(nodes_psi, inflation_psi):
+    """The inflation is within the table's nodes (to 1e-9 of the largest)."""
+    tol = 1e-9 * jnp.maximum(jnp.abs(nodes_psi[-1]), 1.0)
+    return (inflation_psi >= nodes_psi[0] - tol) & (inflation_psi <= nodes_psi[-1] + tol)
 
 
 def table_at(table: ForceTable, *, speed_kt=None, inflation_psi=None) -> ForceTable:
@@ -234,8 +236,7 @@ def table_at(table: ForceTable, *, speed_kt=None, inflation_psi=None) -> ForceTa
         x = jnp.asarray(inflation_psi, dtype=drag.dtype)
         p = inflation_nodes
         w, cell = hermite_weights(p, x), linear_weights(p, x)
-        tol = 1e-9 * jnp.maximum(jnp.abs(p[-1]), 1.0)
-        outside = jnp.where((x >= p[0] - tol) & (x <= p[-1] + tol), 0.0, 1.0)
+        outside = jnp.where(_inside_inflations(p, x), 0.0, 1.0)
         drag, sink = (jnp.einsum("p,slp->sl", w, v)[..., None] for v in (drag, sink))
         bad = jnp.einsum("p,slp->sl", cell, bad)[..., None] + outside
         inflation_nodes = x[None]

@@ -720,7 +720,6 @@ def _gear_iteration(args, s: _GearSolve, nested_only=False) -> _GearSolve:
     gears, frame, q, wheelbase, h_cg, u0 = args
     live = _live(frame, q, u0)
     x_max = jnp.broadcast_to(gears.path.x_max, (2,))
-    pick = _pick
 
     def where_to_evaluate(s: _GearSolve):
         x = jnp.where(s.stage == _JOINT, _joint_trial(s.joint)[:2], x_max)
@@ -730,10 +729,10 @@ def _gear_iteration(args, s: _GearSolve, nested_only=False) -> _GearSolve:
     f, df = _forces_and_slopes(gears, q, where_to_evaluate(s))
     at_capacity, at_joint, at_check = s.stage == _CAPACITY, s.stage == _JOINT, s.stage == _CHECK
     # Capacity: the bounds, then joint Newton from u0 (or the check of u0 itself: nested only).
-    bounds = pick(at_capacity, _bounds(gears, frame, f.vertical_lb), s.bounds)
-    joint = pick(at_capacity, _joint_start(gears, bounds, u0), s.joint)
+    bounds = _pick(at_capacity, _bounds(gears, frame, f.vertical_lb), s.bounds)
+    joint = _pick(at_capacity, _joint_start(gears, bounds, u0), s.joint)
     stepped = _joint_step(gears, frame, wheelbase, h_cg, bounds, joint, f, df)
-    joint = pick(at_joint, stepped, joint)
+    joint = _pick(at_joint, stepped, joint)
     joint_ends = at_joint & ((joint.steps >= _MAX_STEPS) | _joint_done(joint) | bounds.infeasible | ~live)
     u_end = jnp.where(joint_ends, joint.u + joint.du, s.u_end)
     converged = jnp.where(joint_ends, _joint_done(joint) | bounds.infeasible, s.converged)
@@ -754,12 +753,12 @@ def _gear_iteration(args, s: _GearSolve, nested_only=False) -> _GearSolve:
     needs = ~checked & ~jnp.any(joint.overloaded) & live
     needs = jnp.asarray(True) if nested_only else needs
     needs_nested = jnp.where(at_check, needs, s.needs_nested)
-    forces = pick(at_check, f, s.forces)
-    forces = pick(finished, moved, forces)
+    forces = _pick(at_check, f, s.forces)
+    forces = _pick(finished, moved, forces)
     # Nested: its first step uses the check's evaluation (at the same x).
     start_nested = at_check & needs_nested
-    nested = pick(start_nested, _nested_start(gears, bounds, u_end[:2], f), s.nested)
-    nested = pick(
+    nested = _pick(start_nested, _nested_start(gears, bounds, u_end[:2], f), s.nested)
+    nested = _pick(
         start_nested | (s.stage == _NESTED),
         _nested_step(gears, frame, wheelbase, h_cg, bounds, nested, f, df),
         nested,
@@ -799,9 +798,10 @@ def _gear_result(frame, s: _GearSolve) -> _GearResult:
 
 
 def _gear_loop(gears, frame, q, wheelbase, h_cg, u0, nested_only=False) -> _GearResult:
-    """The gear solve (no gradients: see ``_solve``) as ONE ``while_loop`` whose every step is one
-    evaluation of both tires' forces with their slopes along the path (one copy of the force code in
-    the compiled program: XLA's compile time grows with the copies, about 8 before).
+    """The gear solve (no gradients: see ``_solve``) as ONE loop whose every step is one evaluation of
+    both tires' forces with their slopes along the path (one copy of the force code in the compiled
+    program: XLA's compile time grows with the copies, about 8 before): one case's ``while_loop``,
+    or vmapped, ``iterate_lanes`` over the batch (``_gear_lanes``).
 
     Stages: the capacity (both tires at x_max, giving the bounds on N); joint Newton from ``u0``
     (``_joint_step``); the check, an evaluation where its last step lands (at a quadratic rate it
@@ -815,11 +815,15 @@ def _gear_loop(gears, frame, q, wheelbase, h_cg, u0, nested_only=False) -> _Gear
     """
     if not nested_only:
         return _gear_lanes(gears, frame, q, wheelbase, h_cg, u0)
-    args = (gears, frame, q, wheelbase, h_cg, u0)
+    return _gear_while((gears, frame, q, wheelbase, h_cg, u0), nested_only=True)
+
+
+def _gear_while(args, nested_only=False) -> _GearResult:
+    """One case's gear solve as one ``while_loop`` (``args``: see ``_gear_iteration``)."""
     s = jax.lax.while_loop(
-        lambda s: s.stage != _DONE, lambda s: _gear_iteration(args, s, True), _gear_start(*args)
+        lambda s: s.stage != _DONE, lambda s: _gear_iteration(args, s, nested_only), _gear_start(*args)
     )
-    return _gear_result(frame, s)
+    return _gear_result(args[1], s)
 
 
 # Evaluations every gear solve of a batch is offered in its first pass (``iterate_lanes``), and the
@@ -833,9 +837,7 @@ def _gear_lanes(gears, frame, q, wheelbase, h_cg, u0) -> _GearResult:
     """``_gear_loop`` of one case; vmapped (the ground roll's batch of cases at one speed node), the
     lanes run by ``iterate_lanes``, so that the batch costs about its typical lane's evaluations,
     not its slowest lane's (each lane's answer is the one it gets alone)."""
-    args = (gears, frame, q, wheelbase, h_cg, u0)
-    s = jax.lax.while_loop(lambda s: s.stage != _DONE, lambda s: _gear_iteration(args, s), _gear_start(*args))
-    return _gear_result(frame, s)
+    return _gear_while((gears, frame, q, wheelbase, h_cg, u0))
 
 
 @_gear_lanes.def_vmap
