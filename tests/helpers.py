@@ -44,3 +44,35 @@ def precision_check_rolls() -> dict:
             out[name + op + "s"] = np.asarray(r.status)
             out["dtype"] = str(r.distance_ft.dtype)
     return out
+
+
+def codegen_check_values() -> dict:
+    """Model A equilibria (sand and a random-ish soil, static to above V_cr) and Model B rolling contacts
+    (two soils, two speeds): the values the XLA code-generation test computes in two processes."""
+    import jax.numpy as jnp
+
+    import tiresoil_jax as ts
+
+    tire = ts.Tire(
+        radius_in=jnp.array([20.0, 22.0, 25.0]),
+        width_in=jnp.array([13.0, 15.0, 17.0]),
+        inflation_psi=jnp.array([45.0, 70.0, 95.0]),
+        carcass_psi=jnp.array([3.0, 5.0, 8.0]),
+    )
+    out = {}
+    for name, soil in (
+        ("sand", ts.bekker_soil("paper_sand")),
+        ("clay", ts.replace(ts.bekker_soil("paper_sand"), k_c=12.0, k_phi=9.0, n=0.6)),
+    ):
+        for speed in (0.0, 60.0, 140.0):
+            eq = ts.tire_equilibrium(tire, soil, jnp.array([4e3, 12e3, 25e3]), speed, on_error="status")
+            for field in ("sinkage_in", "drag_lb", "theta_rad", "status"):
+                out[f"{name}{speed:g}_{field}"] = np.asarray(getattr(eq, field))
+    spring = ts.pi_tire(15)
+    for cbr in (2.0, 6.0):
+        c = ts.rolling_contact(
+            spring, ts.soil_from_cbr(cbr), 9300.0, jnp.array([5.0, 40.0]), on_error="status"
+        )
+        for field in ("drag_lb", "sinkage_in", "status"):
+            out[f"cbr{cbr:g}_{field}"] = np.asarray(getattr(c, field))
+    return out

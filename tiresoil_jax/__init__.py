@@ -7,24 +7,32 @@ pytrees; ``tire_equilibrium`` is the batched public entry point.
 Importing it changes two process-wide settings, both stated first in the README's
 "Using it from Python" with their opt-outs: float64 is enabled
 (``TIRESOIL_JAX_ENABLE_X64=0`` before importing keeps JAX's float32 default), and
-an XLA:CPU scheduler flag is added to XLA_FLAGS (``TIRESOIL_JAX_KEEP_XLA_FLAGS=1``
-leaves it alone). Nothing else global is touched: plots never select a matplotlib
+two XLA:CPU flags are added to XLA_FLAGS, a scheduler one and a code-generation one
+(``TIRESOIL_JAX_KEEP_XLA_FLAGS=1`` leaves XLA_FLAGS alone). Nothing else global is touched: plots never select a matplotlib
 backend.
 """
 
 import os as _os
 
-# XLA:CPU's concurrency-optimised scheduler intermittently deadlocks its thread
-# pool on the Model B kernel graphs (many independent vmapped branches) on a
-# 2-core machine: 0 of 5 runs finished without this flag, 9 of 9 with it (see
-# benchmarks/README.md). It must be set before the backend starts, so importing
-# tiresoil_jax before running any JAX computation applies it;
-# TIRESOIL_JAX_KEEP_XLA_FLAGS=1 leaves XLA_FLAGS alone.
-_FLAG = "--xla_cpu_enable_concurrency_optimized_scheduler=false"
-if _os.environ.get("TIRESOIL_JAX_KEEP_XLA_FLAGS", "0") != "1" and _FLAG.split("=")[0] not in _os.environ.get(
-    "XLA_FLAGS", ""
-):
-    _os.environ["XLA_FLAGS"] = (_os.environ.get("XLA_FLAGS", "") + " " + _FLAG).strip()
+# Two XLA:CPU flags, each appended to XLA_FLAGS unless the user has set it. They must be set
+# before the backend starts, so importing tiresoil_jax before running any JAX computation
+# applies them; TIRESOIL_JAX_KEEP_XLA_FLAGS=1 leaves XLA_FLAGS alone.
+# - The concurrency-optimised scheduler intermittently deadlocks its thread pool on the
+#   Model B kernel graphs (many independent vmapped branches) on a 2-core machine: 0 of 5
+#   runs finished without the flag, 9 of 9 with it (see benchmarks/README.md).
+# - The MLIR fusion emitters spend most of a Model A / Model B program's compile time on its
+#   ~1,000 fused kernels; the elemental emitters compile the same programs 25-35 % faster
+#   and run them as fast (benchmarks/README.md). (Per-program ``compiler_options`` would
+#   keep it out of the user's programs, but JAX refuses them on a jit nested in another,
+#   which is how every public function is used inside a user's jit.)
+_FLAGS = (
+    "--xla_cpu_enable_concurrency_optimized_scheduler=false",
+    "--xla_cpu_use_fusion_emitters=false",
+)
+if _os.environ.get("TIRESOIL_JAX_KEEP_XLA_FLAGS", "0") != "1":
+    for _flag in _FLAGS:
+        if _flag.split("=")[0] not in _os.environ.get("XLA_FLAGS", ""):
+            _os.environ["XLA_FLAGS"] = (_os.environ.get("XLA_FLAGS", "") + " " + _flag).strip()
 
 import jax as _jax
 
