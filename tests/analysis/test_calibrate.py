@@ -41,7 +41,7 @@ def test_levenberg_marquardt_reaches_the_same_fit_in_fewer_iterations(truth):
         truth, seed=1, noise=0.03
     )  # a loss minimum > 0: standard errors that mean something
     start = ts.replace(truth, k_phi=40.0, n=0.9)
-    lbfgs = C.calibrate(noisy, params=("k_phi", "n"), initial=start)
+    lbfgs = C.calibrate(noisy, params=("k_phi", "n"), initial=start, method="lbfgs")
     lm = C.calibrate(noisy, params=("k_phi", "n"), initial=start, method="levenberg-marquardt")
     assert lm.converged, lm.message
     for p in ("k_phi", "n"):
@@ -184,6 +184,29 @@ def test_model_b_noise_free_recovery(model_b):
         f"2-parameter Model B fit to 20 runs: {elapsed:.1f} s, {fit.iterations} iterations, "
         f"condition {fit.condition_number:.3g}"
     )
+
+
+def test_model_b_jacobian_through_the_table_tangents_matches_central_differences(model_b):
+    """The roll programs differentiate along the table program's tangents (the chain rule, so the
+    two compile apart): d distance / du must equal central differences of the whole pipeline,
+    trial soil -> tables -> ground rolls, for E, G and eta2 (the fit's log space)."""
+    import jax.numpy as jnp
+
+    from tests.helpers import central_difference
+
+    _, runs, start = model_b
+    frame = C.load_measurements(runs)
+    params, kinds = C._checked_params("viscoelastic", ("E_psi", "G_psi", "eta2_psi_s"))
+    soil0 = C._checked_initial("viscoelastic", start, params, kinds)
+    ((idx, group),) = C._table_groups(frame, None, soil0, params, kinds, 12)
+    assert sorted(idx) == list(range(len(frame))) and len(group.rolls) == 2  # takeoffs and landings
+    u = np.array([C._inverse(k, float(C._get(soil0, p))) for p, k in zip(params, kinds)])
+    d, status, jac = (np.asarray(x) for x in group(jnp.asarray(u)))
+    assert np.all(status == 0) and jac.shape == (len(frame), 3)
+    for i in range(3):
+        fd = central_difference(lambda v: group(jnp.asarray(v))[0], u, i, 1e-4)
+        np.testing.assert_allclose(jac[:, i], fd, rtol=2e-4, atol=1e-6 * np.abs(d).max(), err_msg=params[i])
+    assert np.all(np.abs(jac[:, :2]) > 1e-3 * d[:, None])  # E and G move every roll
 
 
 def test_model_b_noisy_recovery_within_the_reported_uncertainty(model_b):

@@ -65,3 +65,29 @@ def test_a_separate_jacobian_is_computed_only_at_accepted_points():
     np.testing.assert_array_equal(split.u, joint.u)
     assert split.history == joint.history and split.converged
     assert len(calls) == len(split.history)  # the start and each accepted step, no rejected trial
+
+
+def test_max_step_bounds_every_step_and_still_finds_the_minimum():
+    """The trust bound of the calibration's Levenberg-Marquardt: no trial moves a component further
+    than max_step, and the fit still converges (from a start where plain Gauss-Newton jumps far)."""
+    trials = []
+
+    def recorded(u):
+        trials.append(np.array(u))
+        return exponential_fit(u)
+
+    start = np.array([1.0, 0.2])
+    free = levenberg_marquardt(recorded, start, max_iterations=200)
+    free_jumps = np.abs(np.diff(np.array(trials), axis=0)).max()
+    trials.clear()
+    bounded = levenberg_marquardt(recorded, start, max_iterations=200, max_step=0.1)
+    assert free.converged and bounded.converged, bounded.message
+    np.testing.assert_allclose(bounded.u, [2.0, 0.7], rtol=1e-8)
+    # every trial is within max_step of the point it was taken from (the accepted one before it)
+    accepted = [start]
+    for trial in trials[1:]:
+        assert np.abs(trial - accepted[-1]).max() <= 0.1 * (1 + 1e-12)
+        value = float(exponential_fit(trial)[0] @ exponential_fit(trial)[0])
+        if value in bounded.history:
+            accepted.append(trial)
+    assert free_jumps > 0.5  # without the bound the first steps are much longer

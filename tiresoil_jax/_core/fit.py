@@ -6,7 +6,9 @@ batch of ground rolls, so the loop itself runs on the host and every evaluation 
 compiled call. Two methods:
 
 * ``levenberg_marquardt``: damped Gauss-Newton (Marquardt's diagonal scaling). The damping is
-  cut 0.3x after an accepted step and raised 10x after a rejected one.
+  cut 0.3x after an accepted step and raised 10x after a rejected one; with ``max_step`` a
+  trial step is shortened so that no component moves further (a trust bound, so that a
+  Gauss-Newton step from far away cannot jump onto a plateau of the loss).
 * ``lbfgs``: optax's L-BFGS preconditioner with an Armijo backtracking line search on the
   exact loss, the first step capped (``first_step``) while its memory is empty.
 
@@ -46,10 +48,13 @@ def levenberg_marquardt(
     damping: float = 1e-3,
     max_damping: float = 1e12,
     jacobian=None,
+    max_step: float | None = None,
 ) -> Fit:
     """Levenberg-Marquardt: converged when an accepted step is below ``step_tol`` (every component).
 
     With ``jacobian``, ``evaluate(u)`` returns r alone and J is computed only where a step is accepted.
+    With ``max_step``, a step whose largest component exceeds it is scaled down to it (the damped
+    Gauss-Newton direction is kept, so it is still a descent direction).
     """
 
     def at(v, accepted):
@@ -65,6 +70,9 @@ def levenberg_marquardt(
     for _ in range(max_iterations):
         a = jac.T @ jac
         step = np.linalg.solve(a + damping * np.diag(np.diag(a) + 1e-12), -jac.T @ r)
+        biggest = float(np.max(np.abs(step)))
+        if max_step is not None and biggest > max_step:
+            step = step * (max_step / biggest)
         r_try, jac_try = at(u + step, False)
         value = _loss(r_try)
         if np.isfinite(value) and value < history[-1]:

@@ -1,8 +1,8 @@
 """Inverse soil calibration: fit soil parameters to measured ground rolls (optax).
 
 The loss is the weighted mean squared relative error of the predicted ground
-rolls, minimised by L-BFGS (``optax.scale_by_lbfgs``, Armijo line search) in a
-transformed space that keeps every parameter physical (log for positive ones,
+rolls, minimised by Levenberg-Marquardt with a trust bound (default) or L-BFGS
+(``optax.scale_by_lbfgs``, Armijo line search) in a transformed space that keeps every parameter physical (log for positive ones,
 a scaled logit for the bounded ones: the Bekker exponent n in (0, 2), Poisson's
 ratio in (0, 0.5)). Model A (Bekker) rolls come from the Bekker gear forces;
 Model B (viscoelastic) rolls from force tables rebuilt from the trial soil at
@@ -15,6 +15,7 @@ number. I/O (CSV/Parquet, JSON, PNG) lives in the small functions at the end.
 
 from __future__ import annotations
 
+import concurrent.futures
 import dataclasses
 import functools
 import json
@@ -85,7 +86,7 @@ IDENTIFIABILITY_CORRELATION = 0.99
 #: The largest change of a transformed parameter in the first step (log: a factor e^0.5).
 TRUST_STEP = 0.5
 #: The fitters of ``calibrate(method=...)`` (``_core/fit.py``).
-FIT_METHODS = ("lbfgs", "levenberg-marquardt")
+FIT_METHODS = ("levenberg-marquardt", "lbfgs")
 
 
 class MeasurementError(ValueError):
@@ -451,22 +452,53 @@ def _rolls_and_jacobian(u, soil0, ac, cols, *, op, params, kinds):
     return _with_jacobian(rolls, u)
 
 
-@functools.partial(jax.jit, static_argnames=("ops", "params", "kinds", "order"))
-def _table_rolls_and_jacobian(u, soil0, tires, grid, ac, cols_by_op, *, ops, params, kinds, order):
-    """Model B: the same for one aircraft's runs (takeoffs then landings, as ``ops``).
+@functools.partial(jax.jit, static_argnames=("params", "kinds", "order"))
+def _tables_and_jacobian(u, soil0, tires, grid, *, params, kinds, order):
+    """Model B: the force tables of the trial soil (leading axis of one soil) on the fixed ``grid``,
+    and their Jacobian in u (every leaf with a trailing parameter axis): the IFT tangents of
+    every table node's contact solve."""
 
-    The force tables are rebuilt from the trial soil on the fixed ``grid`` inside
-    the compiled function, once for both operations, so the Jacobian carries the
-    IFT tangents of every table node's contact solve.
-    """
-
-    def rolls(u):
+    def tables(u):
         soil = _soil_with(soil0, _physical(u, params, kinds))
-        tables = jax.tree_util.tree_map(lambda v: v[None], gear_tables_on_grid(tires, soil, grid, order))
-        outs = [_ROLLS[op](ac, tables, *cols, on_error="status") for op, cols in zip(ops, cols_by_op)]
-        return jnp.concatenate([o.distance_ft for o in outs]), jnp.concatenate([o.status for o in outs])
+        t = jax.tree_util.tree_map(lambda v: v[None], gear_tables_on_grid(tires, soil, grid, order))
+        return t, t
 
-    return _with_jacobian(rolls, u)
+    jac, tables = jax.jacfwd(tables, has_aux=True)(u)
+    return tables, jac
+
+
+@functools.partial(jax.jit, static_argnames=("op",))
+def _table_rolls_and_jacobian(tables, tables_jacobian, ac, cols, *, op):
+    """Model B ground rolls (runs,) of one operation on ``tables``, their statuses and their Jacobian
+    (runs, params) in u: forward mode along the tables' own tangents (the chain rule), so that
+    the table program and each operation's roll program compile (and are cached) apart."""
+
+    def rolls(s):
+        t = jax.tree_util.tree_map(lambda v, j: v + j @ s, tables, tables_jacobian)
+        out = _ROLLS[op](ac, t, *cols, on_error="status")
+        return out.distance_ft, out.status
+
+    size = jax.tree_util.tree_leaves(tables_jacobian)[0].shape[-1]
+    return _with_jacobian(rolls, jnp.zeros(size, dtype=float))
+
+
+class _TableGroup(NamedTuple):
+    """One aircraft's Model B runs: u -> (distance, status, jacobian) of its takeoffs then landings."""
+
+    tables: functools.partial  #: u -> (tables, their jacobian)
+    rolls: tuple  #: per operation: (tables, jacobian) -> (distance, status, jacobian)
+
+    def __call__(self, u):
+        tables = self.tables(u)
+        outs = [roll(*tables) for roll in self.rolls]
+        return tuple(jnp.concatenate(parts) for parts in zip(*outs))
+
+    def programs(self, u):
+        """(jitted function, args, kwargs) of each compiled program a call runs, for ``_compile``."""
+        shapes = jax.eval_shape(self.tables, u)
+        return [(self.tables.func, (u,), self.tables.keywords)] + [
+            (roll.func, shapes, roll.keywords) for roll in self.rolls
+        ]
 
 
 _INPUT_COLUMNS = ("gross_weight_lb", "altitude_ft", "speed_kt", "inflation_psi")
@@ -523,24 +555,55 @@ def _table_groups(frame, aircraft, soil0, params, kinds, order):
                 cols.append(_columns(frame, i))
         grid = jax.tree_util.tree_map(jnp.asarray, grid)
         ac = jax.tree_util.tree_map(lambda x: jnp.asarray(x, dtype=float), ac)
-        groups.append(
-            (
-                np.concatenate(idx),
-                functools.partial(
-                    _table_rolls_and_jacobian,
-                    soil0=soil0,
-                    tires=aircraft_spring_tires(ac),
-                    grid=grid,
-                    ac=ac,
-                    cols_by_op=tuple(cols),
-                    ops=tuple(ops),
-                    params=params,
-                    kinds=kinds,
-                    order=order,
-                ),
-            )
+        tables = functools.partial(
+            _tables_and_jacobian,
+            soil0=soil0,
+            tires=aircraft_spring_tires(ac),
+            grid=grid,
+            params=params,
+            kinds=kinds,
+            order=order,
         )
+        rolls = tuple(
+            functools.partial(_table_rolls_and_jacobian, ac=ac, cols=c, op=op) for op, c in zip(ops, cols)
+        )
+        groups.append((np.concatenate(idx), _TableGroup(tables, rolls)))
     return groups
+
+
+def _programs(fn, u):
+    """(jitted function, args, kwargs) of the compiled programs that ``fn(u)`` runs."""
+    if isinstance(fn, _TableGroup):
+        return fn.programs(u)
+    return [(fn.func, (u,), fn.keywords)]
+
+
+def _compile(groups, u):
+    """Compile every program of the groups ahead of the first evaluation, side by side.
+
+    Why: XLA:CPU compiles one program on one core (with the elemental emitters the package
+    selects) and releases the GIL meanwhile. So each program is traced and lowered here, one
+    after the other (tracing is Python: two at once only share the GIL), and its compile is
+    handed to a thread at once, to run beside the next program's tracing and the other compiles
+    (2-core CPU; Model A's takeoff and landing programs: 36 s one after the other, 28 s traced
+    side by side, 22 s like this). A program compiled ahead (AOT) is the one jit's cache returns
+    at the first call. Only compiles run in threads: the Model B table build is never run
+    concurrently with anything (``gear_tables`` says why).
+    """
+    programs = [p for _, fn in groups for p in _programs(fn, u)]
+    with concurrent.futures.ThreadPoolExecutor(len(programs)) as pool:
+        compiles = [pool.submit(f.lower(*args, **kwargs).compile) for f, args, kwargs in programs]
+        for done in compiles:
+            done.result()
+
+
+def _run_groups(groups, u):
+    """Each group's (distance, status, jacobian) at u. Model A's groups (takeoffs, landings: ground
+    rolls only) run in threads of their own, which takes a fit's evaluation 2.4 -> 1.5 s."""
+    if len(groups) == 1 or any(isinstance(fn, _TableGroup) for _, fn in groups):
+        return [fn(u) for _, fn in groups]
+    with concurrent.futures.ThreadPoolExecutor(len(groups)) as pool:
+        return list(pool.map(lambda group: jax.block_until_ready(group[1](u)), groups))
 
 
 def calibrate(
@@ -554,7 +617,7 @@ def calibrate(
     tolerance: float = 1e-10,
     memory_size: int = 10,
     order: int = 12,
-    method: str = "lbfgs",
+    method: str = "levenberg-marquardt",
 ) -> CalibrationResult:
     """Fit soil parameters to measured ground rolls.
 
@@ -570,25 +633,31 @@ def calibrate(
             stay at ``initial``'s values.
         initial: the starting soil (a ``BekkerSoil`` / ``ViscoelasticSoil`` or a
             named one; default ``paper_sand`` / ``ci160``).
-        max_iterations, tolerance: the optimizer stops after ``max_iterations``
-            or when the gradient norm (transformed space) is below ``tolerance``
-            x (1 + loss), or when a step no longer changes the parameters.
+        max_iterations, tolerance: the optimizer stops after ``max_iterations``,
+            or (L-BFGS) when the gradient norm (transformed space) is below
+            ``tolerance`` x (1 + loss), or when a step no longer changes the parameters.
         order: Model B kernel quadrature order (as ``rolling_contact``).
-        method: ``"lbfgs"`` (default): optax's L-BFGS preconditioner
-            (``optax.scale_by_lbfgs``, ``memory_size``) with an Armijo backtracking
-            line search on the exact loss, the first step capped at a factor e^0.5 of
-            each positive parameter; or ``"levenberg-marquardt"``: damped
-            Gauss-Newton on the weighted relative residuals (stops when a step is
-            below 1e-10 in the transformed parameters). Both in ``_core/fit.py``.
+        method: ``"levenberg-marquardt"`` (default): damped Gauss-Newton on the
+            weighted relative residuals, every step within ``TRUST_STEP`` (a factor
+            e^0.5 of each positive parameter), stopping when a step is below 1e-10
+            in the transformed parameters; or ``"lbfgs"``: optax's L-BFGS
+            preconditioner (``optax.scale_by_lbfgs``, ``memory_size``) with an
+            Armijo backtracking line search on the exact loss, its first step capped
+            the same way. Both in ``_core/fit.py``. On the synthetic benchmarks
+            Levenberg-Marquardt takes 6-10 iterations where L-BFGS took 19-38
+            (Model A k_phi, n: 8 / 19; Model B E, G: 6 / 38; E, G, eta2 from eta2
+            at 3x and 0.3x: 10 / 35 and 7 / 31), each reaching the truth.
 
-    Loss, residuals and Jacobian come from one compiled residual-and-Jacobian
-    function (the Jacobian is needed for the standard errors anyway).
-    Deterministic: no random start.
+    Loss, residuals and Jacobian come from compiled residual-and-Jacobian
+    programs (the Jacobian is needed for the standard errors anyway): Model A
+    one per operation, Model B one for the force tables and their tangents and
+    one per operation for the rolls on them; all are compiled side by side
+    before the first step (``_compile``). Deterministic: no random start.
 
     Model B predictions use force tables on the grid ``gear_grid`` makes from
     all runs of an aircraft, rebuilt at every trial soil (2 x 27 x 7 x Np
-    contact solves and their tangents per step: about 2.4 s for 3 parameters
-    and 3 inflations on 2 CPU cores). ``takeoff_ground_roll`` with the fitted
+    contact solves and their tangents per step: about 1.2 s for 2 parameters
+    and 3 inflations on 2 CPU cores, the rolls included). ``takeoff_ground_roll`` with the fitted
     ``ViscoelasticSoil`` builds its grid from its own inputs, so it reproduces
     the fitted rolls to the table's interpolation error (about 1 %), not to
     round-off; pass ``gear_tables`` built from the measurements to match exactly.
@@ -621,14 +690,14 @@ def calibrate(
         """(weighted relative residuals, their Jacobian) at transformed parameters u."""
         predicted, jac = np.zeros(len(frame)), np.zeros((len(frame), len(params)))
         status = np.zeros(len(frame), dtype=int)
-        for idx, fn in groups:
-            d, st, dd = fn(u)
+        for (idx, _), (d, st, dd) in zip(groups, _run_groups(groups, u)):
             predicted[idx], status[idx], jac[idx] = np.asarray(d), np.asarray(st), np.asarray(dd)
         statuses[np.asarray(u).tobytes()] = status
         r = predicted / measured_np - 1.0
         return root_w * r, (root_w / measured_np)[:, None] * jac
 
     u0 = np.array([_inverse(k, float(_get(soil0, p))) for p, k in zip(params, kinds)])
+    _compile(groups, jnp.asarray(u0))
     if method == "lbfgs":
         fit = lbfgs(
             evaluate,
@@ -639,7 +708,7 @@ def calibrate(
             first_step=TRUST_STEP,
         )
     else:
-        fit = levenberg_marquardt(evaluate, u0, max_iterations=max_iterations)
+        fit = levenberg_marquardt(evaluate, u0, max_iterations=max_iterations, max_step=TRUST_STEP)
     u_np = np.asarray(fit.u)
     r, jac, status = fit.residuals / root_w, fit.jacobian / root_w[:, None], statuses[u_np.tobytes()]
     message = fit.message
