@@ -51,6 +51,18 @@ def per_device(fn, mesh, *args, **static):
     return _per_device(fn, mesh, tree, specs, tuple(sorted(static.items())))(*leaves)
 
 
+def lower_per_device(fn, mesh, *args, **static) -> jax.stages.Lowered:
+    """``per_device``'s program for these arguments, traced and lowered but not compiled or run.
+
+    Its ``.compile()`` (which may run in another thread: XLA releases the GIL) is the executable
+    that a later ``per_device`` call with arguments of the same shapes and shardings finds in
+    jit's cache.
+    """
+    leaves, tree = jax.tree_util.tree_flatten(args)
+    specs = tuple(getattr(getattr(leaf, "sharding", None), "spec", P()) for leaf in leaves)
+    return _per_device(fn, mesh, tree, specs, tuple(sorted(static.items()))).lower(*leaves)
+
+
 @functools.lru_cache(maxsize=64)
 def _per_device(fn, mesh, tree, specs, static):
     # Cached on its arguments: a new shard_map each call would be traced and compiled again.

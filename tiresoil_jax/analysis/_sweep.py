@@ -15,6 +15,7 @@ interrupted sweep resumes; a different config in the same DIR is refused.
 
 from __future__ import annotations
 
+import concurrent.futures
 import copy
 import hashlib
 import itertools
@@ -32,7 +33,7 @@ import jax.numpy as jnp
 import numpy as np
 import pandas as pd
 
-from .._core.sharding import case_mesh, gather, per_device, replicate, split
+from .._core.sharding import case_mesh, gather, lower_per_device, per_device, replicate, split
 from .._core.units import FT_S_PER_KNOT
 from .._version import __version__
 from ..model_a._params import BekkerSoil
@@ -633,8 +634,13 @@ def run_chunk(
     takeoff_answers=(),
     uncertainty=None,
     axis_tables=None,
+    lower_only=False,
 ):
     """Ground rolls of one chunk (one group) as a dict of numpy output columns; one jitted, sharded call.
+
+    With ``lower_only``, nothing runs: the chunk's main program (ground rolls, distances or
+    max weights; not the ``takeoff_answers`` or ``uncertainty`` ones) is returned traced and
+    lowered (``lower_per_device``), for ``_run_chunks`` to compile ahead.
 
     With ``screen_height_ft``, the distances to the screen height too (``SCREEN_COLUMNS``): the
     chunk's speeds must then be the aircraft's own (speed.rule = "aircraft"). With ``basis``
@@ -688,17 +694,25 @@ def run_chunk(
         "lag_steps": LAG_STEPS,
     }
     if screen_height_ft is None:
-        out = gather(per_device(_ground_roll_batched, mesh, ac, soil, inputs, tabs, **options))
+        main, static = _ground_roll_batched, options
+    else:
+        inputs["screen_height_ft"] = column(np.full(n, screen_height_ft), screen_height_ft)
+        if basis is not None:
+            main, static = max_weight_batched, {"basis": basis, **options}
+        else:
+            # The distance lanes compute the same lift-off / touchdown speeds from the aircraft
+            # (case_rows gave the chunk those speeds), so the ground roll columns are the screen
+            # distance's roll.
+            del inputs["speed_kt"]
+            main, static = distance_batched, options
+    if lower_only:
+        return lower_per_device(main, mesh, ac, soil, inputs, tabs, **static)
+    out = gather(per_device(main, mesh, ac, soil, inputs, tabs, **static))
+    if screen_height_ft is None:
         return {k: getattr(out, k)[:n] for k in OUTPUT_COLUMNS}
-    inputs["screen_height_ft"] = column(np.full(n, screen_height_ft), screen_height_ft)
     if basis is not None:
-        out = gather(per_device(max_weight_batched, mesh, ac, soil, inputs, tabs, basis=basis, **options))
         cols = out._asdict() | {"limited_by": limited_by_names(out.limited_by)}
         return {k: np.asarray(cols[k])[:n] for k in MAX_WEIGHT_COLUMNS}
-    # The distance lanes compute the same lift-off / touchdown speeds from the aircraft (case_rows
-    # gave the chunk those speeds), so the ground roll columns are the screen distance's roll.
-    del inputs["speed_kt"]
-    out = gather(per_device(distance_batched, mesh, ac, soil, inputs, tabs, **options))
     landing = options["landing"]
     cols = {
         "distance_ft": out.ground_roll_ft,
@@ -1230,7 +1244,14 @@ def _agree_with_process_0(todo: list[int], n_chunks: int, failure: Exception | N
 
 def _run_chunks(cfg, plan, todo, store, progress, max_chunks, table_cache, keep) -> dict[int, pd.DataFrame]:
     """Compute the chunks ``todo`` of ``plan`` (at most ``max_chunks``): into the store (if any), and
-    returned by chunk index if ``keep``."""
+    returned by chunk index if ``keep``.
+
+    Each group's program is compiled ahead, in a thread, from its first chunk (Model A groups at
+    once, Model B groups once their aircraft's force tables exist), and its first chunk waits for
+    that compile. Why: XLA:CPU compiles one program on one core (with the elemental emitters the
+    package selects) and releases the GIL, so the compiles of a cold sweep run beside the table
+    builds, the other compiles and the chunks instead of one after the other with a core idle.
+    """
     mesh = case_mesh()
     aircraft = {name: load_aircraft(name) for name in cfg["aircraft"]}
     cbr = cfg["soil"]["cbr"]
@@ -1240,11 +1261,10 @@ def _run_chunks(cfg, plan, todo, store, progress, max_chunks, table_cache, keep)
     tables = {}
     uncertainty = cfg.get("uncertainty")
     axis_tables = {}  # [uncertainty]: per aircraft, one CbrTables for every CBR soil
-    results = {}
-    started, group = False, None
-    for computed, i in enumerate(todo):
-        if max_chunks is not None and computed >= max_chunks:
-            break
+    todo = list(todo) if max_chunks is None else list(todo)[:max_chunks]
+
+    def chunk_call(i, **extra):
+        """run_chunk for chunk i (its Model B tables built first where it needs them)."""
         (ac_name, op, model), a, b = plan[i]
         chunk = case_rows(cfg, a, b)
         index = None
@@ -1252,7 +1272,7 @@ def _run_chunks(cfg, plan, todo, store, progress, max_chunks, table_cache, keep)
             if ac_name not in tables:
                 tables[ac_name] = _cbr_tables(aircraft[ac_name], ac_name, cfg, table_cache, progress)
             index = np.searchsorted(np.asarray(cbr), chunk["cbr"].to_numpy())
-            if uncertainty is not None and op == "takeoff" and ac_name not in axis_tables:
+            if not extra and uncertainty is not None and op == "takeoff" and ac_name not in axis_tables:
                 progress.stage(f"sweep: {ac_name}: Model B force tables along the CBR axis ([uncertainty])")
                 axis_tables[ac_name] = _sweeprisk.axis_tables(
                     aircraft[ac_name],
@@ -1262,15 +1282,6 @@ def _run_chunks(cfg, plan, todo, store, progress, max_chunks, table_cache, keep)
                     cfg["inflation_psi"],
                     table_cache,
                 )
-        if plan[i][0] != group:  # a new group: a new program (compiled, or read from the cache)
-            group = plan[i][0]
-            mine = [j for j in todo if plan[j][0] == group]
-            n = sum(plan[j][2] - plan[j][1] for j in mine)
-            label = "Model B (CBR)" if model == "viscoelastic" else "Model A (Bekker)"
-            progress.stage(f"sweep: {ac_name}, {op}, {label} soils: {n:,} cases in {len(mine)} chunk(s)")
-        if not started:
-            progress.start_chunks()
-            started = True
         cols = run_chunk(
             aircraft[ac_name],
             op,
@@ -1287,14 +1298,44 @@ def _run_chunks(cfg, plan, todo, store, progress, max_chunks, table_cache, keep)
             takeoff_answers=tuple(cfg.get("takeoff_answers", ())),
             uncertainty=uncertainty,
             axis_tables=axis_tables.get(ac_name),
+            **extra,
         )
-        frame = chunk.assign(**cols, version=__version__)
-        if store is not None:
-            store.write_part(i, frame)
-        if keep:
-            results[i] = frame
-        progress.update(b - a)
-    return results
+        return chunk, cols
+
+    firsts = {}  # group -> its first chunk to do
+    for i in todo:
+        firsts.setdefault(plan[i][0], i)
+    compiles = concurrent.futures.ThreadPoolExecutor(max(1, min(len(firsts), os.cpu_count() or 1)))
+    ahead = {}  # group -> its program's compile
+    try:
+        # Model A first: its programs compile while the Model B tables are built.
+        for g in sorted(firsts, key=lambda g: g[2] == "viscoelastic"):
+            ahead[g] = compiles.submit(chunk_call(firsts[g], lower_only=True)[1].compile)
+        results = {}
+        started, group = False, None
+        for i in todo:
+            (ac_name, op, model), a, b = plan[i]
+            if plan[i][0] != group:  # a new group: a new program (compiled ahead, or read from the cache)
+                group = plan[i][0]
+                mine = [j for j in todo if plan[j][0] == group]
+                n = sum(plan[j][2] - plan[j][1] for j in mine)
+                label = "Model B (CBR)" if model == "viscoelastic" else "Model A (Bekker)"
+                progress.stage(f"sweep: {ac_name}, {op}, {label} soils: {n:,} cases in {len(mine)} chunk(s)")
+                if group in ahead:
+                    ahead.pop(group).result()
+            if not started:
+                progress.start_chunks()
+                started = True
+            chunk, cols = chunk_call(i)
+            frame = chunk.assign(**cols, version=__version__)
+            if store is not None:
+                store.write_part(i, frame)
+            if keep:
+                results[i] = frame
+            progress.update(b - a)
+        return results
+    finally:
+        compiles.shutdown(wait=True, cancel_futures=True)
 
 
 def read_sweep(out_dir) -> pd.DataFrame:
