@@ -2,10 +2,11 @@
 
 The loss is the weighted mean squared relative error of the predicted ground
 rolls, minimised by Levenberg-Marquardt with a trust bound (default) or L-BFGS
-(``optax.scale_by_lbfgs``, Armijo line search) in a transformed space that keeps every parameter physical (log for positive ones,
-a scaled logit for the bounded ones: the Bekker exponent n in (0, 2), Poisson's
-ratio in (0, 0.5)). Model A (Bekker) rolls come from the Bekker gear forces;
-Model B (viscoelastic) rolls from force tables rebuilt from the trial soil at
+(``optax.scale_by_lbfgs``, Armijo line search) in a transformed space that keeps
+every parameter physical (log for positive ones, a scaled logit for the bounded
+ones: the Bekker exponent n in (0, 2), Poisson's ratio in (0, 0.5)). Model A
+(Bekker) rolls come from the Bekker gear forces; Model B (viscoelastic) rolls
+from force tables rebuilt from the trial soil at
 every step, on one grid fixed by the runs, so the loss is a smooth function of
 E, G, eta2 with IFT gradients through every contact solve. At the optimum the
 Gauss-Newton approximation J^T W J of the Hessian gives standard errors, and a
