@@ -8,8 +8,8 @@ Importing it changes two process-wide settings, both stated first in the README'
 "Using it from Python" with their opt-outs: float64 is enabled
 (``TIRESOIL_JAX_ENABLE_X64=0`` before importing keeps JAX's float32 default), and
 two XLA:CPU flags are added to XLA_FLAGS, a scheduler one and a code-generation one
-(``TIRESOIL_JAX_KEEP_XLA_FLAGS=1`` leaves XLA_FLAGS alone). Nothing else global is touched: plots never select a matplotlib
-backend.
+(``TIRESOIL_JAX_KEEP_XLA_FLAGS=1`` leaves XLA_FLAGS alone). Nothing else global is
+touched: plots never select a matplotlib backend.
 """
 
 import os as _os

@@ -46,9 +46,8 @@ def per_device(fn, mesh, *args, **static):
     (``lanes.iterate_lanes``: each pass gathers the lanes still running, wherever they are in the
     batch) cross the devices, and the partitioner replicates that work on each of them.
     """
-    leaves, tree = jax.tree_util.tree_flatten(args)
-    specs = tuple(getattr(getattr(leaf, "sharding", None), "spec", P()) for leaf in leaves)
-    return _per_device(fn, mesh, tree, specs, tuple(sorted(static.items())))(*leaves)
+    program, leaves = _program(fn, mesh, args, static)
+    return program(*leaves)
 
 
 def lower_per_device(fn, mesh, *args, **static) -> jax.stages.Lowered:
@@ -58,9 +57,15 @@ def lower_per_device(fn, mesh, *args, **static) -> jax.stages.Lowered:
     that a later ``per_device`` call with arguments of the same shapes and shardings finds in
     jit's cache.
     """
+    program, leaves = _program(fn, mesh, args, static)
+    return program.lower(*leaves)
+
+
+def _program(fn, mesh, args, static):
+    """(the cached per-device program of ``fn`` for these arguments' structure, their leaves)."""
     leaves, tree = jax.tree_util.tree_flatten(args)
     specs = tuple(getattr(getattr(leaf, "sharding", None), "spec", P()) for leaf in leaves)
-    return _per_device(fn, mesh, tree, specs, tuple(sorted(static.items()))).lower(*leaves)
+    return _per_device(fn, mesh, tree, specs, tuple(sorted(static.items()))), leaves
 
 
 @functools.lru_cache(maxsize=64)

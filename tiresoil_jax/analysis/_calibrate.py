@@ -84,7 +84,8 @@ IDENTIFIABILITY_CONDITION = 1e8
 IDENTIFIABILITY_RELATIVE_ERROR = 0.5
 #: Two parameters whose estimates correlate beyond this (in magnitude) are reported as correlated.
 IDENTIFIABILITY_CORRELATION = 0.99
-#: The largest change of a transformed parameter in the first step (log: a factor e^0.5).
+#: The largest change of a transformed parameter in one Levenberg-Marquardt step, and in L-BFGS's first
+#: (log: a factor e^0.5).
 TRUST_STEP = 0.5
 #: The fitters of ``calibrate(method=...)`` (``_core/fit.py``).
 FIT_METHODS = ("levenberg-marquardt", "lbfgs")

@@ -1263,7 +1263,7 @@ def _run_chunks(cfg, plan, todo, store, progress, max_chunks, table_cache, keep)
     axis_tables = {}  # [uncertainty]: per aircraft, one CbrTables for every CBR soil
     todo = list(todo) if max_chunks is None else list(todo)[:max_chunks]
 
-    def chunk_call(i, **extra):
+    def chunk_call(i, lower_only=False):
         """run_chunk for chunk i (its Model B tables built first where it needs them)."""
         (ac_name, op, model), a, b = plan[i]
         chunk = case_rows(cfg, a, b)
@@ -1272,7 +1272,7 @@ def _run_chunks(cfg, plan, todo, store, progress, max_chunks, table_cache, keep)
             if ac_name not in tables:
                 tables[ac_name] = _cbr_tables(aircraft[ac_name], ac_name, cfg, table_cache, progress)
             index = np.searchsorted(np.asarray(cbr), chunk["cbr"].to_numpy())
-            if not extra and uncertainty is not None and op == "takeoff" and ac_name not in axis_tables:
+            if not lower_only and uncertainty is not None and op == "takeoff" and ac_name not in axis_tables:
                 progress.stage(f"sweep: {ac_name}: Model B force tables along the CBR axis ([uncertainty])")
                 axis_tables[ac_name] = _sweeprisk.axis_tables(
                     aircraft[ac_name],
@@ -1298,7 +1298,7 @@ def _run_chunks(cfg, plan, todo, store, progress, max_chunks, table_cache, keep)
             takeoff_answers=tuple(cfg.get("takeoff_answers", ())),
             uncertainty=uncertainty,
             axis_tables=axis_tables.get(ac_name),
-            **extra,
+            lower_only=lower_only,
         )
         return chunk, cols
 
