@@ -287,6 +287,83 @@ def test_cap_crossings_are_roots_on_random_soils_including_small_n(rng):
     assert checked > 100 * m
 
 
+def test_slope_roots_are_the_extrema_of_the_excess_on_random_states(rng):
+    # The critical points of f = p - P (roots of f') split the arc into monotone pieces; they are
+    # found by fixed Newton steps in log w. Against 200 bisections of the sign of f' in log w, on
+    # states with n over [0, 2] (small n and n = 1 often), q over five decades, every arc.
+    from tiresoil_jax.model_a import _bekker
+
+    m = 100_000
+    n = np.where(rng.random(m) < 0.3, rng.uniform(0, 0.05, m), rng.uniform(0, 2, m))
+    n = np.where(rng.random(m) < 0.1, 1.0, n)
+    A, q = 10 ** rng.uniform(-1, 4, m), 10 ** rng.uniform(-2, 3, m)
+    a = rng.uniform(1e-6, np.pi / 2, m)
+    theta = a * rng.uniform(0, 1, m) * (rng.random(m) < 0.7)
+    ca, wm = np.cos(a), np.maximum(np.cos(theta) - np.cos(a), 1e-300)
+    between = (n > 1) & (n < 2)
+    w_h = np.clip(
+        np.where(between, ca * (n - 1) / np.where(between, 2 - n, 1), np.where(n >= 2, wm, 0)), 0, wm
+    )
+    args = tuple(jnp.asarray(x) for x in (A, n, q, ca, w_h, wm))
+    s = np.asarray(jax.jit(jax.vmap(_bekker._slope_roots))(*args))
+
+    C = np.log(n * A / (2 * q))
+
+    def g(s):  # the sign of f' at w = e^s
+        return C + (n - 1) * s - np.log(np.exp(s) + ca)
+
+    def f_slope(w):
+        return n * A * w ** (n - 1) - 2 * q * (w + ca)
+
+    def bisect(lo, hi, rising):
+        for _ in range(200):
+            mid = 0.5 * (lo + hi)
+            left = (g(mid) < 0) if rising else (g(mid) > 0)
+            lo, hi = np.where(left, mid, lo), np.where(left, hi, mid)
+        return 0.5 * (lo + hi)
+
+    with np.errstate(all="ignore"):
+        log_wh = np.log(np.maximum(w_h, 1e-300))
+        rises = between & (f_slope(w_h) > 0)  # f' < 0 at w = 0+ for 1 < n < 2
+        slope_top = np.where(
+            n < 1, np.where(n > 0, np.inf, -1.0), np.where(n == 1, A - 2 * q * ca, f_slope(w_h))
+        )
+        falls = (slope_top > 0) & (f_slope(wm) < 0)
+        truth = np.stack(
+            [
+                bisect(np.full(m, -745.0), log_wh, True),
+                bisect(np.where(w_h > 0, log_wh, -745.0), np.log(wm), False),
+            ],
+            1,
+        )
+    checked = 0
+    for j, active in enumerate((rises, falls)):
+        inside = active & (truth[:, j] > -700)  # roots below the float range are the surface itself
+        rel = np.abs(np.exp(s[inside, j]) - np.exp(truth[inside, j])) / np.exp(truth[inside, j])
+        assert rel.max() < 1e-10, (j, rel.max())
+        assert np.all(np.exp(s[active & ~inside, j]) < 1e-290)
+        checked += inside.sum()
+    assert checked > 40_000  # the sample really holds both kinds of extremum
+
+
+def test_forces_where_the_excess_peaks_deep_in_the_arc():
+    # An unflattened tire at 128 kt on a soil with n = 0.32: f = p - P rises steeply from the
+    # surface, peaks a fifth of the way down and falls below 0 again before the bottom. Newton in w
+    # on f' crawled from the surface and stopped at a tenth of the peak's depth, so the runs were
+    # split wrongly: F_z jumped by 6 % between two arcs 1e-11 rad apart (an equilibrium of 100,000
+    # random ones came back NOT_CONVERGED after 32 evaluations).
+    r, b, p_i, p_c = 24.52001, 11.480950, 88.85883, 1.343726
+    k_c, k_phi, n, rho, v = 0.5391508, 54.25766, 0.3159559, 1.935019, 127.8110
+    tire, soil = ts.Tire(r, b, p_i, p_c), ts.BekkerSoil(k_c, k_phi, n, rho)
+    dtheta = np.array([0.4896770428797457, 0.48967704289098934, 0.3, 0.45, 0.6])
+    got = ts.soil_forces(tire, soil, v, 0.0, dtheta)
+    want = np.array([ref.forces(r, b, p_i, p_c, k_c, k_phi, n, rho, v, 0.0, d)[:2] for d in dtheta])
+    np.testing.assert_allclose(got.drag_lb, want[:, 0], rtol=1e-10)
+    np.testing.assert_allclose(got.vertical_lb, want[:, 1], rtol=1e-10)
+    eq = ts.tire_equilibrium(tire, soil, 11302.692048335042, v)
+    np.testing.assert_allclose(eq.vertical_lb, 11302.692048335042, rtol=1e-12)
+
+
 def test_zone_angle_tangents_match_central_differences(rng):
     # The capped zones' angles move with the cap crossings: their tangents carry the crossing's
     # implicit-function-theorem derivative (the forces need none, the zones do).

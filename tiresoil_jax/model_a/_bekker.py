@@ -19,7 +19,7 @@ import jax.numpy as jnp
 from .._core import fastmath as fm
 from .._core.numerics import gauss_legendre
 from .._core.pytree import broadcast_batch
-from .._core.roots import bracketed_newton, newton_step
+from .._core.roots import bracketed_newton
 from .._core.shapes import BatchFloat, BatchInput
 from .._core.units import dynamic_pressure_psi, speed_from_dynamic_pressure_kt
 from ._params import BekkerSoil, Tire
@@ -183,7 +183,7 @@ class SoilForces(NamedTuple):
 # (The 16-cell sign grid used before missed narrow capped zones and mislocated crossings near the
 # surface, where df/dw = inf for n < 1: forces off by up to 2e-4 relative, marked OK.)
 
-_CRIT_STEPS = 7  # bracketed Newton steps of the critical points (no straggler loop)
+_CRIT_STEPS = 8  # Newton steps of the critical points, in log w (no straggler loop)
 _FIXED_STEPS = 4  # bracketed Newton steps every lane takes; stragglers continue in a while loop
 _MAX_STEPS = 80
 _FLOOR_POWER = 0.9  # roots below tiny^0.9 x a bracket's depth (1e-277 in float64) are the surface itself
@@ -214,15 +214,43 @@ def _secant(lo, hi, f_lo, f_hi):
     return lo - f_lo * (hi - lo) / jnp.where(f_hi != f_lo, f_hi - f_lo, 1.0)
 
 
-def _hybrid_roots(f_and_df, lo, hi, f_lo, f_hi, num_steps):
-    """Roots of f on brackets [lo, hi] (arrays) after ``num_steps`` bracketed Newton steps from the
-    secant point; where f(lo), f(hi) do not differ in sign, hi. No gradient (callers stop it)."""
-    active = (f_lo > 0) != (f_hi > 0)
-    x0 = _secant(lo, hi, f_lo, f_hi)
-    x0 = jnp.where(jnp.isfinite(x0), jnp.clip(x0, lo, hi), 0.5 * (lo + hi))
-    carry = (x0, lo, hi, jnp.sign(f_lo))
-    carry = jax.lax.fori_loop(0, num_steps, lambda _, c: newton_step(f_and_df, c)[0], carry)
-    return jnp.where(active, carry[0], hi)
+def _slope_roots(A, n, q, ca, w_h, wm):
+    """Log-depths (s1, s2) of the roots of f' = n A w^(n-1) - 2 q (w + cos a): s1 on [0, w_h] (where
+    f' rises through 0: 1 < n <= 2), s2 on [w_h, w_m] (where it falls through 0). Only meaningful
+    where the caller found that sign change; no gradient (callers stop it).
+
+    For w > 0, f' has the sign of g(s) = C + (n-1) s - log(e^s + cos a), s = log w, C = log(nA/2q),
+    which is concave in s. Newton on a concave function from a point where it is negative moves
+    towards the root and never passes it, so no bracket is needed, only such a start:
+    s1 from (log cos a - C)/(n-1), where g <= 0 as -log(w + cos a) <= -log cos a; s2 from log w_m,
+    or the closer of C/(2-n) (-log(w + cos a) <= -s) and, for n < 1, (C - log cos a)/(1-n), which
+    bracket the root on the side of its asymptotes. (Newton in w on f' itself crawled for n < 1,
+    where f' ~ w^(n-1): a factor 2.4 in w per step, so the maximum of f could be left far from the
+    fixed steps' reach and a capped run taken for open: forces off by 6 %.) n = 1: s2 in closed
+    form. 8 steps leave a relative error below 1e-12 on 200,000 random states (tests).
+    """
+    dtype = wm.dtype
+    tiny = jnp.finfo(dtype).tiny
+    C = jnp.log(jnp.maximum(n * A, tiny)) - jnp.log(jnp.maximum(2.0 * q, tiny))
+    log_ca = jnp.log(jnp.maximum(ca, tiny))
+    log_wm = jnp.log(jnp.maximum(wm, tiny))
+    log_wh = jnp.log(jnp.maximum(w_h, tiny))
+    s1 = jnp.minimum((log_ca - C) / jnp.where(n > 1, n - 1.0, 1.0), log_wh)
+    to_asymptote = C / jnp.where(n < 2, 2.0 - n, 1.0)
+    s2 = jnp.where((n < 2) & (to_asymptote < log_wm) & (to_asymptote > log_wh), to_asymptote, log_wm)
+    to_surface = (C - log_ca) / jnp.where(n < 1, 1.0 - n, 1.0)
+    s2 = jnp.where((n < 1) & (to_surface < s2), to_surface, s2)
+    s2 = jnp.where(n == 1, jnp.log(jnp.maximum(jnp.exp(C) - ca, tiny)), s2)
+    s = jnp.stack([s1, s2])
+
+    def step(_, s):
+        w = jnp.exp(s)
+        g = C + (n - 1.0) * s - jnp.log(w + ca)
+        d_g = (n - 1.0) - w / (w + ca)
+        s_new = s - g / jnp.where(d_g != 0, d_g, 1.0)
+        return jnp.where(jnp.isfinite(s_new) & (d_g != 0), s_new, s)
+
+    return jax.lax.fori_loop(0, _CRIT_STEPS, step, s)
 
 
 def _crossing_step(parts, carry):
@@ -328,17 +356,10 @@ def _cap_crossings(A, n, q, P, ca, sa2, wm):
     w_h = jnp.clip(w_h, 0.0, wm)
 
     # Critical points only split f into monotone pieces: an error d there can move a crossing only
-    # where |f| = O(d^2), next to an extremum, so they take fixed steps without a straggler loop
-    # (50,000 random states came out the same to 9e-16 with one).
+    # where |f| = O(d^2), next to an extremum, so they take fixed steps without a straggler loop.
     d_0, d_i, d_m = slopes(jnp.stack([zero, w_h, wm]))[0]  # stacked: one copy in the program
-    crit = _hybrid_roots(
-        lambda w: slopes(w)[0:2],
-        jnp.stack([zero, w_h]),
-        jnp.stack([w_h, wm]),
-        jnp.stack([d_0, d_i]),
-        jnp.stack([d_i, d_m]),
-        _CRIT_STEPS,
-    )
+    s_crit = _slope_roots(A, n, q, ca, w_h, wm)
+    crit = jnp.clip(jnp.exp(s_crit), jnp.stack([zero, w_h]), jnp.stack([w_h, wm]))
     cp1 = jnp.where(d_0 >= 0, 0.0, jnp.where(d_i <= 0, w_h, crit[0]))
     cp2 = jnp.where(d_i <= 0, w_h, jnp.where(d_m >= 0, wm, crit[1]))
     cp1 = jnp.minimum(cp1, cp2)
