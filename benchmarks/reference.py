@@ -81,6 +81,44 @@ def forces(r, b, p_i, p_c, k_c, k_phi, n, rho, v_kt, theta, dtheta):
     return fx, fz, all_capped
 
 
+def critical_q(r, P, k, n, theta, dtheta):
+    """q_cr [psi] = max over t in [theta, a] of (P - k Z(t)^n) / sin^2 t (inf where theta = 0).
+
+    Dense sampling in t (linear, and geometric towards both ends of the arc), then scipy's bounded
+    Brent around the best sample.
+    """
+    from scipy.optimize import minimize_scalar
+
+    if theta <= 0:
+        return math.inf
+    a = theta + dtheta
+
+    def h(t):
+        z = 2.0 * r * np.sin(0.5 * (a + t)) * np.sin(0.5 * (a - t))  # r (cos t - cos a)
+        static = np.where(z > 0, k * np.maximum(z, 1e-300) ** n, 0.0 if n > 0 else k)
+        return (P - static) / np.sin(t) ** 2
+
+    if dtheta <= 0:
+        return float(h(np.asarray(theta)))
+    frac = np.concatenate(
+        [np.linspace(0, 1, 4001), np.geomspace(1e-16, 0.5, 3000), 1 - np.geomspace(1e-16, 0.5, 3000)]
+    )
+    t = np.unique(theta + dtheta * frac)
+    values = h(t)
+    j = int(np.argmax(values))
+    best = float(values[j])
+    lo, hi = t[max(j - 1, 0)], t[min(j + 1, len(t) - 1)]
+    if hi > lo:
+        res = minimize_scalar(
+            lambda x: -float(h(np.asarray(x))),
+            bounds=(lo, hi),
+            method="bounded",
+            options={"xatol": 1e-16 * max(abs(hi), 1e-300)},
+        )
+        best = max(best, -res.fun)
+    return best
+
+
 def equilibrium(r, b, p_i, p_c, k_c, k_phi, n, rho, load, v_kt, max_deflection=None):
     """Solve F_z = load; returns dict(drag, sinkage, theta, dtheta) or None if overloaded."""
     P = p_i + p_c

@@ -9,6 +9,7 @@ import pytest
 
 import tiresoil_jax as ts
 from benchmarks import reference as ref
+from tests.helpers import central_difference
 
 
 def closed_form_I(theta, dtheta, n):
@@ -219,6 +220,80 @@ def test_critical_speed_separates_regimes_and_forces_are_continuous(c130_main_ti
     np.testing.assert_allclose(below.vertical_lb, above.vertical_lb, rtol=1e-8)
     # An unflattened tire never becomes fully capped.
     assert math.isinf(float(ts.critical_speed_kt(c130_main_tire, sand, 0.0, 0.2)))
+
+
+def _vcr_states(rng, m):
+    """Random flattened states (tire, soil, theta, dtheta): on the equilibrium path (many just
+    flattened, theta down to 1e-8) and off it (a shorter arc than the path's)."""
+    from tiresoil_jax.model_a import _equilibrium
+
+    rows = []
+    while len(rows) < m:
+        r, b, p_i, p_c = rng.uniform(15, 30), rng.uniform(8, 22), rng.uniform(30, 120), rng.uniform(0, 12)
+        n = rng.choice([rng.uniform(0.05, 2.0), rng.uniform(0.9, 1.1), rng.uniform(1.8, 2.0)])
+        k_c, z0 = rng.uniform(0, 5), rng.uniform(0.5, 5.0)
+        k_phi = max((p_i + p_c) / z0**n - k_c / b, 1.0)
+        tire, soil = ts.Tire(r, b, p_i, p_c), ts.BekkerSoil(k_c, k_phi, n, 2.5)
+        path = _equilibrium._tire_path(tire, soil)
+        x = float(path.x_max) * rng.uniform() ** rng.choice([1, 6, 20])
+        theta, dtheta = (float(v) for v in _equilibrium._path_state(jnp.asarray(x), path))
+        if rng.uniform() < 0.3:
+            dtheta *= rng.uniform(0.3, 1.0)
+        if theta > 1e-8 and dtheta > 1e-6:
+            rows.append((tire, soil, theta, dtheta))
+    return rows
+
+
+def test_critical_speed_against_dense_maximisation(rng):
+    # V_cr is the maximum over the arc of (P - k Z^n) / sin^2 t. A just-flattened tire peaks far
+    # inside the first cell of a 32-cell grid, and for n just above 1 the peak near the surface is
+    # sharp: the kernel's three grids and their Newton refinements against 10,000 samples + Brent.
+    rows = _vcr_states(rng, 300)
+
+    def column(i, field):
+        return jnp.asarray([getattr(row[i], field) for row in rows])
+
+    tire = ts.Tire(*(column(0, f) for f in ("radius_in", "width_in", "inflation_psi", "carcass_psi")))
+    soil = ts.BekkerSoil(*(column(1, f) for f in ("k_c", "k_phi", "n", "density_slug_ft3")))
+    theta, dtheta = (jnp.asarray([row[i] for row in rows]) for i in (2, 3))
+    got = np.asarray(ts.critical_speed_kt(tire, soil, theta, dtheta))
+    want = []
+    for t, s, th, dth in rows:
+        q = ref.critical_q(
+            t.radius_in, t.inflation_psi + t.carcass_psi, s.k_phi + s.k_c / t.width_in, s.n, th, dth
+        )
+        want.append(math.sqrt(288.0 * q / s.density_slug_ft3) / ref.KT)
+    np.testing.assert_allclose(got, want, rtol=1e-8)
+
+
+def test_critical_speed_gradients_match_central_differences():
+    # The maximiser carries no gradient (envelope theorem); the flat and the surface, when they
+    # are the maximum, move with theta and with a.
+    states = [
+        (
+            ts.Tire(24.0, 16.0, 100.0, 6.0),
+            ts.BekkerSoil(1.0, 18.0, 1.93, 2.5),
+            3.7e-5,
+            0.47,
+        ),  # just flattened
+        (ts.Tire(28.0, 20.0, 60.0, 6.0), ts.BekkerSoil(1.0, 33.0, 1.0, 3.1), 0.3, 0.25),  # mid-arc
+        (ts.Tire(28.0, 20.0, 60.0, 6.0), ts.BekkerSoil(1.0, 33.0, 1.0, 3.1), 0.3, 0.08),  # off the path
+        (ts.Tire(20.0, 12.0, 80.0, 5.0), ts.BekkerSoil(2.0, 40.0, 0.4, 2.8), 0.2, 0.3),  # n < 1
+    ]
+    for tire, soil, theta, dtheta in states:
+        x0 = np.array([theta, dtheta, soil.k_phi, soil.n, tire.inflation_psi])
+
+        def vcr(x, tire=tire, soil=soil):
+            t = ts.replace(tire, inflation_psi=x[4])
+            s = ts.replace(soil, k_phi=x[2], n=x[3])
+            return ts.critical_speed_kt(t, s, x[0], x[1])
+
+        jac = np.asarray(jax.jacfwd(vcr)(jnp.asarray(x0)))
+        for j in range(5):
+            fd = central_difference(vcr, x0, j, 1e-6 * abs(x0[j]))
+            np.testing.assert_allclose(
+                jac[j], fd, rtol=1e-5, atol=1e-9 * float(vcr(jnp.asarray(x0))) / abs(x0[j])
+            )
 
 
 def test_forces_continuous_in_speed_and_state(c130_main_tire, sand):

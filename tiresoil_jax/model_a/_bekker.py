@@ -19,7 +19,7 @@ import jax.numpy as jnp
 from .._core import fastmath as fm
 from .._core.numerics import gauss_legendre
 from .._core.pytree import broadcast_batch
-from .._core.roots import bracketed_newton
+from .._core.roots import newton_step
 from .._core.shapes import BatchFloat, BatchInput
 from .._core.units import dynamic_pressure_psi, speed_from_dynamic_pressure_kt
 from ._params import BekkerSoil, Tire
@@ -539,47 +539,111 @@ def soil_forces(
 _soil_forces_flat = jax.jit(jax.vmap(_soil_forces_scalar))
 
 
-_VCR_CELLS = 32
-_VCR_STEPS = 3
+_VCR_NODES = 17  # nodes of each of the three grids
+_VCR_STEPS = 8  # Newton steps towards the maximum from each grid's best node
 
 
 def _critical_q_scalar(P, k, n, r, theta, dtheta):
-    """q_cr = max over the arc of (P - k Z^n) / sin^2 t (inf if the tire is not flattened).
+    """q_cr = max over the arc of h = (P - k Z^n) / sin^2 t (inf if the tire is not flattened).
 
-    In w = cos t - cos a: h(w) = (P - A w^n) / (sin^2 a - w (w + 2 cos a)), A = k r^n, on
-    [0, w_m) (w_m, the flat, is left out: sin(theta) may be 0). A grid, then Newton on h' in
-    the cell of the grid maximum; the maximiser needs no gradient (envelope theorem).
+    With w = cos t - cos a (0 at the surface), d = w_m - w (0 at the flat), A = k r^n:
+    h = N / D, N = P - A w^n = N_m - A w_m^n expm1(n u), u = log(w / w_m), N_m = P - A w_m^n
+    (0 on the equilibrium path, where the flat is at the cap); D = sin^2 t, written as
+    sin^2 theta + d (w + w_m + 2 cos a) near the flat and sin^2 a - w (w + 2 cos a) near the surface
+    (each form cancels at the other end). The maximum is where psi = N' D - N D' changes sign
+    (' = d/dd), and psi' = N'' D + 2 N (D'' = -2), both from one power of w / w_m.
+
+    Three grids, stacked so the program holds one copy of the code: linear in d; geometric in d
+    from the flat (a just-flattened tire peaks at d ~ theta sqrt(w_m / (n - 1)), inside a linear
+    grid's first cell, h rising over d ~ sin^2 theta); geometric in w from the surface (for n just
+    above 1, h'' ~ w^(n-2) there). Each is refined by bracketed Newton on psi in its own coordinate
+    from its best node; those six points, the flat and the surface are the candidates. The
+    maximiser needs no gradient (envelope theorem). (One 32-cell grid in w, its end cells never
+    refined and the flat left out, put V_cr of random equilibrium states up to 1.3 % low, 7 % of them
+    by more than 1e-8, and of states whose flat is below the cap by orders of magnitude.)
     """
     sg = jax.lax.stop_gradient
+    dtype = jnp.result_type(float)
+    tiny = jnp.finfo(dtype).tiny
     a = theta + dtheta
     s_a, c_a = fm.sincos(a)
+    s_th = fm.sin(theta)
     A = k * _safe_pow(r, n)
-    wm = sg(cos_difference(theta, a))
+    wm = cos_difference(theta, a)
+    wm_pos = wm > 0
+    wm_safe = jnp.where(wm_pos, wm, 1.0)
+    awn = A * _safe_pow(wm, n)
 
-    def h(w, A, n, P, ca, sa):
-        return (P - A * _safe_pow(w, n)) / (sa * sa - w * (w + 2.0 * ca))
+    # Grid kinds (stacked on the last axis): 0 linear in d, 1 log d, 2 log w.
+    kind = jnp.arange(3)
 
-    args = tuple(sg(x) for x in (A, n, P, c_a, s_a))
-    step = wm / _VCR_CELLS
-    grid = step * jnp.arange(_VCR_CELLS, dtype=wm.dtype)
-    j = jnp.argmax(h(grid, *args))
+    def depths(x, wm):
+        """(d, w, u = log(w / w_m)) of coordinate x of each kind."""
+        e = jnp.exp(jnp.where(kind == 0, 0.0, x))
+        d = jnp.clip(jnp.where(kind == 0, x, e), 0.0, wm)
+        w = jnp.where(kind == 2, jnp.minimum(e, wm), wm - d)
+        u = jnp.where(kind == 2, jnp.log(w / wm), jnp.log1p(-jnp.minimum(d / wm, 1.0)))
+        return d, w, u
 
-    def node(i):  # arithmetic, not a batched gather
-        return step * i.astype(wm.dtype)
+    def terms(x, A, n, P, c_a, s_a, s_th, wm, awn):
+        """(h, psi, d psi / dx) at coordinate x."""
+        d, w, u = depths(x, wm)
+        power = jnp.exp((n - 2.0) * u)  # (w / w_m)^(n - 2)
+        ratio = jnp.exp(u)
+        num = (P - awn) - awn * jnp.expm1(n * u)
+        den = jnp.where(kind == 2, s_a * s_a - w * (w + 2.0 * c_a), s_th * s_th + d * (w + wm + 2.0 * c_a))
+        d_num = awn * n * power * ratio / wm  # dN/dd = n A w^(n-1)
+        dd_num = -awn * n * (n - 1.0) * power / (wm * wm)
+        psi = d_num * den - num * 2.0 * (w + c_a)
+        d_psi = dd_num * den + 2.0 * num
+        scale = jnp.where(kind == 0, 1.0, jnp.where(kind == 1, d, -w))  # dd / dx
+        h = jnp.where(den > 0, num / jnp.where(den > 0, den, 1.0), -jnp.inf)
+        return h, psi, d_psi * scale
 
-    lo = node(jnp.maximum(j - 1, 0))
-    hi = node(jnp.minimum(j + 1, _VCR_CELLS - 1))
+    args = (A, n, P, c_a, s_a, s_th, wm_safe, awn)
+    stopped = tuple(sg(x) for x in args)
+    wm_s = sg(wm_safe)
+    unit = jnp.linspace(0.0, 1.0, _VCR_NODES, dtype=dtype)[:, None]
+    log_wm = jnp.log(wm_s)
+    # From the flat: d from sin^2 theta / 16 to w_m / 2; from the surface: w from 2^-40 w_m to w_m / 2.
+    log_d0 = jnp.log(jnp.clip(sg(s_th * s_th) / 16.0, tiny, 0.25 * wm_s))
+    log_w0 = log_wm - 40.0 * jnp.log(2.0)
+    lo_x = jnp.stack([0.0 * wm_s, log_d0, log_w0])
+    hi_x = jnp.stack([wm_s, log_wm - jnp.log(2.0), log_wm - jnp.log(2.0)])
+    nodes = lo_x + (hi_x - lo_x) * unit  # (nodes, 3)
+    values = jax.vmap(lambda x: terms(x, *stopped)[0])(nodes)
+    # The best node of each grid, written out (batched reductions are slow on XLA:CPU).
+    best, top = jnp.zeros((3,), jnp.int32), values[0]
+    for j in range(1, _VCR_NODES):
+        better = values[j] > top
+        best, top = jnp.where(better, j, best), jnp.where(better, values[j], top)
 
-    def dh(w):
-        return jax.jvp(lambda x: h(x, *args), (w,), (jnp.ones_like(w),))[1]
+    def node(i):  # (3,): node i[kind] of each grid, by selects (no batched gather)
+        out = nodes[0]
+        for j in range(1, _VCR_NODES):
+            out = jnp.where(i == j, nodes[j], out)
+        return out
 
-    def dh_ddh(w):
-        return jax.jvp(dh, (w,), (jnp.ones_like(w),))
+    x0, lo, hi = node(best), node(jnp.maximum(best - 1, 0)), node(jnp.minimum(best + 1, _VCR_NODES - 1))
+    sign_lo = jnp.sign(terms(lo, *stopped)[1])
 
-    interior = (j > 0) & (j < _VCR_CELLS - 1)
-    w_star = jnp.where(interior, bracketed_newton(dh_ddh, lo, hi, _VCR_STEPS), node(j))
-    w_star = sg(jnp.where(jnp.isfinite(w_star), w_star, node(j)))
-    q_cr = jnp.maximum(h(w_star, A, n, P, c_a, s_a), h(node(j), A, n, P, c_a, s_a))
+    def newton(_, carry):  # a rolled loop: the unrolled steps cost seconds of compile
+        return newton_step(lambda x: terms(x, *stopped)[1:], carry)[0]
+
+    x = jax.lax.fori_loop(0, _VCR_STEPS, newton, (x0, lo, hi, sign_lo))[0]
+    x = jnp.where(jnp.isfinite(x), jnp.clip(x, lo, hi), x0)
+    # Candidates with their parameters traced: the flat (d = 0) moves with theta, the surface (w = 0)
+    # with a.
+    cand = sg(jnp.stack([x0, x]))
+    # Grid points at an end of the arc are left to the two end candidates: their tangent moves
+    # the wrong end (and is 0 x inf at the surface).
+    d_cand, w_cand, _ = jax.vmap(lambda x: depths(x, wm_s))(cand)
+    h_cand = jnp.where((d_cand > 0) & (w_cand > 0), jax.vmap(lambda x: terms(x, *args)[0])(cand), -jnp.inf)
+    h_cand = jnp.maximum(h_cand[0], h_cand[1])
+    q_cr = jnp.maximum(jnp.maximum(h_cand[0], h_cand[1]), h_cand[2])
+    flat = jnp.where(s_th > 0, (P - awn) / jnp.where(s_th > 0, s_th * s_th, 1.0), -jnp.inf)
+    surface = (P - A * _safe_pow(jnp.zeros_like(A), n)) / (s_a * s_a)
+    q_cr = jnp.where(wm_pos, jnp.maximum(jnp.maximum(q_cr, flat), surface), flat)
     return jnp.where(theta > 0, q_cr, jnp.inf)
 
 
