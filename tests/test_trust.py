@@ -288,6 +288,28 @@ def test_tire_equilibrium_random_valid_inputs(k_c, log_k_phi, n, load, speed, p_
         assert float(out.drag_lb) >= -1e-9 and float(out.sinkage_in) >= 0.0
 
 
+def test_tire_equilibrium_converges_on_100000_random_valid_cases():
+    """Every one of the benchmark's 100,000 random cases (tires, soils with n in [0.3, 1.9], loads,
+    speeds to 150 kt) converges within 7 force evaluations, carries its load, and has a finite V_cr
+    once flattened. One of them came back NOT_CONVERGED after 32 evaluations while the cap's
+    critical points were found by Newton in w (forces discontinuous in the state)."""
+    from benchmarks.cases import random_tire_cases
+    from tiresoil_jax.model_a._equilibrium import _equilibrium_flat, _leaves
+
+    cases = random_tire_cases(100_000)
+    x = jnp.asarray(cases)
+    leaves = _leaves(
+        ts.Tire(x[:, 2], x[:, 3], x[:, 4], x[:, 5]), ts.BekkerSoil(*x[:, 6:].T), x[:, 0], x[:, 1]
+    )
+    out, steps = jax.jit(lambda leaves: _equilibrium_flat(*leaves))(leaves)
+    assert np.all(np.asarray(out.status) == Status.OK)
+    assert int(jnp.max(steps)) <= 7
+    np.testing.assert_allclose(out.vertical_lb, cases[:, 0], rtol=1e-10)
+    v_cr = np.asarray(out.critical_speed_kt)
+    flat = np.asarray(out.flattened)
+    assert np.all(np.isfinite(v_cr[flat]) & (v_cr[flat] > 0)) and np.all(np.isinf(v_cr[~flat]))
+
+
 _BATCH = 12
 
 
