@@ -94,17 +94,13 @@ def test_bundled_bekker_presets_never_report_not_converged():
             out = fn(AC, ts.bekker_soil(name), w, 0.0, v, p, on_error="status")
             status = np.asarray(out.status)
             if name == "clay_thailand_38" and fn is ts.landing_ground_roll:
-                # KNOWN DEFECT (found with Eq. 27 braking, which moves this case's nose load there):
-                # on this n = 0.5 clay Model A's F_z(x) of the nose tire jumps by about 17 lb in
-                # 15,000 (1e-3) at 56.5 kt, x_nose = -0.42295 (not flattened), so no tire state carries
-                # a nose load inside the jump and the gear solve honestly says NOT_CONVERGED. Cause:
-                # there p(t) = k Z^n + q sin^2 t is 52 psi at the bottom and 81 psi at the surface but
-                # 92.4 psi > P = 91 psi on t in [0.858, 0.986] rad, an interior capped zone the
-                # spec's two-zone form (next to the flat, at the surface) cannot hold. Strict: when
-                # the forces are made continuous there, this fails and goes.
-                assert status[1, 2] == Status.NOT_CONVERGED, status
-                status = status.copy()
-                status[1, 2] = Status.OK
+                # Was NOT_CONVERGED, listed here as a known defect: on this n = 0.5 clay the nose
+                # tire's F_z(x) jumped by 1e-3 at 56.5 kt (x_nose = -0.42295), so no tire state
+                # carried the nose load. The cause was the critical points of p - P (Newton in w on
+                # f' crawled for n < 1 and split the runs wrongly), not the two-zone form; with them
+                # found in log w the forces are continuous and the case is an overload, like the
+                # same weight at 100 psi.
+                assert status[1, 2] == status[1, 3] == Status.OVERLOAD, status
             assert not np.any(status == Status.NOT_CONVERGED), (name, fn.__name__, status)
             ok = status == Status.OK
             assert np.all(np.isfinite(np.asarray(out.distance_ft))[ok] | ~np.asarray(out.can_take_off)[ok])
