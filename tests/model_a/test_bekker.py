@@ -266,6 +266,16 @@ def test_critical_speed_against_dense_maximisation(rng):
     np.testing.assert_allclose(got, want, rtol=1e-8)
 
 
+def test_critical_speed_is_zero_when_the_arc_is_capped_at_rest():
+    # n = 0 on a soil with k > P: the static pressure k exceeds P everywhere, the tire flattens at
+    # once (no front arc): capped from rest, V_cr = 0 (was NaN, the root of a negative q, in 1,860
+    # of 100,000 random equilibria over the documented ranges, all marked OK).
+    tire, soil = ts.Tire(28.0, 20.0, 60.0, 6.0), ts.BekkerSoil(0.0, 100.0, 0.0, 3.0)
+    assert float(ts.critical_speed_kt(tire, soil, 0.3, 0.0)) == 0.0
+    eq = ts.tire_equilibrium(tire, soil, 2e4, 40.0)
+    assert bool(eq.flattened) and float(eq.dtheta_rad) == 0.0 and float(eq.critical_speed_kt) == 0.0
+
+
 def test_critical_speed_gradients_match_central_differences():
     # The maximiser carries no gradient (envelope theorem); the flat and the surface, when they
     # are the maximum, move with theta and with a.

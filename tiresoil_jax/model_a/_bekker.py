@@ -644,7 +644,9 @@ def _critical_q_scalar(P, k, n, r, theta, dtheta):
     flat = jnp.where(s_th > 0, (P - awn) / jnp.where(s_th > 0, s_th * s_th, 1.0), -jnp.inf)
     surface = (P - A * _safe_pow(jnp.zeros_like(A), n)) / (s_a * s_a)
     q_cr = jnp.where(wm_pos, jnp.maximum(jnp.maximum(q_cr, flat), surface), flat)
-    return jnp.where(theta > 0, q_cr, jnp.inf)
+    # Below 0 the static pressure alone caps the whole arc (n = 0 with k > P: a flat and no arc):
+    # capped from rest, V_cr = 0 (it was the square root of a negative number, NaN, marked OK).
+    return jnp.where(theta > 0, jnp.maximum(q_cr, 0.0), jnp.inf)
 
 
 def critical_speed_kt(tire: Tire, soil: BekkerSoil, theta: BatchInput, dtheta: BatchInput) -> BatchFloat:
@@ -653,6 +655,7 @@ def critical_speed_kt(tire: Tire, soil: BekkerSoil, theta: BatchInput, dtheta: B
     Above it the forces are Eqs. 14, 15 (F_x = P b Z0). A tire that is not
     flattened (theta = 0) has V_cr = inf: near the bottom point the dynamic
     pressure q sin^2 t vanishes while the static pressure stays below P.
+    A state whose whole arc is capped at rest (n = 0 on a soil with k > P) has V_cr = 0.
     """
     r, _b, P, k, n = _tire_soil_scalars(tire, soil)
     q_cr = broadcast_batch(
