@@ -306,6 +306,53 @@ def test_tire_equilibrium_converges_on_100000_random_valid_cases():
     assert np.all(np.isfinite(v_cr[flat]) & (v_cr[flat] > 0)) and np.all(np.isinf(v_cr[~flat]))
 
 
+def test_tire_equilibrium_converges_over_the_documented_ranges():
+    """20,000 random cases over the documented ranges, n down to 0 (a quarter of them below 0.1),
+    loads from 1e-8 of the capacity to just above it, speeds to 250 kt: every case is OK or an
+    OVERLOAD (exactly those above the capacity), OK ones carry their load (1e-9 relative from 1e-6
+    of the capacity up). For n -> 0 the
+    surface layer of k Z^n, thinner than the angles resolve, dropped out of the forces' tangent
+    (Newton then converged only linearly): 41 of 100,000 such cases were NOT_CONVERGED."""
+    from tiresoil_jax.model_a._equilibrium import _equilibrium_flat, _leaves
+
+    rng = np.random.default_rng(20261223)
+    m = 20_000
+    r = rng.uniform(8, 40, m)
+    tire = ts.Tire(
+        r, rng.uniform(4, 30, m), rng.uniform(10, 250, m), rng.uniform(0, 20, m), r * rng.uniform(0.1, 0.9, m)
+    )
+    u = rng.random(m)
+    n = np.where(
+        u < 0.05,
+        0.0,
+        np.where(u < 0.1, 1.0, np.where(u < 0.35, rng.uniform(0, 0.1, m), rng.uniform(0, 2, m))),
+    )
+    k_c = np.where(rng.random(m) < 0.3, 0.0, 10 ** rng.uniform(-2, 2.5, m))
+    soil = ts.BekkerSoil(k_c, 10 ** rng.uniform(-1, 4, m), n, rng.uniform(1, 5, m))
+    tire, soil = jax.tree_util.tree_map(jnp.asarray, (tire, soil))
+    speed = jnp.asarray(rng.uniform(0, 250, m))
+    capacity = np.asarray(ts.tire_equilibrium(tire, soil, 1.0, speed, on_error="status").capacity_lb)
+    frac = np.where(rng.random(m) < 0.1, 10 ** rng.uniform(-8, -2, m), rng.uniform(0, 1.05, m))
+    load = frac * capacity
+    out, steps = jax.jit(lambda leaves: _equilibrium_flat(*leaves))(
+        _leaves(tire, soil, jnp.asarray(load), speed)
+    )
+    status = np.asarray(out.status)
+    assert np.all((status == Status.OK) | (status == Status.OVERLOAD)), np.unique(status, return_counts=True)
+    np.testing.assert_array_equal(status == Status.OVERLOAD, load > capacity)
+    ok = status == Status.OK
+    # Converged means F_z within 1.5e-10 P r b of the load (absolute); relative 1e-9 from 1e-6 of
+    # the capacity up.
+    prb = np.asarray((tire.inflation_psi + tire.carcass_psi) * tire.radius_in * tire.width_in)
+    err = np.abs(np.asarray(out.vertical_lb) - load)
+    assert np.all(err[ok] <= 1.5e-10 * prb[ok])
+    big = ok & (frac > 1e-6)
+    np.testing.assert_allclose(np.asarray(out.vertical_lb)[big], load[big], rtol=1e-9)
+    # (Loads of a few 1e-8 of the capacity on stiff soils with n near 0 can run to the 32-evaluation
+    # cap, still within the absolute tolerance.)
+    assert int(np.max(np.asarray(steps)[frac > 1e-6])) <= 12
+
+
 _BATCH = 12
 
 

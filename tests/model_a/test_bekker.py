@@ -449,6 +449,33 @@ def test_forces_where_the_excess_peaks_deep_in_the_arc():
     np.testing.assert_allclose(eq.vertical_lb, 11302.692048335042, rtol=1e-12)
 
 
+def test_force_tangent_keeps_the_surface_layer_of_small_n():
+    # n = 0.05 on a stiff soil: k Z^n rises from 0 to nearly P within 6e-18 of the surface, so the
+    # open run there is empty in floating point, yet it moves with the arc. Its share of the
+    # tangent, k Z^n cos a da at the crossing, was dropped: d F_z / d theta came out 0.54x the
+    # central difference, Newton converged only linearly and the equilibrium ended NOT_CONVERGED.
+    from tiresoil_jax.model_a._bekker import _soil_forces_scalar
+
+    r, b, P, k, n, q = (
+        31.440840772287945,
+        11.843917071356408,
+        150.8829410835,
+        880.6301892727943,
+        0.0512670856,
+        258.9,
+    )
+    theta = 0.22967020475523856
+
+    def fz(t, d):
+        args = (jnp.asarray(x) for x in (r, b, P, k, n, q, t, d))
+        return _soil_forces_scalar(*args).vertical_lb
+
+    for dtheta in (1e-16, 1e-8):
+        jvp = float(jax.grad(fz)(theta, dtheta))
+        fd = (float(fz(theta + 1e-7, dtheta)) - float(fz(theta - 1e-7, dtheta))) / 2e-7
+        np.testing.assert_allclose(jvp, fd, rtol=1e-6)
+
+
 def test_zone_angle_tangents_match_central_differences(rng):
     # The capped zones' angles move with the cap crossings: their tangents carry the crossing's
     # implicit-function-theorem derivative (the forces need none, the zones do).

@@ -95,13 +95,21 @@ def _arc_integral(t, a, n):
     return _graded_integral(a, a - t, jnp.zeros_like(a), s_a, c_a, n)
 
 
-def _graded_integral(t_up, span, w_up, s_up, c_up, n):
+def _graded_integral(t_up, span, w_up, s_up, c_up, n, w_lo=None):
     """int_(t_up - span)^t_up (cos u - cos a)^n cos u du, with w_up = cos t_up - cos a >= 0.
 
     The graded rule in s = t_up - u (see the node table above). At a node the depth is
     w_up + (cos(t_up - s) - cos t_up) = w_up + 2 sin(t_up - s/2) sin(s/2): two non-negative terms
     (t_up <= pi/2), so no cancellation when w_up is tiny or zero (t_up = a). span >= 0, <= t_up.
+
+    ``w_lo``: the depth of the root that ends the block below, for its tangent when the span is
+    empty in floating point. As n -> 0 the static pressure k Z^n rises from 0 to nearly P within
+    a depth ~ (P/k)^(1/n) of the surface, far below what the angles resolve: that open run is
+    empty (J = 0), yet it moves with a, dJ = W(lo)^n cos(lo) d(span) (Leibniz at its lower end).
+    Dropping that share made the forces' tangent about half the true one (Newton then converged
+    only linearly: NOT_CONVERGED) and gradients up to 100 % off for n < 0.1.
     """
+    c_block = c_up
     nonempty = span > 0
     span_safe = jnp.where(nonempty, span, 1.0)
     s = span_safe[..., None] * _NODE_FRACTION
@@ -117,7 +125,8 @@ def _graded_integral(t_up, span, w_up, s_up, c_up, n):
     total = integrand[..., 0] * _NODE_WEIGHT[0]
     for i in range(1, _NODE_WEIGHT.shape[0]):
         total = total + integrand[..., i] * _NODE_WEIGHT[i]
-    return jnp.where(nonempty, span_safe * total, 0.0)
+    thin = 0.0 if w_lo is None else span * _safe_pow(w_lo, n) * c_block  # 0, with that tangent
+    return jnp.where(nonempty, span_safe * total, thin)
 
 
 def bekker_integral(theta: BatchInput, dtheta: BatchInput, n: BatchInput) -> BatchFloat:
@@ -381,13 +390,15 @@ def _cap_crossings(A, n, q, P, ca, sa2, wm):
     return w_root, f, active  # (hi where a piece has no crossing: _crossing_roots returns it there)
 
 
-def _open_static(is_open, t_knots, w_knots, s_knots, c_knots, n):
+def _open_static(is_open, t_knots, w_knots, s_knots, c_knots, n, w_roots):
     """Sum over the open runs of int (cos t - cos a)^n cos t dt, as at most two quadratures.
 
     The four runs (surface first) lie between the descending knots ``t_knots`` (a, t1, t2, t3,
     theta), whose depths w = cos t - cos a, sines and cosines are given. Consecutive open runs are
     merged (four runs hold at most two blocks); each block is integrated with the graded rule
-    towards its upper (shallower) end, where the integrand may vanish like (a - t)^n.
+    towards its upper (shallower) end, where the integrand may vanish like (a - t)^n. ``w_roots``:
+    the knots' depths as the root-finds gave them (no gradient), for blocks thinner than the angles
+    resolve (``_graded_integral``).
     """
     o = [is_open[i] for i in range(4)] + [jnp.zeros((), bool)]
 
@@ -413,7 +424,7 @@ def _open_static(is_open, t_knots, w_knots, s_knots, c_knots, n):
     up = pick(t_knots, start)
     span = jnp.where(jnp.stack([any1, any2]), up - pick(t_knots, end + 1), 0.0)
     w_up, s_up, c_up = (pick(v, start) for v in (w_knots, s_knots, c_knots))
-    blocks = _graded_integral(up, span, w_up, s_up, c_up, n)
+    blocks = _graded_integral(up, span, w_up, s_up, c_up, n, w_lo=pick(w_roots, end + 1))
     return blocks[0] + blocks[1]
 
 
@@ -483,7 +494,12 @@ def _soil_forces_scalar(r, b, P, k, n, q, theta, dtheta):
     d_cos = 2.0 * s_sum * s_half  # cos(lower) - cos(upper)
     d_sin = 2.0 * c_sum * s_half  # sin(upper) - sin(lower)
     one_minus_cc = s_half * s_half + s_sum * s_sum  # 1 - cos(lower) cos(upper)
-    zp = b * k * _safe_pow(z_knots, n + 1.0) / (n + 1.0)
+    # b k Z^(n+1) / (n+1) at the knots, its slope in Z from the roots' depths: a knot's depth from
+    # its angle is 0 where the surface layer is thinner than the angles resolve (_graded_integral),
+    # and Z^n there is nearly P / k, not 0.
+    z_still = sg(z_knots)
+    z_roots = r * w_knots
+    zp = b * k * (_safe_pow(z_still, n + 1.0) / (n + 1.0) + _safe_pow(z_roots, n) * (z_knots - z_still))
     kr = k * _safe_pow(r, n + 1.0) * b
     qrb = q * r * b
 
@@ -491,7 +507,7 @@ def _soil_forces_scalar(r, b, P, k, n, q, theta, dtheta):
     # quadratures (f < 0 on at most two intervals: f falls, rises, falls), not J at four knots.
     capped = run_capped & nonempty
     is_open = nonempty & ~run_capped
-    static_open = _open_static(is_open, t_knots, w_knots_exact, s_knots, c_knots, n)
+    static_open = _open_static(is_open, t_knots, w_knots_exact, s_knots, c_knots, n, w_knots)
     open_x = (zp[1:] - zp[:-1]) + qrb * d_cos * (s_lo * s_lo + s_up * s_up + one_minus_cc) / 3.0
     open_z_dyn = qrb * d_sin * (s_up * s_up + s_up * s_lo + s_lo * s_lo) / 3.0
     fx = _sum4(jnp.where(run_capped, P * r * b * d_cos, open_x))
