@@ -14,7 +14,7 @@ import math
 
 import numpy as np
 from scipy.integrate import quad
-from scipy.optimize import brentq
+from scipy.optimize import brentq, minimize_scalar
 
 KT = 1852.0 / 3600.0 / 0.3048  # ft/s per knot
 
@@ -87,8 +87,6 @@ def critical_q(r, P, k, n, theta, dtheta):
     Dense sampling in t (linear, and geometric towards both ends of the arc), then scipy's bounded
     Brent around the best sample.
     """
-    from scipy.optimize import minimize_scalar
-
     if theta <= 0:
         return math.inf
     a = theta + dtheta

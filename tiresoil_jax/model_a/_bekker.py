@@ -390,6 +390,15 @@ def _cap_crossings(A, n, q, P, ca, sa2, wm):
     return w_root, f, active  # (hi where a piece has no crossing: _crossing_roots returns it there)
 
 
+def _pick(values, index):
+    """values[index] along the leading axis (index: an integer array of the trailing shape), as
+    selects written out: XLA:CPU runs a batched gather far slower than these few selects."""
+    out = values[-1]
+    for i in range(values.shape[0] - 2, -1, -1):
+        out = jnp.where(index == i, values[i], out)
+    return out
+
+
 def _open_static(is_open, t_knots, w_knots, s_knots, c_knots, n, w_roots):
     """Sum over the open runs of int (cos t - cos a)^n cos t dt, as at most two quadratures.
 
@@ -411,20 +420,14 @@ def _open_static(is_open, t_knots, w_knots, s_knots, c_knots, n, w_roots):
     start2 = first(second)
     end2 = jnp.where(o[3], 3, jnp.where(o[2], 2, jnp.where(o[1], 1, 0)))  # the last open run
 
-    def pick(values, index):  # values[index] for a 5-vector, written out (no batched gather)
-        out = values[4]
-        for i in range(3, -1, -1):
-            out = jnp.where(index == i, values[i], out)
-        return out
-
     any1 = o[0] | o[1] | o[2] | o[3]
     any2 = second[0] | second[1] | second[2] | second[3]
     # Both blocks in one call of the rule (stacked): one copy of its 20 nodes in the program.
     start, end = jnp.stack([start1, start2]), jnp.stack([end1, end2])
-    up = pick(t_knots, start)
-    span = jnp.where(jnp.stack([any1, any2]), up - pick(t_knots, end + 1), 0.0)
-    w_up, s_up, c_up = (pick(v, start) for v in (w_knots, s_knots, c_knots))
-    blocks = _graded_integral(up, span, w_up, s_up, c_up, n, w_lo=pick(w_roots, end + 1))
+    up = _pick(t_knots, start)
+    span = jnp.where(jnp.stack([any1, any2]), up - _pick(t_knots, end + 1), 0.0)
+    w_up, s_up, c_up = (_pick(v, start) for v in (w_knots, s_knots, c_knots))
+    blocks = _graded_integral(up, span, w_up, s_up, c_up, n, w_lo=_pick(w_roots, end + 1))
     return blocks[0] + blocks[1]
 
 
@@ -634,13 +637,9 @@ def _critical_q_scalar(P, k, n, r, theta, dtheta):
         better = values[j] > top
         best, top = jnp.where(better, j, best), jnp.where(better, values[j], top)
 
-    def node(i):  # (3,): node i[kind] of each grid, by selects (no batched gather)
-        out = nodes[0]
-        for j in range(1, _VCR_NODES):
-            out = jnp.where(i == j, nodes[j], out)
-        return out
-
-    x0, lo, hi = node(best), node(jnp.maximum(best - 1, 0)), node(jnp.minimum(best + 1, _VCR_NODES - 1))
+    x0, lo, hi = (
+        _pick(nodes, j) for j in (best, jnp.maximum(best - 1, 0), jnp.minimum(best + 1, _VCR_NODES - 1))
+    )
     sign_lo = jnp.sign(terms(lo, *stopped)[1])
 
     def newton(_, carry):  # a rolled loop: the unrolled steps cost seconds of compile
