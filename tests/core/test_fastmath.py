@@ -44,3 +44,21 @@ def test_derivatives_are_the_true_ones():
     np.testing.assert_allclose(jax.vmap(jax.grad(fm.cos))(x), -np.sin(x), atol=1e-15)
     y = jnp.linspace(-0.99, 0.99, 101)
     np.testing.assert_allclose(jax.vmap(jax.grad(fm.arcsin))(y), 1 / np.sqrt(1 - y**2), rtol=1e-13)
+
+
+def test_series_compiled_once_per_call():
+    """Each series is computed once in a compiled program, however many fused consumers read it:
+    XLA copied cheap producers into each consumer (22 copies of a force evaluation's 3 sincos
+    series), which cost compile time and run time. Counts the series' highest coefficient."""
+
+    def consumers(x, y):
+        s, c = fm.sincos_reduced(x)
+        a = fm.arcsin(0.5 * x)
+        # Consumers of different shapes and reductions: XLA fuses each one apart.
+        return (s[:, None] * y[None, :], jnp.sum(c), s * c, jnp.cumsum(s), a[:, None] + y, jnp.max(a))
+
+    compiled = jax.jit(consumers).lower(jnp.linspace(-1.5, 1.5, 64), jnp.ones(7)).compile().as_text()
+    sin_top = repr(fm._SIN[-1])[:10]  # the coefficient of r^23, as HLO prints it (leading digits)
+    asin_top = repr(fm._ASIN[-1])[:10]
+    assert compiled.count(sin_top) == 1
+    assert compiled.count(asin_top) == 1

@@ -48,11 +48,24 @@ def _poly(coefficients, z):
     return acc * z + 1.0
 
 
+def _computed_once(value, x):
+    """``value`` divided by 1 + 0 x (exactly 1 for finite x): a series' result, made to be computed once.
+
+    Why: XLA copies cheap elementwise producers into every fused consumer, and a series is
+    all multiply-adds, so one force evaluation held 22 copies of the 3 sincos series its source
+    has (and 7 of its 1 arcsin): 3x its multiplies. A division counts as expensive, so XLA fuses the
+    series into one kernel and its consumers read the result. Forward force kernel: 1,286 -> 410
+    multiplies, compile 2.0 -> 1.8 s; tire equilibrium compile -27 %, run -10 to -30 % (benchmarks/README.md).
+    (``optimization_barrier`` does not do it: XLA:CPU removes barriers before fusion.)
+    """
+    return value / (1.0 + 0.0 * x)
+
+
 @jax.custom_jvp
 def sincos_reduced(r):
     """(sin r, cos r) for |r| <= pi/2, without range reduction (the reduction's selects cost more than the series)."""
     z = r * r
-    return r * _poly(_SIN, z), _poly(_COS, z)
+    return _computed_once(r * _poly(_SIN, z), r), _computed_once(_poly(_COS, z), r)
 
 
 def _sincos_jvp(fn, primals, tangents):
@@ -100,7 +113,7 @@ def _arcsin_pieces(x):
     ax = jnp.abs(x)
     big = ax > 0.5
     y = jnp.where(big, jnp.sqrt(jnp.maximum(0.5 * (1.0 - ax), 0.0)), ax)
-    return big, y * _poly(_ASIN, y * y)
+    return big, _computed_once(y * _poly(_ASIN, y * y), y)
 
 
 @jax.custom_jvp
