@@ -511,10 +511,16 @@ def _columns(frame, idx):
 
 
 def _bekker_groups(frame, aircraft, soil0, params, kinds):
-    """[(row indices, u -> (distance, status, jacobian))], one per operation."""
+    """[(row indices, u -> (distance, status, jacobian))], one per operation, landings first.
+
+    Landings first: ``_compile`` traces the programs one after the other and compiles each beside
+    the next one's tracing, so the longest compile should start first. The landing program's is the
+    longest (about 32 s against the takeoff's 25 s, traced in 6-8 s each): first fit's compile stage
+    37.1 -> 32.6 s on the 2-core CPU.
+    """
     ac_rows = _aircraft_rows(list(frame["aircraft"]), aircraft)
     groups = []
-    for op in ("takeoff", "landing"):
+    for op in ("landing", "takeoff"):
         idx = np.flatnonzero(frame["operation"].to_numpy() == op)
         if len(idx):
             ac = jax.tree_util.tree_map(lambda x, idx=idx: x[idx], ac_rows)
