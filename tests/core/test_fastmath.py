@@ -27,6 +27,12 @@ def test_sincos_within_two_ulp():
     assert np.max(np.abs(np.asarray(c) - np.cos(x))) <= 2.3e-16
     small = np.geomspace(1e-300, 0.5, 300)
     assert _ulp(fm.sin(small), np.sin(small)) <= 2  # relative accuracy near 0
+    r = np.concatenate([np.linspace(-np.pi / 2, np.pi / 2, 20001), small])
+    for fn in (fm.sincos_reduced, fm.sincos_reduced_inline):  # the two forms are the same values
+        s, c = jax.jit(fn)(r)
+        assert np.max(np.abs(np.asarray(s) - np.sin(r))) <= 2.3e-16
+        assert np.max(np.abs(np.asarray(c) - np.cos(r))) <= 2.3e-16
+        assert _ulp(s[20001:], np.sin(small)) <= 2
 
 
 def test_arcsin_arccos_within_four_ulp_and_nan_outside():
@@ -42,6 +48,10 @@ def test_derivatives_are_the_true_ones():
     x = jnp.linspace(-3.0, 3.0, 101)
     np.testing.assert_allclose(jax.vmap(jax.grad(fm.sin))(x), np.cos(x), atol=1e-15)
     np.testing.assert_allclose(jax.vmap(jax.grad(fm.cos))(x), -np.sin(x), atol=1e-15)
+    r = jnp.linspace(-1.5, 1.5, 101)
+    d_inline = jax.vmap(jax.jacfwd(fm.sincos_reduced_inline))(r)
+    np.testing.assert_allclose(d_inline[0], np.cos(r), atol=1e-15)
+    np.testing.assert_allclose(d_inline[1], -np.sin(r), atol=1e-15)
     y = jnp.linspace(-0.99, 0.99, 101)
     np.testing.assert_allclose(jax.vmap(jax.grad(fm.arcsin))(y), 1 / np.sqrt(1 - y**2), rtol=1e-13)
 

@@ -55,17 +55,31 @@ def _computed_once(value, x):
     all multiply-adds, so one force evaluation held 22 copies of the 3 sincos series its source
     has (and 7 of its 1 arcsin): 3x its multiplies. A division counts as expensive, so XLA fuses the
     series into one kernel and its consumers read the result. Forward force kernel: 1,286 -> 410
-    multiplies, compile 2.0 -> 1.8 s; tire equilibrium compile -27 %, run -10 to -30 % (benchmarks/README.md).
+    multiplies; tire equilibrium compile -27 %, run -10 to -30 % (benchmarks/README.md).
     (``optimization_barrier`` does not do it: XLA:CPU removes barriers before fusion.)
     """
     return value / (1.0 + 0.0 * x)
 
 
+def _sincos_series(r):
+    z = r * r
+    return r * _poly(_SIN, z), _poly(_COS, z)
+
+
 @jax.custom_jvp
 def sincos_reduced(r):
-    """(sin r, cos r) for |r| <= pi/2, without range reduction (the reduction's selects cost more than the series)."""
-    z = r * r
-    return _computed_once(r * _poly(_SIN, z), r), _computed_once(_poly(_COS, z), r)
+    """(sin r, cos r) for |r| <= pi/2, without range reduction (the reduction's selects cost more than the series).
+
+    Computed once however many fused consumers read it (``_computed_once``)."""
+    s, c = _sincos_series(r)
+    return _computed_once(s, r), _computed_once(c, r)
+
+
+@jax.custom_jvp
+def sincos_reduced_inline(r):
+    """``sincos_reduced`` without ``_computed_once``, for values that one fused consumer reads (a
+    quadrature's nodes): there the division only adds work (the Bekker integral: 4.9e6 -> 3.0e6/s)."""
+    return _sincos_series(r)
 
 
 def _sincos_jvp(fn, primals, tangents):
@@ -77,6 +91,9 @@ def _sincos_jvp(fn, primals, tangents):
 
 
 sincos_reduced.defjvp(lambda primals, tangents: _sincos_jvp(sincos_reduced.fun, primals, tangents))
+sincos_reduced_inline.defjvp(
+    lambda primals, tangents: _sincos_jvp(sincos_reduced_inline.fun, primals, tangents)
+)
 
 
 @jax.custom_jvp
