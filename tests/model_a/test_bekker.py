@@ -476,6 +476,43 @@ def test_force_tangent_keeps_the_surface_layer_of_small_n():
         np.testing.assert_allclose(jvp, fd, rtol=1e-6)
 
 
+def test_force_tangents_for_small_n_on_stiff_soils():
+    # n < 0.2 and k > P: the open run at the surface is thinner than the angles resolve (1e-21 in
+    # depth on the first case, against 1e-16 from the angles), and its tangent scales as the nodes'
+    # depth^n: d F_z / d dtheta was 11 % high on that case, and off by more than 1e-4 in 4 % of
+    # random states with n < 0.1 (up to 120 %). Blocks below 2^16 ulps now take the thin form.
+    from tiresoil_jax.model_a._bekker import _soil_forces_scalar
+
+    r, b, P = 20.0, 12.0, 80.0
+    rng = np.random.default_rng(5)
+    count = 3000
+    n = np.where(rng.random(count) < 0.1, 0.0, rng.uniform(0.0, 0.2, count))
+    k = P / rng.uniform(0.2, 5.0, count) ** np.maximum(n, 0.05) * rng.uniform(0.5, 2, count)
+    q = np.where(rng.random(count) < 0.3, 0.0, rng.uniform(1, 300, count))
+    x0 = np.stack([rng.uniform(0.01, 0.6, count), rng.uniform(0.02, 0.6, count)], axis=1)
+    # The measured case first.
+    n[0], k[0], q[0], x0[0] = (
+        0.010730140919329724,
+        114.77415463806066,
+        15.600060472933905,
+        (0.5416449, 0.3423957),
+    )
+    n, k, q, x0 = (jnp.asarray(v) for v in (n, k, q, x0))
+
+    def forces(x, n, k, q):
+        out = _soil_forces_scalar(r, b, P, k, n, q, x[0], x[1])
+        return jnp.stack([out.vertical_lb, out.drag_lb])
+
+    jac = np.asarray(jax.jit(jax.vmap(jax.jacfwd(forces)))(x0, n, k, q))
+    np.testing.assert_allclose(jac[0, 0, 1], 12173.408947, rtol=1e-6)  # P r b cos a: all capped but a film
+    f = jax.jit(jax.vmap(forces))
+    for i in range(2):
+        e = np.zeros((count, 2))
+        e[:, i] = 1e-7
+        fd = np.asarray(f(x0 + e, n, k, q) - f(x0 - e, n, k, q)) / 2e-7
+        np.testing.assert_allclose(jac[:, :, i], fd, rtol=1e-5, atol=1e-6 * P * r * b)
+
+
 def test_zone_angle_tangents_match_central_differences(rng):
     # The capped zones' angles move with the cap crossings: their tangents carry the crossing's
     # implicit-function-theorem derivative (the forces need none, the zones do).

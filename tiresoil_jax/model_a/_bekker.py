@@ -30,6 +30,7 @@ from ._params import BekkerSoil, Tire
 # w^(5n + 4) x smooth, and 20 nodes give < 2e-13 relative error for every
 # n in [0, 2] (checked against scipy's algebraic-weight QUADPACK rule).
 _GRADE = 5
+_THIN_ULPS = 2.0**16  # float64: blocks below 2^16 ulps of their angle are thin (see _graded_integral)
 _W01, _GL_W01 = gauss_legendre(20, 0.0, 1.0)
 _NODE_FRACTION = _W01**_GRADE
 _NODE_WEIGHT = _GL_W01 * _GRADE * _W01 ** (_GRADE - 1)
@@ -110,7 +111,17 @@ def _graded_integral(t_up, span, w_up, s_up, c_up, n, w_lo=None):
     only linearly: NOT_CONVERGED) and gradients up to 100 % off for n < 0.1.
     """
     c_block = c_up
-    nonempty = span > 0
+    if w_lo is None:
+        nonempty = span > 0
+    else:
+        # A block thinner than _THIN_ULPS ulps of its angle is taken as empty. Its depths come from
+        # angles that are a few ulps off, so the nodes' depths w' missed the true ones (1e-21 on a
+        # measured case, 1e-16 from the angles): the value is negligible either way, but for
+        # n -> 0 the tangent, which scales as w'^n, was 10-20 % off. The thin form below takes
+        # w_lo, the root's own depth. Dropping the value moves the forces by at most
+        # _THIN_ULPS eps t_up P r b (3e-11 of P r b in float64).
+        eps = jnp.finfo(span.dtype).eps
+        nonempty = span > (_THIN_ULPS if eps < 1e-10 else 8.0) * eps * t_up
     span_safe = jnp.where(nonempty, span, 1.0)
     s = span_safe[..., None] * _NODE_FRACTION
     s_h, c_h = fm.sincos_reduced_inline(0.5 * s)  # the nodes: one consumer
