@@ -55,7 +55,7 @@ def _computed_once(value, x):
     all multiply-adds, so one force evaluation held 22 copies of the 3 sincos series its source
     has (and 7 of its 1 arcsin): 3x its multiplies. A division counts as expensive, so XLA fuses the
     series into one kernel and its consumers read the result. Forward force kernel: 1,286 -> 410
-    multiplies; tire equilibrium compile -27 %, run -10 to -30 % (benchmarks/README.md).
+    multiplies; 1e5 tire equilibria 2.4-2.6 -> 1.85 s, compile 8.1 -> 6.7-7.0 s (benchmarks/README.md).
     (``optimization_barrier`` does not do it: XLA:CPU removes barriers before fusion.)
     """
     return value / (1.0 + 0.0 * x)
