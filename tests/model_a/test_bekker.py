@@ -504,7 +504,8 @@ def test_force_tangents_for_small_n_on_stiff_soils():
         return jnp.stack([out.vertical_lb, out.drag_lb])
 
     jac = np.asarray(jax.jit(jax.vmap(jax.jacfwd(forces)))(x0, n, k, q))
-    np.testing.assert_allclose(jac[0, 0, 1], 12173.408947, rtol=1e-6)  # P r b cos a: all capped but a film
+    # All capped but a film at the surface: d F_z / d dtheta = P r b cos a.
+    np.testing.assert_allclose(jac[0, 0, 1], P * r * b * np.cos(float(x0[0].sum())), rtol=1e-6)
     f = jax.jit(jax.vmap(forces))
     for i in range(2):
         e = np.zeros((count, 2))

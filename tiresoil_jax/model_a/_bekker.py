@@ -30,7 +30,10 @@ from ._params import BekkerSoil, Tire
 # w^(5n + 4) x smooth, and 20 nodes give < 2e-13 relative error for every
 # n in [0, 2] (checked against scipy's algebraic-weight QUADPACK rule).
 _GRADE = 5
-_THIN_ULPS = 2.0**16  # float64: blocks below 2^16 ulps of their angle are thin (see _graded_integral)
+# Open blocks narrower than this many ulps of their angle take the thin form (_graded_integral):
+# 2^16 in float64 (value dropped <= 3e-11 P r b), 8 in float32 (near its round-off).
+_THIN_ULPS = 2.0**16
+_THIN_ULPS_FLOAT32 = 8.0
 _W01, _GL_W01 = gauss_legendre(20, 0.0, 1.0)
 _NODE_FRACTION = _W01**_GRADE
 _NODE_WEIGHT = _GL_W01 * _GRADE * _W01 ** (_GRADE - 1)
@@ -104,9 +107,10 @@ def _graded_integral(t_up, span, w_up, s_up, c_up, n, w_lo=None):
     (t_up <= pi/2), so no cancellation when w_up is tiny or zero (t_up = a). span >= 0, <= t_up.
 
     ``w_lo``: the depth of the root that ends the block below, for its tangent when the span is
-    empty in floating point. As n -> 0 the static pressure k Z^n rises from 0 to nearly P within
-    a depth ~ (P/k)^(1/n) of the surface, far below what the angles resolve: that open run is
-    empty (J = 0), yet it moves with a, dJ = W(lo)^n cos(lo) d(span) (Leibniz at its lower end).
+    thinner than the angles resolve (``_THIN_ULPS``; without ``w_lo``, only an empty span is
+    thin). As n -> 0 the static pressure k Z^n rises from 0 to nearly P within a depth
+    ~ (P/k)^(1/n) of the surface, far below what the angles resolve: that open run is empty
+    (J = 0), yet it moves with a, dJ = W(lo)^n cos(lo) d(span) (Leibniz at its lower end).
     Dropping that share made the forces' tangent about half the true one (Newton then converged
     only linearly: NOT_CONVERGED) and gradients up to 100 % off for n < 0.1.
     """
@@ -120,8 +124,8 @@ def _graded_integral(t_up, span, w_up, s_up, c_up, n, w_lo=None):
         # n -> 0 the tangent, which scales as w'^n, was 10-20 % off. The thin form below takes
         # w_lo, the root's own depth. Dropping the value moves the forces by at most
         # _THIN_ULPS eps t_up P r b (3e-11 of P r b in float64).
-        eps = jnp.finfo(span.dtype).eps
-        nonempty = span > (_THIN_ULPS if eps < 1e-10 else 8.0) * eps * t_up
+        eps = float(jnp.finfo(span.dtype).eps)
+        nonempty = span > (_THIN_ULPS if eps < 1e-10 else _THIN_ULPS_FLOAT32) * eps * t_up
     span_safe = jnp.where(nonempty, span, 1.0)
     s = span_safe[..., None] * _NODE_FRACTION
     s_h, c_h = fm.sincos_reduced_inline(0.5 * s)  # the nodes: one consumer
