@@ -94,6 +94,57 @@ def _evaluated_jvp(fn, primals, tangents):
     return value, d_value
 
 
+@functools.partial(jax.custom_jvp, nondiff_argnums=(0, 1, 2))
+def solved_state(values: Callable, residual: Callable, points: int | None, args, u, value):
+    """``(u, value)``: a root u of ``residual(args, u, values(args, x))`` and the values there, both
+    found by the caller without gradient, with implicit-function-theorem tangents attached.
+
+    ``values(args, x) -> pytree`` of float arrays shaped like x: the expensive function (soil
+    forces), separable in x (entry i of each leaf depends on x[i] only); x is ``u[:points]``
+    (``points=None``: x = u, a scalar). ``residual(args, u, value) -> array`` of u's shape: the
+    equations with those values given (cheap: logs, moments). Neither function may close over
+    traced values: every parameter goes in ``args``.
+
+    Why not ``implicit_root`` plus a re-evaluation of the values: that derivative holds three
+    copies of ``values`` (its change with the parameters, with u for the Jacobian, and the
+    re-evaluation with both). Here there are two: the slopes along x (a primal jvp) and the
+    change with the parameters at fixed x; the Jacobian and the values' tangent are assembled
+    from them, dvalue = (d values / d args) dargs + slope * dx. The program's compile time grows
+    with the copies (about 2-5 s each for the Model A forces on XLA:CPU).
+    """
+    del values, residual, points, args
+    return u, value
+
+
+def _x_of(points, u):
+    return u if points is None else u[:points]
+
+
+@solved_state.defjvp
+def _solved_state_jvp(values, residual, points, primals, tangents):
+    args, u, value = primals
+    d_args = tangents[0]
+    x = _x_of(points, u)
+    # From primals only (a known quantity when reverse mode linearises this rule).
+    slopes = jax.jvp(lambda y: values(args, y), (x,), (jnp.ones_like(x),))[1]
+    _, d_value_args = jax.jvp(lambda a: values(a, x), (args,), (d_args,))
+
+    def moved(y):  # the values at x + (y - x), to first order: exact for the Jacobian
+        return jax.tree_util.tree_map(lambda v, s: v + s * (y - x), value, slopes)
+
+    def along(w):
+        return residual(args, w, moved(_x_of(points, w)))
+
+    _, r_args = jax.jvp(lambda a, v: residual(a, u, v), (args, value), (d_args, d_value_args))
+    if jnp.ndim(u) == 0:
+        du = -r_args / jax.jvp(along, (u,), (jnp.ones_like(u),))[1]
+    else:
+        du = -jnp.linalg.solve(jax.jacfwd(along)(u), r_args)
+    dx = _x_of(points, du)
+    d_value = jax.tree_util.tree_map(lambda dv, s: dv + s * dx, d_value_args, slopes)
+    return (u, value), (du, d_value)
+
+
 def implicit_root(residual: Callable, x_star, solve: Callable | None = None):
     """``x_star``, a root of ``residual`` found without gradients, with IFT gradients attached.
 

@@ -29,7 +29,7 @@ import jax.numpy as jnp
 from jax.custom_batching import custom_vmap
 
 from .._core.lanes import iterate_lanes
-from .._core.roots import evaluated, implicit_root, monotone_root
+from .._core.roots import implicit_root, monotone_root, solved_state
 from .._core.status import Status, status_code
 from .._core.units import FT_S_PER_KNOT, G_FT_S2, dynamic_pressure_psi
 from .._core.validate import (
@@ -199,7 +199,7 @@ class _Gears(NamedTuple):
         u, unloaded, overloaded, converged, forces = _solve(
             self, frame, q, ac.wheelbase_ft, ac.cg_height_ft, u0
         )
-        return _state(self, frame, q, weight_lb, thrust, u, unloaded, overloaded, converged, forces), u
+        return _state(self, frame, weight_lb, thrust, u, unloaded, overloaded, converged, forces), u
 
 
 def _gears(ac: Aircraft, soil: BekkerSoil, inflation_psi, all_main_tires_drag: bool) -> _Gears:
@@ -303,19 +303,27 @@ def _forces_and_slopes(gears, q, x):
     return f, df
 
 
-def _residual(gears, frame, q, wheelbase, h_cg, u, unloaded):
-    """The three normalised equations at u = (x_nose, x_main, N).
+def _solution_forces(args, x):
+    """(drag, vertical) [lb] of both tires at path states x (2,): ``_gear_forces`` for ``solved_state``."""
+    f = _gear_forces(args[0], args[2], x)
+    return f.drag_lb, f.vertical_lb
+
+
+def _residual_given(args, u, forces):
+    """The three normalised gear equations at u = (x_nose, x_main, N), given the tires' (drag,
+    vertical) forces at x = u[:2] (2,) each; args = (gears, frame, q, wheelbase, h_cg, unloaded).
 
     ``unloaded`` (-1 nose off the ground, +1 main off, 0 neither) replaces the
     moment balance by N = 0 or N = W - L there: the aircraft pivots, the solve
     stops pretending it balances.
     """
+    gears, frame, _q, wheelbase, h_cg, unloaded = args
+    drag, vertical = forces
     x, nose_load = u[:2], u[2]
-    f = _gear_forces(gears, q, x)
-    r_tires = jnp.log(f.vertical_lb) - jnp.log(_tire_loads(gears, frame, nose_load))
+    r_tires = jnp.log(vertical) - jnp.log(_tire_loads(gears, frame, nose_load))
     w1 = jnp.maximum(frame.on_wheels, 1.0)
     brake = _brake_force(frame, nose_load, _main_cos(gears, x[1]))
-    moment = _moment(gears, frame, wheelbase, h_cg, nose_load, f.drag_lb, brake)
+    moment = _moment(gears, frame, wheelbase, h_cg, nose_load, drag, brake)
     r3 = jnp.where(
         unloaded < 0, nose_load, jnp.where(unloaded > 0, nose_load - frame.on_wheels, moment / wheelbase)
     )
@@ -861,13 +869,17 @@ def _gear_lanes_batched(axis_size, in_batched, *args):
 
 
 def _solve(gears, frame, q, wheelbase, h_cg, u0):
-    """Differentiable solution u of the gear equations (IFT through ``custom_root``)."""
+    """Differentiable solution u of the gear equations and the tires' (drag, vertical) forces there,
+    with implicit-function-theorem tangents (``solved_state``: the derivative evaluates the forces
+    twice, with the path slope and with the parameters, and never differentiates the solve)."""
     sg = jax.lax.stop_gradient
-    # The solve itself runs on stopped-gradient inputs: custom_root differentiates the residual instead.
+    # The solve itself runs on stopped-gradient inputs.
     plain = tuple(jax.tree_util.tree_map(sg, t) for t in (gears, frame, q, wheelbase, h_cg))
     out = _gear_loop(*plain, sg(u0))
-    u = implicit_root(lambda u: _residual(gears, frame, q, wheelbase, h_cg, u, out.unloaded), out.u)
-    return u, out.unloaded, out.overloaded, out.converged, out.forces
+    args = (gears, frame, q, wheelbase, h_cg, out.unloaded)
+    forces = (out.forces.drag_lb, out.forces.vertical_lb)
+    u, forces = solved_state(_solution_forces, _residual_given, 2, args, sg(out.u), sg(forces))
+    return u, out.unloaded, out.overloaded, out.converged, forces
 
 
 def _gear_state(
@@ -894,23 +906,16 @@ def _gear_state(
     )
 
 
-def _state(
-    gears, frame, q, weight_lb, thrust, u, unloaded, overloaded, converged=True, forces=None
-) -> GearState:
-    """GearState of a solved Model A split; ``forces``: the solve's forces at u, if it has them."""
+def _state(gears, frame, weight_lb, thrust, u, unloaded, overloaded, converged, forces) -> GearState:
+    """GearState of a solved Model A split; ``forces``: the tires' (drag, vertical) at u (2,) each."""
     nose_load = jnp.clip(u[2], 0.0, frame.on_wheels)
-    # The solve's own evaluation when it has one; a derivative evaluates the forces again.
-    f = (
-        _gear_forces(gears, q, u[:2])
-        if forces is None
-        else evaluated(_gear_forces, (gears, q, u[:2]), forces)
-    )
+    drag, vertical = forces
     p = gears.path
     theta, dtheta = jax.vmap(_path_state)(u[:2], p)
-    drags = gears.drag_tires * f.drag_lb
+    drags = gears.drag_tires * drag
     sinks = p.r * cos_difference(theta, theta + dtheta)
     # The tire equations at the returned state, and the solver's own verdict on the moment balance.
-    converged = _tires_converged(gears, frame, f.vertical_lb, u[2]) & converged
+    converged = _tires_converged(gears, frame, vertical, u[2]) & converged
     status = status_code(jnp.all(p.ok), ~jnp.any(overloaded), converged)
     brake = _brake_force(frame, nose_load, _main_cos(gears, u[1]))
     return _gear_state(frame, weight_lb, thrust, nose_load, drags, sinks, unloaded, status, brake)
