@@ -176,8 +176,27 @@ def check_bool_option(name: str, value) -> bool:
 
 
 def valid_mask(pairs) -> jax.Array:
-    """Elementwise AND of ``allowed.ok(value)`` over (value, allowed) pairs (jit-safe)."""
-    return all_true([allowed.ok(value, xp=jnp) for value, allowed in pairs])
+    """Elementwise AND of ``allowed.ok(value)`` over (value, allowed) pairs (jit-safe).
+
+    The ``Range`` checks run on one stacked array against constant bound vectors: checked one by
+    one, each field's became a fused kernel of its own (about 60 of a calibration program's 900,
+    and XLA:CPU's compile time grows with the kernels). ``OneOf`` checks stay separate (few).
+    """
+    pairs = [(jnp.asarray(value), allowed) for value, allowed in pairs]
+    ranges = [(v, a) for v, a in pairs if isinstance(a, Range)]
+    checks = [a.ok(v, xp=jnp) for v, a in pairs if not isinstance(a, Range)]
+    if ranges:
+        shape = jnp.broadcast_shapes(*(v.shape for v, _ in ranges))
+        x = jnp.stack([jnp.broadcast_to(v, shape) for v, _ in ranges], axis=-1)
+        lower, upper = (np.array([getattr(a, f) for _, a in ranges]) for f in ("lower", "upper"))
+        lower_open, upper_open = (
+            np.array([getattr(a, f) for _, a in ranges]) for f in ("lower_open", "upper_open")
+        )
+        lo = jnp.where(lower_open, x > lower, x >= lower)
+        hi = jnp.where(upper_open, x < upper, x <= upper)
+        inside = jnp.isfinite(x) & lo & hi
+        checks.append(jnp.sum(inside.astype(jnp.int32), axis=-1) == len(ranges))
+    return all_true(checks)
 
 
 def all_true(checks) -> jax.Array:
