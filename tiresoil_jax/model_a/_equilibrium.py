@@ -10,7 +10,7 @@ import jax.numpy as jnp
 from .._core import fastmath as fm
 from .._core.lanes import iterate_lanes
 from .._core.pytree import broadcast_batch
-from .._core.roots import evaluated, implicit_root, newton_step
+from .._core.roots import newton_step, solved_state
 from .._core.shapes import BatchInput
 from .._core.status import Status, raise_on_status, raises_eagerly, status_code, status_message
 from .._core.units import dynamic_pressure_psi, speed_from_dynamic_pressure_kt
@@ -356,10 +356,6 @@ def _solve_lanes(path: _TirePath, q, load):
     return s.x, s.forces, s.capacity, s.steps
 
 
-def _residual(path: _TirePath, q, load, x):
-    return jnp.log(_path_forces(path, q, x).vertical_lb) - jnp.log(load)
-
-
 def _setup_scalar(tire: Tire, soil: BekkerSoil, load, speed):
     """Validated inputs of one case: (path, q, the load the solve aims at, the load, ok)."""
     path = _tire_path(tire, soil)
@@ -373,21 +369,41 @@ def _setup_scalar(tire: Tire, soil: BekkerSoil, load, speed):
     return path, q, load_pos, load, ok
 
 
+_MOVING = ("drag_lb", "vertical_lb", "dtheta2_rad", "dtheta1_rad")  # the forces' float leaves
+
+
+def _point_forces(args, x):
+    """The float leaves of the forces at the path states x (2,): the root and the path's end."""
+    path, q = args[0], args[1]
+    f = jax.vmap(_path_forces, in_axes=(None, None, 0))(path, q, x)
+    return tuple(getattr(f, name) for name in _MOVING)
+
+
+def _given_residual(args, u, values):
+    """u = (x, x_cap): log F_z(x) = log load where the load fits (else x at the path's end, an
+    overload), and x_cap at the path's end, whose forces are the capacity."""
+    path, _q, load_pos, fits = args
+    vertical = values[1]
+    first = jnp.where(fits, jnp.log(vertical[0]) - jnp.log(load_pos), u[0] - path.x_max)
+    return jnp.stack([first, u[1] - path.x_max])
+
+
 def _attach(path: _TirePath, q, load_pos, load, ok, x_star, forces, capacity):
-    """The equilibrium of one lane from its solve, with gradients: the root's by the implicit
-    function theorem, the forces' and capacity's by re-evaluation in a derivative only."""
+    """The equilibrium of one lane from its solve, with gradients (``solved_state``): the root's by the
+    implicit function theorem, the forces' at the root and at the path's end (the capacity) from
+    one evaluation of their slope along the path and one of their change with the parameters, both
+    at the two points, in a derivative only."""
+    sg = jax.lax.stop_gradient
     fits = load <= capacity
-    # (At x_max, an overload, the root is not one of the residual and needs no gradient.)
-    x = jnp.where(fits, implicit_root(lambda y: _residual(path, q, load_pos, y), x_star), x_star)
-    # The solve's own evaluations; a derivative evaluates them again (with their tangents).
-    out = evaluated(_path_forces, (path, q, x), forces)
-    capacity = evaluated(_capacity, (path, q), capacity)
-    return _finish(path, q, load, ok, x, out, capacity)
-
-
-def _capacity(path: _TirePath, q):
-    """F_z at the end of the path [lb]: the most load the tire carries at dynamic pressure q."""
-    return _path_forces(path, q, path.x_max).vertical_lb
+    # The solve's values at the end of the path: only F_z (the capacity) is used from that point.
+    at_end = tuple(capacity if name == "vertical_lb" else getattr(forces, name) for name in _MOVING)
+    values = tuple(jnp.stack([getattr(forces, name), end]) for name, end in zip(_MOVING, at_end))
+    u0 = jnp.stack([x_star, path.x_max])
+    u, values = solved_state(
+        _point_forces, _given_residual, None, (path, q, load_pos, fits), sg(u0), sg(values)
+    )
+    out = forces._replace(**{name: v[0] for name, v in zip(_MOVING, values)})
+    return _finish(path, q, load, ok, u[0], out, values[1][1])
 
 
 def _finish(path: _TirePath, q, load, ok, x, out: SoilForces, capacity):
