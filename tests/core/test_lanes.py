@@ -98,3 +98,30 @@ def test_empty_batch_comes_back_empty():
         newton_step, newton_active, a, (a, jnp.zeros((0,), dtype=int)), first_steps=3, buffer=4
     )
     assert got[0].shape == (0,) and got[1].shape == (0,)
+
+
+def test_packed_lanes_round_trip_mixed_dtypes_and_shapes():
+    from tiresoil_jax._core.lanes import _Packed
+
+    rng = np.random.default_rng(5)
+    tree = {
+        "a": jnp.asarray(rng.random(6)),
+        "b": (jnp.asarray(rng.random((6, 2, 3))), jnp.asarray(rng.integers(-5, 5, (6, 4)), jnp.int32)),
+        "c": jnp.asarray(rng.random((6, 1)) > 0.5),
+    }
+    layout = _Packed(tree)
+    packed = layout.pack(tree)
+    assert {k: v.shape for k, v in packed.items()} == {
+        jnp.dtype(float): (6, 7),
+        jnp.dtype(jnp.int32): (6, 4),
+        jnp.dtype(bool): (6, 1),
+    }
+    back = layout.unpack(packed)
+    for x, y in zip(jax.tree_util.tree_leaves(tree), jax.tree_util.tree_leaves(back)):
+        assert x.dtype == y.dtype and x.shape == y.shape
+        np.testing.assert_array_equal(x, y)
+    # rows of the packed arrays are lanes: a gather of rows is the gather of every leaf
+    rows = jnp.array([4, 0, 4])
+    picked = layout.unpack({k: v[rows] for k, v in packed.items()})
+    for x, y in zip(jax.tree_util.tree_leaves(tree), jax.tree_util.tree_leaves(picked)):
+        np.testing.assert_array_equal(x[rows], y)

@@ -18,32 +18,46 @@ from collections.abc import Callable
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 
-def _select(mask, new, old):
-    """Per lane: ``new`` where ``mask`` (shape (L,)), else ``old``; pytrees with leading axis L."""
+class _Packed:
+    """A pytree of per-lane arrays (leading axis L) as one (L, width) array per dtype, and back.
 
-    def pick(n, o):
-        return jnp.where(mask.reshape(mask.shape + (1,) * (n.ndim - 1)), n, o)
+    Why: gathering and scattering lanes leaf by leaf made one fused kernel per leaf and operation
+    (a gear solve's state and inputs have about 60 leaves: 110 of the 790 kernels of a Model A
+    calibration program). Packed, each is one kernel per dtype. The iterations themselves run on
+    the unpacked pytree, where each leaf's select fuses into the step that computes it.
+    """
 
-    return jax.tree_util.tree_map(pick, new, old)
+    def __init__(self, tree):
+        leaves, self.treedef = jax.tree_util.tree_flatten(tree)
+        self.layout = []  # per leaf: (dtype, offset, trailing shape)
+        widths: dict = {}
+        for leaf in leaves:
+            dtype, trailing = jnp.dtype(leaf.dtype), tuple(leaf.shape[1:])
+            size = int(np.prod(trailing, dtype=np.int64))
+            self.layout.append((dtype, widths.get(dtype, 0), trailing))
+            widths[dtype] = widths.get(dtype, 0) + size
+        self.dtypes = tuple(widths)
 
+    def pack(self, tree):
+        """{dtype: (L, width)} of a tree with this structure (leading axis L on every leaf)."""
+        leaves = jax.tree_util.tree_leaves(tree)
+        lanes = leaves[0].shape[0]
+        parts: dict = {dtype: [] for dtype in self.dtypes}
+        for leaf, (dtype, _, _) in zip(leaves, self.layout):
+            parts[dtype].append(jnp.reshape(leaf, (lanes, -1)))
+        return {dtype: jnp.concatenate(parts[dtype], axis=1) for dtype in self.dtypes}
 
-def _run(step: Callable, active: Callable, args, state, mask, max_steps=None):
-    """``step`` on the lanes of ``mask`` that are active, until none is (or ``max_steps`` passes)."""
-    step_all = jax.vmap(step)
-    active_all = jax.vmap(active)
-
-    def cond(carry):
-        k, s = carry
-        more = jnp.any(mask & active_all(args, s))
-        return more if max_steps is None else more & (k < max_steps)
-
-    def body(carry):
-        k, s = carry
-        return k + 1, _select(mask & active_all(args, s), step_all(args, s), s)
-
-    return jax.lax.while_loop(cond, body, (0, state))[1]
+    def unpack(self, packed):
+        """The tree of ``pack``'s result."""
+        lanes = next(iter(packed.values())).shape[0]
+        leaves = []
+        for dtype, offset, trailing in self.layout:
+            size = int(np.prod(trailing, dtype=np.int64))
+            leaves.append(packed[dtype][:, offset : offset + size].reshape((lanes, *trailing)))
+        return jax.tree_util.tree_unflatten(self.treedef, leaves)
 
 
 def iterate_lanes(
@@ -84,23 +98,57 @@ def iterate_lanes(
     active_all = jax.vmap(active)
     block = jnp.arange(buffer)  # (the default integer, as jnp.nonzero's indices)
     never = int(jnp.iinfo(block.dtype).max)
+    # Lanes gathered and scattered packed (``_Packed``): one kernel per dtype each.
+    arg_layout, state_layout = _Packed(args), _Packed(state)
+    packed_args = arg_layout.pack(args)
 
-    def take(tree, idx):
-        return jax.tree_util.tree_map(lambda t: jnp.take(t, idx, axis=0, mode="clip"), tree)
+    def take(packed, idx):
+        return {k: jnp.take(v, idx, axis=0, mode="clip") for k, v in packed.items()}
+
+    def active_packed(a, s):
+        return active_all(arg_layout.unpack(a), state_layout.unpack(s))
 
     def one_pass(carry):
         k, s = carry
         first_sweep = k < blocks
         # the first sweep: block k of the batch, ``first_steps`` steps; then the first ``buffer``
         # lanes still active, until done. Index ``lanes`` pads a block and is dropped.
-        (waiting,) = jnp.nonzero(active_all(args, s), size=buffer, fill_value=lanes)
+        (waiting,) = jnp.nonzero(active_packed(packed_args, s), size=buffer, fill_value=lanes)
         idx = jnp.where(first_sweep, jnp.minimum(k * buffer + block, lanes), waiting)
         limit = jnp.where(first_sweep, first_steps, never)
-        sub = _run(step, active, take(args, idx), take(s, idx), idx < lanes, limit)
-        return k + 1, jax.tree_util.tree_map(lambda t, v: t.at[idx].set(v, mode="drop"), s, sub)
+        # Unpacked for the iterations: there each leaf's select fuses into the step that computes it.
+        block_args, block_state = arg_layout.unpack(take(packed_args, idx)), state_layout.unpack(take(s, idx))
+        sub = state_layout.pack(_run(step, active, block_args, block_state, idx < lanes, limit))
+        return k + 1, {key: s[key].at[idx].set(sub[key], mode="drop") for key in s}
 
     def more(carry):
         k, s = carry
-        return (k < blocks) | jnp.any(active_all(args, s))
+        return (k < blocks) | jnp.any(active_packed(packed_args, s))
 
-    return jax.lax.while_loop(more, one_pass, (jnp.zeros((), block.dtype), state))[1]
+    init = (jnp.zeros((), block.dtype), state_layout.pack(state))
+    return state_layout.unpack(jax.lax.while_loop(more, one_pass, init)[1])
+
+
+def _select(mask, new, old):
+    """Per lane: ``new`` where ``mask`` (shape (L,)), else ``old``; pytrees with leading axis L."""
+
+    def pick(n, o):
+        return jnp.where(mask.reshape(mask.shape + (1,) * (n.ndim - 1)), n, o)
+
+    return jax.tree_util.tree_map(pick, new, old)
+
+
+def _run(step: Callable, active: Callable, args, state, mask, max_steps):
+    """``step`` on the lanes of ``mask`` that are active, until none is (or ``max_steps`` passes)."""
+    step_all = jax.vmap(step)
+    active_all = jax.vmap(active)
+
+    def cond(carry):
+        k, s = carry
+        return jnp.any(mask & active_all(args, s)) & (k < max_steps)
+
+    def body(carry):
+        k, s = carry
+        return k + 1, _select(mask & active_all(args, s), step_all(args, s), s)
+
+    return jax.lax.while_loop(cond, body, (0, state))[1]
