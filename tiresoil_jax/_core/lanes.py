@@ -9,7 +9,7 @@ through exactly the sequence of states it would alone, so the result does not de
 which other lanes share its batch.
 
 No gradient flows through the iterations (callers attach theirs by the implicit function
-theorem, ``roots.implicit_root``).
+theorem, ``roots.solved_state`` or ``roots.implicit_root``).
 """
 
 from __future__ import annotations

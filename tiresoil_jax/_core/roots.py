@@ -12,13 +12,15 @@ Every solve in the package is built from these pieces:
   ``newton_converged`` with a bounded ``while_loop``, differentiated by the IFT.
 * ``bisect``: a fixed number of bisection steps (for residuals without a cheap
   derivative, or as a certified start for Newton).
-* ``evaluated``: a value a solve already computed, ``fn(*args)``, whose derivative
-  re-evaluates ``fn`` with its tangent (so a program that is not differentiated
-  pays no evaluation after the solve).
 * ``implicit_root``: gradients of a root found without them, by the implicit
   function theorem through ``jax.lax.custom_root`` (scalar or N-dimensional). The
-  Model A equilibrium, the gear solve and the Model B contact solve all attach
-  their gradients with it; none is differentiated through its iterations.
+  Model B contact solve and the field answers' outer solves attach their gradients
+  with it; none is differentiated through its iterations.
+* ``solved_state``: the same for a root whose residual reads an expensive separable
+  function (the Model A forces) that the solve already evaluated there: the root and
+  those values, with tangents from two evaluations of the function in a derivative
+  and none in a program that is not differentiated (the Model A equilibrium and
+  gear solve).
 
 The N-dimensional Newton iterations themselves stay with their problems (the
 gear's capacity bounds and per-tire brackets, the contact's line search over
@@ -76,22 +78,6 @@ def newton_converged(fx, fx_prev, step, *, ftol, xtol):
     would have gone far below)."""
     stalled = (jnp.abs(fx) <= jnp.sqrt(ftol)) & (jnp.abs(fx) > 0.5 * jnp.abs(fx_prev))
     return (jnp.abs(fx) <= ftol) | (step <= xtol) | stalled
-
-
-@functools.partial(jax.custom_jvp, nondiff_argnums=(0,))
-def evaluated(fn: Callable, args: tuple, value):
-    """``fn(*args)``, given as ``value`` (the caller evaluated it at these very args without
-    gradient). Its value is taken as is; only its derivative evaluates ``fn`` again, by ``jvp``."""
-    del args
-    return value
-
-
-@evaluated.defjvp
-def _evaluated_jvp(fn, primals, tangents):
-    args, value = primals
-    d_args, _ = tangents
-    _, d_value = jax.jvp(fn, args, d_args)
-    return value, d_value
 
 
 @functools.partial(jax.custom_jvp, nondiff_argnums=(0, 1, 2))
