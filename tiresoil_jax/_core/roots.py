@@ -87,7 +87,7 @@ def solved_state(values: Callable, residual: Callable, points: int | None, args,
 
     ``values(args, x) -> pytree`` of float arrays shaped like x: the expensive function (soil
     forces), separable in x (entry i of each leaf depends on x[i] only); x is ``u[:points]``
-    (``points=None``: x = u, a scalar). ``residual(args, u, value) -> array`` of u's shape: the
+    (``points=None``: x = u, scalar or vector). ``residual(args, u, value) -> array`` of u's shape: the
     equations with those values given (cheap: logs, moments). Neither function may close over
     traced values: every parameter goes in ``args``.
 
@@ -96,7 +96,7 @@ def solved_state(values: Callable, residual: Callable, points: int | None, args,
     re-evaluation with both). Here there are two: the slopes along x (a primal jvp) and the
     change with the parameters at fixed x; the Jacobian and the values' tangent are assembled
     from them, dvalue = (d values / d args) dargs + slope * dx. The program's compile time grows
-    with the copies (about 2-5 s each for the Model A forces on XLA:CPU).
+    with the copies (2.5 s each for the Model A equilibrium's on the 2-core CPU: 17.9 -> 12.9 s).
     """
     del values, residual, points, args
     return u, value
