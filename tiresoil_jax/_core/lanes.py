@@ -32,12 +32,12 @@ class _Packed:
 
     def __init__(self, tree):
         leaves, self.treedef = jax.tree_util.tree_flatten(tree)
-        self.layout = []  # per leaf: (dtype, offset, trailing shape)
+        self.layout = []  # per leaf: (dtype, offset, size, trailing shape)
         widths: dict = {}
         for leaf in leaves:
             dtype, trailing = jnp.dtype(leaf.dtype), tuple(leaf.shape[1:])
             size = int(np.prod(trailing, dtype=np.int64))
-            self.layout.append((dtype, widths.get(dtype, 0), trailing))
+            self.layout.append((dtype, widths.get(dtype, 0), size, trailing))
             widths[dtype] = widths.get(dtype, 0) + size
         self.dtypes = tuple(widths)
 
@@ -46,7 +46,7 @@ class _Packed:
         leaves = jax.tree_util.tree_leaves(tree)
         lanes = leaves[0].shape[0]
         parts: dict = {dtype: [] for dtype in self.dtypes}
-        for leaf, (dtype, _, _) in zip(leaves, self.layout):
+        for leaf, (dtype, *_) in zip(leaves, self.layout):
             parts[dtype].append(jnp.reshape(leaf, (lanes, -1)))
         return {dtype: jnp.concatenate(parts[dtype], axis=1) for dtype in self.dtypes}
 
@@ -54,8 +54,7 @@ class _Packed:
         """The tree of ``pack``'s result."""
         lanes = next(iter(packed.values())).shape[0]
         leaves = []
-        for dtype, offset, trailing in self.layout:
-            size = int(np.prod(trailing, dtype=np.int64))
+        for dtype, offset, size, trailing in self.layout:
             leaves.append(packed[dtype][:, offset : offset + size].reshape((lanes, *trailing)))
         return jax.tree_util.tree_unflatten(self.treedef, leaves)
 

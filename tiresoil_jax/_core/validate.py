@@ -179,24 +179,34 @@ def valid_mask(pairs) -> jax.Array:
     """Elementwise AND of ``allowed.ok(value)`` over (value, allowed) pairs (jit-safe).
 
     The ``Range`` checks run on one stacked array against constant bound vectors: checked one by
-    one, each field's became a fused kernel of its own (about 60 of a calibration program's 900,
-    and XLA:CPU's compile time grows with the kernels). ``OneOf`` checks stay separate (few).
+    one, each field's became a fused kernel of its own (62 of a calibration program's 861, and
+    XLA:CPU's compile time grows with the kernels). ``OneOf`` checks stay separate (few).
     """
     pairs = [(jnp.asarray(value), allowed) for value, allowed in pairs]
     ranges = [(v, a) for v, a in pairs if isinstance(a, Range)]
     checks = [a.ok(v, xp=jnp) for v, a in pairs if not isinstance(a, Range)]
     if ranges:
-        shape = jnp.broadcast_shapes(*(v.shape for v, _ in ranges))
-        x = jnp.stack([jnp.broadcast_to(v, shape) for v, _ in ranges], axis=-1)
-        lower, upper = (np.array([getattr(a, f) for _, a in ranges]) for f in ("lower", "upper"))
-        lower_open, upper_open = (
-            np.array([getattr(a, f) for _, a in ranges]) for f in ("lower_open", "upper_open")
+        x = stacked([v for v, _ in ranges])
+        lower, upper, lower_open, upper_open = (
+            np.array([getattr(a, f) for _, a in ranges])
+            for f in ("lower", "upper", "lower_open", "upper_open")
         )
         lo = jnp.where(lower_open, x > lower, x >= lower)
         hi = jnp.where(upper_open, x < upper, x <= upper)
-        inside = jnp.isfinite(x) & lo & hi
-        checks.append(jnp.sum(inside.astype(jnp.int32), axis=-1) == len(ranges))
+        checks.append(all_along_last(jnp.isfinite(x) & lo & hi))
     return all_true(checks)
+
+
+def stacked(values) -> jax.Array:
+    """The arrays ``values`` broadcast to one shape and stacked on a new last axis (jit-safe)."""
+    values = [jnp.asarray(v) for v in values]
+    shape = jnp.broadcast_shapes(*(v.shape for v in values))
+    return jnp.stack([jnp.broadcast_to(v, shape) for v in values], axis=-1)
+
+
+def all_along_last(checks) -> jax.Array:
+    """AND of a boolean array along its last axis, as a count (see ``all_true`` for why)."""
+    return jnp.sum(checks.astype(jnp.int32), axis=-1) == checks.shape[-1]
 
 
 def all_true(checks) -> jax.Array:
@@ -207,9 +217,7 @@ def all_true(checks) -> jax.Array:
     takeoff's compile fell from 17 to 12 s with the count). XLA does not duplicate a reduction.
     (Nor ``jnp.all`` of a stack: XLA splits a reduction of a concatenation back into the chain.)
     """
-    checks = [jnp.asarray(c) for c in checks]
+    checks = list(checks)
     if not checks:
         return jnp.asarray(True)
-    shape = jnp.broadcast_shapes(*(c.shape for c in checks))
-    stacked = jnp.stack([jnp.broadcast_to(c, shape) for c in checks], axis=-1)
-    return jnp.sum(stacked.astype(jnp.int32), axis=-1) == len(checks)
+    return all_along_last(stacked(checks))

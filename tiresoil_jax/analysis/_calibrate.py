@@ -30,7 +30,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._core.fit import lbfgs, levenberg_marquardt
-from .._core.pytree import bucket_size, replace
+from .._core.pytree import padded_batch, replace
 from .._core.status import status_message
 from .._core.validate import Range, as_float, check_choice, check_eager, check_int_option
 from ..model_a._params import BekkerSoil
@@ -523,11 +523,11 @@ def _bekker_groups(frame, aircraft, soil0, params, kinds):
     for op in ("landing", "takeoff"):
         idx = np.flatnonzero(frame["operation"].to_numpy() == op)
         if len(idx):
-            # The rows padded here to the entry point's batch bucket (copies of the first run, cut
-            # off the result), so that its program pads nothing: padding inside it took one fused
-            # kernel per aircraft field (about 130 of the program's 1,000, ~10 % of its compile).
-            rows = np.concatenate([idx, np.full(bucket_size(len(idx)) - len(idx), idx[0])])
-            ac = jax.tree_util.tree_map(lambda x, rows=rows: x[rows], ac_rows)
+            # Padded here, eagerly, as the entry point pads its batch (padded_batch; the padding is
+            # cut off the result), so that its program pads nothing: padding inside it took one
+            # fused kernel per aircraft field (66 of the takeoff program's 927).
+            rows = jax.tree_util.tree_map(lambda x, idx=idx: x[idx], ac_rows)
+            (ac, cols), _ = padded_batch(rows, _columns(frame, idx))
             groups.append(
                 (
                     idx,
@@ -535,7 +535,7 @@ def _bekker_groups(frame, aircraft, soil0, params, kinds):
                         _rolls_and_jacobian,
                         soil0=soil0,
                         ac=ac,
-                        cols=_columns(frame, rows),
+                        cols=cols,
                         op=op,
                         params=params,
                         kinds=kinds,

@@ -194,6 +194,10 @@ class SoilForces(NamedTuple):
     capped_mid_zone: jax.Array  #: an interior capped zone that touches neither end (bool)
 
 
+#: The float fields of ``SoilForces``: what a solve moves along a tangent, and what has tangents.
+FORCE_FLOATS = ("drag_lb", "vertical_lb", "dtheta2_rad", "dtheta1_rad")
+
+
 # --- where the pressure cap is active -------------------------------------------------------
 #
 # In the depth coordinate w = cos t - cos a (0 at the soil surface t = a, w_m = cos theta - cos a

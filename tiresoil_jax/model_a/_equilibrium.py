@@ -27,7 +27,14 @@ from .._core.validate import (
     is_concrete,
     substitute,
 )
-from ._bekker import SoilForces, _critical_q_scalar, _soil_forces_scalar, arc_from_flat, cos_difference
+from ._bekker import (
+    FORCE_FLOATS,
+    SoilForces,
+    _critical_q_scalar,
+    _soil_forces_scalar,
+    arc_from_flat,
+    cos_difference,
+)
 from ._params import RULES, BekkerSoil, Tire
 
 
@@ -279,7 +286,7 @@ def _solve_step(path: _TirePath, q, load, s: _Solve):
             name: jnp.where(
                 final, getattr(forces, name) + getattr(d_forces, name) * moved, getattr(forces, name)
             )
-            for name in ("drag_lb", "vertical_lb", "dtheta2_rad", "dtheta1_rad")
+            for name in FORCE_FLOATS
         }
     )
     x_next = jnp.where(first, path.x_max, jnp.where(second, x0, carry[0]))
@@ -369,14 +376,11 @@ def _setup_scalar(tire: Tire, soil: BekkerSoil, load, speed):
     return path, q, load_pos, load, ok
 
 
-_MOVING = ("drag_lb", "vertical_lb", "dtheta2_rad", "dtheta1_rad")  # the forces' float leaves
-
-
 def _point_forces(args, x):
     """The float leaves of the forces at the path states x (2,): the root and the path's end."""
     path, q = args[0], args[1]
     f = jax.vmap(_path_forces, in_axes=(None, None, 0))(path, q, x)
-    return tuple(getattr(f, name) for name in _MOVING)
+    return tuple(getattr(f, name) for name in FORCE_FLOATS)
 
 
 def _given_residual(args, u, values):
@@ -396,13 +400,13 @@ def _attach(path: _TirePath, q, load_pos, load, ok, x_star, forces, capacity):
     sg = jax.lax.stop_gradient
     fits = load <= capacity
     # The solve's values at the end of the path: only F_z (the capacity) is used from that point.
-    at_end = tuple(capacity if name == "vertical_lb" else getattr(forces, name) for name in _MOVING)
-    values = tuple(jnp.stack([getattr(forces, name), end]) for name, end in zip(_MOVING, at_end))
+    at_end = tuple(capacity if name == "vertical_lb" else getattr(forces, name) for name in FORCE_FLOATS)
+    values = tuple(jnp.stack([getattr(forces, name), end]) for name, end in zip(FORCE_FLOATS, at_end))
     u0 = jnp.stack([x_star, path.x_max])
     u, values = solved_state(
         _point_forces, _given_residual, None, (path, q, load_pos, fits), sg(u0), sg(values)
     )
-    out = forces._replace(**{name: v[0] for name, v in zip(_MOVING, values)})
+    out = forces._replace(**{name: v[0] for name, v in zip(FORCE_FLOATS, values)})
     return _finish(path, q, load, ok, u[0], out, values[1][1])
 
 

@@ -8,11 +8,19 @@ import re
 import tomllib
 from typing import Any
 
-import jax.numpy as jnp
 import numpy as np
 
 from .._core.pytree import params_pytree
-from .._core.validate import OneOf, Range, all_true, as_float, check_eager, valid_mask
+from .._core.validate import (
+    OneOf,
+    Range,
+    all_along_last,
+    all_true,
+    as_float,
+    check_eager,
+    stacked,
+    valid_mask,
+)
 
 ArrayLike = Any
 
@@ -317,7 +325,5 @@ def aircraft_valid_mask(aircraft: Aircraft):
     """Per-case validity of every aircraft field (jit-safe)."""
     fields = valid_mask((getattr(aircraft, f), rule) for f, rule in AIRCRAFT_RULES.items())
     # The ordered pairs stacked too (one fused kernel, see valid_mask).
-    pairs = [jnp.broadcast_arrays(getattr(aircraft, a), getattr(aircraft, b)) for a, b in _ORDERED]
-    shape = jnp.broadcast_shapes(*(lo.shape for lo, _ in pairs))
-    low, high = (jnp.stack([jnp.broadcast_to(p[i], shape) for p in pairs], axis=-1) for i in (0, 1))
-    return all_true([fields, jnp.sum((low <= high).astype(jnp.int32), axis=-1) == len(_ORDERED)])
+    low, high = (stacked([getattr(aircraft, pair[i]) for pair in _ORDERED]) for i in (0, 1))
+    return all_true([fields, all_along_last(low <= high)])

@@ -44,7 +44,7 @@ from .._core.validate import (
     is_concrete,
     substitute,
 )
-from ..model_a._bekker import SoilForces, cos_difference
+from ..model_a._bekker import FORCE_FLOATS, SoilForces, cos_difference
 from ..model_a._equilibrium import (
     _path_forces,
     _path_sin_theta,
@@ -671,7 +671,6 @@ def _nested_done(s: _Nested):
 # (False: every lane gets the evaluated check; a test compares the two). The forces are moved along
 # their path slopes (the regime flags are the evaluated point's).
 _UNEVALUATED_FINISH = True
-_MOVED_FORCES = ("drag_lb", "vertical_lb", "dtheta2_rad", "dtheta1_rad")
 
 # Stages of the gear solve's one loop.
 _CAPACITY, _JOINT, _CHECK, _NESTED, _DONE = 0, 1, 2, 3, 4
@@ -752,7 +751,7 @@ def _gear_iteration(args, s: _GearSolve, nested_only=False) -> _GearSolve:
     finish = joint_ends & _joint_done(joint) & accepted & ~bounds.infeasible & live
     finish = finish & jnp.asarray(_UNEVALUATED_FINISH and not nested_only)
     dx = u_end[:2] - joint.u[:2]
-    moved = f._replace(**{name: getattr(f, name) + getattr(df, name) * dx for name in _MOVED_FORCES})
+    moved = f._replace(**{name: getattr(f, name) + getattr(df, name) * dx for name in FORCE_FLOATS})
     finished = finish & _tires_converged(gears, frame, moved.vertical_lb, u_end[2])
     # Check: the tire equations where Newton's last step landed. A lane at a capacity bound is
     # overloaded whatever the split, and a dead lane has nothing to finish.
