@@ -425,3 +425,68 @@ def test_gear_solves_batched_as_lanes_are_each_lanes_own(ac, monkeypatch):
     for name in ("drag_lb", "vertical_lb"):
         a, b = np.asarray(getattr(got.forces, name)), getattr(want.forces, name)
         assert np.all(np.abs(a - b) <= 1e-12 * (np.abs(b) + np.asarray(want.forces.vertical_lb)))
+
+
+def _either_cases(sand, n_cases, seed):
+    """Random valid Bekker soils and conditions, and a random operation per case (1: a landing)."""
+    rng = np.random.default_rng(seed)
+    soil = ts.replace(
+        sand,
+        k_c=jnp.asarray(rng.uniform(0.0, 20.0, n_cases)),
+        k_phi=jnp.asarray(rng.uniform(10.0, 80.0, n_cases)),
+        n=jnp.asarray(rng.uniform(0.3, 1.6, n_cases)),
+    )
+    inputs = (
+        rng.uniform(105e3, 150e3, n_cases),
+        rng.uniform(0.0, 4000.0, n_cases),
+        rng.uniform(90.0, 115.0, n_cases),
+        rng.uniform(40.0, 90.0, n_cases),
+    )
+    return soil, inputs, (rng.uniform(size=n_cases) < 0.5).astype(float)
+
+
+def test_either_roll_is_each_cases_own_operation(ac, sand):
+    """One program for both operations (the calibration's): each case's answer is that of its own
+    operation's entry point, to round-off (the solves converge on the same iterates), with its
+    status; the forward-mode tangents too."""
+    from tiresoil_jax.vehicle._groundroll import either_ground_roll
+
+    soil, inputs, landing = _either_cases(sand, 24, 7)
+    both = either_ground_roll(ac, soil, *inputs, landing, on_error="status")
+    takeoff = ts.takeoff_ground_roll(ac, soil, *inputs, on_error="status")
+    landed = ts.landing_ground_roll(ac, soil, *inputs, on_error="status")
+    assert 0 < landing.sum() < len(landing)
+    for field in (
+        "distance_ft",
+        "time_s",
+        "max_main_sinkage_in",
+        "max_soil_drag_lb",
+        "status",
+        "can_take_off",
+    ):
+        want = np.where(landing > 0, np.asarray(getattr(landed, field)), np.asarray(getattr(takeoff, field)))
+        got = np.asarray(getattr(both, field))
+        np.testing.assert_allclose(got, want, rtol=1e-12, err_msg=field)
+    assert bool(jnp.all(both.status == 0))
+
+    def distances(k_phi_n, roll, *extra):
+        s = ts.replace(soil, k_phi=soil.k_phi * k_phi_n[0], n=soil.n * k_phi_n[1])
+        return roll(ac, s, *inputs, *extra, on_error="status").distance_ft
+
+    x0 = jnp.array([1.0, 1.0])
+    jac = jax.jacfwd(lambda x: distances(x, either_ground_roll, landing))(x0)
+    jac_t = jax.jacfwd(lambda x: distances(x, ts.takeoff_ground_roll))(x0)
+    jac_l = jax.jacfwd(lambda x: distances(x, ts.landing_ground_roll))(x0)
+    np.testing.assert_allclose(jac, np.where(landing[:, None] > 0, jac_l, jac_t), rtol=1e-9)
+
+
+def test_either_roll_validates_the_operation_and_isolates_a_bad_case(ac, sand):
+    from tiresoil_jax.vehicle._groundroll import either_ground_roll
+
+    with pytest.raises(ValueError, match=r"landing = 0\.5 is outside"):
+        either_ground_roll(ac, sand, 1.2e5, 0.0, 100.0, 60.0, 0.5)
+    flags = jnp.array([0.0, 2.0, 1.0, jnp.nan])
+    out = either_ground_roll(ac, sand, 1.2e5, 0.0, 100.0, 60.0, flags, on_error="status")
+    assert out.status.tolist() == [0, int(ts.Status.INVALID_INPUT), 0, int(ts.Status.INVALID_INPUT)]
+    good = either_ground_roll(ac, sand, 1.2e5, 0.0, 100.0, 60.0, jnp.array([0.0, 1.0]))
+    np.testing.assert_array_equal(out.distance_ft[jnp.array([0, 2])], good.distance_ft)

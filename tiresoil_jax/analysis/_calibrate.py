@@ -40,7 +40,7 @@ from ..model_b._soiltable import aircraft_spring_tires, gear_grid, gear_tables, 
 from ..vehicle._aircraft import Aircraft, aircraft_provenance, bundled_aircraft_names, load_aircraft
 from ..vehicle._atmosphere import ground_speed_kt
 from ..vehicle._cases import CONDITION_RULES
-from ..vehicle._groundroll import landing_ground_roll, takeoff_ground_roll
+from ..vehicle._groundroll import either_ground_roll, landing_ground_roll, takeoff_ground_roll
 
 REQUIRED_COLUMNS = (
     "operation",
@@ -424,6 +424,8 @@ def _aircraft_rows(names, aircraft) -> Aircraft:
 
 
 _ROLLS = {"takeoff": takeoff_ground_roll, "landing": landing_ground_roll}
+#: Model A's rolls of one group: an operation's, or both (the last column says which: 1 a landing).
+_GROUP_ROLLS = {**_ROLLS, "either": either_ground_roll}
 
 
 def _with_jacobian(rolls, u):
@@ -448,7 +450,7 @@ def _rolls_and_jacobian(u, soil0, ac, cols, *, op, params, kinds, runs):
 
     def rolls(u):
         soil = _soil_with(soil0, _physical(u, params, kinds))
-        out = _ROLLS[op](ac, soil, *cols, on_error="status")
+        out = _GROUP_ROLLS[op](ac, soil, *cols, on_error="status")
         return out.distance_ft, out.status
 
     return tuple(v[:runs] for v in _with_jacobian(rolls, u))
@@ -511,39 +513,34 @@ def _columns(frame, idx):
 
 
 def _bekker_groups(frame, aircraft, soil0, params, kinds):
-    """[(row indices, u -> (distance, status, jacobian))], one per operation, landings first.
+    """[(row indices, u -> (distance, status, jacobian))]: one group of all runs.
 
-    Landings first: ``_compile`` traces the programs one after the other and compiles each beside
-    the next one's tracing, so the longest compile should start first. The landing program's is the
-    longest (about 32 s against the takeoff's 25 s, traced in 6-8 s each): first fit's compile stage
-    37.1 -> 32.6 s on the 2-core CPU.
+    Takeoffs and landings together run as ``either_ground_roll``, one program with one copy of the
+    gear solve: two programs (one per operation) took the 2-core CPU about 14 s of compile (both at
+    once, each 10-11 s alone) after 8 s of tracing, one takes about 11 s after 4-5 s.
     """
     ac_rows = _aircraft_rows(list(frame["aircraft"]), aircraft)
-    groups = []
-    for op in ("landing", "takeoff"):
-        idx = np.flatnonzero(frame["operation"].to_numpy() == op)
-        if len(idx):
-            # Padded here, eagerly, as the entry point pads its batch (padded_batch; the padding is
-            # cut off the result), so that its program pads nothing: padding inside it took one
-            # fused kernel per aircraft field (66 of the takeoff program's 927).
-            rows = jax.tree_util.tree_map(lambda x, idx=idx: x[idx], ac_rows)
-            (ac, cols), _ = padded_batch(rows, _columns(frame, idx))
-            groups.append(
-                (
-                    idx,
-                    functools.partial(
-                        _rolls_and_jacobian,
-                        soil0=soil0,
-                        ac=ac,
-                        cols=cols,
-                        op=op,
-                        params=params,
-                        kinds=kinds,
-                        runs=len(idx),
-                    ),
-                )
-            )
-    return groups
+    operation = frame["operation"].to_numpy()
+    both = len(set(operation)) == 2
+    idx = np.arange(len(frame))
+    cols = _columns(frame, idx)
+    if both:
+        cols = (*cols, jnp.asarray((operation == "landing").astype(float)))
+    # Padded here, eagerly, as the entry point pads its batch (padded_batch; the padding is cut off
+    # the result), so that its program pads nothing: padding inside it took one fused kernel per
+    # aircraft field (66 of the takeoff program's 927).
+    (ac, cols), _ = padded_batch(ac_rows, cols)
+    rolls = functools.partial(
+        _rolls_and_jacobian,
+        soil0=soil0,
+        ac=ac,
+        cols=cols,
+        op="either" if both else str(operation[0]),
+        params=params,
+        kinds=kinds,
+        runs=len(idx),
+    )
+    return [(idx, rolls)]
 
 
 def _table_groups(frame, aircraft, soil0, params, kinds, order):
@@ -598,8 +595,9 @@ def _compile(groups, u):
     selects) and releases the GIL meanwhile. So each program is traced and lowered here, one
     after the other (tracing is Python: two at once only share the GIL), and its compile is
     handed to a thread at once, to run beside the next program's tracing and the other compiles
-    (2-core CPU; Model A's takeoff and landing programs: 36 s one after the other, 28 s traced
-    side by side, 22 s like this). A program compiled ahead (AOT) is the one jit's cache returns
+    (2-core CPU; Model A's takeoff and landing programs, when they were two: 36 s one after the
+    other, 28 s traced side by side, 22 s like this; Model A is now one program, Model B still
+    runs a table program and one per operation). A program compiled ahead (AOT) is the one jit's cache returns
     at the first call. Only compiles run in threads: the Model B table build is never run
     concurrently with anything (``gear_tables`` says why).
     """
@@ -611,8 +609,8 @@ def _compile(groups, u):
 
 
 def _run_groups(groups, u):
-    """Each group's (distance, status, jacobian) at u. Model A's groups (takeoffs, landings: ground
-    rolls only) run in threads of their own, which takes a fit's evaluation 2.4 -> 1.5 s."""
+    """Each group's (distance, status, jacobian) at u. Several Model A groups (ground rolls only; the
+    fit makes one) would run in threads of their own: two took an evaluation 2.4 -> 1.5 s."""
     if len(groups) == 1 or any(isinstance(fn, _TableGroup) for _, fn in groups):
         return [fn(u) for _, fn in groups]
     with concurrent.futures.ThreadPoolExecutor(len(groups)) as pool:
@@ -663,7 +661,8 @@ def calibrate(
 
     Loss, residuals and Jacobian come from compiled residual-and-Jacobian
     programs (the Jacobian is needed for the standard errors anyway): Model A
-    one per operation, Model B one for the force tables and their tangents and
+    one for all runs, takeoffs and landings alike (``either_ground_roll``: one
+    copy of the gear solve), Model B one for the force tables and their tangents and
     one per operation for the rolls on them; all are compiled side by side
     before the first step (``_compile``). Deterministic: no random start.
 

@@ -24,7 +24,7 @@ from .._core.numerics import barycentric_matrix, chebyshev_lobatto, composite_ga
 from .._core.shapes import BatchInput
 from .._core.status import Status
 from .._core.units import FT_S_PER_KNOT, G_FT_S2
-from .._core.validate import POSITIVE, Rule, check_bool_option, check_int_option
+from .._core.validate import POSITIVE, OneOf, Rule, check_bool_option, check_int_option
 from ..model_a._params import BekkerSoil
 from ..model_b._layer import ViscoelasticSoil
 from ..model_b._soiltable import GearTables
@@ -161,7 +161,7 @@ def _takeoff_scalar(ac, gears, weight, sigma, v_lof_air, headwind, slope, speed_
     caller). ``sigma`` is the density ratio, ``slope`` rise/run."""
     del lag_steps
     v_lof = v_lof_air - headwind
-    nodes, matrix, points, w = speed_rule(speed_nodes)
+    nodes = speed_rule(speed_nodes)[0]
     speeds = v_lof * jnp.asarray(nodes)
 
     def thrust_fn(v):
@@ -180,7 +180,16 @@ def _takeoff_scalar(ac, gears, weight, sigma, v_lof_air, headwind, slope, speed_
         slope=slope,
         headwind=headwind,
     )
-    a_nodes = states.accel_ft_s2
+    drags = states.nose_soil_drag_lb + states.main_soil_drag_lb
+    return _takeoff_result(
+        v_lof, states.accel_ft_s2, states.main_sinkage_in, drags, states.status, speed_nodes
+    )
+
+
+def _takeoff_result(v_lof, a_nodes, sinks, drags, statuses, speed_nodes) -> GroundRoll:
+    """The takeoff roll to the lift-off ground speed ``v_lof`` [kt] from the gear states at its speed
+    nodes (ascending): acceleration [ft/s^2], main-gear sinkage [in], soil drag [lb], status."""
+    _, matrix, points, w = speed_rule(speed_nodes)
     a = jnp.asarray(matrix) @ a_nodes
     # a(V) on a fine ascending grid from V = 0 (the first Lobatto node) for the stall search.
     a_grid = jnp.concatenate([a_nodes[:1], a])
@@ -194,14 +203,14 @@ def _takeoff_scalar(ac, gears, weight, sigma, v_lof_air, headwind, slope, speed_
     a0, v0 = a_grid[prev], v_grid[prev]
     a1, v1 = a_grid[first], v_grid[first]
     stall = jnp.where(first > 0, v0 + a0 * (v1 - v0) / jnp.where(a0 != a1, a0 - a1, 1.0), 0.0)
-    status = _first_failure(states.status)
+    status = _first_failure(statuses)
     return GroundRoll(  # masked by the caller (_masked)
         distance_ft=jnp.where(can, distance, jnp.inf),
         time_s=jnp.where(can, time, jnp.inf),
         can_take_off=can,
         stall_speed_kt=jnp.where(can, jnp.nan, stall),
-        max_main_sinkage_in=jnp.max(states.main_sinkage_in),
-        max_soil_drag_lb=jnp.max(states.nose_soil_drag_lb + states.main_soil_drag_lb),
+        max_main_sinkage_in=jnp.max(sinks),
+        max_soil_drag_lb=jnp.max(drags),
         min_accel_g=jnp.minimum(jnp.min(a_grid), jnp.min(a_nodes)) / G_FT_S2,
         marginal=jnp.asarray(False),
         status=status,
@@ -308,31 +317,76 @@ def _landing_scalar(
     ``headwind`` [kt] (touchdown ground speed v_td_air - headwind > 0, checked by the caller).
     ``brakes`` False: reverse thrust only, the wheels rolling free (mu_r) all the way. ``surface``:
     (K, mu_b) of the ground (``Surface``)."""
-    v_td = v_td_air - headwind
-    braking, (tau, grip) = landing_braking(ac, *surface, brakes)
-    t2 = jnp.maximum(_brake_delay_s(ac, brakes), ac.reverse_delay_s)
-    n = lag_steps
-    nodes, matrix, points, w = speed_rule(speed_nodes)
+    args = (ac, gears, weight, sigma, v_td_air - headwind, headwind, slope, speed_nodes, lag_steps)
+    end, outputs = _landing_scan(*args, brakes, surface)
+    return _landing_result(ac, end, outputs, speed_nodes, lag_steps, brakes)
 
-    def accel(v_kt, brakes, reverse, u):
+
+def _either_scalar(
+    ac,
+    gears,
+    weight,
+    sigma,
+    v_air,
+    headwind,
+    slope,
+    speed_nodes,
+    lag_steps,
+    landing,
+    brakes=True,
+    surface=(1.0, 0.8),
+):
+    """A landing from the touchdown airspeed ``v_air`` where ``landing`` (a traced bool), else a takeoff
+    to that lift-off airspeed: the case's answer is ``_landing_scalar``'s or ``_takeoff_scalar``'s.
+
+    Both run as one scan, the landing's, whose first ``speed_nodes`` stages are the takeoff's speed
+    nodes in a takeoff lane (its later stages get a NaN warm start, which makes their solves free):
+    so a program with both operations holds one copy of the gear solve, not two. Compile time grows
+    with the copies (a Model A calibration's takeoff and landing programs compile in 10-11 s each on
+    the 2-core CPU, and together take about 14 s of the first fit). A takeoff lane solves its gear
+    with the Eq. 27 brake terms at tau = grip = 0 (``_takeoff_scalar``: without them), which add
+    exact zeros.
+    """
+    v_ground = v_air - headwind
+    args = (ac, gears, weight, sigma, v_ground, headwind, slope, speed_nodes, lag_steps)
+    end, outputs = _landing_scan(*args, brakes, surface, takeoff=~landing)
+    m = speed_nodes
+    takeoff = _takeoff_result(v_ground, *(o[:m] for o in outputs), speed_nodes)
+    landed = _landing_result(ac, end, outputs, speed_nodes, lag_steps, brakes)
+    return jax.tree_util.tree_map(lambda x, y: jnp.where(landing, x, y), landed, takeoff)
+
+
+def _landing_scan(
+    ac, gears, weight, sigma, v_td, headwind, slope, speed_nodes, lag_steps, brakes, surface, takeoff=None
+):
+    """The landing's stages from the touchdown ground speed ``v_td`` [kt]: (final carry, per stage
+    (acceleration [ft/s^2], main-gear sinkage [in], soil drag [lb], status)).
+
+    ``takeoff`` (a traced bool, ``_either_scalar``): where True, the first ``speed_nodes`` stages are a
+    takeoff's gear solves at v_td x its ascending speed nodes, the rest free (NaN warm starts)."""
+    braking, (tau, grip) = landing_braking(ac, *surface, brakes)
+    nodes = speed_rule(speed_nodes)[0]
+
+    def accel(v_kt, friction, thrust, brake, u):
         return _gear_step(
             ac,
             gears,
             weight,
             v_kt,
             sigma,
-            ground_friction=jnp.where(brakes, braking, ac.mu_rolling),
-            thrust=jnp.where(reverse, thrust_lbf(ac, v_kt + headwind, sigma, reverse=True), 0.0),
+            ground_friction=friction,
+            thrust=thrust,
             slope=slope,
             u0=u,
             headwind_kt=headwind,
-            brake=(jnp.where(brakes, tau, 0.0), jnp.where(brakes, grip, 0.0)),
+            brake=brake,
         )
 
     # Lag phases by RK4 on (V [kt], s [ft]), then the final phase (brakes and reverse) from v_end
     # down to rest at Chebyshev-Lobatto speeds. All of it is ONE scan over stages, so that the
     # compiled graph holds one copy of the gear solve.
-    def stage(c: _Carry, x: _Stage):
+    def stage(c: _Carry, xs):
+        x, to_node, to_live = xs
         v_end = jnp.maximum(c.v, 0.0)
         v_eval = jnp.where(x.final, v_end * x.t_node, jnp.maximum(c.v + x.c * x.h * c.kv, 0.0))
         # Final phase: warm start extrapolated linearly from the two previous speeds.
@@ -341,7 +395,20 @@ def _landing_scalar(
             x.final & (dv_prev != 0), (v_eval - c.v_prev) / jnp.where(dv_prev != 0, dv_prev, 1.0), 0.0
         )
         guess = c.u + (c.u - c.u_prev) * jnp.clip(ratio, -2.0, 2.0)
-        st, u_new = accel(v_eval, x.brakes | x.final, x.reverse | x.final, guess)
+        on, reverse = x.brakes | x.final, x.reverse | x.final
+        friction = jnp.where(on, braking, ac.mu_rolling)
+        thrust = jnp.where(reverse, thrust_lbf(ac, v_eval + headwind, sigma, reverse=True), 0.0)
+        brake = (jnp.where(on, tau, 0.0), jnp.where(on, grip, 0.0))
+        if takeoff is not None:
+            # A takeoff lane: its speed nodes in order, warm-started as ``_speed_sweep`` does.
+            v_to = v_td * to_node
+            ratio_to = jnp.where(dv_prev != 0, (v_to - c.v_prev) / jnp.where(dv_prev != 0, dv_prev, 1.0), 0.0)
+            guess_to = jnp.where(to_live, c.u + (c.u - c.u_prev) * ratio_to, jnp.nan)
+            v_eval, guess = jnp.where(takeoff, v_to, v_eval), jnp.where(takeoff, guess_to, guess)
+            friction = jnp.where(takeoff, ac.mu_rolling, friction)
+            thrust = jnp.where(takeoff, thrust_lbf(ac, v_eval + headwind, sigma), thrust)
+            brake = tuple(jnp.where(takeoff, 0.0, b) for b in brake)
+        st, u_new = accel(v_eval, friction, thrust, brake, guess)
         u_new = jnp.where(st.status == Status.OK, u_new, jnp.nan)  # settled after a failure (_speed_sweep)
         kv, ks = st.accel_ft_s2 / FT_S_PER_KNOT, v_eval * FT_S_PER_KNOT
         dv, ds = c.dv + x.weight * x.h * kv, c.ds + x.weight * x.h * ks
@@ -352,10 +419,28 @@ def _landing_scalar(
         return _Carry(v0, s0, kv, ks, dv, ds, u_new, c.u, v_eval, c.v_prev), out
 
     inputs = _landing_schedule(ac, lag_steps, nodes, brakes)
+    stages = 8 * lag_steps + speed_nodes
+    to_nodes = jnp.asarray(np.concatenate([nodes, np.zeros(stages - speed_nodes)]))
+    to_live = jnp.asarray(np.arange(stages) < speed_nodes)
     zero = jnp.zeros_like(v_td)
     u0 = _cold_start(ac, weight, v_td, sigma, ac.mu_rolling, zero, slope, headwind)
-    init = _Carry(v_td, zero, zero, zero, zero, zero, u0, u0, v_td, v_td)
-    end, (accels, sinks, drags, statuses) = jax.lax.scan(stage, init, inputs)
+    v_start = v_td
+    if takeoff is not None:
+        v0_to = v_td * nodes[0]
+        u0_to = _cold_start(
+            ac, weight, v0_to, sigma, ac.mu_rolling, thrust_lbf(ac, v0_to + headwind, sigma), slope, headwind
+        )
+        u0, v_start = jnp.where(takeoff, u0_to, u0), jnp.where(takeoff, v0_to, v_td)
+    init = _Carry(v_td, zero, zero, zero, zero, zero, u0, u0, v_start, v_start)
+    return jax.lax.scan(stage, init, (inputs, to_nodes, to_live))
+
+
+def _landing_result(ac, end: _Carry, outputs, speed_nodes, lag_steps, brakes) -> GroundRoll:
+    """The landing roll from ``_landing_scan``'s final carry and per-stage outputs."""
+    accels, sinks, drags, statuses = outputs
+    _, matrix, points, w = speed_rule(speed_nodes)
+    t2 = jnp.maximum(_brake_delay_s(ac, brakes), ac.reverse_delay_s)
+    n = lag_steps
     v, s = end.v, end.s
     stopped_in_lag = v <= 0
     v_end = jnp.maximum(v, 0.0)
@@ -392,6 +477,8 @@ ROLL_RULES = {
     **SURFACE_RULES,  # the surface's braking: landings and stops use it, takeoffs carry it
 }
 _ROLL_RULE_ITEMS = tuple(ROLL_RULES.items())
+#: ``either_ground_roll``'s inputs: a roll's, and which operation each case is.
+_EITHER_RULE_ITEMS = (*_ROLL_RULE_ITEMS, ("landing", Rule(OneOf((0.0, 1.0), ("takeoff", "landing")), 0.0)))
 _detail = roll_detail
 
 
@@ -413,7 +500,10 @@ def _roll_lane(ac, gears, x, ok, options):
     ok, sigma, headwind, slope, speed = roll_conditions(x, ok, x["speed_kt"])
     args = (ac, gears, x["gross_weight_lb"], sigma, speed, headwind, slope, speed_nodes, lag_steps)
     braking = (x["brake_effectiveness"], x["mu_braking"])
-    out = _landing_scalar(*args, brakes, braking) if landing else _takeoff_scalar(*args)
+    if landing is None:  # per case (either_ground_roll)
+        out = _either_scalar(*args, x["landing"] > 0.5, brakes, braking)
+    else:
+        out = _landing_scalar(*args, brakes, braking) if landing else _takeoff_scalar(*args)
     return with_input_status(out, ok)
 
 
@@ -439,6 +529,7 @@ def _ground_roll_batched(
 
     ``inputs`` is a dict of the ``ROLL_RULES`` names; the conditions left out are the standard
     day, no wind and a level field. ``brakes`` (landing): False for reverse thrust only.
+    ``landing`` None: each case's operation from ``inputs["landing"]`` (``either_ground_roll``).
     """
     inputs = with_defaults(inputs, hard_runway=soil is None and tables is None)
     return run_batched(
@@ -447,9 +538,9 @@ def _ground_roll_batched(
         inputs,
         tables,
         lane=_roll_lane,
-        rules=_ROLL_RULE_ITEMS,
+        rules=_EITHER_RULE_ITEMS if landing is None else _ROLL_RULE_ITEMS,
         all_main=all_main,
-        options=(bool(landing), speed_nodes, lag_steps, bool(brakes)),
+        options=(None if landing is None else bool(landing), speed_nodes, lag_steps, bool(brakes)),
     )
 
 
@@ -467,12 +558,14 @@ def _ground_roll(
     lag_steps,
     on_error,
     brakes=True,
+    operations=None,
 ):
+    """``landing`` None: per case, ``operations`` (1 landing, 0 takeoff; ``either_ground_roll``)."""
     speed_nodes = check_int_option("speed_nodes", speed_nodes, 3, MAX_SPEED_NODES)
     lag_steps = check_int_option("lag_steps", lag_steps, 1, MAX_LAG_STEPS)
     brakes = check_bool_option("brakes", brakes)
-    speed_name = "touchdown_speed_kt" if landing else "liftoff_speed_kt"
-    entry = "landing_ground_roll" if landing else "takeoff_ground_roll"
+    speed_name = {None: "speed_kt", True: "touchdown_speed_kt", False: "liftoff_speed_kt"}[landing]
+    entry = {None: "either_ground_roll", True: "landing_ground_roll", False: "takeoff_ground_roll"}[landing]
     given = {
         "gross_weight_lb": ("gross_weight_lb", gross_weight_lb),
         "speed_kt": (speed_name, speed_kt),
@@ -480,7 +573,10 @@ def _ground_roll(
         "inflation_psi": ("inflation_psi", inflation_psi),
         **given_conditions(conditions),
     }
-    ac, soil, inputs, tables, eager = prepare(entry, aircraft, soil, given, ROLL_RULES, on_error)
+    if landing is None:
+        given["landing"] = ("landing", operations)
+    rules = dict(_EITHER_RULE_ITEMS if landing is None else _ROLL_RULE_ITEMS)
+    ac, soil, inputs, tables, eager = prepare(entry, aircraft, soil, given, rules, on_error)
     out = padded_call(
         _ground_roll_batched,
         ac,
@@ -603,4 +699,42 @@ def landing_ground_roll(
         lag_steps,
         on_error,
         brakes,
+    )
+
+
+def either_ground_roll(
+    aircraft: Aircraft,
+    soil: BekkerSoil | ViscoelasticSoil | GearTables | None,
+    gross_weight_lb: BatchInput,
+    altitude_ft: BatchInput,
+    speed_kt: BatchInput,
+    inflation_psi: BatchInput,
+    landing: BatchInput,
+    *,
+    on_error="raise",
+    surface: Surface | str | None = None,
+) -> GroundRoll:
+    """Per case a landing (``landing`` 1: from the touchdown airspeed ``speed_kt``, brakes on, on
+    ``surface``) or a takeoff (0: to that lift-off airspeed), each as ``landing_ground_roll`` and
+    ``takeoff_ground_roll`` give it with their default options, in one compiled program that holds
+    one copy of the gear solve (``_either_scalar``): for a caller that runs both operations at once
+    (the Model A calibration), which then compiles one program instead of two. A takeoff costs
+    about a landing's stages here. Forward-mode derivatives (jvp, jacfwd): in reverse mode the
+    unused operation's stages of a lane may turn its zero cotangents into NaN.
+    """
+    return _ground_roll(
+        None,
+        aircraft,
+        soil,
+        gross_weight_lb,
+        altitude_ft,
+        speed_kt,
+        inflation_psi,
+        landing_surface(surface, soil),
+        True,
+        SPEED_NODES,
+        LAG_STEPS,
+        on_error,
+        True,
+        landing,
     )
