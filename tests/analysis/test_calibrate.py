@@ -266,3 +266,26 @@ def test_max_iterations_stop_is_not_converged_and_bad_options_are_rejected(runs,
         runs, params=("k_phi", "n"), initial=ts.replace(truth, k_phi=40.0, n=0.9), max_iterations=1
     )
     assert not fit.converged and fit.headline.startswith("FIT DID NOT CONVERGE")
+
+
+def test_model_a_runs_make_one_program_in_two_halves(runs, truth):
+    """Takeoffs and landings share one program (``either_ground_roll``); 20 runs run as two halves of
+    it (every other run), compiled once: each run in exactly one half, the halves' signatures equal."""
+    import jax.numpy as jnp
+
+    frame = C.load_measurements(runs)
+    assert set(frame["operation"]) == {"takeoff", "landing"}
+    groups = C._bekker_groups(frame, None, truth, ("k_phi", "n"), ("log", "logit2"))
+    assert len(groups) == 2
+    rows = np.sort(np.concatenate([idx for idx, _ in groups]))
+    np.testing.assert_array_equal(rows, np.arange(len(frame)))
+    (_, first), (_, second) = groups
+    assert first.keywords["op"] == "either"
+    u = jnp.zeros(2)
+    assert C._signature(C._programs(first, u)[0]) == C._signature(C._programs(second, u)[0])
+    # the operation column follows the rows: each half's flags are its runs' own
+    for idx, fn in groups:
+        flags = np.asarray(fn.keywords["cols"][-1])[: len(idx)]
+        np.testing.assert_array_equal(flags, (frame["operation"].to_numpy()[idx] == "landing").astype(float))
+    few = C._bekker_groups(frame.iloc[:10], None, truth, ("k_phi",), ("log",))
+    assert len(few) == 1 and few[0][1].keywords["runs"] == 10

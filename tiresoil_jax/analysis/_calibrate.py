@@ -512,35 +512,51 @@ def _columns(frame, idx):
     return tuple(jnp.asarray(frame[c].to_numpy()[idx]) for c in _INPUT_COLUMNS)
 
 
+#: A Model A fit of at least twice this many runs evaluates them as two halves side by side.
+_HALF_MIN_RUNS = 8
+
+
 def _bekker_groups(frame, aircraft, soil0, params, kinds):
-    """[(row indices, u -> (distance, status, jacobian))]: one group of all runs.
+    """[(row indices, u -> (distance, status, jacobian))]: all runs as one group, or (from
+    2 x ``_HALF_MIN_RUNS`` runs) as two halves that run one compiled program side by side.
 
     Takeoffs and landings together run as ``either_ground_roll``, one program with one copy of the
     gear solve: two programs (one per operation) took the 2-core CPU about 14 s of compile (both at
-    once, each 10-11 s alone) after 8 s of tracing, one takes about 11 s after 4-5 s.
+    once, each 10-11 s alone) after 7.5 s of tracing, one takes about 12 s after 6 s. XLA:CPU runs
+    a batch this small on one core, so the halves (every other run, the smaller one padded with a
+    copy of its first run to the larger one's count: one program) run in two threads
+    (``_run_groups``).
     """
     ac_rows = _aircraft_rows(list(frame["aircraft"]), aircraft)
     operation = frame["operation"].to_numpy()
     both = len(set(operation)) == 2
-    idx = np.arange(len(frame))
-    cols = _columns(frame, idx)
+    count = len(frame)
+    cols = _columns(frame, np.arange(count))
     if both:
         cols = (*cols, jnp.asarray((operation == "landing").astype(float)))
-    # Padded here, eagerly, as the entry point pads its batch (padded_batch; the padding is cut off
-    # the result), so that its program pads nothing: padding inside it took one fused kernel per
-    # aircraft field (66 of the takeoff program's 927).
-    (ac, cols), _ = padded_batch(ac_rows, cols)
-    rolls = functools.partial(
-        _rolls_and_jacobian,
-        soil0=soil0,
-        ac=ac,
-        cols=cols,
-        op="either" if both else str(operation[0]),
-        params=params,
-        kinds=kinds,
-        runs=len(idx),
+    parts = (
+        [np.arange(count)] if count < 2 * _HALF_MIN_RUNS else [np.arange(0, count, 2), np.arange(1, count, 2)]
     )
-    return [(idx, rolls)]
+    runs = len(parts[0])
+    groups = []
+    for idx in parts:
+        take = np.concatenate([idx, np.repeat(idx[:1], runs - len(idx))])
+        # Padded here, eagerly, as the entry point pads its batch (padded_batch; the padding is cut
+        # off the result), so that its program pads nothing: padding inside it took one fused
+        # kernel per aircraft field (66 of the takeoff program's 927).
+        (ac, c), _ = padded_batch(*jax.tree_util.tree_map(lambda x, take=take: x[take], (ac_rows, cols)))
+        rolls = functools.partial(
+            _rolls_and_jacobian,
+            soil0=soil0,
+            ac=ac,
+            cols=c,
+            op="either" if both else str(operation[0]),
+            params=params,
+            kinds=kinds,
+            runs=runs,
+        )
+        groups.append((idx, rolls))
+    return groups
 
 
 def _table_groups(frame, aircraft, soil0, params, kinds, order):
@@ -588,6 +604,14 @@ def _programs(fn, u):
     return [(fn.func, (u,), fn.keywords)]
 
 
+def _signature(program):
+    """What identifies a compiled program: the function, its static arguments and its array shapes
+    (the halves of a Model A fit are one program: compiled once)."""
+    f, args, kwargs = program
+    leaves, tree = jax.tree_util.tree_flatten((args, kwargs))
+    return f, tree, tuple((jnp.shape(x), jnp.result_type(x)) if hasattr(x, "shape") else x for x in leaves)
+
+
 def _compile(groups, u):
     """Compile every program of the groups ahead of the first evaluation, side by side.
 
@@ -601,7 +625,7 @@ def _compile(groups, u):
     at the first call. Only compiles run in threads: the Model B table build is never run
     concurrently with anything (``gear_tables`` says why).
     """
-    programs = [p for _, fn in groups for p in _programs(fn, u)]
+    programs = list({_signature(p): p for _, fn in groups for p in _programs(fn, u)}.values())
     with concurrent.futures.ThreadPoolExecutor(len(programs)) as pool:
         compiles = [pool.submit(f.lower(*args, **kwargs).compile) for f, args, kwargs in programs]
         for done in compiles:
@@ -609,8 +633,8 @@ def _compile(groups, u):
 
 
 def _run_groups(groups, u):
-    """Each group's (distance, status, jacobian) at u. Several Model A groups (ground rolls only; the
-    fit makes one) would run in threads of their own: two took an evaluation 2.4 -> 1.5 s."""
+    """Each group's (distance, status, jacobian) at u. Model A's groups (ground rolls only: the
+    halves of the runs) run in threads of their own."""
     if len(groups) == 1 or any(isinstance(fn, _TableGroup) for _, fn in groups):
         return [fn(u) for _, fn in groups]
     with concurrent.futures.ThreadPoolExecutor(len(groups)) as pool:
@@ -702,8 +726,9 @@ def calibrate(
         """(weighted relative residuals, their Jacobian) at transformed parameters u."""
         predicted, jac = np.zeros(len(frame)), np.zeros((len(frame), len(params)))
         status = np.zeros(len(frame), dtype=int)
-        for (idx, _), (d, st, dd) in zip(groups, _run_groups(groups, u)):
-            predicted[idx], status[idx], jac[idx] = np.asarray(d), np.asarray(st), np.asarray(dd)
+        for (idx, _), out in zip(groups, _run_groups(groups, u)):
+            # (a group may carry padding runs after its own: ``_bekker_groups``)
+            predicted[idx], status[idx], jac[idx] = (np.asarray(v)[: len(idx)] for v in out)
         statuses[np.asarray(u).tobytes()] = status
         r = predicted / measured_np - 1.0
         return root_w * r, (root_w / measured_np)[:, None] * jac
