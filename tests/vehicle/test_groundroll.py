@@ -490,3 +490,22 @@ def test_either_roll_validates_the_operation_and_isolates_a_bad_case(ac, sand):
     assert out.status.tolist() == [0, int(ts.Status.INVALID_INPUT), 0, int(ts.Status.INVALID_INPUT)]
     good = either_ground_roll(ac, sand, 1.2e5, 0.0, 100.0, 60.0, jnp.array([0.0, 1.0]))
     np.testing.assert_array_equal(out.distance_ft[jnp.array([0, 2])], good.distance_ft)
+
+
+def test_either_roll_reverse_mode_is_each_operations_own(ac, sand):
+    """Reverse mode too: a takeoff lane's unused (landing) stages stay finite, so the zero
+    cotangents of the operation a case does not run stay zero (NaN warm starts there made every
+    gradient of the batch NaN)."""
+    from tiresoil_jax.vehicle._groundroll import either_ground_roll
+
+    weights, speeds = np.array([110e3, 120e3, 130e3, 125e3]), np.array([95.0, 100.0, 90.0, 105.0])
+    flags = np.array([0.0, 1.0, 0.0, 1.0])
+
+    def distances(k_phi, roll, *extra):
+        soil = ts.replace(sand, k_phi=k_phi)
+        return roll(ac, soil, weights, 0.0, speeds, 60.0, *extra, on_error="status").distance_ft
+
+    rev = jax.jacrev(lambda k: distances(k, either_ground_roll, flags))(33.0)
+    fwd_t = jax.jacfwd(lambda k: distances(k, ts.takeoff_ground_roll))(33.0)
+    fwd_l = jax.jacfwd(lambda k: distances(k, ts.landing_ground_roll))(33.0)
+    np.testing.assert_allclose(rev, np.where(flags > 0, fwd_l, fwd_t), rtol=1e-9)

@@ -340,7 +340,8 @@ def _either_scalar(
     to that lift-off airspeed: the case's answer is ``_landing_scalar``'s or ``_takeoff_scalar``'s.
 
     Both run as one scan, the landing's, whose first ``speed_nodes`` stages are the takeoff's speed
-    nodes in a takeoff lane (its later stages get a NaN warm start, which makes their solves free):
+    nodes in a takeoff lane (its later stages repeat the lift-off solve from its own answer, which
+    converges at once; a NaN warm start, free, made every reverse-mode gradient of the batch NaN):
     so a program with both operations holds one copy of the gear solve, not two. Compile time grows
     with the copies (a Model A calibration's takeoff and landing programs compile in 10-11 s each on
     the 2-core CPU, and together take about 14 s of the first fit). A takeoff lane solves its gear
@@ -363,7 +364,7 @@ def _landing_scan(
     (acceleration [ft/s^2], main-gear sinkage [in], soil drag [lb], status)).
 
     ``takeoff`` (a traced bool, ``_either_scalar``): where True, the first ``speed_nodes`` stages are a
-    takeoff's gear solves at v_td x its ascending speed nodes, the rest free (NaN warm starts)."""
+    takeoff's gear solves at v_td x its ascending speed nodes, the rest repeats of the last one."""
     braking, (tau, grip) = landing_braking(ac, *surface, brakes)
     nodes = speed_rule(speed_nodes)[0]
 
@@ -386,7 +387,7 @@ def _landing_scan(
     # down to rest at Chebyshev-Lobatto speeds. All of it is ONE scan over stages, so that the
     # compiled graph holds one copy of the gear solve.
     def stage(c: _Carry, xs):
-        x, to_node, to_live = xs
+        x, to_node = xs
         v_end = jnp.maximum(c.v, 0.0)
         v_eval = jnp.where(x.final, v_end * x.t_node, jnp.maximum(c.v + x.c * x.h * c.kv, 0.0))
         # Final phase: warm start extrapolated linearly from the two previous speeds.
@@ -403,7 +404,7 @@ def _landing_scan(
             # A takeoff lane: its speed nodes in order, warm-started as ``_speed_sweep`` does.
             v_to = v_td * to_node
             ratio_to = jnp.where(dv_prev != 0, (v_to - c.v_prev) / jnp.where(dv_prev != 0, dv_prev, 1.0), 0.0)
-            guess_to = jnp.where(to_live, c.u + (c.u - c.u_prev) * ratio_to, jnp.nan)
+            guess_to = c.u + (c.u - c.u_prev) * ratio_to  # a repeat (ratio 0): the last answer
             v_eval, guess = jnp.where(takeoff, v_to, v_eval), jnp.where(takeoff, guess_to, guess)
             friction = jnp.where(takeoff, ac.mu_rolling, friction)
             thrust = jnp.where(takeoff, thrust_lbf(ac, v_eval + headwind, sigma), thrust)
@@ -420,8 +421,7 @@ def _landing_scan(
 
     inputs = _landing_schedule(ac, lag_steps, nodes, brakes)
     stages = 8 * lag_steps + speed_nodes
-    to_nodes = jnp.asarray(np.concatenate([nodes, np.zeros(stages - speed_nodes)]))
-    to_live = jnp.asarray(np.arange(stages) < speed_nodes)
+    to_nodes = jnp.asarray(np.concatenate([nodes, np.full(stages - speed_nodes, nodes[-1])]))
     zero = jnp.zeros_like(v_td)
     u0 = _cold_start(ac, weight, v_td, sigma, ac.mu_rolling, zero, slope, headwind)
     v_start = v_td
@@ -432,7 +432,7 @@ def _landing_scan(
         )
         u0, v_start = jnp.where(takeoff, u0_to, u0), jnp.where(takeoff, v0_to, v_td)
     init = _Carry(v_td, zero, zero, zero, zero, zero, u0, u0, v_start, v_start)
-    return jax.lax.scan(stage, init, (inputs, to_nodes, to_live))
+    return jax.lax.scan(stage, init, (inputs, to_nodes))
 
 
 def _landing_result(ac, end: _Carry, outputs, speed_nodes, lag_steps, brakes) -> GroundRoll:
@@ -719,8 +719,8 @@ def either_ground_roll(
     ``takeoff_ground_roll`` give it with their default options, in one compiled program that holds
     one copy of the gear solve (``_either_scalar``): for a caller that runs both operations at once
     (the Model A calibration), which then compiles one program instead of two. A takeoff costs
-    about a landing's stages here. Forward-mode derivatives (jvp, jacfwd): in reverse mode the
-    unused operation's stages of a lane may turn its zero cotangents into NaN.
+    about a landing's stages here. Differentiable both ways (the unused operation's stages of a
+    lane stay finite, so its zero cotangents stay zero).
     """
     return _ground_roll(
         None,
