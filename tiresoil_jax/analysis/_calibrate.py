@@ -441,11 +441,11 @@ def _with_jacobian(rolls, u):
 
 @functools.partial(jax.jit, static_argnames=("op", "params", "kinds", "runs"))
 def _rolls_and_jacobian(u, soil0, ac, cols, *, op, params, kinds, runs):
-    """Model A ground rolls (runs,) of one operation, their statuses and Jacobian (runs, params) in u.
+    """Model A ground rolls (runs,) of one group, their statuses and Jacobian (runs, params) in u.
 
-    Compiled once per (operation, parameter set, run count) and reused by later
-    fits; takeoff and landing compile separately (one large program compiles
-    slower than two). Forward mode: a handful of parameters.
+    ``op``: "takeoff", "landing", or "either" (both, ``either_ground_roll``: the last column of
+    ``cols`` says which, 1 a landing). Compiled once per (op, parameter set, run count) and reused
+    by later fits. Forward mode: a handful of parameters.
     """
 
     def rolls(u):
