@@ -124,6 +124,13 @@ MAX_SPEED_NODES = 129
 MAX_LAG_STEPS = 64
 
 
+def _extrapolation_ratio(v, v1, v0):
+    """(v - v1) / (v1 - v0): how far past the last speed v1 a warm start extrapolates the solutions at
+    v0 and v1 linearly (0 where the two speeds coincide, as at the first solve)."""
+    step = v1 - v0
+    return jnp.where(step != 0, (v - v1) / jnp.where(step != 0, step, 1.0), 0.0)
+
+
 def _speed_sweep(
     ac, gears, weight, sigma, speeds, u0, *, ground_friction, thrust_fn, slope, headwind, brake=None
 ):
@@ -132,7 +139,7 @@ def _speed_sweep(
 
     def body(carry, v):
         u1, u0, v1, v0 = carry
-        ratio = jnp.where(v1 != v0, (v - v1) / jnp.where(v1 != v0, v1 - v0, 1.0), 0.0)
+        ratio = _extrapolation_ratio(v, v1, v0)
         state, u = _gear_step(
             ac,
             gears,
@@ -391,10 +398,7 @@ def _landing_scan(
         v_end = jnp.maximum(c.v, 0.0)
         v_eval = jnp.where(x.final, v_end * x.t_node, jnp.maximum(c.v + x.c * x.h * c.kv, 0.0))
         # Final phase: warm start extrapolated linearly from the two previous speeds.
-        dv_prev = c.v_prev - c.v_prev2
-        ratio = jnp.where(
-            x.final & (dv_prev != 0), (v_eval - c.v_prev) / jnp.where(dv_prev != 0, dv_prev, 1.0), 0.0
-        )
+        ratio = jnp.where(x.final, _extrapolation_ratio(v_eval, c.v_prev, c.v_prev2), 0.0)
         guess = c.u + (c.u - c.u_prev) * jnp.clip(ratio, -2.0, 2.0)
         on, reverse = x.brakes | x.final, x.reverse | x.final
         friction = jnp.where(on, braking, ac.mu_rolling)
@@ -403,7 +407,7 @@ def _landing_scan(
         if takeoff is not None:
             # A takeoff lane: its speed nodes in order, warm-started as ``_speed_sweep`` does.
             v_to = v_td * to_node
-            ratio_to = jnp.where(dv_prev != 0, (v_to - c.v_prev) / jnp.where(dv_prev != 0, dv_prev, 1.0), 0.0)
+            ratio_to = _extrapolation_ratio(v_to, c.v_prev, c.v_prev2)
             guess_to = c.u + (c.u - c.u_prev) * ratio_to  # a repeat (ratio 0): the last answer
             v_eval, guess = jnp.where(takeoff, v_to, v_eval), jnp.where(takeoff, guess_to, guess)
             friction = jnp.where(takeoff, ac.mu_rolling, friction)
@@ -420,8 +424,8 @@ def _landing_scan(
         return _Carry(v0, s0, kv, ks, dv, ds, u_new, c.u, v_eval, c.v_prev), out
 
     inputs = _landing_schedule(ac, lag_steps, nodes, brakes)
-    stages = 8 * lag_steps + speed_nodes
-    to_nodes = jnp.asarray(np.concatenate([nodes, np.full(stages - speed_nodes, nodes[-1])]))
+    extra = inputs.final.shape[0] - speed_nodes  # the lag phases' stages
+    to_nodes = jnp.asarray(np.concatenate([nodes, np.full(extra, nodes[-1])]))
     zero = jnp.zeros_like(v_td)
     u0 = _cold_start(ac, weight, v_td, sigma, ac.mu_rolling, zero, slope, headwind)
     v_start = v_td
