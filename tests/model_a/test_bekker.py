@@ -372,6 +372,50 @@ def test_cap_crossings_are_roots_on_random_soils_including_small_n(rng):
     assert checked > 100 * m
 
 
+def test_cap_crossings_converge_within_the_fixed_steps_on_equilibrium_paths(monkeypatch):
+    # Under vmap the crossings' straggler loop runs until the slowest lane of a block converges, so
+    # every crossing of the states an equilibrium solve evaluates (the flattening point, the path's
+    # end, the root) must converge within the fixed steps and the one that measures them, plus one
+    # (at most one pass of the loop). With Newton in log w wherever d phi / ds > 0 and a linear
+    # model in w, crossings next to an extremum of f took up to 16 steps: the log step from the
+    # secant start, on the far side of the root where phi is nearly flat, landed far short.
+    from benchmarks.cases import random_tire_cases
+    from tiresoil_jax.model_a import _bekker, _equilibrium
+
+    cases = jnp.asarray(random_tire_cases(20_000))
+    tire = ts.Tire(cases[:, 2], cases[:, 3], cases[:, 4], cases[:, 5])
+    leaves = _equilibrium._leaves(tire, ts.BekkerSoil(*cases[:, 6:].T), cases[:, 0], cases[:, 1])
+    path, q, load_pos, _, _ = jax.jit(lambda leaves: jax.vmap(_equilibrium._setup_scalar)(*leaves))(leaves)
+    x_root = jax.jit(_equilibrium._solve_lanes)(path, q, load_pos)[0]
+    seen = {}
+    steps = 12
+
+    def counted_roots(parts, lo, hi, w0, sign_lo, active):
+        carry, sizes = (w0, lo, hi, sign_lo, hi, jnp.full_like(w0, jnp.inf)), []
+        for _ in range(steps):
+            carry, size = _bekker._crossing_step(parts, carry)
+            sizes.append(size)
+        seen["sizes"], seen["active"] = jnp.stack(sizes), active
+        return jnp.where(active, carry[0], hi)
+
+    monkeypatch.setattr(_bekker, "_crossing_roots", counted_roots)
+
+    def step_sizes(path, q, x):
+        theta, dtheta = _equilibrium._path_state(x, path)
+        _bekker._soil_forces_scalar(path.r, path.b, path.P, path.k, path.n, q, theta, dtheta)
+        return seen["sizes"], seen["active"]
+
+    xtol = _bekker._LOG_XTOL
+    allowed = _bekker._FIXED_STEPS + 2  # steps after which every later one is below the tolerance
+    active_seen = 0
+    for x in (x_root, _equilibrium._end_point(path), path.x_max):
+        sizes, active = (np.asarray(v) for v in jax.jit(jax.vmap(step_sizes))(path, q, x))
+        late = (sizes[:, allowed:, :] > xtol).any(axis=1) & active
+        assert not late.any(), f"{late.sum()} crossings need more than {allowed} steps"
+        active_seen += active.sum()
+    assert active_seen > 20_000  # the three sets hold 28,300 crossings
+
+
 def test_slope_roots_are_the_extrema_of_the_excess_on_random_states(rng):
     # The critical points of f = p - P (roots of f') split the arc into monotone pieces; they are
     # found by fixed Newton steps in log w. Against 200 bisections of the sign of f' in log w, on

@@ -216,6 +216,11 @@ _FIXED_STEPS = 4  # bracketed Newton steps every lane takes; stragglers continue
 _MAX_STEPS = 80
 _FLOOR_POWER = 0.9  # roots below tiny^0.9 x a bracket's depth (1e-277 in float64) are the surface itself
 _ROUND_SLACK = 1e-13  # relative, at least 8 eps: targets this close outside the bracket are clipped in
+# The log-depth Newton candidate is taken where d phi / ds > (1 - _LOG_SLOPE) n, i.e. phi is nearly the
+# power law's straight line; elsewhere the quadratic model in w (random equilibrium states: at most
+# 5 steps for every crossing; with the log candidate wherever d phi / ds > 0 and a linear model
+# in w, 11-16, on a near-flat phi, the log step overshot by orders of magnitude).
+_LOG_SLOPE = 0.1
 _LOG_XTOL = 1e-11  # relative step (at least 64 eps); the forces depend on a crossing only to second order
 
 
@@ -281,19 +286,30 @@ def _slope_roots(A, n, q, ca, w_h, wm):
     return jax.lax.fori_loop(0, _CRIT_STEPS, step, s)
 
 
+def _crossing_xtol(dtype):
+    """Relative step below which a crossing is converged: exp(log w) rounds, so a converged lane's
+    steps are a few ulp, and the tolerance is at least 64 eps."""
+    return max(_LOG_XTOL, 64 * float(jnp.finfo(dtype).eps))
+
+
 def _crossing_step(parts, carry):
     """One bracketed step towards a crossing f(w) = A w^n - R(w) = 0 (R = P - q sin^2 t).
 
-    Two Newton candidates from the same powers: in s = log w on phi = log(A w^n) - log R, which is
+    Two candidates from the same powers: Newton in s = log w on phi = log(A w^n) - log R, which is
     nearly straight where the power law dominates (near the surface, small n: Newton in w on f
-    crawls there, w^n being nearly a step), and in w on f itself, which is better where R varies
-    fast (high speed, R near 0, where phi has a log singularity). The first is taken where
-    w |R'| < n R, the second elsewhere; a candidate outside the bracket gives bisection in w.
+    crawls there, w^n being nearly a step), and the root of f's quadratic model in w (f, f', f''
+    from the one power: f'' = n (n-1) A w^(n-2) - 2q), which is better where R varies fast (high
+    speed, R near 0, where phi has a log singularity) and next to an extremum of f, where f' is
+    small at the root (Newton from the secant start, on the far side of such a root, landed orders
+    of magnitude short). The first is taken where w |R'| < _LOG_SLOPE n R, the second elsewhere
+    (plain Newton where the model has no real root); a candidate outside the bracket gives
+    bisection in w.
 
     Newton targets below tiny^0.9 x (the first hi) stop at that floor (a root that underflows,
     n -> 0): a run that thin carries nothing, and the next step, aimed lower again, has size 0.
     """
-    w, lo, hi, sign_lo, top = carry  # depths; the bracket [lo, hi] holds the root
+    w, lo, hi, sign_lo, top, last = carry  # depths; the bracket [lo, hi] holds the root
+    xtol = _crossing_xtol(w.dtype)
     s = jnp.log(w)
     log_power = parts.log_A + parts.n * s  # log(A w^n): one exp, no pow, per step
     power = jnp.exp(log_power)
@@ -304,21 +320,36 @@ def _crossing_step(parts, carry):
     lo = jnp.where(same, w, lo)
     hi = jnp.where(same, hi, w)
     R_safe = jnp.where(R > 0, R, 1.0)
-    use_log = (R > 0) & (w * jnp.abs(d_R) < parts.n * R)
+    use_log = (R > 0) & (w * jnp.abs(d_R) < _LOG_SLOPE * parts.n * R)
     phi = log_power - jnp.log(R_safe)
     d_phi = parts.n - w * d_R / R_safe  # d phi / d s (the power's log-slope is n exactly)
     w_log = jnp.exp(s - phi / d_phi)
-    w_lin = w - fx / (parts.n * power / w - d_R)
+    d_f = parts.n * power / w - d_R
+    d2_f = parts.n * (parts.n - 1.0) * (power / w) / w - 2.0 * parts.q
+    # The model's root nearest w, in the form without cancellation; where w^(n-2) overflows (tiny w,
+    # float32) or the model has no real root, Newton.
+    disc = d_f * d_f - 2.0 * fx * d2_f
+    root_disc = jnp.sqrt(jnp.where(disc > 0, disc, 0.0))
+    denom = d_f + jnp.where(d_f < 0, -root_disc, root_disc)
+    quadratic = (disc >= 0) & jnp.isfinite(disc) & (denom != 0)
+    w_model = jnp.where(quadratic, w - 2.0 * fx / jnp.where(quadratic, denom, 1.0), w - fx / d_f)
     tiny = jnp.finfo(w.dtype).tiny  # (the floor stays a normal number in float32 too)
     floor = jnp.maximum(top * tiny**_FLOOR_POWER, tiny)
-    w_newton = jnp.maximum(jnp.where(use_log, w_log, w_lin), floor)
+    w_newton = jnp.maximum(jnp.where(use_log, w_log, w_model), floor)
     # A target just outside is the root itself with round-off (exp(log w) need not be w): clipped,
     # not bisected, or a converged lane would be sent back half the bracket.
     slack = 1.0 + max(_ROUND_SLACK, 8 * float(jnp.finfo(w.dtype).eps))
     inside = jnp.isfinite(w_newton) & (w_newton >= lo / slack) & (w_newton <= hi * slack)
     w_new = jnp.where(inside, jnp.clip(w_newton, lo, hi), 0.5 * (lo + hi))
+    # A step above the tolerance that spans half the bracket and is no shorter than half the last one
+    # is round-off next to an extremum of f (f' ~ the noise of f): the candidates bounce between two
+    # points (float32: 6 of 20,000 random equilibrium states, each holding its block's loop for all
+    # 80 steps). Bisected instead; they then converge within 9 steps.
+    size = jnp.abs(w_new - w)
+    bounce = (hi - lo <= 2.0 * size) & (size > xtol * jnp.maximum(w_new, w)) & (size >= 0.5 * last)
+    w_new = jnp.where(bounce, 0.5 * (lo + hi), w_new)
     w_new = jnp.where(fx == 0, w, w_new)
-    return (w_new, lo, hi, sign_lo, top), jnp.abs(w_new - w) / jnp.maximum(w_new, w)
+    return (w_new, lo, hi, sign_lo, top, jnp.abs(w_new - w)), jnp.abs(w_new - w) / jnp.maximum(w_new, w)
 
 
 def _crossing_roots(parts, lo, hi, w0, sign_lo, active):
@@ -328,9 +359,8 @@ def _crossing_roots(parts, lo, hi, w0, sign_lo, active):
     the lanes whose last step was above ``_LOG_XTOL`` (relative); it makes no pass when none is.
     No gradient (callers stop it).
     """
-    # (exp(log w) rounds, so a converged lane's steps are a few ulp: the tolerance is at least 64 eps.)
-    xtol = max(_LOG_XTOL, 64 * float(jnp.finfo(w0.dtype).eps))
-    carry = (w0, lo, hi, sign_lo, hi)
+    xtol = _crossing_xtol(w0.dtype)
+    carry = (w0, lo, hi, sign_lo, hi, jnp.full_like(w0, jnp.inf))
     carry = jax.lax.fori_loop(0, _FIXED_STEPS, lambda _, c: _crossing_step(parts, c)[0], carry)
     # One more step measures convergence (its size); it also improves the answer.
     carry, step = _crossing_step(parts, carry)
