@@ -146,6 +146,7 @@ class Counts:
         self.flops = 0.0
         self.transcendentals = 0.0
         self.while_trips = 0
+        self.by_primitive = {}  # executed output elements of each elementwise / transcendental primitive
 
     def as_dict(self) -> dict:
         return {
@@ -167,6 +168,8 @@ def _count(eqn, counts: Counts, times: float = 1.0) -> None:
     """Add the work of one primitive (loop-free) ``times`` times."""
     name = eqn.primitive.name
     out = eqn.outvars[0].aval if eqn.outvars else None
+    if name in _ELEMENTWISE or name in _TRANSCENDENTAL:
+        counts.by_primitive[name] = counts.by_primitive.get(name, 0.0) + times * _size(out) * _factor(out)
     if name in _ELEMENTWISE:
         counts.flops += times * _size(out) * _factor(out)
     elif name in _TRANSCENDENTAL:
@@ -262,7 +265,9 @@ def _eval_eqn(eqn, invals, counts: Counts):
                 new = list(body(*bconsts, *carry))
             if pred.ndim:  # a vmapped loop: it runs while any lane is on, and finished lanes keep their carry
                 lanes = [pred.reshape(pred.shape + (1,) * (np.ndim(c) - pred.ndim)) for c in carry]
-                counts.flops += sum(int(np.size(c)) for c in carry)  # the selects
+                selects = sum(int(np.size(c)) for c in carry)  # finished lanes keep their carry
+                counts.flops += selects
+                counts.by_primitive["select_n"] = counts.by_primitive.get("select_n", 0.0) + selects
                 new = [jax.numpy.where(m, n, c) for m, n, c in zip(lanes, new, carry)]
             carry = new
     if name == "scan" and not _has_loops(p["jaxpr"].jaxpr):
@@ -305,14 +310,24 @@ def _eval_eqn(eqn, invals, counts: Counts):
     return out if eqn.primitive.multiple_results else [out]
 
 
+def _executed(fn, args, kwargs) -> Counts:
+    flat, tree = jax.tree_util.tree_flatten(args)
+    closed = jax.make_jaxpr(lambda *leaves: fn(*jax.tree_util.tree_unflatten(tree, leaves), **kwargs))(*flat)
+    counts = Counts()
+    _run(closed, flat, counts)
+    return counts
+
+
 def executed_costs(fn, *args, **kwargs) -> dict:
     """{executed_flops, executed_transcendentals, while_trips} of ``fn(*args, **kwargs)`` on these arguments.
 
     ``kwargs`` are static (closed over). ``fn`` may be jitted; its jaxpr is
     interpreted, not its compiled program.
     """
-    flat, tree = jax.tree_util.tree_flatten(args)
-    closed = jax.make_jaxpr(lambda *leaves: fn(*jax.tree_util.tree_unflatten(tree, leaves), **kwargs))(*flat)
-    counts = Counts()
-    _run(closed, flat, counts)
-    return counts.as_dict()
+    return _executed(fn, args, kwargs).as_dict()
+
+
+def executed_primitives(fn, *args, **kwargs) -> dict:
+    """{primitive name: executed output elements} of ``fn(*args, **kwargs)``, for the elementwise and
+    transcendental primitives (every loop trip counted, as ``executed_costs``; complex counts 4x)."""
+    return dict(_executed(fn, args, kwargs).by_primitive)

@@ -5,7 +5,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from benchmarks.flops import executed_costs
+from benchmarks.flops import executed_costs, executed_primitives
 
 
 def test_while_loop_counts_every_trip_where_xla_counts_one():
@@ -56,3 +56,22 @@ def test_cond_counts_only_the_taken_branch():
     assert executed_costs(f, x, True)["executed_transcendentals"] == 100
     taken_false = executed_costs(f, x, False)
     assert taken_false["executed_transcendentals"] == 0 and taken_false["executed_flops"] == 100
+
+
+def test_primitive_counts_split_the_totals_with_every_trip_and_lane_select():
+    # The per-primitive split (benchmarks/ceiling.py prices each class) adds up to the totals.
+    def body(y):
+        return jnp.exp(y) * 0.5 + jnp.log(y + 2.0) / 3.0
+
+    f = jax.vmap(lambda x: jax.lax.while_loop(lambda y: y < 10.0, lambda y: body(y) + 1.0, x))
+    x = jnp.array([0.5, 3.0, 9.0])
+    got = executed_primitives(f, x)
+    totals = executed_costs(f, x)
+    trips = totals["while_trips"]
+    assert trips >= 2
+    assert got["exp"] == got["log"] == 3 * trips and got["div"] == 3 * trips
+    assert got["select_n"] == 3 * trips  # finished lanes keep their carry
+    assert got["lt"] == 3 * (trips + 1)  # the predicate, once more than the bodies
+    transcendental = got["exp"] + got["log"]
+    assert transcendental == totals["executed_transcendentals"]
+    assert sum(got.values()) - transcendental == totals["executed_flops"]
