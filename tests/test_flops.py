@@ -75,3 +75,15 @@ def test_primitive_counts_split_the_totals_with_every_trip_and_lane_select():
     transcendental = got["exp"] + got["log"]
     assert transcendental == totals["executed_transcendentals"]
     assert sum(got.values()) - transcendental == totals["executed_flops"]
+
+
+def test_ceiling_prices_every_counted_primitive_once():
+    # benchmarks.ceiling sorts the executed primitives into priced classes; nothing is lost or
+    # counted twice, and unlisted elementwise primitives cost a simple operation.
+    from benchmarks.ceiling import _classify
+
+    counts = {"exp": 5.0, "exp2": 1.0, "log": 7.0, "sqrt": 2.0, "div": 3.0, "mul": 11.0, "select_n": 4.0}
+    got = _classify(counts)
+    assert got["exp"] == 6.0 and got["log"] == 7.0 and got["sqrt"] == 2.0 and got["div"] == 3.0
+    assert got["simple"] == 15.0 and got["expm1"] == got["log1p"] == 0.0
+    assert sum(got.values()) == sum(counts.values())
