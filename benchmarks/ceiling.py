@@ -22,7 +22,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import time
 from pathlib import Path
 
 import jax
@@ -32,6 +31,7 @@ import numpy as np
 import tiresoil_jax as ts
 from benchmarks.cases import random_tire_cases
 from benchmarks.flops import executed_primitives
+from benchmarks.suite import _roll_cases, _timed
 
 #: Operation classes with their own measured cost; every other elementwise primitive costs a "simple" op.
 _CLASSES = {
@@ -54,13 +54,7 @@ def _chain_ns(step, simple_ops: int, simple_ns: float, x) -> float:
             y = step(y)
         return y
 
-    fn = jax.jit(chain)
-    jax.block_until_ready(fn(x))
-    best = np.inf
-    for _ in range(20):
-        t0 = time.perf_counter()
-        jax.block_until_ready(fn(x))
-        best = min(best, time.perf_counter() - t0)
+    best = _timed(jax.jit(chain), (x,), 20)[2]
     return best / (_CHAIN * _LANES) * 1e9 - simple_ops * simple_ns
 
 
@@ -88,19 +82,8 @@ def _classify(counts: dict) -> dict:
     return out
 
 
-def _best_run_s(fn, args, repeats=5) -> float:
-    compiled = jax.jit(fn).lower(*args).compile()
-    jax.block_until_ready(compiled(*args))
-    best = np.inf
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        jax.block_until_ready(compiled(*args))
-        best = min(best, time.perf_counter() - t0)
-    return best
-
-
 def _kernels(cases: int, rolls: int):
-    """(name, function, arguments, case count, target cases/s) of the kernels measured."""
+    """(name, jitted function, arguments, static keywords, case count, target cases/s) of the kernels."""
     from tiresoil_jax.model_a import _equilibrium as eq
     from tiresoil_jax.vehicle._groundroll import LAG_STEPS, SPEED_NODES, _ground_roll_batched
 
@@ -110,50 +93,49 @@ def _kernels(cases: int, rolls: int):
     path, q, load_pos, _, _ = jax.jit(lambda leaves: jax.vmap(eq._setup_scalar)(*leaves))(leaves)
     x_root = jax.jit(eq._solve_lanes)(path, q, load_pos)[0]
 
+    @jax.jit
     def forces(path, q, x):  # at the equilibrium states of random soils
         return jax.vmap(eq._path_forces)(path, q, x)
 
+    @jax.jit
     def forces_tangent(path, q, x):  # what one step of a solve evaluates
         def one(p, q, x):
             return jax.jvp(lambda y: eq._path_forces(p, q, y), (x,), (jnp.ones_like(x),))
 
         return jax.vmap(one)(path, q, x)
 
-    ac, sand = ts.load_aircraft("c130e_reference"), ts.bekker_soil("paper_sand")
-    rng = np.random.default_rng(0)
-    as_array = lambda t: jax.tree_util.tree_map(lambda v: jnp.asarray(v, dtype=float), t)
+    # The suite's ground-roll rows' cases (benchmarks.suite._roll), fewer of them.
+    w, h, v, p = _roll_cases(rolls)
+    as_array = lambda t: jax.tree_util.tree_map(lambda a: jnp.asarray(a, dtype=float), t)
+    ac, sand = as_array(ts.load_aircraft("c130e_reference")), as_array(ts.bekker_soil("paper_sand"))
     names = ("gross_weight_lb", "altitude_ft", "speed_kt", "inflation_psi", "slope_pct")
-    columns = (
-        rng.uniform(100e3, 155e3, rolls),
-        rng.uniform(0.0, 6000.0, rolls),
-        rng.uniform(80.0, 105.0, rolls),
-        rng.uniform(40.0, 100.0, rolls),
-        np.zeros(rolls),
-    )
-    roll_args = (as_array(ac), as_array(sand), {k: jnp.asarray(v) for k, v in zip(names, columns)})
 
-    def roll(landing):
-        def run(ac, soil, columns):
-            return _ground_roll_batched(
-                ac,
-                soil,
-                columns,
-                landing=landing,
-                all_main=True,
-                speed_nodes=SPEED_NODES,
-                lag_steps=LAG_STEPS,
-            )
+    def columns(speed):
+        return {k: jnp.asarray(c) for k, c in zip(names, (w, h, speed, p, np.zeros(rolls)))}
 
-        return run
-
-    landing_columns = {**roll_args[2], "speed_kt": roll_args[2]["speed_kt"] + 5.0}  # as the suite's row
+    def roll_kw(landing):
+        return {"landing": landing, "all_main": True, "speed_nodes": SPEED_NODES, "lag_steps": LAG_STEPS}
 
     return [
-        ("capped forces, random soils", forces, (path, q, x_root), cases, 5e6),
-        ("capped forces + tangent", forces_tangent, (path, q, x_root), cases, None),
-        ("tire_equilibrium", eq._equilibrium_batched, (leaves,), cases, 1e6),
-        ("takeoff_ground_roll, paper's sand", roll(False), roll_args, rolls, 1e4),
-        ("landing_ground_roll, paper's sand", roll(True), (*roll_args[:2], landing_columns), rolls, 5e3),
+        ("capped forces, random soils", forces, (path, q, x_root), {}, cases, 5e6),
+        ("capped forces + tangent", forces_tangent, (path, q, x_root), {}, cases, None),
+        ("tire_equilibrium", eq._equilibrium_batched, (leaves,), {}, cases, 1e6),
+        (
+            "takeoff_ground_roll, paper's sand",
+            _ground_roll_batched,
+            (ac, sand, columns(v)),
+            roll_kw(False),
+            rolls,
+            1e4,
+        ),
+        (
+            "landing_ground_roll, paper's sand",
+            _ground_roll_batched,
+            (ac, sand, columns(v + 5.0)),
+            roll_kw(True),
+            rolls,
+            5e3,
+        ),
     ]
 
 
@@ -161,9 +143,9 @@ def measure(cases: int = 20_000, rolls: int = 256) -> dict:
     """Unit costs, and per kernel: executed counts per case, arithmetic and measured time per case."""
     costs = unit_costs()
     rows = []
-    for name, fn, args, count, target in _kernels(cases, rolls):
-        run_s = _best_run_s(fn, args)
-        per_case = {k: v / count for k, v in _classify(executed_primitives(jax.jit(fn), *args)).items()}
+    for name, fn, args, kwargs, count, target in _kernels(cases, rolls):
+        run_s = _timed(fn, args, 5, kwargs)[2]
+        per_case = {k: v / count for k, v in _classify(executed_primitives(fn, *args, **kwargs)).items()}
         arithmetic_us = sum(per_case[k] * costs[k] for k in per_case) * 1e-3
         transcendental_us = sum(per_case[k] * costs[k] for k in per_case if k not in ("simple", "div")) * 1e-3
         rows.append(

@@ -349,7 +349,8 @@ def _crossing_step(parts, carry):
     bounce = (hi - lo <= 2.0 * size) & (size > xtol * jnp.maximum(w_new, w)) & (size >= 0.5 * last)
     w_new = jnp.where(bounce, 0.5 * (lo + hi), w_new)
     w_new = jnp.where(fx == 0, w, w_new)
-    return (w_new, lo, hi, sign_lo, top, jnp.abs(w_new - w)), jnp.abs(w_new - w) / jnp.maximum(w_new, w)
+    moved = jnp.abs(w_new - w)
+    return (w_new, lo, hi, sign_lo, top, moved), moved / jnp.maximum(w_new, w)
 
 
 def _crossing_roots(parts, lo, hi, w0, sign_lo, active):
